@@ -1,0 +1,19 @@
+"""sphbc: SPH heat conduction with Dirichlet, Neumann and Robin boundary conditions.
+
+Boundary particles lie on the boundary; Neumann and Robin conditions are closed with the method of
+Esmaili Sikarudi & Nikseresht, Comput. Phys. Commun. 198 (2016) 1-11, or its comparators.
+"""
+from . import analytic, geometry
+from .boundary import BoundaryCondition, Closure, Dirichlet, Neumann, Robin
+from .integrators import Integrator
+from .kernels import Kernel
+from .neighbours import find_neighbours
+from .operators import Laplacian, laplacian
+from .particles import ParticleSet
+from .registry import available, get, register
+from .solver import HeatProblem, Result, solve, solve_steady
+
+__version__ = "0.1.0"
+__all__ = ["BoundaryCondition", "Closure", "Dirichlet", "HeatProblem", "Integrator", "Kernel", "Laplacian",
+           "Neumann", "ParticleSet", "Result", "Robin", "analytic", "available", "find_neighbours", "geometry",
+           "get", "laplacian", "register", "solve", "solve_steady", "__version__"]

@@ -1,0 +1,1 @@
+"""Compiled hot loops of sphbc (private; use the public Python layer)."""

@@ -1,0 +1,403 @@
+r"""Boundary conditions and the closures that give boundary particles their temperature.
+
+A condition is :math:`\alpha T + \beta\, n\cdot\nabla T = \gamma` on the particles of a boundary tag:
+Dirichlet (:math:`\beta = 0`), Neumann :math:`-k\,\partial_n T = q` and Robin
+:math:`-k\,\partial_n T = h (T - T_\infty)`. Where :math:`\beta \ne 0` it reads
+:math:`n\cdot\nabla T = a T + g` with :math:`a = -\alpha/\beta`, :math:`g = \gamma/\beta` (METHOD.md
+section 1). A closure turns it into a row of :math:`T_b = \sum_j P_{bj} T_j + \sum_f G_{bf} g_{bf}` over
+interior neighbours j only (METHOD.md section 5): every closure is linear.
+
+Faces that meet: where any face of a particle is Dirichlet, Dirichlet wins (mean of the Dirichlet
+values); flux faces combine for the normal-based closures as
+:math:`n_c = \sum_f n_f/|\sum_f n_f|`, :math:`a_c = \sum_f a_f/|\sum_f n_f|`, :math:`g_c = \sum_f g_f/|\sum_f n_f|`
+(exact when every face condition holds); ``lsq2`` imposes each face condition exactly.
+"""
+import abc
+from dataclasses import dataclass
+
+import numpy as np
+
+from .neighbours import query_neighbours
+from .registry import register
+
+
+def field(value, x, t, index, name):
+    """Evaluate condition data: a scalar, a per-particle (N,) array indexed by ``index``, or callable(x, t)."""
+    if callable(value):
+        out = np.asarray(value(x, t), dtype=float)
+        out = np.broadcast_to(out, (len(x),)) if out.ndim == 0 else out
+        if out.shape != (len(x),):
+            raise ValueError(f"{name}(x, t) must return a scalar or shape ({len(x)},); got {out.shape}")
+    else:
+        arr = np.asarray(value, dtype=float)
+        out = np.broadcast_to(arr, (len(x),)) if arr.ndim == 0 else arr[index]
+    if not np.isfinite(out).all():
+        raise ValueError(f"{name} is not finite at t={t!r} (first at particle {index[~np.isfinite(out)][0]})")
+    return out
+
+
+def _check_data(value, name, minimum=None):
+    if callable(value):
+        return value
+    arr = np.asarray(value)
+    if not np.issubdtype(arr.dtype, np.number) or not np.isfinite(arr).all():
+        raise ValueError(f"{name}={value!r} must be a finite number, an array of one per particle, or callable(x, t)")
+    if minimum is not None and (arr < minimum).any():
+        raise ValueError(f"{name} must be >= {minimum}; got min {arr.min()!r}")
+    return value
+
+
+class BoundaryCondition(abc.ABC):
+    r"""Plug-in base: :math:`\alpha T + \beta\, n\cdot\nabla T = \gamma` on a boundary tag.
+
+    A subclass sets ``name`` and implements ``coefficients``. Set ``time_dependent = True`` when
+    :math:`\alpha` or :math:`\beta` change in time (the operator is then rebuilt at every step).
+    ``closure`` overrides the problem's closure for this condition.
+    """
+
+    name = None
+    time_dependent = False
+
+    def __init__(self, closure=None):
+        self.closure = closure
+
+    @abc.abstractmethod
+    def coefficients(self, x, t, conductivity, index):
+        """(alpha, beta, gamma), each a scalar or (n,) array, at boundary points x (n, d), time t.
+
+        ``conductivity`` is k at those particles, ``index`` their particle indices.
+        """
+
+    @property
+    def time_dependent_data(self):
+        """True if the data may change in time (any callable); default: any attribute is callable."""
+        return any(callable(v) for v in vars(self).values())
+
+    def __repr__(self):
+        args = ", ".join(f"{k}={v!r}" for k, v in vars(self).items() if v is not None)
+        return f"{type(self).__name__}({args})"
+
+
+@register("boundary_condition")
+class Dirichlet(BoundaryCondition):
+    """Prescribed temperature T = value."""
+
+    name = "dirichlet"
+
+    def __init__(self, value=0.0, closure=None):
+        super().__init__(closure)
+        self.value = _check_data(value, "value")
+
+    def coefficients(self, x, t, conductivity, index):
+        return 1.0, 0.0, field(self.value, x, t, index, "value")
+
+
+@register("boundary_condition")
+class Neumann(BoundaryCondition):
+    """Prescribed flux -k dT/dn = q (q > 0: heat leaves)."""
+
+    name = "neumann"
+
+    def __init__(self, q=0.0, closure=None):
+        super().__init__(closure)
+        self.q = _check_data(q, "q")
+
+    def coefficients(self, x, t, conductivity, index):
+        return 0.0, conductivity, -field(self.q, x, t, index, "q")
+
+
+@register("boundary_condition")
+class Robin(BoundaryCondition):
+    """Convection -k dT/dn = h (T - T_inf), h >= 0 the heat-transfer coefficient."""
+
+    name = "robin"
+
+    def __init__(self, h=1.0, T_inf=0.0, closure=None):
+        super().__init__(closure)
+        self.h = _check_data(h, "h", minimum=0.0)
+        self.T_inf = _check_data(T_inf, "T_inf")
+        self.time_dependent = callable(h)
+
+    def coefficients(self, x, t, conductivity, index):
+        h = field(self.h, x, t, index, "h")
+        if (h < 0).any():
+            raise ValueError(f"Robin h must be >= 0; got {h.min()!r} at t={t!r}")
+        return h, conductivity, h * field(self.T_inf, x, t, index, "T_inf")
+
+
+@dataclass
+class Stencil:
+    """Interior neighbours j of boundary particles b, with the pair geometry and kernel values."""
+    boundary: np.ndarray   # (nb,) particle indices
+    indptr: np.ndarray     # (nb+1,)
+    indices: np.ndarray    # (nnz,) interior particle indices
+    offset: np.ndarray     # (nnz, d) x_j - x_b
+    r: np.ndarray          # (nnz,)
+    W: np.ndarray          # (nnz,) W(r, h_b)
+    dW: np.ndarray         # (nnz,) dW/dr(r, h_b)
+    volume: np.ndarray     # (nnz,) V_j
+    h: np.ndarray          # (nb,) smoothing length of b
+
+    @property
+    def row(self):
+        """Row (boundary slot) of each pair."""
+        return np.repeat(np.arange(len(self.boundary)), np.diff(self.indptr))
+
+    def sum(self, values):
+        """Per-row sums of pair values (nnz, ...) -> (nb, ...)."""
+        out = np.zeros((len(self.boundary),) + values.shape[1:])
+        np.add.at(out, self.row, values)
+        return out
+
+    def counts(self):
+        return np.diff(self.indptr)
+
+
+class StencilBuilder:
+    """Makes :class:`Stencil` s for boundary particles among the interior particles of a set."""
+
+    def __init__(self, x, volume, interior, h, kernel, n_threads):
+        self.x, self.volume, self.h, self.kernel, self.n_threads = x, volume, h, kernel, n_threads
+        self.interior = np.flatnonzero(interior)
+        self.x_int = np.ascontiguousarray(x[self.interior])
+
+    def __call__(self, boundary, factor=1.0):
+        radius = factor * self.kernel.radius_scale * self.h[boundary]
+        indptr, local = query_neighbours(np.ascontiguousarray(self.x[boundary]), np.ascontiguousarray(radius),
+                                         self.x_int, np.zeros(len(self.interior)), n_threads=self.n_threads)
+        indices = self.interior[local]
+        hb = np.repeat(factor * self.h[boundary], np.diff(indptr))
+        offset = self.x[indices] - np.repeat(self.x[boundary], np.diff(indptr), axis=0)
+        r = np.linalg.norm(offset, axis=1)
+        return Stencil(boundary, indptr, indices, offset, r, self.kernel.W(r, hb), self.kernel.dW_dr(r, hb),
+                       self.volume[indices], factor * self.h[boundary])
+
+
+@dataclass
+class Faces:
+    """The flux faces of boundary particles: up to F faces a particle (unused slots inactive)."""
+    normal: np.ndarray   # (nb, F, d)
+    a: np.ndarray        # (nb, F)
+    active: np.ndarray   # (nb, F) bool
+
+    def take(self, rows):
+        return Faces(self.normal[rows], self.a[rows], self.active[rows])
+
+
+class Closure(abc.ABC):
+    """Plug-in base: rows T_b = sum_j P_bj T_j + sum_f G_bf g_bf over interior neighbours.
+
+    Subclasses implement ``rows(build, boundary, faces) -> (indptr, indices, data, G)`` where
+    ``build(boundary, factor)`` returns the :class:`Stencil` (``factor`` widens the support) and
+    ``faces`` the :class:`Faces` of those particles. ``min_neighbours`` is checked by the base.
+    """
+
+    name = None
+    min_neighbours = 1
+    planar_only = False
+
+    @abc.abstractmethod
+    def rows(self, build, boundary, faces):
+        """Closure rows of the boundary particles ``boundary``."""
+
+    def check_neighbours(self, st, dim):
+        need = self.min_neighbours if isinstance(self.min_neighbours, int) else self.min_neighbours(dim)
+        few = np.flatnonzero(st.counts() < need)
+        if few.size:
+            b = int(st.boundary[few[0]])
+            raise ValueError(f"closure {self.name!r}: boundary particle {b} has {int(st.counts()[few[0]])} interior "
+                             f"neighbours, it needs at least {need}; increase hdx or refine the particles "
+                             f"({few.size} particles affected)")
+
+
+class NormalClosure(Closure):
+    """A closure along one (combined) normal: subclasses implement ``normal_rows(st, n, a)``."""
+
+    @abc.abstractmethod
+    def normal_rows(self, st, n, a):
+        """(data (nnz,), G (nb,)) for unit normals n (nb, d) and n.grad T = a T + g."""
+
+    def rows(self, build, boundary, faces):
+        st = build(boundary)
+        self.check_neighbours(st, faces.normal.shape[2])
+        total = (faces.normal * faces.active[..., None]).sum(axis=1)
+        length = np.linalg.norm(total, axis=1)
+        data, G = self.normal_rows(st, total / length[:, None], (faces.a * faces.active).sum(axis=1) / length)
+        return st.indptr, st.indices, data, (G / length)[:, None] * faces.active
+
+
+@register("closure")
+class Esmaili(NormalClosure):
+    r"""Esmaili Sikarudi & Nikseresht (2016): normal SPH gradient with diagonal normalisation.
+
+    .. math:: \sum_j c_j (T_j - T_b) = S (a T_b + g),\ c_j = V_j n\cdot\nabla_b W_{bj},\ S = \sum_j c_j s_j
+              \ \Rightarrow\ T_b = \frac{\sum_j c_j T_j - S g}{\sum_j c_j + S a}
+
+    with :math:`s_j = (x_j - x_b)\cdot n`. For Robin a convex combination of interior values and T_inf.
+    """
+
+    name = "esmaili"
+
+    def coefficients(self, st, n):
+        """c_j = V_j n . grad_b W_bj, grad_b W_bj = W'(r) (x_b - x_j)/r."""
+        nj = np.repeat(n, st.counts(), axis=0)
+        return -st.volume * st.dW / st.r * np.einsum("pd,pd->p", st.offset, nj)
+
+    def normal_rows(self, st, n, a):
+        c = self.coefficients(st, n)
+        s = np.einsum("pd,pd->p", st.offset, np.repeat(n, st.counts(), axis=0))
+        S = st.sum(c * s)
+        D = st.sum(c) + S * a
+        return c / np.repeat(D, st.counts()), -S / D
+
+
+@register("closure")
+class EsmailiCorrected(Esmaili):
+    r"""Esmaili closure with the fully corrected gradient :math:`c_j = V_j n\cdot M_b^{-1}\nabla_b W_{bj}`,
+    :math:`M_b = \sum_j V_j \nabla_b W_{bj}\otimes(x_j - x_b)`: exact for every linear field."""
+
+    name = "esmaili_corrected"
+
+    @staticmethod
+    def min_neighbours(dim):
+        return dim
+
+    def coefficients(self, st, n):
+        grad = (-st.dW / st.r)[:, None] * st.offset * st.volume[:, None]       # V_j grad_b W_bj
+        M = st.sum(np.einsum("pa,pb->pab", grad, st.offset))
+        cond = np.linalg.cond(M * (st.h ** 2)[:, None, None] if M.shape[1] > 1 else M)
+        bad = np.flatnonzero(~np.isfinite(cond) | (cond > 1e10))
+        if bad.size:
+            raise ValueError(f"closure {self.name!r}: the gradient matrix of boundary particle {st.boundary[bad[0]]} "
+                             f"is singular (its interior neighbours do not span the space); increase hdx")
+        y = np.linalg.solve(M, n[..., None])[..., 0]
+        return np.einsum("pd,pd->p", grad, np.repeat(y, st.counts(), axis=0))
+
+
+@register("closure")
+class MLS1D(NormalClosure):
+    r"""The paper's comparator: 1D moving least squares along the normal.
+
+    Fit :math:`T = A + B s` with weights :math:`W_{bj}` under :math:`B = a A + g`:
+    :math:`T_b = A = \sum_j W_{bj} u_j (T_j - g s_j) / \sum_j W_{bj} u_j^2`, :math:`u_j = 1 + a s_j`.
+    """
+
+    name = "mls1d"
+
+    def normal_rows(self, st, n, a):
+        s = np.einsum("pd,pd->p", st.offset, np.repeat(n, st.counts(), axis=0))
+        u = 1 + np.repeat(a, st.counts()) * s
+        den = st.sum(st.W * u * u)
+        return st.W * u / np.repeat(den, st.counts()), -st.sum(st.W * u * s) / den
+
+
+@register("closure")
+class Ghost(NormalClosure):
+    r"""Classic mirrored virtual particles (planar walls only).
+
+    Each interior neighbour j at wall distance :math:`d_j` has a mirror with
+    :math:`T_m = T_j + 2 d_j \partial_n T`, the condition taken at the wall value
+    :math:`(T_j + T_m)/2`; the boundary particle takes the Shepard average of
+    :math:`(T_j + T_m)/2 = (T_j + d_j g)/(1 - d_j a)` with weights :math:`V_j W_{bj}`
+    (mirror and particle are equidistant from b). Curved walls raise ValueError.
+    """
+
+    name = "ghost"
+    planar_only = True
+
+    def normal_rows(self, st, n, a):
+        d = -np.einsum("pd,pd->p", st.offset, np.repeat(n, st.counts(), axis=0))
+        omega = st.volume * st.W
+        scale = np.repeat(st.sum(omega), st.counts()) * (1 - np.repeat(a, st.counts()) * d)
+        return omega / scale, st.sum(omega * d / scale)
+
+
+def _monomials(s, degree):
+    """(1, s, s_c s_d with 1/2 on the diagonal) for offsets s (..., d); degree 1 or 2."""
+    d = s.shape[-1]
+    cols = [np.ones(s.shape[:-1])] + [s[..., a] for a in range(d)]
+    if degree == 2:
+        cols += [s[..., a] * s[..., b] * (0.5 if a == b else 1.0) for a in range(d) for b in range(a, d)]
+    return np.stack(cols, axis=-1)
+
+
+@register("closure")
+class LSQ2(Closure):
+    r"""Second-order closure: weighted least-squares quadratic around x_b with the face conditions exact.
+
+    Minimise :math:`\sum_j W_{bj} (\phi_j\cdot u - T_j)^2` over :math:`u = (T_b, \nabla T, \nabla\nabla T)`
+    subject to :math:`n_f\cdot\nabla T = a_f T_b + g_f` for every flux face f. The rank of the local fit
+    is checked: a rank-deficient particle gets a 1.5x wider support, and if that is not enough a linear fit.
+    """
+
+    name = "lsq2"
+    widen = 1.5
+    max_condition = 1e10
+
+    @staticmethod
+    def min_neighbours(dim):
+        return dim + 1
+
+    def _fit(self, st, faces, degree):
+        """(data, G, ok) of constrained fits of ``degree`` for every row of the stencil."""
+        counts = st.counts()
+        nb, kmax = len(st.boundary), max(int(counts.max(initial=0)), 1)
+        slot = np.arange(len(st.indices)) - np.repeat(st.indptr[:-1], counts)
+        s = np.zeros((nb, kmax, faces.normal.shape[2]))
+        w = np.zeros((nb, kmax))
+        s[st.row, slot] = st.offset / np.repeat(st.h, counts)[:, None]
+        w[st.row, slot] = st.W / st.W.max(initial=1.0)
+        phi = _monomials(s, degree) * (w > 0)[..., None]
+        m, F = phi.shape[2], faces.a.shape[1]
+        normal_matrix = np.einsum("bk,bki,bkj->bij", w, phi, phi)
+        kkt = np.zeros((nb, m + F, m + F))
+        kkt[:, :m, :m] = normal_matrix
+        C = np.zeros((nb, F, m))
+        C[:, :, 0] = -faces.a * st.h[:, None]
+        C[:, :, 1:1 + faces.normal.shape[2]] = faces.normal
+        C *= faces.active[..., None]
+        kkt[:, :m, m:] = np.swapaxes(C, 1, 2)
+        kkt[:, m:, :m] = C
+        kkt[:, m:, m:] = np.eye(F) * ~faces.active[:, None, :]
+        cond = np.linalg.cond(kkt)
+        ok = np.isfinite(cond) & (cond < self.max_condition) & (counts >= m - faces.active.sum(axis=1))
+        e0 = np.zeros((nb, m + F))
+        e0[:, 0] = 1.0
+        kkt[~ok] = np.eye(m + F)
+        z = np.linalg.solve(kkt, e0[..., None])[..., 0]
+        data = (w * np.einsum("bkm,bm->bk", phi, z[:, :m]))[st.row, slot]
+        G = z[:, m:] * st.h[:, None] * faces.active
+        return data, G, ok
+
+    def rows(self, build, boundary, faces):
+        st = build(boundary)
+        self.check_neighbours(st, faces.normal.shape[2])
+        data, G, ok = self._fit(st, faces, 2)
+        if ok.all():
+            return st.indptr, st.indices, data, G
+        parts = [(boundary[ok], st, data, G, ok)]
+        todo = np.flatnonzero(~ok)
+        for degree in (2, 1):
+            if not todo.size:
+                break
+            wide = build(boundary[todo], self.widen)
+            d2, G2, ok2 = self._fit(wide, faces.take(todo), degree)
+            parts.append((boundary[todo][ok2], wide, d2, G2, ok2))
+            todo = todo[~ok2]
+        if todo.size:
+            raise ValueError(f"closure 'lsq2': no well-posed fit at boundary particle {boundary[todo[0]]}, even "
+                             f"linear with a {self.widen}x wider support; increase hdx")
+        return _merge(boundary, parts)
+
+
+def _merge(boundary, parts):
+    """Join closure rows computed for subsets (rows where ``ok``) back in the order of ``boundary``."""
+    position = {int(b): k for k, b in enumerate(boundary)}
+    rows = [None] * len(boundary)
+    for done, st, data, G, ok in parts:
+        for local in np.flatnonzero(ok):
+            lo, hi = st.indptr[local], st.indptr[local + 1]
+            rows[position[int(st.boundary[local])]] = (st.indices[lo:hi], data[lo:hi], G[local])
+    indptr = np.concatenate([[0], np.cumsum([len(r[0]) for r in rows])]).astype(np.int64)
+    return (indptr, np.concatenate([r[0] for r in rows]), np.concatenate([r[1] for r in rows]),
+            np.stack([r[2] for r in rows]))

@@ -1,0 +1,232 @@
+"""Time integrators for the semi-discrete system dy/dt = K(t) y + f(t) (METHOD.md section 6).
+
+The public ``step`` does the bookkeeping (time, counters, finiteness check) and calls the one hook
+``_step_impl``, as in scipy's ``OdeSolver``. Explicit Runge-Kutta schemes keep their Butcher tables as
+class attributes and derive their stability function from them.
+"""
+import abc
+
+import numpy as np
+from scipy import sparse
+from scipy.sparse.linalg import ArpackError, ArpackNoConvergence, eigs, expm_multiply, splu
+
+from .registry import register
+
+
+class Integrator(abc.ABC):
+    """Plug-in base for time integrators.
+
+    Contract for subclass authors:
+
+    1. set the class attributes ``name``, ``order`` (nominal order) and ``explicit``;
+    2. implement ``_step_impl(t, y, dt) -> y_new`` using ``self.system`` (``matrix(t)``,
+       ``forcing(t)``, ``rhs(t, y)``);
+    3. explicit schemes may override ``stability_limit()`` (the largest stable dt).
+
+    Parameters
+    ----------
+    system : sphbc.solver.LinearSystem
+    y0 : (n,) array, initial interior temperatures
+    t0 : float
+    dt : float, the step (``step`` may be given another)
+    """
+
+    name = None
+    order = None
+    explicit = None
+
+    def __init__(self, system, y0, t0=0.0, dt=None):
+        self.system = system
+        self.y = np.array(y0, dtype=float)
+        self.t = float(t0)
+        self.dt = dt
+        self.n_steps = 0
+
+    @abc.abstractmethod
+    def _step_impl(self, t, y, dt):
+        """Return y at t + dt."""
+
+    def step(self, dt=None):
+        """Advance one step of ``dt`` (default ``self.dt``); raise FloatingPointError on non-finite values."""
+        dt = self.dt if dt is None else dt
+        y = self._step_impl(self.t, self.y, dt)
+        bad = np.flatnonzero(~np.isfinite(y))
+        if bad.size:
+            raise FloatingPointError(
+                f"{self.name}: non-finite temperature at step {self.n_steps + 1}, t={self.t + dt:.6g}, "
+                f"interior unknown {bad[0]}; dt={dt:.3g} is probably too large for this operator, or a particle "
+                f"has too few neighbours")
+        self.y, self.t, self.n_steps = y, self.t + dt, self.n_steps + 1
+        return y
+
+    def stability_limit(self):
+        """Largest stable dt (inf for unconditionally stable schemes)."""
+        return np.inf
+
+
+def leading_eigenvalues(K, count=6):
+    """Eigenvalues of largest magnitude of the sparse matrix K (dense for small K)."""
+    n = K.shape[0]
+    if n <= 400:
+        return np.linalg.eigvals(K.toarray())
+    try:
+        return eigs(K, k=min(count, n - 2), which="LM", tol=1e-4, maxiter=5000, return_eigenvectors=False)
+    except (ArpackNoConvergence, ArpackError):
+        if n <= 4000:
+            return np.linalg.eigvals(K.toarray())
+        raise ValueError("could not estimate the spectrum of the operator for an explicit time step; "
+                         "pass dt, or use an implicit integrator") from None
+
+
+class ExplicitRungeKutta(Integrator):
+    """Explicit Runge-Kutta scheme given by its Butcher table (A, b, c)."""
+
+    explicit = True
+    A = b = c = None
+    safety = 0.9
+
+    def _step_impl(self, t, y, dt):
+        stages = []
+        for i, ci in enumerate(self.c):
+            yi = y + dt * sum(a * k for a, k in zip(self.A[i][:i], stages))
+            stages.append(self.system.rhs(t + ci * dt, yi))
+        return y + dt * sum(bi * k for bi, k in zip(self.b, stages))
+
+    def amplification(self, z):
+        """Stability function R(z) = 1 + z b^T (I - z A)^-1 1."""
+        A, b = np.asarray(self.A, float), np.asarray(self.b, float)
+        z = np.atleast_1d(z)
+        eye = np.eye(len(b))
+        return np.array([1 + zi * b @ np.linalg.solve(eye - zi * A, np.ones(len(b))) for zi in z])
+
+    def stability_limit(self):
+        """``safety`` times the largest dt with |R(dt lambda)| <= 1 for the leading eigenvalues."""
+        lam = leading_eigenvalues(self.system.matrix(self.t))
+        lam = lam[np.abs(lam) > 1e-12 * np.abs(lam).max(initial=0.0)]
+        if not lam.size:
+            return np.inf
+        if (lam.real > 1e-9 * np.abs(lam)).any():
+            raise ValueError("the operator has eigenvalues with positive real part: the discretisation is "
+                             "unstable for any dt; check the normals, hdx and the closure")
+        lo, hi = 0.0, 8.0 / np.abs(lam).max()
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            if (np.abs(self.amplification(mid * lam)) <= 1 + 1e-12).all():
+                lo = mid
+            else:
+                hi = mid
+        return self.safety * lo
+
+
+@register("integrator")
+class ForwardEuler(ExplicitRungeKutta):
+    """Forward Euler, order 1."""
+    name, order = "forward_euler", 1
+    A, b, c = [[0.0]], [1.0], [0.0]
+
+
+@register("integrator")
+class RK2(ExplicitRungeKutta):
+    """Heun's method (explicit trapezoid), order 2."""
+    name, order = "rk2", 2
+    A, b, c = [[0.0, 0.0], [1.0, 0.0]], [0.5, 0.5], [0.0, 1.0]
+
+
+@register("integrator")
+class SSPRK3(ExplicitRungeKutta):
+    """Shu-Osher strong-stability-preserving RK3, order 3."""
+    name, order = "ssp_rk3", 3
+    A = [[0, 0, 0], [1.0, 0, 0], [0.25, 0.25, 0]]
+    b, c = [1 / 6, 1 / 6, 2 / 3], [0.0, 1.0, 0.5]
+
+
+@register("integrator")
+class RK4(ExplicitRungeKutta):
+    """Classical Runge-Kutta, order 4."""
+    name, order = "rk4", 4
+    A = [[0, 0, 0, 0], [0.5, 0, 0, 0], [0, 0.5, 0, 0], [0, 0, 1.0, 0]]
+    b, c = [1 / 6, 1 / 3, 1 / 3, 1 / 6], [0.0, 0.5, 0.5, 1.0]
+
+
+class ImplicitTheta(Integrator):
+    """Implicit one-step scheme solving (I - theta dt K) y1 = ... with a sparse LU cached per (K, dt)."""
+
+    explicit = False
+    theta = 1.0
+
+    def __init__(self, system, y0, t0=0.0, dt=None):
+        super().__init__(system, y0, t0, dt)
+        self._lu = {}
+
+    def solve(self, t, dt, rhs):
+        """Solve (I - theta dt K(t)) x = rhs, factorising once per (theta, dt, t if K varies)."""
+        key = (self.theta, round(dt, 15), t if self.system.time_dependent_matrix else None)
+        lu = self._lu.get(key)
+        if lu is None:
+            if self.system.time_dependent_matrix:
+                self._lu.clear()
+            K = self.system.matrix(t)
+            lu = splu(sparse.csc_matrix(sparse.identity(K.shape[0]) - self.theta * dt * K))
+            self._lu[key] = lu
+        return lu.solve(rhs)
+
+
+@register("integrator")
+class BackwardEuler(ImplicitTheta):
+    """Backward Euler, order 1, L-stable: the default."""
+    name, order = "backward_euler", 1
+
+    def _step_impl(self, t, y, dt):
+        return self.solve(t + dt, dt, y + dt * self.system.forcing(t + dt))
+
+
+@register("integrator")
+class CrankNicolson(ImplicitTheta):
+    """Crank-Nicolson, order 2, A-stable but not L-stable: it rings when the initial data violate the BC."""
+    name, order, theta = "crank_nicolson", 2, 0.5
+
+    def _step_impl(self, t, y, dt):
+        explicit_half = y + 0.5 * dt * self.system.rhs(t, y)
+        return self.solve(t + dt, dt, explicit_half + 0.5 * dt * self.system.forcing(t + dt))
+
+
+@register("integrator")
+class BDF2(ImplicitTheta):
+    """Second-order backward differentiation, L-stable; started (and restarted on a new dt) by backward Euler."""
+    name, order = "bdf2", 2
+
+    def __init__(self, system, y0, t0=0.0, dt=None):
+        super().__init__(system, y0, t0, dt)
+        self._previous = None   # (y_{n-1}, dt) of the last step
+
+    def _step_impl(self, t, y, dt):
+        prev = self._previous
+        if prev is None or not np.isclose(prev[1], dt, rtol=1e-12):
+            self.theta = 1.0
+            new = self.solve(t + dt, dt, y + dt * self.system.forcing(t + dt))
+        else:
+            self.theta = 2.0 / 3.0
+            rhs = (4.0 * y - prev[0]) / 3.0 + (2.0 / 3.0) * dt * self.system.forcing(t + dt)
+            new = self.solve(t + dt, dt, rhs)
+        self._previous = (y, dt)
+        return new
+
+
+@register("integrator")
+class Exponential(Integrator):
+    """Exact in time for constant K and f: y(t+dt) = exp(dt K) y + dt phi1(dt K) f (scipy expm_multiply)."""
+
+    name, order, explicit = "exponential", np.inf, False
+
+    def __init__(self, system, y0, t0=0.0, dt=None):
+        if system.time_dependent_matrix or system.time_dependent_forcing:
+            raise ValueError("the exponential integrator needs time-independent boundary data and sources; "
+                             "use backward_euler or bdf2")
+        super().__init__(system, y0, t0, dt)
+        K, f = system.matrix(t0), system.forcing(t0)
+        n = K.shape[0]
+        self._augmented = sparse.bmat([[K, sparse.csr_matrix(f[:, None])], [sparse.csr_matrix((1, n)), None]],
+                                      format="csr")
+
+    def _step_impl(self, t, y, dt):
+        return expm_multiply(dt * self._augmented, np.append(y, 1.0))[:-1]

@@ -1,0 +1,186 @@
+r"""Interior operators :math:`L_i \approx \nabla\cdot(k \nabla T)_i = \sum_j w_{ij} (T_j - T_i)` (METHOD.md section 4).
+
+Each built-in exists as a matrix-free compiled loop (``apply``) and as an assembled ``scipy.sparse``
+CSR operator (``assemble``); both run the same row code in ``_core._sums``. Rows may be any subset
+of the particles (``rows``), so a local particle set plus read-only halo particles works as is.
+"""
+import abc
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import sparse
+
+from ._core import _sums
+from .kernels import Kernel
+from .neighbours import as_radius, query_neighbours
+from .parallel import resolve_threads
+from .registry import get, register
+
+
+@dataclass(frozen=True)
+class Pairs:
+    """Neighbour rows of ``rows`` among all particles, with the kernel derivative of each pair."""
+    x: np.ndarray         # (N, d) positions
+    volume: np.ndarray    # (N,)
+    conductivity: np.ndarray  # (N,)
+    h: np.ndarray         # (N,) smoothing lengths
+    rows: np.ndarray      # (n_rows,) int64 particle index of each row
+    indptr: np.ndarray    # (n_rows+1,) int64
+    indices: np.ndarray   # (nnz,) int32
+    dwdr: np.ndarray      # (nnz,) dW/dr(r_ij, (h_i + h_j)/2)
+    n_threads: int
+
+    @property
+    def shape(self):
+        return len(self.rows), len(self.x)
+
+
+_warned_python_kernels = set()
+
+
+def pair_kernel_derivative(kernel, x, h, rows, indptr, indices, n_threads):
+    """dW/dr for every pair: the C path for built-in kernels, numpy for pure-Python ones."""
+    if kernel.c_kernel is not None:
+        return _sums.pair_dwdr(kernel.c_kernel, x, h, rows, indptr, indices, n_threads)
+    if type(kernel) not in _warned_python_kernels:
+        _warned_python_kernels.add(type(kernel))
+        warnings.warn(f"kernel {kernel.name!r} has no C fast path; pair sums use numpy (slower)", stacklevel=3)
+    i = np.repeat(rows, np.diff(indptr))
+    r = np.linalg.norm(x[i] - x[indices], axis=1)
+    return np.ascontiguousarray(kernel.dW_dr(r, 0.5 * (h[i] + h[indices])), dtype=float)
+
+
+def pairs(x, volume, h, kernel, rows=None, conductivity=None, n_threads=None):
+    """Build the :class:`Pairs` of ``rows`` (default all particles) for a kernel of support radius_scale*h."""
+    n = len(x)
+    if not isinstance(kernel, Kernel):
+        raise ValueError(f"kernel must be a Kernel instance; got {kernel!r}")
+    h = as_radius(h, n, "h")
+    k = np.ones(n) if conductivity is None else as_radius(conductivity, n, "conductivity")
+    rows = np.arange(n) if rows is None else np.ascontiguousarray(rows, dtype=np.int64)
+    radius = kernel.radius_scale * h
+    n_threads = resolve_threads(n_threads)
+    indptr, indices = query_neighbours(x[rows], radius[rows], x, radius, self_index=rows, n_threads=n_threads)
+    dwdr = pair_kernel_derivative(kernel, x, h, rows, indptr, indices, n_threads)
+    return Pairs(x, np.ascontiguousarray(volume, dtype=float), k, h, rows, indptr, indices, dwdr, n_threads)
+
+
+class Laplacian(abc.ABC):
+    """Plug-in base: row weights w_ij of div(k grad T) on :class:`Pairs`.
+
+    Subclasses implement ``assemble(pairs) -> scipy.sparse.csr_array (n_rows, N)``; ``apply`` is
+    ``assemble(pairs) @ T`` unless a subclass provides a matrix-free loop. ``conservative`` says whether
+    V_i w_ij = V_j w_ji (pairwise antisymmetric fluxes: total heat conserved).
+    """
+
+    name = None
+    conservative = False
+
+    @abc.abstractmethod
+    def assemble(self, pairs):
+        """Sparse operator of shape (n_rows, N)."""
+
+    def apply(self, pairs, T):
+        """Operator applied to the field T (N,), shape (n_rows,)."""
+        return self.assemble(pairs) @ T
+
+
+class CompiledLaplacian(Laplacian):
+    """A Laplacian whose row weights come from a ``_core._sums.PairOperator``."""
+
+    _c_type = None
+
+    def _operator(self, pairs):
+        return self._c_type(pairs.x, pairs.volume, pairs.conductivity, pairs.h,
+                            pairs.rows, pairs.indptr, pairs.indices, pairs.dwdr)
+
+    def _check(self, pairs, status):
+        bad = np.flatnonzero(status)
+        if bad.size:
+            i = int(pairs.rows[bad[0]])
+            count = int(pairs.indptr[bad[0] + 1] - pairs.indptr[bad[0]])
+            raise ValueError(f"{self.name} Laplacian: the moment matrix of particle {i} at {pairs.x[i]} is singular "
+                             f"({count} neighbours, {bad.size} such particles); increase hdx or check the layout")
+
+    def assemble(self, pairs):
+        indptr, indices, data, status = _sums.assemble(self._operator(pairs), pairs.n_threads)
+        self._check(pairs, status)
+        return sparse.csr_array((data, indices, indptr), shape=pairs.shape)
+
+    def apply(self, pairs, T):
+        T = np.ascontiguousarray(T, dtype=float)
+        if T.shape != (len(pairs.x),):
+            raise ValueError(f"T must have shape ({len(pairs.x)},); got {T.shape}")
+        out, status = _sums.apply(self._operator(pairs), T, pairs.n_threads)
+        self._check(pairs, status)
+        return out
+
+
+@register("laplacian")
+class Brookshaw(CompiledLaplacian):
+    r"""Brookshaw (1985) / Cleary & Monaghan (1999) Laplacian.
+
+    .. math:: L_i = \sum_j V_j \frac{4 k_i k_j}{k_i + k_j} (T_i - T_j)
+              \frac{x_{ij}\cdot\nabla_i W_{ij}}{r_{ij}^2 + \eta^2}, \quad \eta^2 = 0.01 h_{ij}^2
+
+    Conservative (pairwise antisymmetric) and flux-continuous at material interfaces, but not
+    consistent: about 2 % error on a lattice at hdx = 1.2 and no convergence next to walls without
+    ghost particles. Kept for comparison.
+    """
+
+    name = "brookshaw"
+    conservative = True
+    _c_type = _sums.Brookshaw
+
+
+@register("laplacian")
+class Consistent(CompiledLaplacian):
+    r"""Quadratic-consistent moment Laplacian (in the spirit of FPM/MSPH; METHOD.md section 4).
+
+    Per particle solve :math:`A_i m_i = \sum_j \psi_{ij} (T_j - T_i)` for
+    :math:`m = (\nabla T, \partial_c\partial_d T)` with test weights
+    :math:`\psi_{ij} = V_j F_{ij} [\delta x; \delta x_c \delta x_d]`, :math:`F_{ij} = x_{ij}\cdot\nabla_i W_{ij}/r^2`,
+    :math:`A_i = \sum_j \psi_{ij}\phi(\delta x)^T`. Variable conductivity:
+    :math:`\nabla\cdot(k\nabla T) = k_i \Delta T + \nabla k\cdot\nabla T` with both from the same solve
+    (exact for quadratic T and linear k). Exact for quadratics on truncated and disordered supports;
+    not conservative.
+    """
+
+    name = "consistent"
+    _c_type = _sums.Consistent
+
+
+@register("laplacian")
+class FatehiManzari(CompiledLaplacian):
+    r"""Fatehi & Manzari (2011) Laplacian with the corrected gradient and a second-order tensor.
+
+    .. math:: L_i = \sum_j 2 V_j [T_i - T_j - x_{ij}\cdot\widetilde{\nabla T}_i]
+              \frac{x_{ij}\cdot(\hat B_i \nabla_i W_{ij})}{r_{ij}^2}
+
+    with :math:`\widetilde{\nabla T}_i = B_i \sum_j V_j (T_j - T_i)\nabla_i W_{ij}`,
+    :math:`B_i = [\sum_j V_j (x_j - x_i)\otimes\nabla_i W_{ij}]^{-1}` and the symmetric :math:`\hat B_i`
+    solved per particle so that the operator is exact for quadratics when the corrected gradient is.
+    Variable conductivity: :math:`k_i L_i + \widetilde{\nabla k}\cdot\widetilde{\nabla T}`.
+    """
+
+    name = "fatehi_manzari"
+    _c_type = _sums.FatehiManzari
+
+
+def laplacian(ps, T, kind="consistent", kernel="cubic_spline", hdx=1.2, conductivity=None, n_threads=None):
+    r"""Evaluate :math:`\nabla\cdot(k\nabla T)` (:math:`\nabla^2 T` when ``conductivity`` is None) at every particle.
+
+    Matrix-free for the built-ins. ``kind`` is a laplacian name, class or instance; ``kernel`` likewise.
+    """
+    op = get("laplacian", kind)
+    kern = get("kernel", kernel, dim=ps.dim)
+    if op.name == "brookshaw" and ps.is_boundary.any():
+        warnings.warn("the brookshaw Laplacian does not converge next to walls with truncated supports "
+                      "(boundary particles and no ghosts); use 'consistent' for accuracy", stacklevel=2)
+    if not (np.isfinite(hdx) and hdx > 0):
+        raise ValueError(f"hdx={hdx!r} must be positive (typically 1.2 to 2)")
+    T = np.asarray(T, dtype=float)
+    if T.shape != (ps.n,) or not np.isfinite(T).all():
+        raise ValueError(f"T must be a finite array of shape ({ps.n},); got shape {T.shape}")
+    return op.apply(pairs(ps.x, ps.volume, hdx * ps.dx, kern, conductivity=conductivity, n_threads=n_threads), T)

@@ -1,0 +1,148 @@
+"""Particle sets: positions, volumes, and boundary particles lying on the boundary with their faces."""
+import numpy as np
+
+from .neighbours import as_positions, find_neighbours
+
+
+class ParticleSet:
+    """Interior and boundary particles (METHOD.md section 2).
+
+    Parameters
+    ----------
+    positions : (N, d) array
+    volumes : float or (N,) array
+        Particle volumes, > 0 (inside dx^d; truncated shares on faces, edges and corners).
+    boundary : (N,) bool array, optional
+        Which particles lie on the boundary (default: none).
+    normals : (N, d) array, optional
+        Outward normals of the boundary particles (rows of interior particles are ignored);
+        normalised here, zero normals rejected.
+    tags : (N,) array of str, optional
+        Boundary tag of each boundary particle (which condition applies); ``"a+b"`` puts a particle on
+        two faces that share its normal. Interior rows are ignored.
+    dx : float, optional
+        Mean particle spacing; default the median volume to the power 1/d.
+    faces : tuple (particle, tag, normal), optional
+        Face table of the boundary particles, one row per (particle, face); generators use it to give
+        corner and edge particles the normal of each face. Overrides ``tags``.
+    """
+
+    def __init__(self, positions, volumes, boundary=None, normals=None, tags=None, dx=None, faces=None):
+        x = as_positions(positions, "positions")
+        n, d = x.shape
+        if n == 0:
+            raise ValueError("positions is empty; a particle set needs at least one particle")
+        vol = np.broadcast_to(np.asarray(volumes, dtype=float), (n,)).copy() if np.ndim(volumes) == 0 \
+            else np.asarray(volumes, dtype=float)
+        if vol.shape != (n,) or not (np.isfinite(vol).all() and vol.min() > 0):
+            raise ValueError(f"volumes must be a positive finite scalar or array of shape ({n},)")
+        mask = np.zeros(n, bool) if boundary is None else np.asarray(boundary, dtype=bool)
+        if mask.shape != (n,):
+            raise ValueError(f"boundary must be a bool mask of shape ({n},); got shape {mask.shape}")
+        if dx is None:
+            dx = float(np.median(vol)) ** (1.0 / d)
+        if not (np.isfinite(dx) and dx > 0):
+            raise ValueError(f"dx={dx!r} must be a positive finite spacing")
+        self.x, self.volume, self.is_boundary, self.dx = x, vol, mask, float(dx)
+        self.face_particle, self.face_tag, self.face_normal = (
+            self._faces_from_arrays(normals, tags) if faces is None else self._check_faces(*faces))
+        self.normal = np.zeros((n, d))
+        np.add.at(self.normal, self.face_particle, self.face_normal)
+        length = np.linalg.norm(self.normal[mask], axis=1)
+        if length.size and length.min() < 1e-12:
+            bad = int(np.flatnonzero(mask)[np.argmin(length)])
+            raise ValueError(f"boundary particle {bad} has a zero normal (its face normals cancel); "
+                             f"give it an outward unit normal")
+        self.normal[mask] /= length[:, None]
+        self.tag = np.full(n, "", dtype=object)
+        for i, name in zip(self.face_particle, self.face_tag):
+            self.tag[i] = f"{self.tag[i]}+{name}" if self.tag[i] else name
+        self._check_distinct()
+
+    def _faces_from_arrays(self, normals, tags):
+        mask, (n, d) = self.is_boundary, self.x.shape
+        if not mask.any():
+            return np.zeros(0, int), np.zeros(0, dtype=object), np.zeros((0, d))
+        if normals is None or tags is None:
+            raise ValueError("boundary particles need `normals` (N, d) and `tags` (N,) strings")
+        nrm = np.asarray(normals, dtype=float)
+        if nrm.shape != (n, d):
+            raise ValueError(f"normals must have shape ({n}, {d}); got {nrm.shape}")
+        tg = np.asarray(tags, dtype=object)
+        if tg.shape != (n,):
+            raise ValueError(f"tags must have shape ({n},); got {tg.shape}")
+        particle, tag, normal = [], [], []
+        for i in np.flatnonzero(mask):
+            names = [t for t in str(tg[i] if tg[i] is not None else "").split("+") if t]
+            if not names:
+                raise ValueError(f"boundary particle {i} has no tag; give every boundary particle a tag")
+            length = np.linalg.norm(nrm[i])
+            if not np.isfinite(length) or length < 1e-12:
+                raise ValueError(f"boundary particle {i} has normal {nrm[i]}; give it a non-zero outward normal")
+            for name in names:
+                particle.append(i), tag.append(name), normal.append(nrm[i] / length)
+        return self._check_faces(particle, tag, normal)
+
+    def _check_faces(self, particle, tag, normal):
+        particle = np.asarray(particle, dtype=int)
+        normal = np.asarray(normal, dtype=float).reshape(len(particle), self.dim)
+        if len(particle) and not self.is_boundary[particle].all():
+            raise ValueError("faces name particles that are not boundary particles")
+        missing = np.setdiff1d(np.flatnonzero(self.is_boundary), particle)
+        if missing.size:
+            raise ValueError(f"boundary particle {missing[0]} has no face")
+        length = np.linalg.norm(normal, axis=1, keepdims=True)
+        if length.size and not (np.isfinite(length).all() and length.min() > 1e-12):
+            raise ValueError("face normals must be finite and non-zero")
+        return particle, np.asarray(tag, dtype=object), normal / np.maximum(length, 1e-300)
+
+    def _check_distinct(self):
+        indptr, indices = find_neighbours(self.x, 1e-9 * self.dx)
+        if len(indices):
+            i = int(np.argmax(np.diff(indptr) > 0))
+            raise ValueError(f"particles {i} and {int(indices[indptr[i]])} coincide; remove duplicated particles")
+
+    @property
+    def n(self):
+        """Number of particles."""
+        return len(self.x)
+
+    @property
+    def dim(self):
+        """Space dimension."""
+        return self.x.shape[1]
+
+    @property
+    def interior(self):
+        """Indices of the interior particles."""
+        return np.flatnonzero(~self.is_boundary)
+
+    @property
+    def boundary(self):
+        """Indices of the boundary particles."""
+        return np.flatnonzero(self.is_boundary)
+
+    @property
+    def tag_names(self):
+        """Sorted boundary tags present in the set."""
+        return tuple(sorted(set(self.face_tag)))
+
+    def faces_of(self, i):
+        """(tags, normals) of the faces boundary particle i lies on."""
+        rows = np.flatnonzero(self.face_particle == i)
+        return tuple(self.face_tag[rows]), self.face_normal[rows]
+
+    def perturbed(self, eps=0.2, seed=0):
+        """Copy with interior particles moved uniformly by up to ``eps * dx`` per coordinate."""
+        if not (0 <= eps < 0.5):
+            raise ValueError(f"eps={eps!r} must lie in [0, 0.5) (a fraction of dx)")
+        rng = np.random.default_rng(seed)
+        x = self.x.copy()
+        inner = ~self.is_boundary
+        x[inner] += rng.uniform(-eps, eps, size=(inner.sum(), self.dim)) * self.dx
+        return ParticleSet(x, self.volume, self.is_boundary, dx=self.dx,
+                           faces=(self.face_particle, self.face_tag, self.face_normal))
+
+    def __repr__(self):
+        return (f"ParticleSet(n={self.n}, dim={self.dim}, boundary={int(self.is_boundary.sum())}, "
+                f"dx={self.dx:g}, tags={self.tag_names})")

@@ -1,0 +1,88 @@
+"""Plug-in registry: ``register``, ``get`` and ``available`` for the five plug-in kinds.
+
+Built-ins register explicitly with the decorator when sphbc is imported; third-party plug-ins are
+read from the entry-point groups below, lazily, only when a name is not found (numcodecs/fsspec style).
+"""
+from importlib import metadata
+from types import MappingProxyType
+
+GROUPS = MappingProxyType({
+    "kernel": "sphbc.kernels",
+    "laplacian": "sphbc.laplacians",
+    "closure": "sphbc.closures",
+    "boundary_condition": "sphbc.boundary_conditions",
+    "integrator": "sphbc.integrators",
+})
+_registry = {kind: {} for kind in GROUPS}
+
+
+def _check_kind(kind):
+    if kind not in GROUPS:
+        raise ValueError(f"kind={kind!r} is not a plug-in kind; use one of {', '.join(GROUPS)}")
+
+
+def register(kind, *, replace=False):
+    """Class decorator registering ``cls`` under ``cls.name`` for ``kind``.
+
+    A name already taken by another class raises ValueError unless ``replace=True``.
+    """
+    _check_kind(kind)
+
+    def decorator(cls):
+        name = getattr(cls, "name", None)
+        if not isinstance(name, str) or not name:
+            raise ValueError(f"{cls.__qualname__} needs a class attribute `name` (a non-empty str) to be registered")
+        taken = _registry[kind].get(name)
+        if taken is not None and taken is not cls and not replace:
+            raise ValueError(f"{kind} {name!r} is already registered ({taken.__module__}.{taken.__qualname__}); "
+                             f"pass replace=True to override it")
+        _registry[kind][name] = cls
+        return cls
+
+    return decorator
+
+
+def _entry_points(kind):
+    return {ep.name: ep for ep in metadata.entry_points(group=GROUPS[kind])}
+
+
+def registered(kind):
+    """Read-only view of the classes registered for ``kind`` so far (entry points not loaded)."""
+    _check_kind(kind)
+    return MappingProxyType(_registry[kind])
+
+
+def available(kind):
+    """Names available for ``kind``: registered ones and entry-point plug-ins, sorted."""
+    _check_kind(kind)
+    return tuple(sorted(set(_registry[kind]) | set(_entry_points(kind))))
+
+
+def _load(kind, name):
+    ep = _entry_points(kind).get(name)
+    if ep is None:
+        raise ValueError(f"unknown {kind} {name!r}; available: {', '.join(available(kind))}")
+    cls = ep.load()
+    if getattr(cls, "name", None) != name:
+        raise ValueError(f"entry point {name!r} in group {GROUPS[kind]} loads {cls!r}, whose `name` is "
+                         f"{getattr(cls, 'name', None)!r}; make them equal")
+    return register(kind)(cls)
+
+
+def lookup(kind, name):
+    """The class registered as ``name`` for ``kind``, loading its entry point on first use."""
+    _check_kind(kind)
+    cls = _registry[kind].get(name)
+    return cls if cls is not None else _load(kind, name)
+
+
+def get(kind, spec, **kwargs):
+    """Instance for ``spec``: a name, a class (instantiated with ``kwargs``) or an instance (returned)."""
+    _check_kind(kind)
+    if isinstance(spec, str):
+        return lookup(kind, spec)(**kwargs)
+    if isinstance(spec, type):
+        return spec(**kwargs)
+    if spec is None:
+        raise ValueError(f"a {kind} is required; available: {', '.join(available(kind))}")
+    return spec

@@ -1,0 +1,349 @@
+r"""Heat problems on particles and their solution (METHOD.md sections 1, 5, 6).
+
+With the closures :math:`T = P T_{int} + p(t)` the interior temperatures obey the linear system
+:math:`dT_{int}/dt = K T_{int} + f(t)`, :math:`K = D^{-1} L P`, :math:`f = D^{-1} (L p(t) + Q)`,
+:math:`D = \rho c`, L the interior rows of the operator for :math:`\nabla\cdot(k\nabla T)`.
+"""
+import math
+import time
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import sparse
+from scipy.sparse.linalg import spsolve
+
+from . import operators
+from .boundary import BoundaryCondition, Faces, StencilBuilder
+from .parallel import resolve_threads
+from .particles import ParticleSet
+from .registry import get
+
+
+def _per_particle(value, n, name, positive=True):
+    arr = np.asarray(value, dtype=float)
+    arr = np.full(n, float(arr)) if arr.ndim == 0 else arr
+    if arr.shape != (n,):
+        raise ValueError(f"{name} must be a scalar or an array of shape ({n},); got shape {arr.shape}")
+    if not np.isfinite(arr).all() or (positive and arr.min() <= 0):
+        raise ValueError(f"{name} must be finite{' and positive' if positive else ''}; got min {arr.min()!r}")
+    return arr
+
+
+class HeatProblem:
+    r"""rho c dT/dt = div(k grad T) + Q on a particle set with conditions per boundary tag.
+
+    Parameters
+    ----------
+    particles : ParticleSet
+    conductivity, density, heat_capacity : float or (N,) array, > 0
+    initial : float, (N,) array or callable(x) -> (N,)
+    source : None, float or callable(x, t), volumetric heat source Q
+    boundary : dict tag -> BoundaryCondition
+        Every boundary tag of the particle set must be covered.
+    kernel, laplacian, closure : plug-in names, classes or instances
+    hdx : float, smoothing length h = hdx * dx
+    n_threads : int, optional
+    """
+
+    def __init__(self, particles, conductivity=1.0, density=1.0, heat_capacity=1.0, initial=0.0, source=None,
+                 boundary=None, kernel="cubic_spline", hdx=1.2, laplacian="consistent", closure="esmaili",
+                 n_threads=None):
+        if not isinstance(particles, ParticleSet):
+            raise ValueError(f"particles must be a sphbc.ParticleSet; got {type(particles).__name__}")
+        ps = self.particles = particles
+        n = ps.n
+        self.conductivity = _per_particle(conductivity, n, "conductivity")
+        self.density = _per_particle(density, n, "density")
+        self.heat_capacity = _per_particle(heat_capacity, n, "heat_capacity")
+        if not (isinstance(hdx, (int, float)) and math.isfinite(hdx) and 0.5 <= hdx <= 5):
+            raise ValueError(f"hdx={hdx!r} must be a number between 0.5 and 5 (typically 1.2 to 2)")
+        self.hdx = float(hdx)
+        self.kernel = get("kernel", kernel, dim=ps.dim)
+        self.laplacian = get("laplacian", laplacian)
+        self.closure = closure
+        self.n_threads = resolve_threads(n_threads)
+        self.initial = initial(ps.x) if callable(initial) else initial
+        self.initial = _per_particle(self.initial, n, "initial", positive=False)
+        if source is not None and not callable(source):
+            source = float(_per_particle(source, 1, "source", positive=False)[0])
+        self.source = source
+        self.boundary = self._check_boundary(boundary or {})
+        if not (~ps.is_boundary).any():
+            raise ValueError("the particle set has no interior particles")
+        if self.laplacian.name == "brookshaw" and ps.is_boundary.any():
+            warnings.warn("the brookshaw Laplacian does not converge next to walls with boundary particles and no "
+                          "ghosts (errors of 2-23 % that do not shrink with dx); use laplacian='consistent'",
+                          stacklevel=2)
+        self._system = None
+
+    def _check_boundary(self, boundary):
+        ps = self.particles
+        unknown = sorted(set(boundary) - set(ps.tag_names))
+        if unknown:
+            raise ValueError(f"boundary names tags {unknown} that the particle set does not have; "
+                             f"its tags are {list(ps.tag_names)}")
+        missing = sorted(set(ps.tag_names) - set(boundary))
+        if missing:
+            raise ValueError(f"boundary conditions missing for tags {missing}; add an entry for each "
+                             f"(e.g. sphbc.Neumann(q=0.0) for insulated)")
+        for tag, bc in boundary.items():
+            if not isinstance(bc, BoundaryCondition):
+                raise ValueError(f"boundary[{tag!r}] must be a sphbc.BoundaryCondition; got {bc!r}")
+        return dict(boundary)
+
+    @property
+    def h(self):
+        """Smoothing length of each particle."""
+        return np.full(self.particles.n, self.hdx * self.particles.dx)
+
+    @property
+    def diffusivity(self):
+        """alpha = k / (rho c) per particle."""
+        return self.conductivity / (self.density * self.heat_capacity)
+
+    def system(self):
+        """The :class:`LinearSystem` of the interior unknowns (built once)."""
+        if self._system is None:
+            self._system = LinearSystem(self)
+        return self._system
+
+
+class LinearSystem:
+    """dT_int/dt = K(t) T_int + f(t) for a :class:`HeatProblem`, and T = P(t) T_int + p(t)."""
+
+    def __init__(self, problem):
+        self.problem = pb = problem
+        ps = pb.particles
+        self.interior = ps.interior
+        self.n = ps.n
+        start = time.perf_counter()
+        pairs = operators.pairs(ps.x, ps.volume, pb.h, pb.kernel, rows=self.interior,
+                                conductivity=pb.conductivity, n_threads=pb.n_threads)
+        rho_c = (pb.density * pb.heat_capacity)[self.interior]
+        self.L = sparse.diags_array(1.0 / rho_c) @ pb.laplacian.assemble(pairs)
+        self._build = StencilBuilder(ps.x, ps.volume, ~ps.is_boundary, pb.h, pb.kernel, pb.n_threads)
+        self._faces_setup()
+        self.time_dependent_matrix = any(bc.time_dependent for bc in pb.boundary.values())
+        self.time_dependent_forcing = (callable(pb.source) or self.time_dependent_matrix
+                                       or any(bc.time_dependent_data for bc in pb.boundary.values()))
+        self._cache = {}
+        self.setup_seconds = time.perf_counter() - start
+        self.matrix(0.0)
+        self.setup_seconds = time.perf_counter() - start
+
+    def _faces_setup(self):
+        """Group the face table by condition, and the flux particles by the closure that closes them."""
+        ps, pb = self.problem.particles, self.problem
+        self.tag_faces = {tag: np.flatnonzero(ps.face_tag == tag) for tag in ps.tag_names}
+        dirichlet_face = np.zeros(len(ps.face_particle), bool)
+        for tag, faces in self.tag_faces.items():
+            idx = ps.face_particle[faces]
+            beta = pb.boundary[tag].coefficients(ps.x[idx], 0.0, pb.conductivity[idx], idx)[1]
+            dirichlet_face[faces] = np.broadcast_to(np.asarray(beta) == 0, (len(faces),))
+        self.dirichlet = np.unique(ps.face_particle[dirichlet_face])
+        self.flux_faces = np.flatnonzero(~np.isin(ps.face_particle, self.dirichlet))
+        self.flux = np.unique(ps.face_particle[self.flux_faces])
+        self.flux_row = np.searchsorted(self.flux, ps.face_particle[self.flux_faces])
+        order = np.argsort(self.flux_row, kind="stable")
+        self.flux_col = np.empty(len(order), int)
+        self.flux_col[order] = np.arange(len(order)) - np.searchsorted(self.flux_row[order], self.flux_row[order])
+        self.n_slots = int(self.flux_col.max(initial=-1)) + 1
+        names = np.array([self._closure_name(pb.boundary[tag]) for tag in ps.face_tag[self.flux_faces]], dtype=object)
+        self.groups = {name: np.unique(self.flux_row[names == name]) for name in sorted(set(names))}
+        counted = np.bincount(np.concatenate(list(self.groups.values())), minlength=len(self.flux)) \
+            if self.groups else np.zeros(0, int)
+        if (counted > 1).any():
+            b = int(self.flux[np.argmax(counted > 1)])
+            raise ValueError(f"boundary particle {b} lies on faces with different closures; "
+                             f"use one closure for conditions that meet")
+        self.closures = {name: get("closure", self._closure_spec(name)) for name in self.groups}
+        for name, closure in self.closures.items():
+            if closure.planar_only:
+                self._check_planar(name)
+
+    def _closure_name(self, bc):
+        spec = bc.closure if bc.closure is not None else self.problem.closure
+        return spec if isinstance(spec, str) else getattr(spec, "name", repr(spec))
+
+    def _closure_spec(self, name):
+        for bc in self.problem.boundary.values():
+            spec = bc.closure if bc.closure is not None else self.problem.closure
+            if self._closure_name(bc) == name:
+                return spec
+        return name
+
+    def _check_planar(self, name):
+        ps = self.problem.particles
+        for tag, faces in self.tag_faces.items():
+            normals = ps.face_normal[faces]
+            if np.abs(normals - normals[0]).max(initial=0.0) > 1e-8:
+                raise ValueError(f"closure {name!r} needs planar walls, but face {tag!r} is curved; "
+                                 f"use esmaili, mls1d or lsq2 there")
+
+    def _face_coefficients(self, t):
+        """(a, g) of every flux face at time t (n.grad T = a T + g), and the Dirichlet particles' values."""
+        ps, pb = self.problem.particles, self.problem
+        alpha = np.empty(len(ps.face_particle))
+        beta, gamma = np.empty_like(alpha), np.empty_like(alpha)
+        for tag, faces in self.tag_faces.items():
+            idx = ps.face_particle[faces]
+            coefs = pb.boundary[tag].coefficients(ps.x[idx], t, pb.conductivity[idx], idx)
+            alpha[faces], beta[faces], gamma[faces] = (np.broadcast_to(np.asarray(c, float), (len(faces),))
+                                                       for c in coefs)
+        flux = self.flux_faces
+        if (beta[flux] == 0).any():
+            raise ValueError("a boundary condition switched between Dirichlet and flux form in time")
+        dirichlet_value = np.zeros(ps.n)
+        count = np.zeros(ps.n)
+        dface = np.flatnonzero(np.isin(ps.face_particle, self.dirichlet) & (beta == 0))
+        np.add.at(dirichlet_value, ps.face_particle[dface], gamma[dface] / alpha[dface])
+        np.add.at(count, ps.face_particle[dface], 1)
+        return -alpha[flux] / beta[flux], gamma[flux] / beta[flux], dirichlet_value[self.dirichlet] / \
+            count[self.dirichlet]
+
+    def _slots(self, values, rows):
+        out = np.zeros((len(rows), max(self.n_slots, 1)))
+        local = np.searchsorted(rows, self.flux_row)
+        keep = np.isin(self.flux_row, rows)
+        out[local[keep], self.flux_col[keep]] = values[keep]
+        return out
+
+    def closure_rows(self, t):
+        """(P (N, n_int) sparse, G (n_flux, F), a, g, Dirichlet values) at time t."""
+        ps = self.problem.particles
+        a, g, dvalue = self._face_coefficients(t)
+        d = ps.dim
+        normal_all = ps.face_normal[self.flux_faces]
+        column = np.full(ps.n, -1)
+        column[self.interior] = np.arange(len(self.interior))
+        rows_i, cols_i, vals = [self.interior], [np.arange(len(self.interior))], [np.ones(len(self.interior))]
+        G = np.zeros((len(self.flux), max(self.n_slots, 1)))
+        for name, rows in self.groups.items():
+            normal = np.zeros((len(rows), max(self.n_slots, 1), d))
+            for c in range(d):
+                normal[..., c] = self._slots(normal_all[:, c], rows)
+            faces = Faces(normal, self._slots(a, rows), self._slots(np.ones_like(a), rows) > 0)
+            indptr, indices, data, G_rows = self.closures[name].rows(self._build, self.flux[rows], faces)
+            if not (np.isfinite(data).all() and np.isfinite(G_rows).all()):
+                raise ValueError(f"closure {name!r} produced non-finite weights; check the normals and hdx")
+            rows_i.append(np.repeat(self.flux[rows], np.diff(indptr)))
+            cols_i.append(column[indices])
+            vals.append(data)
+            G[rows] = G_rows
+        P = sparse.csr_array((np.concatenate(vals), (np.concatenate(rows_i), np.concatenate(cols_i))),
+                             shape=(ps.n, len(self.interior)))
+        return P, G, g, dvalue
+
+    def _at(self, t):
+        key = t if self.time_dependent_matrix else None
+        if key not in self._cache:
+            if self.time_dependent_matrix:
+                self._cache.clear()
+            P, G, _, _ = self.closure_rows(t)
+            self._cache[key] = (P, G, (self.L @ P).tocsr())
+        return self._cache[key]
+
+    def offsets(self, t):
+        """p(t) (N,): the part of the boundary temperatures that does not depend on T_int."""
+        P, G, _ = self._at(t)
+        _, g, dvalue = self._face_coefficients(t)
+        p = np.zeros(self.n)
+        p[self.flux] = (G * self._slots(g, np.arange(len(self.flux)))).sum(axis=1)
+        p[self.dirichlet] = dvalue
+        return p
+
+    def matrix(self, t):
+        """K(t) (n_int, n_int) CSR."""
+        return self._at(t)[2]
+
+    def forcing(self, t):
+        """f(t) (n_int,)."""
+        pb = self.problem
+        f = self.L @ self.offsets(t)
+        if pb.source is not None:
+            x = pb.particles.x[self.interior]
+            Q = pb.source(x, t) if callable(pb.source) else pb.source
+            rho_c = (pb.density * pb.heat_capacity)[self.interior]
+            f = f + np.broadcast_to(np.asarray(Q, float), f.shape) / rho_c
+        return f
+
+    def rhs(self, t, y):
+        """K(t) y + f(t)."""
+        return self.matrix(t) @ y + self.forcing(t)
+
+    def expand(self, y, t):
+        """All temperatures T = P(t) y + p(t)."""
+        return self._at(t)[0] @ y + self.offsets(t)
+
+
+@dataclass
+class Result:
+    """Temperatures ``T`` (n_out, N) of all particles at ``times``."""
+    times: np.ndarray
+    T: np.ndarray
+    particles: ParticleSet
+    problem: HeatProblem
+    stats: dict = field(default_factory=dict)
+
+
+def _output_times(t_end, output_times):
+    if not (isinstance(t_end, (int, float)) and math.isfinite(t_end) and t_end > 0):
+        raise ValueError(f"t_end={t_end!r} must be a positive finite time")
+    times = np.array([t_end] if output_times is None else output_times, dtype=float).ravel()
+    if not (np.isfinite(times).all() and (times >= 0).all() and (times <= t_end * (1 + 1e-12)).all()
+            and (np.diff(times) > 0).all()):
+        raise ValueError("output_times must be increasing times in [0, t_end]")
+    return times
+
+
+def default_dt(problem, t_end):
+    """Implicit default: about one diffusion time dx^2/alpha a step, 50 to 2000 steps to t_end."""
+    steps = t_end * problem.diffusivity.max() / problem.particles.dx ** 2
+    return t_end / int(np.clip(math.ceil(steps), 50, 2000))
+
+
+def solve(problem, t_end, integrator="backward_euler", dt=None, output_times=None):
+    """Integrate ``problem`` from t = 0 to ``t_end``; returns a :class:`Result`.
+
+    ``dt=None``: the stability limit for explicit schemes, :func:`default_dt` for implicit ones, one step
+    per output interval for ``exponential``. An explicit dt above the stability limit raises ValueError.
+    """
+    times = _output_times(t_end, output_times)
+    system = problem.system()
+    y0 = problem.initial[system.interior]
+    cls = get("integrator", integrator, system=system, y0=y0, dt=dt)
+    if cls.explicit:
+        limit = cls.stability_limit()
+        if dt is None:
+            cls.dt = limit
+        elif dt > limit:
+            raise ValueError(f"dt={dt:.4g} exceeds the stability limit {limit:.4g} of {cls.name} for this operator; "
+                             f"use dt <= {limit:.4g} or an implicit integrator (backward_euler, bdf2)")
+    elif dt is None:
+        cls.dt = np.inf if cls.name == "exponential" else default_dt(problem, t_end)
+    if not (cls.dt > 0):
+        raise ValueError(f"dt={dt!r} must be positive")
+    start = time.perf_counter()
+    out = []
+    for t_out in times:
+        remaining = t_out - cls.t
+        if remaining > 1e-14 * t_end:
+            steps = max(1, math.ceil(remaining / cls.dt - 1e-9))
+            for _ in range(steps):
+                cls.step(remaining / steps)
+        cls.t = t_out
+        out.append(system.expand(cls.y, t_out))
+    stats = dict(setup_seconds=system.setup_seconds, run_seconds=time.perf_counter() - start,
+                 steps=cls.n_steps, dt=cls.dt, integrator=cls.name)
+    return Result(times, np.array(out), problem.particles, problem, stats)
+
+
+def solve_steady(problem, t=0.0):
+    """Steady state K T = -f with the data frozen at time ``t``; a :class:`Result` with one time."""
+    system = problem.system()
+    y = spsolve(sparse.csc_matrix(system.matrix(t)), -system.forcing(t))
+    if not np.isfinite(y).all():
+        raise ValueError("the steady problem is singular (e.g. insulated everywhere with no fixed temperature); "
+                         "add a Dirichlet or Robin condition")
+    return Result(np.array([t]), system.expand(y, t)[None, :], problem.particles, problem)
