@@ -334,10 +334,6 @@ class LSQ2(Closure):
     widen = 1.5
     max_condition = 1e10
 
-    @staticmethod
-    def min_neighbours(dim):
-        return dim + 1
-
     def _fit(self, st, faces, degree):
         """(data, G, ok) of constrained fits of ``degree`` for every row of the stencil."""
         counts = st.counts()
@@ -371,7 +367,6 @@ class LSQ2(Closure):
 
     def rows(self, build, boundary, faces):
         st = build(boundary)
-        self.check_neighbours(st, faces.normal.shape[2])
         data, G, ok = self._fit(st, faces, 2)
         if ok.all():
             return st.indptr, st.indices, data, G
@@ -385,8 +380,9 @@ class LSQ2(Closure):
             parts.append((boundary[todo][ok2], wide, d2, G2, ok2))
             todo = todo[~ok2]
         if todo.size:
-            raise ValueError(f"closure 'lsq2': no well-posed fit at boundary particle {boundary[todo[0]]}, even "
-                             f"linear with a {self.widen}x wider support; increase hdx")
+            raise ValueError(f"closure 'lsq2': boundary particle {boundary[todo[0]]} has too few interior neighbours "
+                             f"for a well-posed fit, even linear with a {self.widen}x wider support "
+                             f"({todo.size} particles affected); increase hdx or refine the particles")
         return _merge(boundary, parts)
 
 

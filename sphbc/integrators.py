@@ -49,7 +49,8 @@ class Integrator(abc.ABC):
     def step(self, dt=None):
         """Advance one step of ``dt`` (default ``self.dt``); raise FloatingPointError on non-finite values."""
         dt = self.dt if dt is None else dt
-        y = self._step_impl(self.t, self.y, dt)
+        with np.errstate(over="ignore", invalid="ignore"):   # reported below, with the step and the cause
+            y = self._step_impl(self.t, self.y, dt)
         bad = np.flatnonzero(~np.isfinite(y))
         if bad.size:
             raise FloatingPointError(

@@ -144,7 +144,8 @@ class Consistent(CompiledLaplacian):
     :math:`A_i = \sum_j \psi_{ij}\phi(\delta x)^T`. Variable conductivity:
     :math:`\nabla\cdot(k\nabla T) = k_i \Delta T + \nabla k\cdot\nabla T` with both from the same solve
     (exact for quadratic T and linear k). Exact for quadratics on truncated and disordered supports;
-    not conservative.
+    not conservative. For conductivity that jumps at material interfaces use ``brookshaw``, whose
+    harmonic mean keeps the flux continuous (this non-conservative form is off by ~10 % there).
     """
 
     name = "consistent"

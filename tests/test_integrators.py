@@ -1,0 +1,112 @@
+import numpy as np
+import pytest
+from scipy import sparse
+from scipy.linalg import expm
+
+import sphbc
+from sphbc import registry
+
+
+class SmallSystem:
+    """dy/dt = K y + f(t) with a non-symmetric K (complex eigenvalues, like the corrected operators)."""
+
+    time_dependent_matrix = False
+    time_dependent_forcing = True
+
+    def __init__(self):
+        rng = np.random.default_rng(0)
+        A = rng.normal(size=(6, 6))
+        self.K = sparse.csr_matrix(-(A @ A.T) / 3 - 1.5 * np.eye(6) + (A - A.T) / 2)
+
+    def matrix(self, t):
+        return self.K
+
+    def forcing(self, t):
+        return np.cos(3 * t) * np.arange(1.0, 7.0)
+
+    def rhs(self, t, y):
+        return self.K @ y + self.forcing(t)
+
+
+def reference(y0, t_end):
+    """y(t) by the matrix exponential and a fine quadrature of the Duhamel integral (Gauss-Legendre)."""
+    K = SmallSystem().K.toarray()
+    s, w = np.polynomial.legendre.leggauss(60)
+    edges = np.linspace(0, t_end, 41)
+    y = expm(K * t_end) @ y0
+    for a, b in zip(edges[:-1], edges[1:]):
+        tau = 0.5 * (b - a) * s + 0.5 * (a + b)
+        for ti, wi in zip(tau, w):
+            y = y + 0.5 * (b - a) * wi * expm(K * (t_end - ti)) @ (np.cos(3 * ti) * np.arange(1.0, 7.0))
+    return y
+
+
+Y0 = np.linspace(1, 2, 6)
+T_END = 0.5
+
+
+@pytest.fixture(scope="module")
+def exact():
+    return reference(Y0, T_END)
+
+
+def run(name, steps):
+    integ = sphbc.get("integrator", name, system=SmallSystem(), y0=Y0, dt=T_END / steps)
+    for _ in range(steps):
+        integ.step()
+    assert np.isclose(integ.t, T_END) and integ.n_steps == steps
+    return integ.y
+
+
+@pytest.mark.parametrize("name", [n for n in sphbc.available("integrator") if n != "exponential"])
+def test_observed_order(name, exact):
+    cls = registry.lookup("integrator", name)
+    base = 40 if cls.explicit else 20
+    errors = [np.abs(run(name, base * 2**k) - exact).max() for k in range(3)]
+    orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
+    assert abs(orders[-1] - cls.order) < 0.2, (name, errors, orders)
+
+
+@pytest.mark.parametrize("name", sphbc.available("integrator"))
+def test_contract(name):
+    cls = registry.lookup("integrator", name)
+    assert cls.name == name and isinstance(cls.explicit, bool) and cls.order >= 1
+    if cls.explicit:
+        assert np.isclose(sum(cls.b), 1.0)
+        assert np.allclose([sum(row) for row in cls.A], cls.c)
+
+
+def test_exponential_is_exact_for_constant_data():
+    class Constant(SmallSystem):
+        time_dependent_forcing = False
+
+        def forcing(self, t):
+            return np.arange(1.0, 7.0)
+
+    system = Constant()
+    K = system.K.toarray()
+    f = system.forcing(0.0)
+    exact = expm(K * 0.7) @ Y0 + np.linalg.solve(K, (expm(K * 0.7) - np.eye(6)) @ f)
+    integ = sphbc.get("integrator", "exponential", system=system, y0=Y0, dt=0.7)
+    integ.step()
+    np.testing.assert_allclose(integ.y, exact, rtol=1e-9)
+    with pytest.raises(ValueError, match="time-independent"):
+        sphbc.get("integrator", "exponential", system=SmallSystem(), y0=Y0, dt=0.1)
+
+
+def test_stability_limit_is_sharp():
+    """Forward Euler is stable just below the estimated limit and blows up well above it."""
+    integ = sphbc.get("integrator", "forward_euler", system=SmallSystem(), y0=Y0, dt=None)
+    limit = integ.stability_limit() / integ.safety
+    for factor, grows in ((0.98, False), (1.3, True)):
+        integ = sphbc.get("integrator", "forward_euler", system=SmallSystem(), y0=Y0, dt=factor * limit)
+        for _ in range(400):
+            integ.step()
+        assert (np.abs(integ.y).max() > 1e6) == grows
+
+
+def test_non_finite_step_is_reported():
+    integ = sphbc.get("integrator", "forward_euler", system=SmallSystem(), y0=Y0, dt=10.0)
+    with pytest.raises(FloatingPointError, match="non-finite temperature at step .* dt=10"):
+        for _ in range(2000):
+            integ.step()

@@ -1,0 +1,166 @@
+import warnings
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+import sphbc
+from sphbc import operators
+
+
+def layout(dim, dx, eps=0.2, seed=1):
+    return sphbc.geometry.box([0.0] * dim, [1.0] * dim, dx).perturbed(eps, seed=seed)
+
+
+def random_quadratic(dim, seed):
+    rng = np.random.default_rng(seed)
+    A = rng.normal(size=(dim, dim))
+    A = A + A.T
+    b, c = rng.normal(size=dim), rng.normal()
+    return (lambda x: 0.5 * np.einsum("ni,ij,nj->n", x, A, x) + x @ b + c), np.trace(A)
+
+
+@pytest.mark.parametrize("eps", [0.0, 0.2])
+@pytest.mark.parametrize("dim,dx", [(1, 0.02), (2, 0.05), (3, 0.125)])
+def test_consistent_exact_for_quadratics(dim, dx, eps):
+    """Exact to round-off at every particle, boundary particles and their neighbours included."""
+    ps = layout(dim, dx, eps)
+    for seed in range(3):
+        f, lap = random_quadratic(dim, seed)
+        scale = np.abs(f(ps.x)).max() / dx**2
+        assert_allclose(sphbc.laplacian(ps, f(ps.x)), lap, atol=1e-11 * scale)
+
+
+@pytest.mark.parametrize("dim,dx", [(1, 0.02), (2, 0.05), (3, 0.125)])
+def test_consistent_variable_conductivity(dim, dx):
+    """div(k grad T) exact for quadratic T and linear k."""
+    ps = layout(dim, dx)
+    rng = np.random.default_rng(7)
+    f, lap = random_quadratic(dim, 3)
+    g = rng.normal(size=dim)
+    k = 2.0 + 0.5 * ps.x @ g
+    # exact: k lap T + grad k . grad T (central differences are exact for a quadratic)
+    grad = np.stack([(f(ps.x + 1e-3 * e) - f(ps.x - 1e-3 * e)) / 2e-3 for e in np.eye(dim)], axis=1)
+    exact = k * lap + 0.5 * grad @ g
+    assert_allclose(sphbc.laplacian(ps, f(ps.x), conductivity=k), exact, atol=1e-6 * np.abs(exact).max())
+
+
+@pytest.mark.parametrize("kind", ["consistent", "brookshaw", "fatehi_manzari"])
+@pytest.mark.parametrize("dim", [1, 2, 3])
+def test_matrix_free_matches_assembled(kind, dim):
+    ps = layout(dim, {1: 0.02, 2: 0.05, 3: 0.125}[dim])
+    kernel = sphbc.get("kernel", "wendland_c2", dim=dim)
+    rng = np.random.default_rng(0)
+    k = rng.uniform(0.5, 2.0, ps.n)
+    T = rng.normal(size=ps.n)
+    pairs = operators.pairs(ps.x, ps.volume, 1.3 * ps.dx, kernel, conductivity=k)
+    op = sphbc.get("laplacian", kind)
+    L = op.assemble(pairs)
+    scale = np.abs(L).max() * np.abs(T).max() * 30
+    assert_allclose(op.apply(pairs, T), L @ T, rtol=0, atol=1e-14 * scale)
+    assert_allclose(L.sum(axis=1), 0, atol=1e-13 * np.abs(L).max() * 30)   # constants are in the null space
+
+
+def brookshaw_brute_force(x, V, k, h, kernel, T):
+    """Independent O(N^2) numpy sum of the Brookshaw / Cleary-Monaghan formula."""
+    xij = x[:, None, :] - x[None, :, :]
+    r = np.linalg.norm(xij, axis=-1)
+    hij = 0.5 * (h[:, None] + h[None, :])
+    inside = (r > 0) & (r < kernel.radius_scale * np.maximum(h[:, None], h[None, :]))
+    dwdr = np.where(inside, kernel.dW_dr(r, hij), 0.0)
+    x_dot_grad = r * dwdr
+    kbar = 4 * k[:, None] * k[None, :] / (k[:, None] + k[None, :])
+    terms = V[None, :] * kbar * (T[:, None] - T[None, :]) * x_dot_grad / (r**2 + 0.01 * hij**2)
+    return terms.sum(axis=1)
+
+
+@pytest.mark.parametrize("dim", [1, 2, 3])
+def test_brookshaw_matches_brute_force(dim):
+    ps = layout(dim, {1: 0.02, 2: 0.08, 3: 0.2}[dim])
+    rng = np.random.default_rng(dim)
+    k, T = rng.uniform(0.5, 3, ps.n), rng.normal(size=ps.n)
+    kernel = sphbc.get("kernel", "cubic_spline", dim=dim)
+    h = np.full(ps.n, 1.2 * ps.dx)
+    pairs = operators.pairs(ps.x, ps.volume, h, kernel, conductivity=k)
+    ours = sphbc.get("laplacian", "brookshaw").apply(pairs, T)
+    ref = brookshaw_brute_force(ps.x, ps.volume, k, h, kernel, T)
+    assert_allclose(ours, ref, rtol=0, atol=1e-12 * np.abs(ref).max())
+
+
+def test_brookshaw_is_conservative():
+    ps = layout(2, 0.05)
+    kernel = sphbc.get("kernel", "cubic_spline", dim=2)
+    k = np.random.default_rng(0).uniform(1, 10, ps.n)
+    L = sphbc.get("laplacian", "brookshaw").assemble(operators.pairs(ps.x, ps.volume, 1.2 * ps.dx, kernel,
+                                                                     conductivity=k))
+    assert_allclose(ps.volume @ L, 0, atol=1e-12 * np.abs(L).max())
+
+
+def interior_error(kind, n, eps, hdx=1.2):
+    """Max relative error of Lap(sin(pi x) sin(pi y)) at particles at least 3 h from the walls."""
+    ps = sphbc.geometry.box([0, 0], [1, 1], 1 / n).perturbed(eps, seed=2)
+    T = np.sin(np.pi * ps.x[:, 0]) * np.sin(np.pi * ps.x[:, 1])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")   # brookshaw warns about truncated supports; only far rows are checked
+        lap = sphbc.laplacian(ps, T, kind=kind, hdx=hdx)
+    far = np.all((ps.x > 3 * hdx / n) & (ps.x < 1 - 3 * hdx / n), axis=1) & (np.abs(T) > 0.3)
+    return np.max(np.abs(lap[far] / (-2 * np.pi**2 * T[far]) - 1))
+
+
+def test_brookshaw_floor_and_consistent_convergence():
+    """Documents the brookshaw error floor (~2 % at hdx = 1.2 on a lattice) that does not shrink with dx,
+    and its growth like 1/dx with 20 % disorder, while the consistent operator converges: second order on
+    the lattice, about first order (odd moments no longer cancel) with disorder."""
+    brook = [interior_error("brookshaw", n, 0.0) for n in (20, 40, 80)]
+    assert all(0.015 < e < 0.03 for e in brook)
+    assert brook[-1] > 0.7 * brook[0]
+    brook_disordered = [interior_error("brookshaw", n, 0.2) for n in (20, 40, 80)]
+    assert brook_disordered[-1] > 4 * brook_disordered[0] > 4
+    consistent = [interior_error("consistent", n, 0.0) for n in (20, 40, 80)]
+    assert consistent[0] / consistent[-1] > 12 and consistent[-1] < 0.05 * brook[-1]
+    disordered = [interior_error("consistent", n, 0.2) for n in (20, 40, 80)]
+    assert disordered[-1] < 0.5 * disordered[0] and disordered[-1] < 0.01 * brook_disordered[-1]
+
+
+def test_rows_subset_with_halo():
+    """Rows of a local set evaluated with read-only halo particles equal the rows of the whole set."""
+    ps = layout(2, 0.05)
+    kernel = sphbc.get("kernel", "cubic_spline", dim=2)
+    T = np.random.default_rng(5).normal(size=ps.n)
+    full = operators.pairs(ps.x, ps.volume, 1.2 * ps.dx, kernel)
+    local = np.flatnonzero(ps.x[:, 0] < 0.5)
+    part = operators.pairs(ps.x, ps.volume, 1.2 * ps.dx, kernel, rows=local)
+    for kind in ("consistent", "brookshaw", "fatehi_manzari"):
+        op = sphbc.get("laplacian", kind)
+        assert_allclose(op.apply(part, T), op.apply(full, T)[local], rtol=1e-13, atol=1e-10)
+        assert op.assemble(part).shape == (len(local), ps.n)
+
+
+def test_threads_identical():
+    ps = layout(2, 0.02)
+    T = np.random.default_rng(0).normal(size=ps.n)
+    for kind in ("consistent", "brookshaw", "fatehi_manzari"):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            a = sphbc.laplacian(ps, T, kind=kind, n_threads=1)
+            b = sphbc.laplacian(ps, T, kind=kind, n_threads=2)
+        assert np.array_equal(a, b)
+
+
+def test_singular_moment_matrix_is_reported():
+    x = np.stack([np.linspace(0, 1, 30), np.zeros(30)], axis=1)    # collinear particles in 2D
+    ps = sphbc.ParticleSet(x, 1.0 / 30, dx=1.0 / 29)
+    with pytest.raises(ValueError, match="singular.*increase hdx"):
+        sphbc.laplacian(ps, np.zeros(30))
+
+
+def test_bad_field():
+    ps = layout(1, 0.1)
+    with pytest.raises(ValueError, match="T must be a finite array"):
+        sphbc.laplacian(ps, np.full(ps.n, np.nan))
+    with pytest.raises(ValueError, match="T must be a finite array"):
+        sphbc.laplacian(ps, np.zeros(3))
+    with pytest.raises(ValueError, match="hdx"):
+        sphbc.laplacian(ps, np.zeros(ps.n), hdx=0)
+    with pytest.raises(ValueError, match="unknown laplacian"):
+        sphbc.laplacian(ps, np.zeros(ps.n), kind="nope")

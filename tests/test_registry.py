@@ -1,0 +1,73 @@
+import pytest
+
+import sphbc
+from sphbc import registry
+
+BUILT_IN = {
+    "kernel": {"cubic_spline", "quintic_spline", "wendland_c2", "wendland_c4"},
+    "laplacian": {"consistent", "brookshaw", "fatehi_manzari"},
+    "closure": {"esmaili", "esmaili_corrected", "mls1d", "lsq2", "ghost"},
+    "boundary_condition": {"dirichlet", "neumann", "robin"},
+    "integrator": {"forward_euler", "rk2", "ssp_rk3", "rk4", "backward_euler", "bdf2", "crank_nicolson",
+                   "exponential"},
+}
+
+
+@pytest.mark.parametrize("kind", sorted(BUILT_IN))
+def test_built_ins_available(kind):
+    assert BUILT_IN[kind] <= set(sphbc.available(kind))
+
+
+def test_get_accepts_name_class_instance():
+    k = sphbc.get("kernel", "cubic_spline", dim=2)
+    assert k.name == "cubic_spline" and k.dim == 2
+    assert isinstance(sphbc.get("kernel", type(k), dim=3), type(k))
+    assert sphbc.get("kernel", k) is k
+
+
+def test_unknown_name_lists_available():
+    with pytest.raises(ValueError, match="available: .*cubic_spline"):
+        sphbc.get("kernel", "no_such_kernel", dim=1)
+    with pytest.raises(ValueError, match="not a plug-in kind"):
+        sphbc.available("kernels")
+
+
+def test_clash_raises_unless_replace():
+    class Mine(sphbc.kernels.CubicSpline):
+        name = "cubic_spline"
+
+    with pytest.raises(ValueError, match="already registered"):
+        sphbc.register("kernel")(Mine)
+    original = registry.lookup("kernel", "cubic_spline")
+    try:
+        sphbc.register("kernel", replace=True)(Mine)
+        assert isinstance(sphbc.get("kernel", "cubic_spline", dim=1), Mine)
+    finally:
+        sphbc.register("kernel", replace=True)(original)
+
+
+def test_register_needs_name():
+    with pytest.raises(ValueError, match="class attribute `name`"):
+        sphbc.register("closure")(type("Nameless", (), {}))
+
+
+def test_registry_view_is_read_only():
+    view = registry.registered("kernel")
+    with pytest.raises(TypeError):
+        view["x"] = object
+
+
+def test_entry_points_load_lazily(fake_plugin):
+    assert "fake_gaussian" not in registry.registered("kernel")
+    assert "fake_gaussian" in sphbc.available("kernel")
+    k = sphbc.get("kernel", "fake_gaussian", dim=1)
+    assert k.name == "fake_gaussian" and k.c_kernel is None
+    assert "fake_gaussian" in registry.registered("kernel")
+    bc = sphbc.get("boundary_condition", "fake_fixed_flux", q=2.0)
+    assert isinstance(bc, sphbc.Neumann) and bc.q == 2.0
+
+
+def test_import_does_not_load_plugins(fake_plugin):
+    import sys
+    sphbc.available("kernel")
+    assert "sphbc_fake_plugin" not in sys.modules
