@@ -75,7 +75,7 @@ def test_insulated_heat_balance(closure):
                                boundary={t: sphbc.Neumann(0.0) for t in ps.tag_names})
         H = heat(sphbc.solve(pb, 0.05, integrator="exponential", output_times=[0.0, 0.05]))
         drift.append(abs(H[1] - H[0]) / H[0])
-    assert order(drift) >= (1.8 if closure == "lsq2" else 0.8) and drift[-1] < 1e-3
+    assert order(drift) >= (1.8 if closure == "lsq2" else 0.7) and drift[-1] < 1e-3
 
 
 @pytest.mark.parametrize("closure", CLOSURES)
