@@ -50,13 +50,15 @@ def _check_data(value, name, minimum=None):
 class BoundaryCondition(abc.ABC):
     r"""Plug-in base: :math:`\alpha T + \beta\, n\cdot\nabla T = \gamma` on a boundary tag.
 
-    A subclass sets ``name`` and implements ``coefficients``. Set ``time_dependent = True`` when
-    :math:`\alpha` or :math:`\beta` change in time (the operator is then rebuilt at every step).
-    ``closure`` overrides the problem's closure for this condition.
+    A subclass sets ``name`` and implements ``coefficients``. Class attributes say what changes in time:
+    ``time_dependent`` (:math:`\alpha` or :math:`\beta`; the operator is rebuilt at every step, default
+    False) and ``time_dependent_data`` (:math:`\gamma`; default True, the safe assumption: set it False
+    to allow the exponential integrator and steady solves). ``closure`` overrides the problem's closure.
     """
 
     name = None
     time_dependent = False
+    time_dependent_data = True
 
     def __init__(self, closure=None):
         self.closure = closure
@@ -68,18 +70,22 @@ class BoundaryCondition(abc.ABC):
         ``conductivity`` is k at those particles, ``index`` their particle indices.
         """
 
-    @property
-    def time_dependent_data(self):
-        """True if the data may change in time (any callable); default: any attribute is callable."""
-        return any(callable(v) for v in vars(self).values())
-
     def __repr__(self):
         args = ", ".join(f"{k}={v!r}" for k, v in vars(self).items() if v is not None)
         return f"{type(self).__name__}({args})"
 
 
+class DataCondition(BoundaryCondition):
+    """A condition whose data are constants, per-particle arrays or callables of (x, t)."""
+
+    @property
+    def time_dependent_data(self):
+        """True if any datum is a callable of (x, t)."""
+        return any(callable(v) for k, v in vars(self).items() if k != "closure")
+
+
 @register("boundary_condition")
-class Dirichlet(BoundaryCondition):
+class Dirichlet(DataCondition):
     """Prescribed temperature T = value."""
 
     name = "dirichlet"
@@ -93,7 +99,7 @@ class Dirichlet(BoundaryCondition):
 
 
 @register("boundary_condition")
-class Neumann(BoundaryCondition):
+class Neumann(DataCondition):
     """Prescribed flux -k dT/dn = q (q > 0: heat leaves)."""
 
     name = "neumann"
@@ -107,7 +113,7 @@ class Neumann(BoundaryCondition):
 
 
 @register("boundary_condition")
-class Robin(BoundaryCondition):
+class Robin(DataCondition):
     """Convection -k dT/dn = h (T - T_inf), h >= 0 the heat-transfer coefficient."""
 
     name = "robin"

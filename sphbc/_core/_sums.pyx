@@ -114,7 +114,7 @@ cdef class PairOperator:
 cdef class Brookshaw(PairOperator):
     cdef int row(self, offset_t r, float64_t* w, float64_t* work) noexcept nogil:
         cdef offset_t i = self.rows[r], p, j, start = self.indptr[r]
-        cdef float64_t r2, d, hij, kij
+        cdef float64_t r2, d, hij
         cdef int a
         for p in range(start, self.indptr[r + 1]):
             j = self.indices[p]
@@ -123,8 +123,8 @@ cdef class Brookshaw(PairOperator):
                 d = self.x[i, a] - self.x[j, a]
                 r2 = r2 + d * d
             hij = 0.5 * (self.h[i] + self.h[j])
-            kij = 4.0 * self.k[i] * self.k[j] / (self.k[i] + self.k[j])
-            w[p - start] = -kij * self.V[j] * sqrt(r2) * self.dwdr[p] / (r2 + 0.01 * hij * hij)
+            w[p - start] = (-4.0 * self.k[i] * self.k[j] * self.V[j] * sqrt(r2) * self.dwdr[p]
+                            / ((self.k[i] + self.k[j]) * (r2 + 0.01 * hij * hij)))
         return 0
 
 

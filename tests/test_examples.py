@@ -1,0 +1,32 @@
+"""Every example runs (quickly) and reports errors that agree with the verification tests."""
+import pathlib
+import runpy
+
+import pytest
+
+EXAMPLES = pathlib.Path(__file__).resolve().parents[1] / "examples"
+BOUNDS = {"slab_robin": 2e-2, "plate_robin": 5e-2, "disc_robin": 5e-2, "insulated_square": 0.1}
+
+
+@pytest.mark.parametrize("name", sorted(BOUNDS))
+def test_case_examples(name, capsys):
+    errors = runpy.run_path(str(EXAMPLES / f"{name}.py"))["main"](quick=True)
+    assert errors and max(errors.values()) < BOUNDS[name]
+    lsq2 = [e for (n, closure), e in errors.items() if closure == "lsq2"]
+    esmaili = [e for (n, closure), e in errors.items() if closure == "esmaili"]
+    assert max(lsq2) < min(esmaili)
+    assert "max error" in capsys.readouterr().out
+
+
+def test_custom_bc_example():
+    out = runpy.run_path(str(EXAMPLES / "custom_bc.py"))["main"](quick=True)
+    assert out["radiation_error"] < 1e-3 and out["balance_error"] < 2e-2
+
+
+def test_disorder_study_example(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    module = runpy.run_path(str(EXAMPLES / "disorder_study.py"))
+    rows = module["main"](quick=True)
+    assert len(rows) == (3 + 2) * len(module["CLOSURES"]) * len(module["EPS"])   # quick: 3 1D + 2 2D resolutions
+    ratios = module["sensitivity"](rows)
+    assert all(r < 3 for (dim, n, closure), r in ratios.items() if closure == "lsq2")
