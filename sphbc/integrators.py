@@ -64,6 +64,15 @@ class Integrator(abc.ABC):
         """Largest stable dt (inf for unconditionally stable schemes)."""
         return np.inf
 
+    def state(self):
+        """What a restart needs: t, y, the step count (subclasses add their history)."""
+        return {"t": self.t, "y": self.y, "n_steps": self.n_steps, "dt": self.dt}
+
+    def restore(self, state):
+        """Continue from a :meth:`state`."""
+        self.t, self.y = float(state["t"]), np.array(state["y"], dtype=float)
+        self.n_steps, self.dt = int(state["n_steps"]), float(state["dt"])
+
 
 def leading_eigenvalues(K, count=6):
     """Eigenvalues of largest magnitude of the sparse matrix K (dense for small K)."""
@@ -71,7 +80,9 @@ def leading_eigenvalues(K, count=6):
     if n <= 400:
         return np.linalg.eigvals(K.toarray())
     try:
-        return eigs(K, k=min(count, n - 2), which="LM", tol=1e-4, maxiter=5000, return_eigenvectors=False)
+        start = np.cos(np.arange(n) * 0.7) + 1.5     # fixed start vector: the same dt on every run
+        return eigs(K, k=min(count, n - 2), which="LM", tol=1e-4, maxiter=5000, v0=start,
+                    return_eigenvectors=False)
     except (ArpackNoConvergence, ArpackError):
         if n <= 4000:
             return np.linalg.eigvals(K.toarray())
@@ -211,6 +222,17 @@ class BDF2(ImplicitTheta):
             new = self.solve(t + dt, dt, rhs)
         self._previous = (y, dt)
         return new
+
+    def state(self):
+        out = super().state()
+        if self._previous is not None:
+            out.update(previous_y=self._previous[0], previous_dt=self._previous[1])
+        return out
+
+    def restore(self, state):
+        super().restore(state)
+        self._previous = ((np.array(state["previous_y"], float), float(state["previous_dt"]))
+                          if "previous_y" in state else None)
 
 
 @register("integrator")

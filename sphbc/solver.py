@@ -303,40 +303,113 @@ def default_dt(problem, t_end):
     return t_end / int(np.clip(math.ceil(steps), 50, 2000))
 
 
-def solve(problem, t_end, integrator="backward_euler", dt=None, output_times=None):
-    """Integrate ``problem`` from t = 0 to ``t_end``; returns a :class:`Result`.
+class Simulation:
+    """A run of ``problem`` from t = 0 to ``t_end`` on a fixed step schedule, restartable bit for bit.
 
+    Each output interval [t_k-1, t_k] is split into equal steps no longer than dt; the state (the
+    integrator's, the position in the schedule, the outputs so far) round-trips through
+    :meth:`state` / :meth:`restore`, so a restarted run performs the same floating-point operations.
     ``dt=None``: the stability limit for explicit schemes, :func:`default_dt` for implicit ones, one step
     per output interval for ``exponential``. An explicit dt above the stability limit raises ValueError.
     """
-    times = _output_times(t_end, output_times)
-    system = problem.system()
-    y0 = problem.initial[system.interior]
-    cls = get("integrator", integrator, system=system, y0=y0, dt=dt)
-    if cls.explicit:
-        limit = cls.stability_limit()
-        if dt is None:
-            cls.dt = limit
-        elif dt > limit:
-            raise ValueError(f"dt={dt:.4g} exceeds the stability limit {limit:.4g} of {cls.name} for this operator; "
-                             f"use dt <= {limit:.4g} or an implicit integrator (backward_euler, bdf2)")
-    elif dt is None:
-        cls.dt = np.inf if cls.name == "exponential" else default_dt(problem, t_end)
-    if not (cls.dt > 0):
-        raise ValueError(f"dt={dt!r} must be positive")
-    start = time.perf_counter()
-    out = []
-    for t_out in times:
-        remaining = t_out - cls.t
-        if remaining > 1e-14 * t_end:
-            steps = max(1, math.ceil(remaining / cls.dt - 1e-9))
-            for _ in range(steps):
-                cls.step(remaining / steps)
-        cls.t = t_out
-        out.append(system.expand(cls.y, t_out))
-    stats = dict(setup_seconds=system.setup_seconds, run_seconds=time.perf_counter() - start,
-                 steps=cls.n_steps, dt=cls.dt, integrator=cls.name)
-    return Result(times, np.array(out), problem.particles, problem, stats)
+
+    def __init__(self, problem, t_end, integrator="backward_euler", dt=None, output_times=None):
+        self.problem = problem
+        self.t_end = t_end
+        self.times = _output_times(t_end, output_times)
+        self.system = problem.system()
+        self.integrator = get("integrator", integrator, system=self.system,
+                              y0=problem.initial[self.system.interior], dt=dt)
+        integ = self.integrator
+        if integ.explicit:
+            limit = integ.stability_limit()
+            if dt is None:
+                integ.dt = limit
+            elif dt > limit:
+                raise ValueError(f"dt={dt:.4g} exceeds the stability limit {limit:.4g} of {integ.name} for this "
+                                 f"operator; use dt <= {limit:.4g} or an implicit integrator (backward_euler, bdf2)")
+        elif dt is None:
+            integ.dt = np.inf if integ.name == "exponential" else default_dt(problem, t_end)
+        if not (integ.dt > 0):
+            raise ValueError(f"dt={dt!r} must be positive")
+        self.interval, self.step_in_interval = 0, 0
+        self.outputs = []
+        self.run_seconds = 0.0
+
+    def schedule(self, k):
+        """(number of steps, step size) of output interval k."""
+        start = self.times[k - 1] if k else 0.0
+        length = self.times[k] - start
+        if length <= 1e-14 * self.t_end:
+            return 0, 0.0
+        steps = max(1, math.ceil(length / self.integrator.dt - 1e-9))
+        return steps, length / steps
+
+    @property
+    def total_steps(self):
+        return sum(self.schedule(k)[0] for k in range(len(self.times)))
+
+    @property
+    def done(self):
+        return self.interval == len(self.times)
+
+    def advance(self, max_steps=None, on_step=None):
+        """Step until the end (or ``max_steps`` more steps); ``on_step(simulation)`` after each step.
+
+        Returns True when the run is complete.
+        """
+        integ, taken = self.integrator, 0
+        start = time.perf_counter()
+        try:
+            while not self.done:
+                steps, size = self.schedule(self.interval)
+                while self.step_in_interval < steps:
+                    if max_steps is not None and taken >= max_steps:
+                        return False
+                    integ.step(size)
+                    self.step_in_interval += 1
+                    taken += 1
+                    if on_step is not None:
+                        on_step(self)
+                integ.t = float(self.times[self.interval])
+                self.outputs.append(self.system.expand(integ.y, integ.t))
+                self.interval, self.step_in_interval = self.interval + 1, 0
+            return True
+        finally:
+            self.run_seconds += time.perf_counter() - start
+
+    def result(self):
+        """The :class:`Result` of the outputs reached so far."""
+        stats = dict(setup_seconds=self.system.setup_seconds, run_seconds=self.run_seconds,
+                     steps=self.integrator.n_steps, dt=self.integrator.dt, integrator=self.integrator.name)
+        return Result(self.times[:len(self.outputs)], np.array(self.outputs).reshape(-1, self.system.n),
+                      self.problem.particles, self.problem, stats)
+
+    def state(self):
+        """The run's state as a dict of numpy arrays (for checkpoints)."""
+        out = {f"integrator_{k}": np.asarray(v) for k, v in self.integrator.state().items()}
+        out.update(interval=np.asarray(self.interval), step_in_interval=np.asarray(self.step_in_interval),
+                   outputs=np.array(self.outputs).reshape(-1, self.system.n), times=self.times,
+                   n_particles=np.asarray(self.system.n), integrator=np.asarray(self.integrator.name),
+                   run_seconds=np.asarray(self.run_seconds))
+        return out
+
+    def restore(self, state):
+        """Continue from a :meth:`state` of the same problem and schedule."""
+        if (str(state["integrator"]) != self.integrator.name or int(state["n_particles"]) != self.system.n
+                or not np.array_equal(state["times"], self.times)):
+            raise ValueError("the checkpoint belongs to another run (integrator, particles or output times differ)")
+        self.integrator.restore({k[len("integrator_"):]: v for k, v in state.items() if k.startswith("integrator_")})
+        self.interval, self.step_in_interval = int(state["interval"]), int(state["step_in_interval"])
+        self.outputs = list(state["outputs"])
+        self.run_seconds = float(state["run_seconds"])
+
+
+def solve(problem, t_end, integrator="backward_euler", dt=None, output_times=None):
+    """Integrate ``problem`` from t = 0 to ``t_end``; returns a :class:`Result` (see :class:`Simulation`)."""
+    run = Simulation(problem, t_end, integrator, dt, output_times)
+    run.advance()
+    return run.result()
 
 
 def solve_steady(problem, t=0.0):

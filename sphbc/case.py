@@ -1,0 +1,418 @@
+"""TOML case files: geometry, material, initial field, source, conditions per tag, numerics, time, output.
+
+Values may be numbers or expressions of x, y, z and t (``"1 + 0.5*sin(pi*x)"``), parsed into a
+whitelisted syntax tree (numbers, those names, arithmetic, comparisons and a few numpy functions),
+never evaluated with bare ``eval``. Every error names the offending key; typos get a suggestion.
+See ``examples/*.toml``.
+"""
+import ast
+import difflib
+import pathlib
+import sys
+
+import numpy as np
+
+from . import geometry
+from .particles import ParticleSet
+from .registry import available, get
+from .solver import HeatProblem
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:   # pragma: no cover
+    import tomli as tomllib
+
+
+class CaseError(ValueError):
+    """A case file that cannot be used; the message names the key and how to fix it."""
+
+
+FUNCTIONS = {name: getattr(np, name) for name in
+             ("sin", "cos", "tan", "exp", "log", "sqrt", "abs", "tanh", "sinh", "cosh", "arctan", "arcsin",
+              "arccos", "minimum", "maximum", "where")}
+CONSTANTS = {"pi": np.pi, "e": np.e}
+_NODES = (ast.Expression, ast.BinOp, ast.UnaryOp, ast.Constant, ast.Name, ast.Load, ast.Call, ast.Compare,
+          ast.Add, ast.Sub, ast.Mult, ast.Div, ast.Pow, ast.Mod, ast.USub, ast.UAdd, ast.Lt, ast.LtE, ast.Gt,
+          ast.GtE)
+
+
+def expression(text, dim, key):
+    """Compile the expression ``text`` into ``f(x, t) -> (n,) array``; CaseError names ``key`` if it is bad."""
+    if len(text) > 2000:
+        raise CaseError(f"{key}: the expression is longer than 2000 characters")
+    try:
+        tree = ast.parse(text.strip(), mode="eval")
+    except SyntaxError as exc:
+        raise CaseError(f"{key}: {text!r} is not a valid expression ({exc.msg})") from None
+    variables = ["x", "y", "z"][:dim] + ["t"]
+    for node in ast.walk(tree):
+        if not isinstance(node, _NODES):
+            raise CaseError(f"{key}: {type(node).__name__} is not allowed in {text!r}; use numbers, "
+                            f"{', '.join(variables)}, + - * / ** %, comparisons and {', '.join(FUNCTIONS)}")
+        if isinstance(node, ast.Constant) and not isinstance(node.value, (int, float)) or \
+                isinstance(node, ast.Constant) and isinstance(node.value, bool):
+            raise CaseError(f"{key}: only numbers may appear as constants in {text!r}")
+        if isinstance(node, ast.Name) and node.id not in variables and node.id not in FUNCTIONS \
+                and node.id not in CONSTANTS:
+            hint = difflib.get_close_matches(node.id, variables + list(FUNCTIONS) + list(CONSTANTS), n=1)
+            raise CaseError(f"{key}: unknown name {node.id!r} in {text!r}"
+                            + (f"; did you mean {hint[0]!r}?" if hint else f"; use {', '.join(variables)}"))
+        if isinstance(node, ast.Call) and not (isinstance(node.func, ast.Name) and node.func.id in FUNCTIONS
+                                               and not node.keywords):
+            called = node.func.id if isinstance(node.func, ast.Name) else ""
+            hint = difflib.get_close_matches(called, FUNCTIONS, n=1)
+            raise CaseError(f"{key}: only the functions {', '.join(FUNCTIONS)} may be called in {text!r}"
+                            + (f"; did you mean {hint[0]!r}?" if hint else ""))
+    for node in ast.walk(tree):   # float constants: 10**10**10 overflows to inf instead of running forever
+        if isinstance(node, ast.Constant):
+            node.value = float(node.value)
+    code = compile(tree, f"<{key}>", "eval")
+
+    def evaluate(x, t=0.0):
+        x = np.atleast_2d(np.asarray(x, dtype=float))
+        names = dict(CONSTANTS, **FUNCTIONS, t=np.float64(t))
+        names.update({v: x[:, a] for a, v in enumerate(["x", "y", "z"][:dim])})
+        try:
+            with np.errstate(all="ignore"):
+                out = np.broadcast_to(np.asarray(eval(code, {"__builtins__": {}}, names), dtype=float), (len(x),))
+        except ArithmeticError as exc:     # float overflow or division by zero in constant parts
+            raise CaseError(f"{key}: {text!r} is not finite ({exc})") from None
+        if not np.isfinite(out).all():
+            raise CaseError(f"{key}: {text!r} is not finite at t={t!r} (first at x={x[~np.isfinite(out)][0]})")
+        return out.copy()
+
+    evaluate.text = text
+    return evaluate
+
+
+def _check_keys(table, allowed, where, required=()):
+    if not isinstance(table, dict):
+        raise CaseError(f"[{where}] must be a table; got {table!r}")
+    for key in table:
+        if key not in allowed:
+            hint = difflib.get_close_matches(key, allowed, n=1)
+            raise CaseError(f"unknown key {key!r} in [{where}]" + (f"; did you mean {hint[0]!r}?" if hint else
+                            f"; allowed: {', '.join(sorted(allowed))}"))
+    for key in required:
+        if key not in table:
+            raise CaseError(f"[{where}] needs the key {key!r}")
+
+
+def _number(value, key, positive=False, integer=False):
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
+        raise CaseError(f"{key} must be a finite number; got {value!r}")
+    if integer and int(value) != value:
+        raise CaseError(f"{key} must be an integer; got {value!r}")
+    if positive and value <= 0:
+        raise CaseError(f"{key} must be positive; got {value!r}")
+    return int(value) if integer else float(value)
+
+
+def _vector(value, key, dim=None):
+    if not isinstance(value, list) or not value or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                                          for v in value):
+        raise CaseError(f"{key} must be a list of numbers; got {value!r}")
+    if dim is not None and len(value) != dim:
+        raise CaseError(f"{key} must have {dim} entries; got {len(value)}")
+    return [float(v) for v in value]
+
+
+def _value(value, dim, key):
+    """A number stays a number; a string becomes an expression f(x, t)."""
+    if isinstance(value, str):
+        return expression(value, dim, key)
+    return _number(value, key)
+
+
+GEOMETRY_KEYS = {"line": ("x0", "x1", "dx"), "box": ("lower", "upper", "dx"), "disc": ("center", "radius", "dx"),
+                 "annulus": ("center", "r_inner", "r_outer", "dx"), "ball": ("center", "radius", "dx"),
+                 "file": ("path",)}
+
+
+def load_particles(path, dx=None):
+    """A ParticleSet from .npz (arrays x, volume, boundary, normal, tag[, dx]) or .csv (header
+    x[,y[,z]],volume,boundary,nx[,ny[,nz]],tag)."""
+    path = pathlib.Path(path)
+    if not path.is_file():
+        raise CaseError(f"geometry.path: no file {str(path)!r}")
+    if path.suffix == ".npz":
+        with np.load(path, allow_pickle=False) as data:
+            missing = {"x", "volume"} - set(data.files)
+            if missing:
+                raise CaseError(f"geometry.path: {path.name} lacks the arrays {sorted(missing)}")
+            arrays = {k: data[k] for k in data.files}
+        x = arrays["x"]
+        boundary = arrays.get("boundary")
+        return ParticleSet(x, arrays["volume"], boundary=boundary, normals=arrays.get("normal"),
+                           tags=arrays.get("tag"), dx=float(arrays["dx"]) if "dx" in arrays else dx)
+    if path.suffix == ".csv":
+        table = np.genfromtxt(path, delimiter=",", names=True, dtype=None, encoding="utf-8")
+        names = table.dtype.names or ()
+        axes = [a for a in "xyz" if a in names]
+        need = set(axes) | {"volume", "boundary", "tag"} | {f"n{a}" for a in axes}
+        if not axes or need - set(names):
+            raise CaseError(f"geometry.path: {path.name} needs the columns {sorted(need) if axes else 'x, ...'}")
+        x = np.stack([table[a] for a in axes], axis=1)
+        normals = np.stack([table[f"n{a}"] for a in axes], axis=1)
+        tags = np.array(["" if t is None else str(t) for t in table["tag"]], dtype=object)
+        return ParticleSet(x, table["volume"], boundary=table["boundary"].astype(bool), normals=normals,
+                           tags=tags, dx=dx)
+    raise CaseError(f"geometry.path: use a .npz or .csv particle file; got {path.name}")
+
+
+MAX_PARTICLES = 2e7
+
+
+def _particle_estimate(kind, table):
+    """Particles a generator would make, from the extents and dx (0 for particle files)."""
+    if kind == "file":
+        return 0.0
+    dx = _number(table["dx"], "geometry.dx", positive=True)
+    if kind == "line":
+        return abs(_number(table["x1"], "geometry.x1") - _number(table["x0"], "geometry.x0")) / dx
+    if kind == "box":
+        lengths = np.abs(np.subtract(_vector(table["upper"], "geometry.upper"), _vector(table["lower"], "geometry.lower")))
+        return float(np.prod(lengths / dx + 1))
+    if kind == "annulus":
+        return np.pi * (_number(table["r_outer"], "geometry.r_outer") ** 2
+                        - _number(table["r_inner"], "geometry.r_inner") ** 2) / dx**2
+    r = _number(table["radius"], "geometry.radius") / dx
+    return np.pi * r**2 if kind == "disc" else 4 / 3 * np.pi * r**3
+
+
+def build_particles(table, base=pathlib.Path(".")):
+    _check_keys(table, {"type", "perturb", "seed", "x0", "x1", "dx", "lower", "upper", "center", "radius",
+                        "r_inner", "r_outer", "path"}, "geometry", required=("type",))
+    kind = table["type"]
+    if kind not in GEOMETRY_KEYS:
+        hint = difflib.get_close_matches(str(kind), GEOMETRY_KEYS, n=1)
+        raise CaseError(f"geometry.type {kind!r} is unknown" + (f"; did you mean {hint[0]!r}?" if hint else "")
+                        + f" (one of {', '.join(GEOMETRY_KEYS)})")
+    needed = GEOMETRY_KEYS[kind]
+    extra = set(table) - set(needed) - {"type", "perturb", "seed"} - ({"dx"} if kind == "file" else set())
+    if extra:
+        raise CaseError(f"[geometry] of type {kind!r} takes {', '.join(needed)}; remove {', '.join(sorted(extra))}")
+    for key in needed:
+        if key not in table:
+            raise CaseError(f"[geometry] of type {kind!r} needs the key {key!r}")
+    estimate = _particle_estimate(kind, table)
+    if estimate > MAX_PARTICLES:
+        raise CaseError(f"[geometry] would make about {estimate:.3g} particles; more than {MAX_PARTICLES:.0e} will not "
+                        f"fit this machine: use a larger dx")
+    try:
+        if kind == "file":
+            dx = _number(table["dx"], "geometry.dx", positive=True) if "dx" in table else None
+            ps = load_particles(base / table["path"], dx)
+        elif kind == "line":
+            ps = geometry.line(_number(table["x0"], "geometry.x0"), _number(table["x1"], "geometry.x1"),
+                               _number(table["dx"], "geometry.dx", positive=True))
+        elif kind == "box":
+            ps = geometry.box(_vector(table["lower"], "geometry.lower"), _vector(table["upper"], "geometry.upper"),
+                              _number(table["dx"], "geometry.dx", positive=True))
+        elif kind == "annulus":
+            ps = geometry.annulus(_vector(table["center"], "geometry.center", 2),
+                                  _number(table["r_inner"], "geometry.r_inner", positive=True),
+                                  _number(table["r_outer"], "geometry.r_outer", positive=True),
+                                  _number(table["dx"], "geometry.dx", positive=True))
+        else:
+            dim = 2 if kind == "disc" else 3
+            ps = getattr(geometry, kind)(_vector(table["center"], "geometry.center", dim),
+                                         _number(table["radius"], "geometry.radius", positive=True),
+                                         _number(table["dx"], "geometry.dx", positive=True))
+    except CaseError:
+        raise
+    except ValueError as exc:
+        raise CaseError(f"[geometry]: {exc}") from None
+    if "perturb" in table:
+        eps = _number(table["perturb"], "geometry.perturb")
+        seed = _number(table.get("seed", 0), "geometry.seed", integer=True)
+        try:
+            ps = ps.perturbed(eps, seed)
+        except ValueError as exc:
+            raise CaseError(f"geometry.perturb: {exc}") from None
+    return ps
+
+
+BUILT_IN_CONDITIONS = {"dirichlet": ("value",), "neumann": ("q",), "robin": ("h", "T_inf")}
+
+
+def build_condition(name, table, dim):
+    where = f"boundary.{name}"
+    if not isinstance(table, dict) or "type" not in table:
+        raise CaseError(f"[{where}] must be a table with a 'type' (one of {', '.join(available('boundary_condition'))})")
+    kind = table["type"]
+    if kind not in available("boundary_condition"):
+        hint = difflib.get_close_matches(str(kind), available("boundary_condition"), n=1)
+        raise CaseError(f"{where}.type {kind!r} is unknown" + (f"; did you mean {hint[0]!r}?" if hint else "")
+                        + f" (available: {', '.join(available('boundary_condition'))})")
+    params = {k: v for k, v in table.items() if k != "type"}
+    if kind in BUILT_IN_CONDITIONS:
+        _check_keys(params, set(BUILT_IN_CONDITIONS[kind]) | {"closure"}, where)
+    if "closure" in params and params["closure"] not in available("closure"):
+        raise CaseError(f"{where}.closure {params['closure']!r} is unknown; available: {', '.join(available('closure'))}")
+    kwargs = {k: (v if k == "closure" else _value(v, dim, f"{where}.{k}")) for k, v in params.items()}
+    try:
+        return get("boundary_condition", kind, **kwargs)
+    except TypeError as exc:
+        raise CaseError(f"[{where}]: {exc}") from None
+    except ValueError as exc:
+        raise CaseError(f"[{where}]: {exc}") from None
+
+
+SECTIONS = {"name", "geometry", "material", "initial", "source", "boundary", "numerics", "time", "output",
+            "reference"}
+
+
+def read(path=None, text=None):
+    """The case as a dict, from a TOML file or string; CaseError on syntax errors."""
+    if text is None:
+        path = pathlib.Path(path)
+        if not path.is_file():
+            raise CaseError(f"no case file {str(path)!r}")
+        text = path.read_text(encoding="utf-8")
+    try:
+        case = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise CaseError(f"{path or 'case'} is not valid TOML: {exc}") from None
+    _check_keys(case, SECTIONS, "case file (top level)", required=("geometry", "boundary", "time"))
+    case["_text"] = text
+    case["_base"] = str(pathlib.Path(path).resolve().parent) if path else "."
+    return case
+
+
+class Case:
+    """A validated case: the particles, the problem, the run settings and the outputs it asks for."""
+
+    def __init__(self, case, n_threads=None):
+        self.raw = case
+        self.text = case.get("_text", "")
+        self.name = str(case.get("name", "case"))
+        if not self.name.replace("_", "").replace("-", "").isalnum():
+            raise CaseError(f"name {self.name!r} must be letters, digits, '-' and '_' (it names the output files)")
+        self.particles = ps = build_particles(case["geometry"], pathlib.Path(case.get("_base", ".")))
+        dim = ps.dim
+        material = case.get("material", {})
+        _check_keys(material, {"conductivity", "density", "heat_capacity"}, "material")
+        props = {k: self._material(material.get(k, 1.0), f"material.{k}") for k in
+                 ("conductivity", "density", "heat_capacity")}
+        numerics = case.get("numerics", {})
+        _check_keys(numerics, {"kernel", "hdx", "laplacian", "closure", "integrator", "dt"}, "numerics")
+        for kind, key in (("kernel", "kernel"), ("laplacian", "laplacian"), ("closure", "closure"),
+                          ("integrator", "integrator")):
+            if key in numerics and numerics[key] not in available(kind):
+                hint = difflib.get_close_matches(str(numerics[key]), available(kind), n=1)
+                raise CaseError(f"numerics.{key} {numerics[key]!r} is unknown" + (f"; did you mean {hint[0]!r}?"
+                                if hint else "") + f" (available: {', '.join(available(kind))})")
+        boundary = case["boundary"]
+        if not isinstance(boundary, dict):
+            raise CaseError("[boundary] must hold one table per boundary tag, e.g. [boundary.xmin]")
+        unknown = sorted(set(boundary) - set(ps.tag_names))
+        if unknown:
+            hint = difflib.get_close_matches(unknown[0], ps.tag_names, n=1)
+            raise CaseError(f"[boundary.{unknown[0]}]: the geometry has no tag {unknown[0]!r}"
+                            + (f"; did you mean {hint[0]!r}?" if hint else "") + f" (tags: {', '.join(ps.tag_names)})")
+        missing = sorted(set(ps.tag_names) - set(boundary))
+        if missing:
+            raise CaseError(f"[boundary] has no condition for the tags {missing}; add [boundary.{missing[0]}]")
+        conditions = {tag: build_condition(tag, table, dim) for tag, table in boundary.items()}
+        initial = _value(case.get("initial", 0.0), dim, "initial")
+        source = case.get("source")
+        source = None if source is None else _value(source, dim, "source")
+        try:
+            self.problem = HeatProblem(
+                ps, initial=initial(ps.x, 0.0) if callable(initial) else initial, source=source,
+                boundary=conditions, kernel=numerics.get("kernel", "cubic_spline"),
+                hdx=_number(numerics.get("hdx", 1.2), "numerics.hdx", positive=True),
+                laplacian=numerics.get("laplacian", "consistent"), closure=numerics.get("closure", "esmaili"),
+                n_threads=n_threads, **props)
+        except CaseError:
+            raise
+        except ValueError as exc:
+            raise CaseError(str(exc)) from None
+        self.integrator = numerics.get("integrator", "backward_euler")
+        self.dt = None if "dt" not in numerics else _number(numerics["dt"], "numerics.dt", positive=True)
+        timing = case["time"]
+        _check_keys(timing, {"t_end", "output_times", "n_outputs"}, "time", required=("t_end",))
+        self.t_end = _number(timing["t_end"], "time.t_end", positive=True)
+        if "output_times" in timing and "n_outputs" in timing:
+            raise CaseError("[time] takes output_times or n_outputs, not both")
+        if "n_outputs" in timing:
+            n = _number(timing["n_outputs"], "time.n_outputs", positive=True, integer=True)
+            if n > 10_000:
+                raise CaseError(f"time.n_outputs={n} is too many; use at most 10000")
+            self.output_times = list(np.linspace(self.t_end / n, self.t_end, n))
+        else:
+            times = timing.get("output_times", [self.t_end])
+            self.output_times = _vector(times, "time.output_times")
+            if not (all(0 <= t <= self.t_end for t in self.output_times) and np.all(np.diff(self.output_times) > 0)):
+                raise CaseError("time.output_times must be increasing times in [0, t_end]")
+        output = case.get("output", {})
+        _check_keys(output, {"folder", "vtu", "npz", "png", "probes", "checkpoint_every"}, "output")
+        self.output = {"folder": str(output.get("folder", "sphbc-output")), "vtu": bool(output.get("vtu", True)),
+                       "npz": bool(output.get("npz", True)), "png": bool(output.get("png", True)),
+                       "checkpoint_every": _number(output.get("checkpoint_every", 60.0), "output.checkpoint_every",
+                                                   positive=True)}
+        probes = output.get("probes", [])
+        if not isinstance(probes, list):
+            raise CaseError("output.probes must be a list of points, e.g. [[0.5, 0.5]]")
+        self.probes = np.array([_vector(p, f"output.probes[{i}]", dim) for i, p in enumerate(probes)]).reshape(-1, dim)
+        self.reference = self._reference(case.get("reference"))
+
+    def _material(self, value, key):
+        value = _value(value, self.particles.dim, key)
+        values = value(self.particles.x, 0.0) if callable(value) else value
+        if np.any(np.asarray(values) <= 0):
+            raise CaseError(f"{key} must be positive everywhere")
+        return values
+
+    def _reference(self, table):
+        """The analytical solution T(x, t) to compare with, or None."""
+        if table is None:
+            return None
+        _check_keys(table, {"solution"} | {k for _, keys in REFERENCES.values() for k in keys}, "reference",
+                    required=("solution",))
+        name = table["solution"]
+        if name not in REFERENCES:
+            hint = difflib.get_close_matches(str(name), REFERENCES, n=1)
+            raise CaseError(f"reference.solution {name!r} is unknown" + (f"; did you mean {hint[0]!r}?" if hint
+                            else "") + f" (one of {', '.join(REFERENCES)})")
+        fn, keys = REFERENCES[name]
+        extra = set(table) - {"solution"} - set(keys)
+        if extra:
+            raise CaseError(f"reference {name!r} takes {', '.join(keys)}; remove {', '.join(sorted(extra))}")
+        if name == "expression":
+            f = expression(str(table.get("T", "")), self.particles.dim, "reference.T")
+            return lambda x, t: f(x, t)
+        kwargs = {k: (v if isinstance(v, (int, float)) else _vector(v, f"reference.{k}")) for k, v in table.items()
+                  if k != "solution"}
+        return lambda x, t: fn(x, t, **kwargs)
+
+
+def _radial(x, t, center=(0.0, 0.0), R=1.0, alpha=1.0, Bi=1.0, T0=1.0, T_inf=0.0):
+    from .analytic import disc_robin
+    return T_inf + (T0 - T_inf) * disc_robin(np.linalg.norm(x - np.asarray(center), axis=1), t, R=R, alpha=alpha,
+                                             Bi=Bi)
+
+
+def _slab(x, t, L=1.0, alpha=1.0, Bi=1.0, T0=1.0, T_inf=0.0):
+    from .analytic import slab_robin
+    return T_inf + (T0 - T_inf) * slab_robin(x[:, 0], t, L=L, alpha=alpha, Bi=Bi)
+
+
+def _box(x, t, lower=(0.0, 0.0), upper=(1.0, 1.0), alpha=1.0, k=1.0, h=1.0, T0=1.0, T_inf=0.0):
+    from .analytic import box_robin
+    return T_inf + (T0 - T_inf) * box_robin(x, t, lower, upper, alpha=alpha, k=k, h=h)
+
+
+def _insulated(x, t, alpha=1.0):
+    from .analytic import insulated_square
+    return insulated_square(x[:, 0], x[:, 1], t, alpha=alpha)
+
+
+REFERENCES = {
+    "slab_robin": (_slab, ("L", "alpha", "Bi", "T0", "T_inf")),
+    "box_robin": (_box, ("lower", "upper", "alpha", "k", "h", "T0", "T_inf")),
+    "disc_robin": (_radial, ("center", "R", "alpha", "Bi", "T0", "T_inf")),
+    "insulated_square": (_insulated, ("alpha",)),
+    "expression": (None, ("T",)),
+}

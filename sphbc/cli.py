@@ -1,0 +1,206 @@
+"""The ``sphbc`` command: run a case, list the plug-ins, verify against analytical solutions."""
+import argparse
+import hashlib
+import importlib.resources
+import logging
+import pathlib
+import signal
+import sys
+import time
+
+import numpy as np
+
+from . import __version__, io
+from .case import Case, CaseError, read
+from .registry import GROUPS, available
+from .solver import Simulation
+
+log = logging.getLogger("sphbc")
+
+
+class Run:
+    """A case running to completion: progress, probes, periodic and final checkpoints, outputs."""
+
+    def __init__(self, case, folder, quiet=False, checkpoint_every=None):
+        self.case, self.folder, self.quiet = case, pathlib.Path(folder), quiet
+        self.every = case.output["checkpoint_every"] if checkpoint_every is None else checkpoint_every
+        self.fingerprint = hashlib.sha256(case.text.encode()).hexdigest()
+        self.sim = Simulation(case.problem, case.t_end, case.integrator, case.dt, case.output_times)
+        x = case.particles.x
+        self.probe_index = np.array([int(np.argmin(((x - p) ** 2).sum(axis=1))) for p in case.probes], dtype=int)
+        self.probe_t, self.probe_T = [], []
+        self.checkpoint_path = self.folder / f"{case.name}.checkpoint.npz"
+        self.last_checkpoint = time.monotonic()
+
+    def restore(self, path):
+        state = io.read_checkpoint(path, self.fingerprint)
+        self.probe_t, self.probe_T = list(state.pop("probe_t")), list(state.pop("probe_T"))
+        self.sim.restore(state)
+        log.info("restarted from %s at t = %.6g (step %d)", path, self.sim.integrator.t, self.sim.integrator.n_steps)
+
+    def checkpoint(self):
+        state = self.sim.state()
+        state.update(probe_t=np.array(self.probe_t), probe_T=np.array(self.probe_T).reshape(-1, len(self.probe_index)))
+        io.write_checkpoint(self.checkpoint_path, state, self.fingerprint)
+        self.last_checkpoint = time.monotonic()
+        log.info("checkpoint %s at t = %.6g", self.checkpoint_path, self.sim.integrator.t)
+
+    def _on_step(self, sim, bar):
+        if len(self.probe_index):
+            self.probe_t.append(sim.integrator.t)
+            self.probe_T.append(sim.system.expand(sim.integrator.y, sim.integrator.t)[self.probe_index])
+        if bar is not None:
+            bar.update(1)
+        if time.monotonic() - self.last_checkpoint > self.every:
+            self.checkpoint()
+
+    def advance(self, max_steps=None):
+        """Run; returns True when done. Ctrl-C writes a checkpoint and raises KeyboardInterrupt."""
+        bar = self._progress()
+        try:
+            done = self.sim.advance(max_steps=max_steps, on_step=lambda sim: self._on_step(sim, bar))
+        except KeyboardInterrupt:
+            self.checkpoint()
+            raise
+        finally:
+            if bar is not None:
+                bar.close()
+        if not done:
+            self.checkpoint()
+        return done
+
+    def _progress(self):
+        if self.quiet or not sys.stderr.isatty():
+            return None
+        try:
+            from tqdm import tqdm
+        except ImportError:
+            log.info("install tqdm for a progress bar (pip install tqdm)")
+            return None
+        return tqdm(total=self.sim.total_steps, initial=self.sim.integrator.n_steps, unit="step", delay=1.0,
+                    desc=self.case.name, file=sys.stderr)
+
+    def write_outputs(self):
+        """Write what the case asks for; returns the result and its (max, L2) errors or None."""
+        case, res = self.case, self.sim.result()
+        ps = res.particles
+        fields, errors = {}, None
+        if case.reference is not None:
+            exact = np.array([case.reference(ps.x, t) for t in res.times])
+            fields = {"T_exact": exact, "error": res.T - exact}
+            e = fields["error"][-1]
+            errors = (float(np.abs(e).max()), float(np.sqrt(e**2 @ ps.volume / ps.volume.sum())))
+        name, out = case.name, self.folder
+        if case.output["vtu"]:
+            log.info("wrote %s", io.write_vtu_series(out, name, res, fields))
+        if case.output["npz"]:
+            metadata = {"case": case.text, "sphbc_version": __version__, "stats": res.stats,
+                        "errors": errors, "probes": case.probes.tolist()}
+            log.info("wrote %s", io.write_npz(out / f"{name}.npz", res, metadata, fields))
+        if len(self.probe_index):
+            log.info("wrote %s", io.write_probes(out / f"{name}_probes.csv", ps.x[self.probe_index],
+                                                 self.probe_t, self.probe_T))
+        if case.output["png"]:
+            title = f"{name}: T at t = {res.times[-1]:g}"
+            log.info("wrote %s", io.plot_field(out / f"{name}_T.png", ps, res.T[-1], title, "T"))
+            if errors is not None:
+                log.info("wrote %s", io.plot_field(out / f"{name}_error.png", ps, fields["error"][-1],
+                                                   f"{name}: T - T_exact at t = {res.times[-1]:g}", "error"))
+        return res, errors
+
+
+def default_case_text():
+    return (importlib.resources.files("sphbc") / "data" / "plate_robin.toml").read_text(encoding="utf-8")
+
+
+def command_run(args):
+    case = Case(read(args.case) if args.case else read(text=default_case_text()), n_threads=args.threads)
+    if args.output:
+        case.output["folder"] = args.output
+    folder = pathlib.Path(case.output["folder"])
+    missing = io.missing_extras(case.output["vtu"], case.output["png"])
+    if missing:
+        raise CaseError("this case writes outputs that need packages not installed: " + "; ".join(missing)
+                        + ". Install them (pip install \"sphbc[all]\") or switch those outputs off in [output]")
+    folder.mkdir(parents=True, exist_ok=True)
+    run = Run(case, folder, quiet=args.quiet, checkpoint_every=args.checkpoint_every)
+    if args.restart:
+        run.restore(args.restart)
+    try:
+        done = run.advance(max_steps=args.stop_after_steps)
+    except KeyboardInterrupt:
+        print(f"\ninterrupted at t = {run.sim.integrator.t:.6g}; continue with: sphbc run "
+              f"{args.case or ''} --restart {run.checkpoint_path}".replace("  ", " "), file=sys.stderr)
+        return 130
+    if not done:
+        print(f"stopped after {args.stop_after_steps} steps; checkpoint {run.checkpoint_path}", file=sys.stderr)
+        return 0
+    res, errors = run.write_outputs()
+    if not args.quiet:
+        print(f"{'case':<24} {'N':>8} {'dx':>9} {'closure':<18} {'max error':>10} {'L2 error':>10} {'run s':>7}")
+        closure = case.problem.closure if isinstance(case.problem.closure, str) else case.problem.closure.name
+        err = ("%10.3e %10.3e" % errors) if errors else f"{'-':>10} {'-':>10}"
+        print(f"{case.name:<24} {case.particles.n:>8} {case.particles.dx:>9.4g} {closure:<18} {err} "
+              f"{res.stats['setup_seconds'] + res.stats['run_seconds']:>7.2f}")
+        print(f"outputs in {folder}/")
+    return 0
+
+
+def command_list(args):
+    for kind in GROUPS:
+        print(f"{kind}: {', '.join(available(kind))}")
+    return 0
+
+
+def command_verify(args):
+    from .verify import run_all
+    rows = run_all()
+    print(f"{'case':<18} {'closure':<10} {'dx':>7} {'max error':>10} {'bound':>9} {'result':>6} {'s':>5}")
+    failed = 0
+    for name, description, closure, dx, error, bound, seconds in rows:
+        ok = error <= bound
+        failed += not ok
+        print(f"{name:<18} {closure:<10} {dx:>7.4f} {error:>10.3e} {bound:>9.1e} {'ok' if ok else 'FAIL':>6} "
+              f"{seconds:>5.1f}")
+    print(f"{len(rows) - failed} passed, {failed} failed")
+    return 1 if failed else 0
+
+
+def parser():
+    top = argparse.ArgumentParser(prog="sphbc", description="SPH heat conduction with Dirichlet, Neumann and "
+                                  "Robin boundary conditions.")
+    top.add_argument("--version", action="version", version=f"sphbc {__version__}")
+    sub = top.add_subparsers(dest="command", required=True)
+    run = sub.add_parser("run", help="run a case file (default: a 2D plate with Robin edges)",
+                         description="Run CASE.toml (see examples/*.toml), or without it the default case: a 2D "
+                         "plate with Robin edges at Bi = 1 against its analytical solution.")
+    run.add_argument("case", nargs="?", help="TOML case file")
+    run.add_argument("-o", "--output", help="output folder (default: the case's, else ./sphbc-output)")
+    run.add_argument("-q", "--quiet", action="store_true", help="no table, no progress bar, warnings only")
+    run.add_argument("-v", "--verbose", action="store_true", help="log every file written and checkpoint")
+    run.add_argument("--threads", type=int, help="threads of the compiled loops (default: all CPUs)")
+    run.add_argument("--restart", help="continue from a checkpoint file written by an interrupted run")
+    run.add_argument("--checkpoint-every", type=float, help="seconds between checkpoints (default 60)")
+    run.add_argument("--stop-after-steps", type=int, help=argparse.SUPPRESS)   # tests: interrupt deterministically
+    run.set_defaults(handler=command_run)
+    lst = sub.add_parser("list", help="list every available plug-in, entry points included")
+    lst.set_defaults(handler=command_list)
+    ver = sub.add_parser("verify", help="run the verification cases against analytical solutions")
+    ver.set_defaults(handler=command_verify)
+    return top
+
+
+def main(argv=None):
+    args = parser().parse_args(argv)
+    logging.basicConfig(level=logging.INFO if getattr(args, "verbose", False) else logging.WARNING,
+                        format="%(levelname)s: %(message)s")
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        return args.handler(args)
+    except (CaseError, ValueError, FloatingPointError) as exc:
+        print(f"sphbc: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,132 @@
+"""Outputs a user can look at: VTU time series (.pvd) for ParaView, npz, probe CSV, PNG plots, checkpoints.
+
+Every file is written to a temporary name in the same folder and renamed into place, so no output is
+ever left half written. meshio (VTU) and matplotlib (PNG) are optional: ``missing_extras`` says what a
+run would lack.
+"""
+import contextlib
+import csv
+import importlib.util
+import json
+import os
+import pathlib
+import xml.sax.saxutils
+
+import numpy as np
+
+
+def missing_extras(vtu=True, png=True):
+    """Human-readable list of optional packages a run's outputs need but are not installed."""
+    need = [("meshio", "VTU output", vtu), ("matplotlib", "PNG plots", png)]
+    return [f"{name} ({what}; pip install {name})" for name, what, wanted in need
+            if wanted and importlib.util.find_spec(name) is None]
+
+
+@contextlib.contextmanager
+def atomic(path):
+    """Yield a temporary path beside ``path``; rename it to ``path`` only if the block succeeds."""
+    path = pathlib.Path(path)
+    tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}{path.suffix}")
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def _points3(x):
+    return np.hstack([x, np.zeros((len(x), 3 - x.shape[1]))])
+
+
+def write_vtu_series(folder, name, result, fields):
+    """One VTU per output time (vertex cells, the given point fields) and ``name.pvd`` indexing them."""
+    import meshio
+    folder = pathlib.Path(folder)
+    ps = result.particles
+    cells = [("vertex", np.arange(ps.n).reshape(-1, 1))]
+    entries = []
+    for k, t in enumerate(result.times):
+        file = f"{name}_{k:04d}.vtu"
+        data = {"T": result.T[k], "volume": ps.volume, "boundary": ps.is_boundary.astype(np.int8)}
+        data.update({key: value[k] for key, value in fields.items()})
+        with atomic(folder / file) as tmp:
+            meshio.write_points_cells(tmp, _points3(ps.x), cells, point_data=data, file_format="vtu")
+        entries.append(f'    <DataSet timestep="{t!r}" group="" part="0" file={xml.sax.saxutils.quoteattr(file)}/>')
+    with atomic(folder / f"{name}.pvd") as tmp:
+        tmp.write_text('<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1">\n  <Collection>\n'
+                       + "\n".join(entries) + "\n  </Collection>\n</VTKFile>\n")
+    return folder / f"{name}.pvd"
+
+
+def write_npz(path, result, metadata, fields):
+    """Compressed npz: x, volume, boundary, normal, tag, times, T, extra fields, and ``metadata`` as JSON."""
+    ps = result.particles
+    with atomic(path) as tmp:
+        with open(tmp, "wb") as f:
+            np.savez_compressed(f, x=ps.x, volume=ps.volume, boundary=ps.is_boundary, normal=ps.normal,
+                                tag=ps.tag.astype(str), dx=ps.dx, times=result.times, T=result.T,
+                                metadata=json.dumps(metadata), **fields)
+    return path
+
+
+def write_probes(path, probes, times, values):
+    """CSV with a column t and one column a probe (temperature of the nearest particle)."""
+    with atomic(path) as tmp:
+        with open(tmp, "w", newline="") as f:
+            out = csv.writer(f)
+            out.writerow(["t"] + [f"T({', '.join(f'{c:g}' for c in p)})" for p in probes])
+            for t, row in zip(times, values):
+                out.writerow([repr(float(t))] + [repr(float(v)) for v in row])
+    return path
+
+
+def plot_field(path, particles, values, title, label):
+    """PNG of a particle field: a line in 1D, coloured markers in 2D, the mid-plane z slice in 3D."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    x = particles.x
+    fig, ax = plt.subplots(figsize=(6, 4.5), constrained_layout=True)
+    if particles.dim == 1:
+        order = np.argsort(x[:, 0])
+        ax.plot(x[order, 0], values[order], ".-")
+        ax.set_xlabel("x")
+        ax.set_ylabel(label)
+    else:
+        keep = np.ones(len(x), bool) if particles.dim == 2 else \
+            np.abs(x[:, 2] - np.median(x[:, 2])) <= 0.5 * particles.dx
+        size = max(2.0, min(40.0, 2e4 / max(keep.sum(), 1)))
+        sc = ax.scatter(x[keep, 0], x[keep, 1], c=values[keep], s=size, cmap="inferno")
+        fig.colorbar(sc, ax=ax, label=label)
+        ax.set_aspect("equal")
+        ax.set_xlabel("x")
+        ax.set_ylabel("y")
+    ax.set_title(title, fontsize=10)
+    with atomic(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+    return path
+
+
+def write_checkpoint(path, state, fingerprint):
+    """The run state (a dict of arrays) and the case fingerprint, atomically."""
+    with atomic(path) as tmp:
+        with open(tmp, "wb") as f:
+            np.savez(f, fingerprint=fingerprint, **state)
+    return path
+
+
+def read_checkpoint(path, fingerprint):
+    """The state saved by :func:`write_checkpoint`; ValueError if it belongs to another case."""
+    path = pathlib.Path(path)
+    if not path.is_file():
+        raise ValueError(f"--restart: no checkpoint file {str(path)!r}")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            state = {k: data[k] for k in data.files}
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"--restart: {path} is not a sphbc checkpoint ({exc})") from None
+    if str(state.pop("fingerprint", "")) != fingerprint:
+        raise ValueError(f"--restart: {path} was written by a different case; restart with the case it came from")
+    return state

@@ -1,0 +1,312 @@
+"""The sphbc command, TOML case files, outputs, checkpoints and restarts."""
+import csv
+import json
+import os
+import pathlib
+import signal
+import subprocess
+import sys
+import time
+
+import meshio
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+import sphbc
+from sphbc import case as casefile
+from sphbc import cli, io
+
+EXAMPLES = pathlib.Path(__file__).resolve().parents[1] / "examples"
+
+SLAB = """
+name = "slab"
+initial = 1.0
+[geometry]
+type = "line"
+x0 = 0.0
+x1 = 1.0
+dx = 0.05
+[boundary.xmin]
+type = "neumann"
+q = 0.0
+[boundary.xmax]
+type = "robin"
+h = 1.0
+T_inf = 0.0
+[numerics]
+closure = "lsq2"
+integrator = "{integrator}"
+dt = {dt}
+[time]
+t_end = {t_end}
+n_outputs = 4
+[output]
+probes = [[0.0], [1.0]]
+[reference]
+solution = "slab_robin"
+Bi = 1.0
+"""
+
+
+def write_case(tmp_path, integrator="bdf2", dt=0.001, t_end=0.1, text=SLAB):
+    path = tmp_path / "slab.toml"
+    path.write_text(text.format(integrator=integrator, dt=dt, t_end=t_end))
+    return path
+
+
+def test_default_run_writes_outputs_that_read_back(tmp_path, capsys):
+    assert cli.main(["run", "-o", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "plate_robin" in out and "lsq2" in out and "max error" in out
+    data = np.load(tmp_path / "plate_robin.npz")
+    # the same case through the Python API, independently of the command
+    ps = sphbc.geometry.box([0, 0], [1, 1], 0.025)
+    pb = sphbc.HeatProblem(ps, initial=1.0, closure="lsq2", boundary={t: sphbc.Robin(h=2.0) for t in ps.tag_names})
+    times = np.linspace(0.01, 0.1, 10)
+    ref = sphbc.solve(pb, 0.1, integrator="bdf2", dt=0.0005, output_times=times)
+    assert_allclose(data["T"], ref.T, rtol=0, atol=1e-13)
+    assert_allclose(data["times"], times)
+    exact = sphbc.analytic.box_robin(ps.x, 0.1, [0, 0], [1, 1], h=2.0)
+    assert np.abs(data["T"][-1] - exact).max() < 1e-3
+    pvd = (tmp_path / "plate_robin.pvd").read_text()
+    assert pvd.count("<DataSet") == 10
+    for k in (0, 9):
+        mesh = meshio.read(tmp_path / f"plate_robin_{k:04d}.vtu")
+        assert_allclose(mesh.points[:, :2], ps.x)
+        assert np.array_equal(mesh.point_data["T"], data["T"][k])
+        assert_allclose(mesh.point_data["error"], data["T"][k] - data["T_exact"][k], atol=1e-15)
+    meta = json.loads(str(data["metadata"]))
+    assert meta["sphbc_version"] == sphbc.__version__ and 'name = "plate_robin"' in meta["case"]
+    assert meta["stats"]["integrator"] == "bdf2" and meta["errors"][0] < 1e-3
+    with open(tmp_path / "plate_robin_probes.csv") as f:
+        rows = list(csv.reader(f))
+    assert rows[0][0] == "t" and len(rows) - 1 == 200     # one row a step (dt = 0.0005 to 0.1)
+    centre = int(np.argmin(((ps.x - 0.5) ** 2).sum(axis=1)))
+    assert float(rows[-1][1]) == data["T"][-1][centre]
+    for png in ("plate_robin_T.png", "plate_robin_error.png"):
+        assert (tmp_path / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert not list(tmp_path.glob(".*tmp*"))
+
+
+@pytest.mark.parametrize("name", ["slab_robin", "plate_robin", "disc_robin", "insulated_square"])
+def test_example_cases(name, tmp_path, capsys):
+    assert cli.main(["run", str(EXAMPLES / f"{name}.toml"), "-o", str(tmp_path), "-q"]) == 0
+    case = casefile.Case(casefile.read(EXAMPLES / f"{name}.toml"))
+    data = np.load(tmp_path / f"{case.name}.npz")
+    error = np.abs(data["T"][-1] - data["T_exact"][-1]).max()
+    assert error < (2e-2 if name == "plate_robin" else 1e-3)
+
+
+def test_restart_is_bit_identical(tmp_path):
+    path = write_case(tmp_path)
+    full, part = tmp_path / "full", tmp_path / "part"
+    assert cli.main(["run", str(path), "-o", str(full), "-q"]) == 0
+    assert cli.main(["run", str(path), "-o", str(part), "-q", "--stop-after-steps", "37"]) == 0
+    checkpoint = part / "slab.checkpoint.npz"
+    assert checkpoint.is_file() and not (part / "slab.npz").exists()
+    assert cli.main(["run", str(path), "-o", str(part), "-q", "--restart", str(checkpoint)]) == 0
+    a, b = np.load(full / "slab.npz"), np.load(part / "slab.npz")
+    assert np.array_equal(a["T"], b["T"]) and np.array_equal(a["times"], b["times"])
+    assert (full / "slab_probes.csv").read_text() == (part / "slab_probes.csv").read_text()
+
+
+def test_restart_from_another_case_is_refused(tmp_path, capsys):
+    path = write_case(tmp_path)
+    assert cli.main(["run", str(path), "-o", str(tmp_path), "-q", "--stop-after-steps", "3"]) == 0
+    other = write_case(tmp_path / "..", dt=0.002)
+    code = cli.main(["run", str(other), "-o", str(tmp_path), "-q", "--restart", str(tmp_path / "slab.checkpoint.npz")])
+    assert code == 2 and "different case" in capsys.readouterr().err
+
+
+def test_ctrl_c_checkpoints_and_the_restart_finishes_identically(tmp_path):
+    """A real SIGINT: exit code 130, a checkpoint, no half-written file; the restart ends bit-identical."""
+    path = write_case(tmp_path, dt=5e-6, t_end=0.1)       # 20000 steps: a few seconds
+    env = dict(os.environ, SPHBC_NUM_THREADS="1")
+    cmd = [sys.executable, "-m", "sphbc", "run", str(path), "-q"]
+    checkpoint = tmp_path / "a" / "slab.checkpoint.npz"
+    proc = subprocess.Popen(cmd + ["-o", str(tmp_path / "a"), "--checkpoint-every", "0.3"], env=env,
+                            stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    deadline = time.monotonic() + 60
+    while not checkpoint.exists() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)                                   # the run is stepping once it checkpoints
+    proc.send_signal(signal.SIGINT)
+    err = proc.communicate(timeout=60)[1]
+    assert proc.returncode == 130, err
+    assert "--restart" in err
+    state = np.load(checkpoint)
+    assert 0 < int(state["integrator_n_steps"]) < 50000
+    assert not list((tmp_path / "a").glob(".*tmp*")) and not (tmp_path / "a" / "slab.npz").exists()
+    subprocess.run(cmd + ["-o", str(tmp_path / "a"), "--restart", str(checkpoint)], env=env, check=True, timeout=120,
+                   cwd=tmp_path)
+    subprocess.run(cmd + ["-o", str(tmp_path / "b")], env=env, check=True, timeout=120, cwd=tmp_path)
+    assert np.array_equal(np.load(tmp_path / "a" / "slab.npz")["T"], np.load(tmp_path / "b" / "slab.npz")["T"])
+
+
+def test_list_includes_entry_point_plugins(fake_plugin, capsys):
+    assert cli.main(["list"]) == 0
+    out = capsys.readouterr().out
+    assert "fake_gaussian" in out and "fake_fixed_flux" in out and "lsq2" in out
+
+
+def test_verify(capsys, monkeypatch):
+    assert cli.main(["verify"]) == 0
+    assert "10 passed, 0 failed" in capsys.readouterr().out
+    from sphbc import verify
+    monkeypatch.setattr(verify, "CASES", [c[:-1] + (1e-9,) for c in verify.CASES[:2]])
+    assert cli.main(["verify"]) == 1
+    assert "FAIL" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("argv", [["--help"], ["run", "--help"], ["list", "--help"], ["verify", "--help"],
+                                  ["--version"]])
+def test_help_and_version(argv, capsys):
+    with pytest.raises(SystemExit) as exc:
+        cli.main(argv)
+    assert exc.value.code == 0
+    assert "sphbc" in capsys.readouterr().out
+
+
+def test_python_dash_m(tmp_path):
+    out = subprocess.run([sys.executable, "-m", "sphbc", "--version"], capture_output=True, text=True, check=True,
+                         cwd=tmp_path)
+    assert out.stdout.strip() == f"sphbc {sphbc.__version__}"
+
+
+def test_missing_extras_are_named(tmp_path, monkeypatch, capsys):
+    import importlib.util
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "meshio" else real(name, *a))
+    assert cli.main(["run", "-o", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "meshio" in err and "pip install" in err
+
+
+def test_atomic_write_leaves_nothing_on_failure(tmp_path):
+    target = tmp_path / "out.npz"
+    with pytest.raises(RuntimeError):
+        with io.atomic(target) as tmp:
+            tmp.write_bytes(b"half")
+            raise RuntimeError("disk full")
+    assert not target.exists() and not list(tmp_path.iterdir())
+
+
+def test_expressions():
+    f = casefile.expression("1 + 0.5*sin(pi*x) * exp(-t) + maximum(y, 0.2)", 2, "initial")
+    x = np.array([[0.5, 0.1], [0.25, 0.7]])
+    assert_allclose(f(x, 1.0), 1 + 0.5 * np.sin(np.pi * x[:, 0]) * np.exp(-1.0) + np.maximum(x[:, 1], 0.2))
+    assert_allclose(casefile.expression("3", 1, "k")(np.zeros((4, 1))), 3.0)
+
+
+@pytest.mark.parametrize("text,match", [
+    ("__import__('os').system('echo hi')", "only the functions|not allowed"),
+    ("x.__class__", "Attribute is not allowed"),
+    ("[x for x in y]", "not allowed"),
+    ("sin(x", "not a valid expression"),
+    ("sinn(x)", "did you mean 'sin'"),
+    ("z + 1", "unknown name 'z'"),
+    ("'a' * 3", "only numbers"),
+    ("lambda: 1", "not allowed"),
+    ("10**10**10 + x", "not finite"),
+    ("log(x - 5)", "not finite"),
+])
+def test_unsafe_or_bad_expressions(text, match):
+    with pytest.raises(casefile.CaseError, match=match):
+        casefile.expression(text, 2, "source")(np.ones((3, 2)), 0.0)
+
+
+def base_case():
+    return {"geometry": {"type": "box", "lower": [0, 0], "upper": [1, 1], "dx": 0.1},
+            "boundary": {t: {"type": "robin", "h": 1.0} for t in ("xmin", "xmax", "ymin", "ymax")},
+            "time": {"t_end": 0.1}}
+
+
+def edit(section, **values):
+    """A change to the base case: update ``section`` (a dict) or, for a top-level key, set it."""
+    def change(case):
+        if isinstance(case.get(section), dict):
+            case[section].update(values)
+        else:
+            case[section] = values["value"]
+    return change
+
+
+def replace(section, value):
+    def change(case):
+        case[section] = value
+    return change
+
+
+def drop(section, key):
+    def change(case):
+        del case[section][key]
+    return change
+
+
+CASE_ERRORS = [
+    (edit("geometry", perturbb=0.1), "unknown key 'perturbb' in \\[geometry\\]; did you mean 'perturb'"),
+    (replace("geometry", {"type": "boxx"}), "did you mean 'box'"),
+    (drop("geometry", "upper"), "needs the key 'upper'"),
+    (edit("geometry", dx=-0.1), "dx must be positive"),
+    (edit("geometry", dx=1e-5), "about 1e\\+10 particles"),
+    (edit("geometry", perturb=0.6), "eps"),
+    (replace("material", {"conductivty": 1.0}), "did you mean 'conductivity'"),
+    (replace("material", {"conductivity": -1.0}), "positive everywhere"),
+    (drop("boundary", "ymax"), "no condition for the tags \\['ymax'\\]"),
+    (edit("boundary", xmn={"type": "robin"}), "no tag 'xmn'; did you mean 'xmin'"),
+    (edit("boundary", xmin={"type": "robbin"}), "did you mean 'robin'"),
+    (edit("boundary", xmin={"type": "robin", "H": 1.0}), "unknown key 'H'"),
+    (edit("boundary", xmin={"type": "robin", "h": -1.0}), "h must be >= 0"),
+    (edit("boundary", xmin={"h": 1.0}), "must be a table with a 'type'"),
+    (edit("boundary", xmin={"type": "robin", "closure": "lsq3"}), "closure 'lsq3' is unknown"),
+    (replace("numerics", {"integrator": "bdf3"}), "did you mean 'bdf2'"),
+    (replace("numerics", {"hdx": "big"}), "hdx must be a finite number"),
+    (replace("time", {"t_end": 0}), "t_end must be positive"),
+    (replace("time", {}), "needs the key 't_end'"),
+    (replace("time", {"t_end": 1.0, "output_times": [0.5, 0.2]}), "increasing"),
+    (replace("time", {"t_end": 1.0, "n_outputs": 3.5}), "integer"),
+    (replace("output", {"probes": [[0.5]]}), "2 entries"),
+    (replace("reference", {"solution": "box_robbin"}), "did you mean 'box_robin'"),
+    (replace("initial", "sin(pi*q)"), "unknown name 'q'"),
+    (replace("initial", float("nan")), "finite number"),
+    (replace("name", "../etc"), "name"),
+]
+
+
+@pytest.mark.parametrize("change,match", CASE_ERRORS)
+def test_case_validation(change, match):
+    case = base_case()
+    change(case)
+    with pytest.raises(ValueError, match=match):
+        casefile.Case(case)
+
+
+def test_unknown_top_level_section(tmp_path):
+    with pytest.raises(casefile.CaseError, match="did you mean 'time'"):
+        casefile.read(text="timee = 1\n[geometry]\ntype='line'\n[boundary]\n[time]\nt_end=1\n")
+
+
+def test_toml_syntax_error(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[geometry\ntype = 'box'")
+    assert cli.main(["run", str(bad), "-o", str(tmp_path)]) == 2
+    assert "not valid TOML" in capsys.readouterr().err
+    assert cli.main(["run", str(tmp_path / "none.toml")]) == 2
+
+
+def test_particle_file_geometry(tmp_path):
+    ps = sphbc.geometry.box([0, 0], [1, 1], 0.1)
+    np.savez(tmp_path / "p.npz", x=ps.x, volume=ps.volume, boundary=ps.is_boundary, normal=ps.normal,
+             tag=np.array([t if t else "" for t in ps.tag], dtype=str), dx=ps.dx)
+    case = base_case()
+    case["geometry"] = {"type": "file", "path": "p.npz"}
+    case["_base"] = str(tmp_path)
+    loaded = casefile.Case(case).particles
+    assert_allclose(loaded.x, ps.x) and set(loaded.tag_names) == {"xmin", "xmax", "ymin", "ymax", } | set()
+    with open(tmp_path / "p.csv", "w") as f:
+        f.write("x,y,volume,boundary,nx,ny,tag\n")
+        for i in range(ps.n):
+            f.write(f"{ps.x[i,0]},{ps.x[i,1]},{ps.volume[i]},{int(ps.is_boundary[i])},{ps.normal[i,0]},"
+                    f"{ps.normal[i,1]},{ps.tag[i].split('+')[0]}\n")
+    case["geometry"] = {"type": "file", "path": "p.csv", "dx": 0.1}
+    assert casefile.Case(case).particles.n == ps.n
