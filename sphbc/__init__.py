@@ -5,7 +5,7 @@ Esmaili Sikarudi & Nikseresht, Comput. Phys. Commun. 198 (2016) 1-11, or its com
 """
 from . import analytic, geometry
 from .boundary import BoundaryCondition, Closure, Dirichlet, Neumann, Robin
-from .integrators import Integrator
+from .integrators import Integrator, StabilityError
 from .kernels import Kernel
 from .neighbours import find_neighbours
 from .operators import Laplacian, laplacian
@@ -15,5 +15,5 @@ from .solver import HeatProblem, Result, solve, solve_steady
 
 __version__ = "0.1.0"
 __all__ = ["BoundaryCondition", "Closure", "Dirichlet", "HeatProblem", "Integrator", "Kernel", "Laplacian",
-           "Neumann", "ParticleSet", "Result", "Robin", "analytic", "available", "find_neighbours", "geometry",
+           "Neumann", "ParticleSet", "Result", "Robin", "StabilityError", "analytic", "available", "find_neighbours", "geometry",
            "get", "laplacian", "register", "solve", "solve_steady", "__version__"]

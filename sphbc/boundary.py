@@ -193,43 +193,53 @@ class Faces:
 class Closure(abc.ABC):
     """Plug-in base: rows T_b = sum_j P_bj T_j + sum_f G_bf g_bf over interior neighbours.
 
-    Subclasses implement ``rows(build, boundary, faces) -> (indptr, indices, data, G)`` where
-    ``build(boundary, factor)`` returns the :class:`Stencil` (``factor`` widens the support) and
-    ``faces`` the :class:`Faces` of those particles. ``min_neighbours`` is checked by the base.
+    Subclasses implement ``fit(stencil, faces, **options) -> (data (nnz,), G (nb, F), ok (nb,))`` for the
+    :class:`Stencil` and :class:`Faces` of some boundary particles; ``ok`` marks the rows whose local
+    problem was well posed. The base tries ``attempts`` in turn (a support ``factor`` and the options for
+    ``fit``) on the rows still failing, so a particle with too few neighbours gets a wider support.
     """
 
     name = None
-    min_neighbours = 1
     planar_only = False
+    attempts = ({"factor": 1.0}, {"factor": 1.5}, {"factor": 2.0})
 
     @abc.abstractmethod
-    def rows(self, build, boundary, faces):
-        """Closure rows of the boundary particles ``boundary``."""
+    def fit(self, st, faces, **options):
+        """(data, G, ok) of the closure rows of the stencil's boundary particles."""
 
-    def check_neighbours(self, st, dim):
-        need = self.min_neighbours if isinstance(self.min_neighbours, int) else self.min_neighbours(dim)
-        few = np.flatnonzero(st.counts() < need)
-        if few.size:
-            b = int(st.boundary[few[0]])
-            raise ValueError(f"closure {self.name!r}: boundary particle {b} has {int(st.counts()[few[0]])} interior "
-                             f"neighbours, it needs at least {need}; increase hdx or refine the particles "
-                             f"({few.size} particles affected)")
+    def rows(self, build, boundary, faces):
+        """(indptr, indices, data, G) for ``boundary``; ``build(particles, factor)`` makes a Stencil."""
+        todo, parts = np.arange(len(boundary)), []
+        for attempt in self.attempts:
+            options = dict(attempt)
+            factor = options.pop("factor")
+            st = build(boundary[todo], factor)
+            data, G, ok = self.fit(st, faces.take(todo), **options)
+            if not parts and ok.all():
+                return st.indptr, st.indices, data, G
+            parts.append((st, data, G, ok))
+            todo = todo[~ok]
+            if not todo.size:
+                return _merge(boundary, parts)
+        raise ValueError(f"closure {self.name!r}: boundary particle {boundary[todo[0]]} has too few interior "
+                         f"neighbours for a well-posed closure, even with a {factor}x wider support "
+                         f"({todo.size} particles affected); increase hdx or refine the particles")
 
 
 class NormalClosure(Closure):
     """A closure along one (combined) normal: subclasses implement ``normal_rows(st, n, a)``."""
 
+    min_neighbours = 1
+
     @abc.abstractmethod
     def normal_rows(self, st, n, a):
-        """(data (nnz,), G (nb,)) for unit normals n (nb, d) and n.grad T = a T + g."""
+        """(data (nnz,), G (nb,), ok (nb,)) for unit normals n (nb, d) and n.grad T = a T + g."""
 
-    def rows(self, build, boundary, faces):
-        st = build(boundary)
-        self.check_neighbours(st, faces.normal.shape[2])
+    def fit(self, st, faces):
         total = (faces.normal * faces.active[..., None]).sum(axis=1)
         length = np.linalg.norm(total, axis=1)
-        data, G = self.normal_rows(st, total / length[:, None], (faces.a * faces.active).sum(axis=1) / length)
-        return st.indptr, st.indices, data, (G / length)[:, None] * faces.active
+        data, G, ok = self.normal_rows(st, total / length[:, None], (faces.a * faces.active).sum(axis=1) / length)
+        return data, (G / length)[:, None] * faces.active, ok & (st.counts() >= self.min_neighbours)
 
 
 @register("closure")
@@ -245,16 +255,18 @@ class Esmaili(NormalClosure):
     name = "esmaili"
 
     def coefficients(self, st, n):
-        """c_j = V_j n . grad_b W_bj, grad_b W_bj = W'(r) (x_b - x_j)/r."""
+        """(c_j, ok): c_j = V_j n . grad_b W_bj with grad_b W_bj = W'(r) (x_b - x_j)/r."""
         nj = np.repeat(n, st.counts(), axis=0)
-        return -st.volume * st.dW / st.r * np.einsum("pd,pd->p", st.offset, nj)
+        return -st.volume * st.dW / st.r * np.einsum("pd,pd->p", st.offset, nj), np.ones(len(n), bool)
 
     def normal_rows(self, st, n, a):
-        c = self.coefficients(st, n)
+        c, ok = self.coefficients(st, n)
         s = np.einsum("pd,pd->p", st.offset, np.repeat(n, st.counts(), axis=0))
         S = st.sum(c * s)
         D = st.sum(c) + S * a
-        return c / np.repeat(D, st.counts()), -S / D
+        ok = ok & (D != 0)
+        D = np.where(ok, D, 1.0)
+        return c / np.repeat(D, st.counts()), -S / D, ok
 
 
 @register("closure")
@@ -263,21 +275,17 @@ class EsmailiCorrected(Esmaili):
     :math:`M_b = \sum_j V_j \nabla_b W_{bj}\otimes(x_j - x_b)`: exact for every linear field."""
 
     name = "esmaili_corrected"
-
-    @staticmethod
-    def min_neighbours(dim):
-        return dim
+    max_condition = 1e10
 
     def coefficients(self, st, n):
+        """(c_j, ok); ok is False where M_b is singular (the neighbours do not span the space)."""
         grad = (-st.dW / st.r)[:, None] * st.offset * st.volume[:, None]       # V_j grad_b W_bj
         M = st.sum(np.einsum("pa,pb->pab", grad, st.offset))
-        cond = np.linalg.cond(M * (st.h ** 2)[:, None, None] if M.shape[1] > 1 else M)
-        bad = np.flatnonzero(~np.isfinite(cond) | (cond > 1e10))
-        if bad.size:
-            raise ValueError(f"closure {self.name!r}: the gradient matrix of boundary particle {st.boundary[bad[0]]} "
-                             f"is singular (its interior neighbours do not span the space); increase hdx")
+        cond = np.linalg.cond(M) if len(M) else np.zeros(0)
+        ok = np.isfinite(cond) & (cond < self.max_condition)
+        M[~ok] = np.eye(M.shape[1])
         y = np.linalg.solve(M, n[..., None])[..., 0]
-        return np.einsum("pd,pd->p", grad, np.repeat(y, st.counts(), axis=0))
+        return np.einsum("pd,pd->p", grad, np.repeat(y, st.counts(), axis=0)), ok
 
 
 @register("closure")
@@ -294,7 +302,9 @@ class MLS1D(NormalClosure):
         s = np.einsum("pd,pd->p", st.offset, np.repeat(n, st.counts(), axis=0))
         u = 1 + np.repeat(a, st.counts()) * s
         den = st.sum(st.W * u * u)
-        return st.W * u / np.repeat(den, st.counts()), -st.sum(st.W * u * s) / den
+        ok = den > 0
+        den = np.where(ok, den, 1.0)
+        return st.W * u / np.repeat(den, st.counts()), -st.sum(st.W * u * s) / den, ok
 
 
 @register("closure")
@@ -314,8 +324,10 @@ class Ghost(NormalClosure):
     def normal_rows(self, st, n, a):
         d = -np.einsum("pd,pd->p", st.offset, np.repeat(n, st.counts(), axis=0))
         omega = st.volume * st.W
-        scale = np.repeat(st.sum(omega), st.counts()) * (1 - np.repeat(a, st.counts()) * d)
-        return omega / scale, st.sum(omega * d / scale)
+        total = st.sum(omega)
+        ok = total > 0
+        scale = np.repeat(np.where(ok, total, 1.0), st.counts()) * (1 - np.repeat(a, st.counts()) * d)
+        return omega / scale, st.sum(omega * d / scale), ok
 
 
 def _monomials(s, degree):
@@ -337,11 +349,12 @@ class LSQ2(Closure):
     """
 
     name = "lsq2"
-    widen = 1.5
     max_condition = 1e10
+    attempts = ({"factor": 1.0, "degree": 2}, {"factor": 1.5, "degree": 2}, {"factor": 1.5, "degree": 1},
+                {"factor": 2.0, "degree": 1})
 
-    def _fit(self, st, faces, degree):
-        """(data, G, ok) of constrained fits of ``degree`` for every row of the stencil."""
+    def fit(self, st, faces, degree):
+        """(data, G, ok) of the constrained fits of ``degree`` for every row of the stencil."""
         counts = st.counts()
         nb, kmax = len(st.boundary), max(int(counts.max(initial=0)), 1)
         slot = np.arange(len(st.indices)) - np.repeat(st.indptr[:-1], counts)
@@ -351,9 +364,8 @@ class LSQ2(Closure):
         w[st.row, slot] = st.W / st.W.max(initial=1.0)
         phi = _monomials(s, degree) * (w > 0)[..., None]
         m, F = phi.shape[2], faces.a.shape[1]
-        normal_matrix = np.einsum("bk,bki,bkj->bij", w, phi, phi)
         kkt = np.zeros((nb, m + F, m + F))
-        kkt[:, :m, :m] = normal_matrix
+        kkt[:, :m, :m] = np.einsum("bk,bki,bkj->bij", w, phi, phi)
         C = np.zeros((nb, F, m))
         C[:, :, 0] = -faces.a * st.h[:, None]
         C[:, :, 1:1 + faces.normal.shape[2]] = faces.normal
@@ -361,7 +373,7 @@ class LSQ2(Closure):
         kkt[:, :m, m:] = np.swapaxes(C, 1, 2)
         kkt[:, m:, :m] = C
         kkt[:, m:, m:] = np.eye(F) * ~faces.active[:, None, :]
-        cond = np.linalg.cond(kkt)
+        cond = np.linalg.cond(kkt) if nb else np.zeros(0)
         ok = np.isfinite(cond) & (cond < self.max_condition) & (counts >= m - faces.active.sum(axis=1))
         e0 = np.zeros((nb, m + F))
         e0[:, 0] = 1.0
@@ -371,35 +383,26 @@ class LSQ2(Closure):
         G = z[:, m:] * st.h[:, None] * faces.active
         return data, G, ok
 
-    def rows(self, build, boundary, faces):
-        st = build(boundary)
-        data, G, ok = self._fit(st, faces, 2)
-        if ok.all():
-            return st.indptr, st.indices, data, G
-        parts = [(boundary[ok], st, data, G, ok)]
-        todo = np.flatnonzero(~ok)
-        for degree in (2, 1):
-            if not todo.size:
-                break
-            wide = build(boundary[todo], self.widen)
-            d2, G2, ok2 = self._fit(wide, faces.take(todo), degree)
-            parts.append((boundary[todo][ok2], wide, d2, G2, ok2))
-            todo = todo[~ok2]
-        if todo.size:
-            raise ValueError(f"closure 'lsq2': boundary particle {boundary[todo[0]]} has too few interior neighbours "
-                             f"for a well-posed fit, even linear with a {self.widen}x wider support "
-                             f"({todo.size} particles affected); increase hdx or refine the particles")
-        return _merge(boundary, parts)
+
+def _segments(indptr, rows):
+    """Positions in a CSR of the entries of ``rows``, concatenated, and the row lengths."""
+    counts = indptr[rows + 1] - indptr[rows]
+    starts = np.repeat(indptr[rows] - np.concatenate([[0], np.cumsum(counts)[:-1]]), counts)
+    return np.arange(counts.sum()) + starts, counts
 
 
 def _merge(boundary, parts):
-    """Join closure rows computed for subsets (rows where ``ok``) back in the order of ``boundary``."""
-    position = {int(b): k for k, b in enumerate(boundary)}
-    rows = [None] * len(boundary)
-    for done, st, data, G, ok in parts:
-        for local in np.flatnonzero(ok):
-            lo, hi = st.indptr[local], st.indptr[local + 1]
-            rows[position[int(st.boundary[local])]] = (st.indices[lo:hi], data[lo:hi], G[local])
-    indptr = np.concatenate([[0], np.cumsum([len(r[0]) for r in rows])]).astype(np.int64)
-    return (indptr, np.concatenate([r[0] for r in rows]), np.concatenate([r[1] for r in rows]),
-            np.stack([r[2] for r in rows]))
+    """Join closure rows fitted for subsets (the rows where ``ok``) back in the order of ``boundary``."""
+    order = np.argsort(boundary)
+    position, indices, data, lengths, G = [], [], [], [], []
+    for st, d, g, ok in parts:
+        rows = np.flatnonzero(ok)
+        take, counts = _segments(st.indptr, rows)
+        position.append(order[np.searchsorted(boundary[order], st.boundary[rows])])
+        indices.append(st.indices[take]), data.append(d[take]), lengths.append(counts), G.append(g[rows])
+    position, lengths = np.concatenate(position), np.concatenate(lengths)
+    rank = np.argsort(position)
+    indptr = np.concatenate([[0], np.cumsum(lengths[rank])]).astype(np.int64)
+    joined_ptr = np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64)
+    take, _ = _segments(joined_ptr, rank)
+    return indptr, np.concatenate(indices)[take], np.concatenate(data)[take], np.concatenate(G)[rank]

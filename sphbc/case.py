@@ -98,6 +98,15 @@ def _check_keys(table, allowed, where, required=()):
             raise CaseError(f"[{where}] needs the key {key!r}")
 
 
+def _choice(value, options, key):
+    """``value`` if it is one of the names ``options``; else CaseError with the closest name."""
+    if not isinstance(value, str) or value not in options:
+        hint = difflib.get_close_matches(value, options, n=1) if isinstance(value, str) else []
+        raise CaseError(f"{key} {value!r} is unknown" + (f"; did you mean {hint[0]!r}?" if hint else "")
+                        + f" (available: {', '.join(options)})")
+    return value
+
+
 def _number(value, key, positive=False, integer=False):
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
         raise CaseError(f"{key} must be a finite number; got {value!r}")
@@ -183,11 +192,7 @@ def _particle_estimate(kind, table):
 def build_particles(table, base=pathlib.Path(".")):
     _check_keys(table, {"type", "perturb", "seed", "x0", "x1", "dx", "lower", "upper", "center", "radius",
                         "r_inner", "r_outer", "path"}, "geometry", required=("type",))
-    kind = table["type"]
-    if kind not in GEOMETRY_KEYS:
-        hint = difflib.get_close_matches(str(kind), GEOMETRY_KEYS, n=1)
-        raise CaseError(f"geometry.type {kind!r} is unknown" + (f"; did you mean {hint[0]!r}?" if hint else "")
-                        + f" (one of {', '.join(GEOMETRY_KEYS)})")
+    kind = _choice(table["type"], list(GEOMETRY_KEYS), "geometry.type")
     needed = GEOMETRY_KEYS[kind]
     extra = set(table) - set(needed) - {"type", "perturb", "seed"} - ({"dx"} if kind == "file" else set())
     if extra:
@@ -240,16 +245,12 @@ def build_condition(name, table, dim):
     where = f"boundary.{name}"
     if not isinstance(table, dict) or "type" not in table:
         raise CaseError(f"[{where}] must be a table with a 'type' (one of {', '.join(available('boundary_condition'))})")
-    kind = table["type"]
-    if kind not in available("boundary_condition"):
-        hint = difflib.get_close_matches(str(kind), available("boundary_condition"), n=1)
-        raise CaseError(f"{where}.type {kind!r} is unknown" + (f"; did you mean {hint[0]!r}?" if hint else "")
-                        + f" (available: {', '.join(available('boundary_condition'))})")
+    kind = _choice(table["type"], available("boundary_condition"), f"{where}.type")
     params = {k: v for k, v in table.items() if k != "type"}
     if kind in BUILT_IN_CONDITIONS:
         _check_keys(params, set(BUILT_IN_CONDITIONS[kind]) | {"closure"}, where)
-    if "closure" in params and params["closure"] not in available("closure"):
-        raise CaseError(f"{where}.closure {params['closure']!r} is unknown; available: {', '.join(available('closure'))}")
+    if "closure" in params:
+        _choice(params["closure"], available("closure"), f"{where}.closure")
     kwargs = {k: (v if k == "closure" else _value(v, dim, f"{where}.{k}")) for k, v in params.items()}
     try:
         return get("boundary_condition", kind, **kwargs)
@@ -297,12 +298,9 @@ class Case:
                  ("conductivity", "density", "heat_capacity")}
         numerics = case.get("numerics", {})
         _check_keys(numerics, {"kernel", "hdx", "laplacian", "closure", "integrator", "dt"}, "numerics")
-        for kind, key in (("kernel", "kernel"), ("laplacian", "laplacian"), ("closure", "closure"),
-                          ("integrator", "integrator")):
-            if key in numerics and numerics[key] not in available(kind):
-                hint = difflib.get_close_matches(str(numerics[key]), available(kind), n=1)
-                raise CaseError(f"numerics.{key} {numerics[key]!r} is unknown" + (f"; did you mean {hint[0]!r}?"
-                                if hint else "") + f" (available: {', '.join(available(kind))})")
+        for kind in ("kernel", "laplacian", "closure", "integrator"):
+            if kind in numerics:
+                _choice(numerics[kind], available(kind), f"numerics.{kind}")
         boundary = case["boundary"]
         if not isinstance(boundary, dict):
             raise CaseError("[boundary] must hold one table per boundary tag, e.g. [boundary.xmin]")
@@ -371,11 +369,7 @@ class Case:
             return None
         _check_keys(table, {"solution"} | {k for _, keys in REFERENCES.values() for k in keys}, "reference",
                     required=("solution",))
-        name = table["solution"]
-        if name not in REFERENCES:
-            hint = difflib.get_close_matches(str(name), REFERENCES, n=1)
-            raise CaseError(f"reference.solution {name!r} is unknown" + (f"; did you mean {hint[0]!r}?" if hint
-                            else "") + f" (one of {', '.join(REFERENCES)})")
+        name = _choice(table["solution"], list(REFERENCES), "reference.solution")
         fn, keys = REFERENCES[name]
         extra = set(table) - {"solution"} - set(keys)
         if extra:

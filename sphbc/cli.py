@@ -13,6 +13,7 @@ import numpy as np
 from . import __version__, io
 from .case import Case, CaseError, read
 from .registry import GROUPS, available
+from .integrators import StabilityError
 from .solver import Simulation
 
 log = logging.getLogger("sphbc")
@@ -40,7 +41,8 @@ class Run:
 
     def checkpoint(self):
         state = self.sim.state()
-        state.update(probe_t=np.array(self.probe_t), probe_T=np.array(self.probe_T).reshape(-1, len(self.probe_index)))
+        state.update(probe_t=np.array(self.probe_t),
+                     probe_T=np.array(self.probe_T).reshape(len(self.probe_t), len(self.probe_index)))
         io.write_checkpoint(self.checkpoint_path, state, self.fingerprint)
         self.last_checkpoint = time.monotonic()
         log.info("checkpoint %s at t = %.6g", self.checkpoint_path, self.sim.integrator.t)
@@ -59,8 +61,8 @@ class Run:
         bar = self._progress()
         try:
             done = self.sim.advance(max_steps=max_steps, on_step=lambda sim: self._on_step(sim, bar))
-        except KeyboardInterrupt:
-            self.checkpoint()
+        except (KeyboardInterrupt, StabilityError):
+            self.checkpoint()          # the last good state: a bad step is never committed
             raise
         finally:
             if bar is not None:
@@ -132,6 +134,9 @@ def command_run(args):
         print(f"\ninterrupted at t = {run.sim.integrator.t:.6g}; continue with: sphbc run "
               f"{args.case or ''} --restart {run.checkpoint_path}".replace("  ", " "), file=sys.stderr)
         return 130
+    except StabilityError as exc:
+        raise StabilityError(f"{exc}. The last good state (t = {run.sim.integrator.t:.6g}) is in "
+                             f"{run.checkpoint_path}") from None
     if not done:
         print(f"stopped after {args.stop_after_steps} steps; checkpoint {run.checkpoint_path}", file=sys.stderr)
         return 0
@@ -197,7 +202,7 @@ def main(argv=None):
     signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         return args.handler(args)
-    except (CaseError, ValueError, FloatingPointError) as exc:
+    except ValueError as exc:            # CaseError and StabilityError included
         print(f"sphbc: error: {exc}", file=sys.stderr)
         return 2
 

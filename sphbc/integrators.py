@@ -13,6 +13,14 @@ from scipy.sparse.linalg import ArpackError, ArpackNoConvergence, eigs, expm_mul
 from .registry import register
 
 
+class StabilityError(FloatingPointError, ValueError):
+    """A time step produced non-finite values or left the maximum-principle bounds.
+
+    Both a FloatingPointError (what happened) and a ValueError (the input, usually dt, hdx or a normal,
+    is what to change).
+    """
+
+
 class Integrator(abc.ABC):
     """Plug-in base for time integrators.
 
@@ -20,7 +28,7 @@ class Integrator(abc.ABC):
 
     1. set the class attributes ``name``, ``order`` (nominal order) and ``explicit``;
     2. implement ``_step_impl(t, y, dt) -> y_new`` using ``self.system`` (``matrix(t)``,
-       ``forcing(t)``, ``rhs(t, y)``);
+       ``forcing(t)``, ``rhs(t, y)``); ``step`` rejects a non-finite result with :class:`StabilityError`;
     3. explicit schemes may override ``stability_limit()`` (the largest stable dt).
 
     Parameters
@@ -41,22 +49,25 @@ class Integrator(abc.ABC):
         self.t = float(t0)
         self.dt = dt
         self.n_steps = 0
+        self.validator = None    # callable(y, t, step) raising on a bad state; called before y is committed
 
     @abc.abstractmethod
     def _step_impl(self, t, y, dt):
         """Return y at t + dt."""
 
     def step(self, dt=None):
-        """Advance one step of ``dt`` (default ``self.dt``); raise FloatingPointError on non-finite values."""
+        """Advance one step of ``dt`` (default ``self.dt``); :class:`StabilityError` on a bad new state."""
         dt = self.dt if dt is None else dt
         with np.errstate(over="ignore", invalid="ignore"):   # reported below, with the step and the cause
             y = self._step_impl(self.t, self.y, dt)
         bad = np.flatnonzero(~np.isfinite(y))
         if bad.size:
-            raise FloatingPointError(
+            raise StabilityError(
                 f"{self.name}: non-finite temperature at step {self.n_steps + 1}, t={self.t + dt:.6g}, "
                 f"interior unknown {bad[0]}; dt={dt:.3g} is probably too large for this operator, or a particle "
                 f"has too few neighbours")
+        if self.validator is not None:
+            self.validator(y, self.t + dt, self.n_steps + 1)
         self.y, self.t, self.n_steps = y, self.t + dt, self.n_steps + 1
         return y
 

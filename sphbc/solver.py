@@ -15,6 +15,7 @@ from scipy.sparse.linalg import spsolve
 
 from . import operators
 from .boundary import BoundaryCondition, Faces, StencilBuilder
+from .integrators import StabilityError
 from .parallel import resolve_threads
 from .particles import ParticleSet
 from .registry import get
@@ -335,6 +336,23 @@ class Simulation:
         self.interval, self.step_in_interval = 0, 0
         self.outputs = []
         self.run_seconds = 0.0
+        self.bounds = temperature_bounds(problem)
+        integ.validator = self._check_bounds
+
+    def _check_bounds(self, y, t, step):
+        """Stop at the first step that leaves the maximum-principle bounds (see :func:`temperature_bounds`)."""
+        if self.bounds is None:
+            return
+        lo, hi = self.bounds
+        outside = np.maximum(lo - y, y - hi)
+        k = int(np.argmax(outside))
+        if outside[k] > 0:
+            i = int(self.system.interior[k])
+            raise StabilityError(
+                f"{self.integrator.name}: T = {y[k]:.6g} at particle {i} (x = {self.problem.particles.x[i]}) at step "
+                f"{step}, t = {t:.6g}, leaves [{lo:.6g}, {hi:.6g}], the range of the initial, boundary and ambient "
+                f"temperatures (plus 5 %); likely causes: dt too large, too few neighbours (increase hdx) or a wrong "
+                f"boundary normal")
 
     def schedule(self, k):
         """(number of steps, step size) of output interval k."""
@@ -403,6 +421,33 @@ class Simulation:
         self.interval, self.step_in_interval = int(state["interval"]), int(state["step_in_interval"])
         self.outputs = list(state["outputs"])
         self.run_seconds = float(state["run_seconds"])
+
+
+def temperature_bounds(problem, margin=0.05):
+    """(lo, hi) that a source-free solution must stay within, or None where no such bound holds.
+
+    With no source, insulated or convective (Robin) flux conditions, Dirichlet values and time-independent
+    data, the maximum principle keeps T within the range of the initial, boundary and ambient
+    temperatures. The bound is widened by ``margin`` times that range: the corrected operators are not
+    monotone and may overshoot slightly, a blow-up grows far beyond it.
+    """
+    pb = problem
+    if pb.source is not None or any(bc.time_dependent or bc.time_dependent_data for bc in pb.boundary.values()):
+        return None
+    ps = pb.particles
+    values = [pb.initial[ps.interior]]
+    for tag, bc in pb.boundary.items():
+        idx = ps.face_particle[ps.face_tag == tag]
+        alpha, beta, gamma = (np.broadcast_to(np.asarray(c, float), idx.shape)
+                              for c in bc.coefficients(ps.x[idx], 0.0, pb.conductivity[idx], idx))
+        fixed = alpha != 0
+        if np.any(~fixed & (gamma != 0)):
+            return None                    # a prescribed non-zero flux adds or removes heat: no bound
+        values.append(gamma[fixed] / alpha[fixed])
+    values = np.concatenate(values)
+    lo, hi = values.min(), values.max()
+    pad = margin * max(hi - lo, 1e-12 * max(abs(lo), abs(hi), 1.0))
+    return lo - pad, hi + pad
 
 
 def solve(problem, t_end, integrator="backward_euler", dt=None, output_times=None):

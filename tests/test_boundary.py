@@ -241,11 +241,31 @@ def test_bad_data_at_run_time():
 
 
 def test_too_few_neighbours():
-    ps = sphbc.geometry.box([0, 0], [1, 1], 0.1)     # hdx = 0.8: a corner sees one interior particle
-    pb = sphbc.HeatProblem(ps, hdx=0.8, closure="esmaili_corrected",
-                           boundary={t: sphbc.Robin(h=1.0) for t in ps.tag_names})
-    with pytest.raises(ValueError, match="boundary particle \\d+ has \\d+ interior neighbours.*increase hdx"):
-        pb.system()
+    """A boundary particle that no interior particle reaches, even with a 2x wider support: a clear error.
+    (Particles with a few neighbours too few get a wider support instead: see the 3D corner tests.)"""
+    x = np.concatenate([[0.0], np.arange(0.5, 1.0001, 0.05)])
+    boundary = np.zeros(len(x), bool)
+    boundary[[0, -1]] = True
+    ps = sphbc.ParticleSet(x[:, None], 0.05, boundary=boundary, normals=np.where(x < 0.5, -1.0, 1.0)[:, None],
+                           tags=np.where(x < 0.5, "xmin", "xmax"), dx=0.05)
+    for closure in CLOSURES:
+        pb = sphbc.HeatProblem(ps, closure=closure, boundary={"xmin": sphbc.Robin(h=1.0), "xmax": sphbc.Robin(h=1.0)})
+        with pytest.raises(ValueError, match="boundary particle 0 has too few interior neighbours.*increase hdx"):
+            pb.system()
+
+
+def test_sparse_corners_get_a_wider_support():
+    """At hdx = 1.2 a cube corner sees one interior particle: esmaili_corrected needs three, so it widens."""
+    ps = sphbc.geometry.box([0, 0, 0], [1, 1, 1], 0.25)
+    rng = np.random.default_rng(0)
+    g = rng.normal(size=3)
+    T = ps.x @ g + 1.0
+    conditions = {}
+    for tag in ps.tag_names:
+        normal = ps.face_normal[ps.face_tag == tag][0]
+        conditions[tag] = sphbc.Neumann(q=-(g @ normal))
+    system = sphbc.HeatProblem(ps, closure="esmaili_corrected", boundary=conditions).system()
+    assert_allclose(system.expand(T[system.interior], 0.0), T, atol=1e-12)
 
 
 def test_mixed_closures_at_a_corner_are_rejected():

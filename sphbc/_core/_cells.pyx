@@ -132,11 +132,12 @@ cdef Grid make_grid(const float64_t[:, ::1] xq, const float64_t[::1] rq,
         scan(x, rx, lo, hi, &size, &uniform, 0.0)
         scan(xq, rq, lo, hi, &size, &uniform, 0.0)
     extent = np.array([max(hi[a] - lo[a], 0.0) for a in range(dim)])
-    cells = np.floor(extent / size) + 1
+    if not np.isfinite(extent).all():
+        raise ValueError("the particle coordinates span more than the float range; rescale them")
     cap = 4.0 * (x.shape[0] + xq.shape[0]) + 64
-    if np.prod(cells) > cap:   # sparse, spread-out input: coarser cells, same pairs
-        size *= (np.prod(cells) / cap) ** (1.0 / dim)
-        cells = np.floor(extent / size) + 1
+    while np.prod(np.floor(extent / size) + 1) > cap:   # sparse, spread-out input: coarser cells, same pairs
+        size *= 2.0
+    cells = np.floor(extent / size) + 1
     g.inv_size = 1.0 / size
     for a in range(3):
         g.lo[a] = lo[a] if a < dim else 0.0

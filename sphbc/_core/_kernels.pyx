@@ -32,22 +32,19 @@ cdef class CKernel:
 
     def w_array(self, q):
         """w(q) elementwise through the C path (for tests against the numpy reference)."""
-        cdef float64_t[::1] qv = np.ascontiguousarray(q, dtype=np.float64).ravel()
-        out = np.empty(qv.shape[0])
-        cdef float64_t[::1] o = out
-        cdef Py_ssize_t i
-        for i in range(qv.shape[0]):
-            o[i] = self.w(qv[i])
-        return out.reshape(np.shape(q))
+        return self._elementwise(q, False)
 
     def dw_dq_array(self, q):
         """dw/dq(q) elementwise through the C path."""
+        return self._elementwise(q, True)
+
+    def _elementwise(self, q, bint derivative):
         cdef float64_t[::1] qv = np.ascontiguousarray(q, dtype=np.float64).ravel()
         out = np.empty(qv.shape[0])
         cdef float64_t[::1] o = out
         cdef Py_ssize_t i
         for i in range(qv.shape[0]):
-            o[i] = self.dw_dq(qv[i])
+            o[i] = self.dw_dq(qv[i]) if derivative else self.w(qv[i])
         return out.reshape(np.shape(q))
 
 

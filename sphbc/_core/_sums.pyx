@@ -103,12 +103,17 @@ cdef class PairOperator:
     cdef int row(self, offset_t r, float64_t* w, float64_t* work) noexcept nogil:
         return 0
 
-    cdef inline void offsets(self, offset_t r, float64_t* s, offset_t j, float64_t inv_h) noexcept nogil:
-        """s = (x_j - x_i) / h_i for the particle i of row r."""
+    cdef inline float64_t pair(self, offset_t r, offset_t p, float64_t* s, float64_t* length) noexcept nogil:
+        """For pair p of row r (particles i, j): s = (x_j - x_i)/h_i, *length = |s|;
+        returns c = -V_j W'(r_ij) / r_ij (>= 0), the weight of x_ij . grad_i W_ij / r^2 times V_j."""
         cdef int a
-        cdef offset_t i = self.rows[r]
+        cdef offset_t i = self.rows[r], j = self.indices[p]
+        cdef float64_t inv_h = 1.0 / self.h[i], norm = 0.0
         for a in range(self.dim):
             s[a] = (self.x[j, a] - self.x[i, a]) * inv_h
+            norm = norm + s[a] * s[a]
+        length[0] = sqrt(norm)
+        return -self.V[j] * self.dwdr[p] / (length[0] * self.h[i])
 
 
 cdef class Brookshaw(PairOperator):
@@ -135,7 +140,7 @@ cdef class Consistent(PairOperator):
 
     cdef int row(self, offset_t r, float64_t* w, float64_t* work) noexcept nogil:
         cdef int d = self.dim, m = d + d * (d + 1) // 2, nrhs = d + 1, a, b, slot, q, n
-        cdef offset_t i = self.rows[r], start = self.indptr[r], j
+        cdef offset_t i = self.rows[r], start = self.indptr[r]
         cdef float64_t* At = work
         cdef float64_t* Y = work + m * m
         cdef float64_t* psi = Y + m * nrhs
@@ -149,13 +154,7 @@ cdef class Consistent(PairOperator):
         for a in range(m * nrhs):
             Y[a] = 0.0
         for q in range(n):
-            j = self.indices[start + q]
-            self.offsets(r, s, j, inv_h)
-            rr = 0.0
-            for a in range(d):
-                rr = rr + s[a] * s[a]
-            rr = sqrt(rr) * self.h[i]
-            c = -self.V[j] * self.dwdr[start + q] / rr
+            c = self.pair(r, start + q, s, &rr)
             slot = d
             for a in range(d):
                 phi[a] = s[a]
@@ -202,7 +201,7 @@ cdef class FatehiManzari(PairOperator):
 
     cdef int row(self, offset_t r, float64_t* w, float64_t* work) noexcept nogil:
         cdef int d = self.dim, ns = d * (d + 1) // 2, a, b, slot, q, n
-        cdef offset_t i = self.rows[r], start = self.indptr[r], j
+        cdef offset_t i = self.rows[r], start = self.indptr[r]
         cdef float64_t* M = work
         cdef float64_t* Minv = M + d * d
         cdef float64_t* Q = Minv + d * d
@@ -222,13 +221,7 @@ cdef class FatehiManzari(PairOperator):
         for a in range(ns * ns):
             Q[a] = 0.0
         for q in range(n):
-            j = self.indices[start + q]
-            self.offsets(r, s, j, inv_h)
-            rr = 0.0
-            for a in range(d):
-                rr = rr + s[a] * s[a]
-            rr = sqrt(rr)
-            c = -self.V[j] * self.dwdr[start + q] / (rr * self.h[i])
+            c = self.pair(r, start + q, s, &rr)
             pair[q * (d + 2)] = c
             pair[q * (d + 2) + 1] = rr
             slot = d
