@@ -127,9 +127,12 @@ def _vector(value, key, dim=None):
 
 
 def _value(value, dim, key):
-    """A number stays a number; a string becomes an expression f(x, t)."""
+    """A number stays a number; a string becomes an expression f(x, t), or a number if it is constant
+    (so that, for example, a constant Robin h keeps the operator time-independent)."""
     if isinstance(value, str):
-        return expression(value, dim, key)
+        f = expression(value, dim, key)
+        names = {n.id for n in ast.walk(ast.parse(value.strip(), mode="eval")) if isinstance(n, ast.Name)}
+        return float(f(np.zeros((1, dim)), 0.0)[0]) if not names & {"x", "y", "z", "t"} else f
     return _number(value, key)
 
 

@@ -89,13 +89,25 @@ def test_default_run_writes_outputs_that_read_back(tmp_path, capsys):
     assert not list(tmp_path.glob(".*tmp*"))
 
 
-@pytest.mark.parametrize("name", ["slab_robin", "plate_robin", "disc_robin", "insulated_square"])
+CASE_BOUNDS = {"slab_robin": 1e-4, "plate_robin": 2e-2, "disc_robin": 1e-3, "insulated_square": 1e-3,
+               "custom_bc": 1e-5}
+
+
+@pytest.mark.parametrize("name", sorted(CASE_BOUNDS))
 def test_example_cases(name, tmp_path, capsys):
     assert cli.main(["run", str(EXAMPLES / f"{name}.toml"), "-o", str(tmp_path), "-q"]) == 0
     case = casefile.Case(casefile.read(EXAMPLES / f"{name}.toml"))
     data = np.load(tmp_path / f"{case.name}.npz")
-    error = np.abs(data["T"][-1] - data["T_exact"][-1]).max()
-    assert error < (2e-2 if name == "plate_robin" else 1e-3)
+    scale = max(1.0, np.ptp(data["T_exact"]))            # custom_bc runs from 900 K to 300 K
+    assert np.abs(data["T"][-1] - data["T_exact"][-1]).max() / scale < CASE_BOUNDS[name]
+
+
+def test_constant_expressions_fold_to_numbers():
+    case = base_case()
+    case["boundary"]["xmin"] = {"type": "robin", "h": "4 * 0.5", "T_inf": "1 + x"}
+    c = casefile.Case(case)
+    bc = c.problem.boundary["xmin"]
+    assert bc.h == 2.0 and not bc.time_dependent and callable(bc.T_inf)
 
 
 def test_restart_is_bit_identical(tmp_path):
