@@ -129,7 +129,6 @@ class LinearSystem:
         self.time_dependent_forcing = (callable(pb.source) or self.time_dependent_matrix
                                        or any(bc.time_dependent_data for bc in pb.boundary.values()))
         self._cache = {}
-        self.setup_seconds = time.perf_counter() - start
         self.matrix(0.0)
         self.setup_seconds = time.perf_counter() - start
 
@@ -150,7 +149,8 @@ class LinearSystem:
         self.flux_col = np.empty(len(order), int)
         self.flux_col[order] = np.arange(len(order)) - np.searchsorted(self.flux_row[order], self.flux_row[order])
         self.n_slots = int(self.flux_col.max(initial=-1)) + 1
-        names = np.array([self._closure_name(pb.boundary[tag]) for tag in ps.face_tag[self.flux_faces]], dtype=object)
+        names = np.array([_closure_name(self._closure_of(pb.boundary[tag])) for tag in ps.face_tag[self.flux_faces]],
+                         dtype=object)
         self.groups = {name: np.unique(self.flux_row[names == name]) for name in sorted(set(names))}
         counted = np.bincount(np.concatenate(list(self.groups.values())), minlength=len(self.flux)) \
             if self.groups else np.zeros(0, int)
@@ -158,21 +158,15 @@ class LinearSystem:
             b = int(self.flux[np.argmax(counted > 1)])
             raise ValueError(f"boundary particle {b} lies on faces with different closures; "
                              f"use one closure for conditions that meet")
-        self.closures = {name: get("closure", self._closure_spec(name)) for name in self.groups}
+        specs = {_closure_name(self._closure_of(bc)): self._closure_of(bc) for bc in pb.boundary.values()}
+        self.closures = {name: get("closure", specs[name]) for name in self.groups}
         for name, closure in self.closures.items():
             if closure.planar_only:
                 self._check_planar(name)
 
-    def _closure_name(self, bc):
-        spec = bc.closure if bc.closure is not None else self.problem.closure
-        return spec if isinstance(spec, str) else getattr(spec, "name", repr(spec))
-
-    def _closure_spec(self, name):
-        for bc in self.problem.boundary.values():
-            spec = bc.closure if bc.closure is not None else self.problem.closure
-            if self._closure_name(bc) == name:
-                return spec
-        return name
+    def _closure_of(self, bc):
+        """The condition's own closure, else the problem's (a name, class or instance)."""
+        return bc.closure if bc.closure is not None else self.problem.closure
 
     def _check_planar(self, name):
         ps = self.problem.particles
@@ -211,9 +205,9 @@ class LinearSystem:
         return out
 
     def closure_rows(self, t):
-        """(P (N, n_int) sparse, G (n_flux, F), a, g, Dirichlet values) at time t."""
+        """(P (N, n_int) sparse, G (n_flux, F)) at time t: T = P T_int + p(t), p_flux = sum_f G_f g_f."""
         ps = self.problem.particles
-        a, g, dvalue = self._face_coefficients(t)
+        a, _, _ = self._face_coefficients(t)
         d = ps.dim
         normal_all = ps.face_normal[self.flux_faces]
         column = np.full(ps.n, -1)
@@ -234,20 +228,20 @@ class LinearSystem:
             G[rows] = G_rows
         P = sparse.csr_array((np.concatenate(vals), (np.concatenate(rows_i), np.concatenate(cols_i))),
                              shape=(ps.n, len(self.interior)))
-        return P, G, g, dvalue
+        return P, G
 
     def _at(self, t):
         key = t if self.time_dependent_matrix else None
         if key not in self._cache:
             if self.time_dependent_matrix:
                 self._cache.clear()
-            P, G, _, _ = self.closure_rows(t)
+            P, G = self.closure_rows(t)
             self._cache[key] = (P, G, (self.L @ P).tocsr())
         return self._cache[key]
 
     def offsets(self, t):
         """p(t) (N,): the part of the boundary temperatures that does not depend on T_int."""
-        P, G, _ = self._at(t)
+        G = self._at(t)[1]
         _, g, dvalue = self._face_coefficients(t)
         p = np.zeros(self.n)
         p[self.flux] = (G * self._slots(g, np.arange(len(self.flux)))).sum(axis=1)
@@ -276,6 +270,10 @@ class LinearSystem:
     def expand(self, y, t):
         """All temperatures T = P(t) y + p(t)."""
         return self._at(t)[0] @ y + self.offsets(t)
+
+
+def _closure_name(spec):
+    return spec if isinstance(spec, str) else getattr(spec, "name", repr(spec))
 
 
 @dataclass
