@@ -8,7 +8,8 @@ section 1). A closure turns it into a row of :math:`T_b = \sum_j P_{bj} T_j + \s
 interior neighbours j only (METHOD.md section 5): every closure is linear.
 
 Faces that meet: where any face of a particle is Dirichlet, Dirichlet wins (mean of the Dirichlet
-values); flux faces combine for the normal-based closures as
+values); a closure named on a condition wins over the problem's default there (two different named
+closures may not meet); flux faces combine for the normal-based closures as
 :math:`n_c = \sum_f n_f/|\sum_f n_f|`, :math:`a_c = \sum_f a_f/|\sum_f n_f|`, :math:`g_c = \sum_f g_f/|\sum_f n_f|`
 (exact when every face condition holds); ``lsq2`` imposes each face condition exactly.
 """

@@ -24,7 +24,8 @@ def _check_kind(kind):
 def register(kind, *, replace=False):
     """Class decorator registering ``cls`` under ``cls.name`` for ``kind``.
 
-    A name already taken by another class raises ValueError unless ``replace=True``.
+    A name already taken by another class raises ValueError unless ``replace=True``; a redefinition of
+    the same class (same module and qualified name: a re-run notebook cell, a reloaded module) replaces it.
     """
     _check_kind(kind)
 
@@ -33,7 +34,8 @@ def register(kind, *, replace=False):
         if not isinstance(name, str) or not name:
             raise ValueError(f"{cls.__qualname__} needs a class attribute `name` (a non-empty str) to be registered")
         taken = _registry[kind].get(name)
-        if taken is not None and taken is not cls and not replace:
+        redefined = taken is not None and (taken.__module__, taken.__qualname__) == (cls.__module__, cls.__qualname__)
+        if taken is not None and taken is not cls and not (replace or redefined):
             raise ValueError(f"{kind} {name!r} is already registered ({taken.__module__}.{taken.__qualname__}); "
                              f"pass replace=True to override it")
         _registry[kind][name] = cls

@@ -149,29 +149,40 @@ class LinearSystem:
         self.flux_col = np.empty(len(order), int)
         self.flux_col[order] = np.arange(len(order)) - np.searchsorted(self.flux_row[order], self.flux_row[order])
         self.n_slots = int(self.flux_col.max(initial=-1)) + 1
-        names = np.array([_closure_name(self._closure_of(pb.boundary[tag])) for tag in ps.face_tag[self.flux_faces]],
-                         dtype=object)
-        self.groups = {name: np.unique(self.flux_row[names == name]) for name in sorted(set(names))}
-        counted = np.bincount(np.concatenate(list(self.groups.values())), minlength=len(self.flux)) \
-            if self.groups else np.zeros(0, int)
-        if (counted > 1).any():
-            b = int(self.flux[np.argmax(counted > 1)])
-            raise ValueError(f"boundary particle {b} lies on faces with different closures; "
-                             f"use one closure for conditions that meet")
-        specs = {_closure_name(self._closure_of(bc)): self._closure_of(bc) for bc in pb.boundary.values()}
+        chosen = self._closure_per_particle(ps.face_tag[self.flux_faces])
+        self.groups = {name: np.flatnonzero(chosen == name) for name in sorted(set(chosen))}
+        specs = {_closure_name(pb.closure): pb.closure}
+        specs.update({_closure_name(bc.closure): bc.closure for bc in pb.boundary.values() if bc.closure is not None})
         self.closures = {name: get("closure", specs[name]) for name in self.groups}
         for name, closure in self.closures.items():
             if closure.planar_only:
-                self._check_planar(name)
+                self._check_planar(name, self.groups[name])
 
-    def _closure_of(self, bc):
-        """The condition's own closure, else the problem's (a name, class or instance)."""
-        return bc.closure if bc.closure is not None else self.problem.closure
+    def _closure_per_particle(self, face_tags):
+        """Closure name of every flux particle: a closure named on a condition wins over the problem's
+        default, also at the corners and edges that face shares; two different named closures meeting
+        at one particle are an error."""
+        pb = self.problem
+        chosen = np.full(len(self.flux), _closure_name(pb.closure), dtype=object)
+        named = np.array([pb.boundary[tag].closure is not None for tag in face_tags], dtype=bool)
+        if named.any():
+            names = np.array([_closure_name(pb.boundary[tag].closure) for tag in face_tags[named]], dtype=object)
+            labels, code = np.unique(names, return_inverse=True)
+            rows = self.flux_row[named]
+            pairs = np.unique(rows * len(labels) + code)
+            clash = np.flatnonzero(np.bincount(pairs // len(labels), minlength=len(self.flux)) > 1)
+            if clash.size:
+                raise ValueError(f"boundary particle {int(self.flux[clash[0]])} lies on faces whose conditions name "
+                                 f"different closures; name the same closure on conditions that meet")
+            chosen[rows] = labels[code]
+        return chosen
 
-    def _check_planar(self, name):
+    def _check_planar(self, name, rows):
+        """Every face with a particle closed by ``name`` (flux rows ``rows``) must be planar."""
         ps = self.problem.particles
-        for tag, faces in self.tag_faces.items():
-            normals = ps.face_normal[faces]
+        closed = self.flux_faces[np.isin(self.flux_row, rows)]
+        for tag in set(ps.face_tag[closed]):
+            normals = ps.face_normal[self.tag_faces[tag]]
             if np.abs(normals - normals[0]).max(initial=0.0) > 1e-8:
                 raise ValueError(f"closure {name!r} needs planar walls, but face {tag!r} is curved; "
                                  f"use esmaili, mls1d or lsq2 there")

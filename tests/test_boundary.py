@@ -268,11 +268,17 @@ def test_sparse_corners_get_a_wider_support():
     assert_allclose(system.expand(T[system.interior], 0.0), T, atol=1e-12)
 
 
-def test_mixed_closures_at_a_corner_are_rejected():
+def test_a_named_closure_wins_at_corners_and_two_named_ones_may_not_meet():
     ps = sphbc.geometry.box([0, 0], [1, 1], 0.1)
     bc = {t: sphbc.Robin(h=1.0) for t in ps.tag_names}
     bc["xmin"] = sphbc.Robin(h=1.0, closure="lsq2")
-    with pytest.raises(ValueError, match="different closures"):
+    system = sphbc.HeatProblem(ps, boundary=bc, closure="esmaili").system()
+    corner = int(np.flatnonzero(np.all(ps.x == 0, axis=1))[0])
+    on = {name: set(system.flux[rows].tolist()) for name, rows in system.groups.items()}
+    assert corner in on["lsq2"] and corner not in on["esmaili"]
+    assert {int(i) for i in np.flatnonzero(ps.x[:, 0] == 0)} == on["lsq2"]
+    bc["ymin"] = sphbc.Robin(h=1.0, closure="mls1d")
+    with pytest.raises(ValueError, match="name different closures"):
         sphbc.HeatProblem(ps, boundary=bc).system()
 
 
