@@ -31,6 +31,9 @@ def field(value, x, t, index, name):
             raise ValueError(f"{name}(x, t) must return a scalar or shape ({len(x)},); got {out.shape}")
     else:
         arr = np.asarray(value, dtype=float)
+        if arr.ndim > 1 or (arr.ndim == 1 and len(index) and index.max() >= len(arr)):
+            raise ValueError(f"{name} must be a scalar, callable(x, t) or an array with one value per particle of "
+                             f"the set; got shape {arr.shape}")
         out = np.broadcast_to(arr, (len(x),)) if arr.ndim == 0 else arr[index]
     if not np.isfinite(out).all():
         raise ValueError(f"{name} is not finite at t={t!r} (first at particle {index[~np.isfinite(out)][0]})")

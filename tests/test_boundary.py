@@ -232,6 +232,18 @@ def test_bad_condition_data(make, match):
         make()
 
 
+def test_per_particle_arrays():
+    ps = sphbc.geometry.line(0.0, 1.0, 0.05)
+    h = np.full(ps.n, 2.0)
+    a = sphbc.solve(sphbc.HeatProblem(ps, initial=1.0, boundary={"xmin": sphbc.Neumann(np.zeros(ps.n)),
+                                                                 "xmax": sphbc.Robin(h=h)}), 0.1).T[-1]
+    b = sphbc.solve(sphbc.HeatProblem(ps, initial=1.0, boundary={"xmin": sphbc.Neumann(0.0),
+                                                                 "xmax": sphbc.Robin(h=2.0)}), 0.1).T[-1]
+    assert np.array_equal(a, b)
+    with pytest.raises(ValueError, match="one value per particle"):
+        sphbc.HeatProblem(ps, boundary={"xmin": sphbc.Neumann(0.0), "xmax": sphbc.Robin(h=h[:3])}).system()
+
+
 def test_bad_data_at_run_time():
     ps = sphbc.geometry.line(0.0, 1.0, 0.1)
     pb = sphbc.HeatProblem(ps, boundary={"xmin": sphbc.Neumann(q=lambda x, t: np.nan + x[:, 0]),
