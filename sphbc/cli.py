@@ -47,24 +47,32 @@ class Run:
         self.last_checkpoint = time.monotonic()
         log.info("checkpoint %s at t = %.6g", self.checkpoint_path, self.sim.integrator.t)
 
-    def _on_step(self, sim, bar):
+    def _on_step(self, sim, bar, interrupted):
         if len(self.probe_index):
             self.probe_t.append(sim.integrator.t)
             self.probe_T.append(sim.system.expand(sim.integrator.y, sim.integrator.t)[self.probe_index])
         if bar is not None:
             bar.update(1)
+        if interrupted:
+            raise KeyboardInterrupt     # here, after a whole step: the state is consistent
         if time.monotonic() - self.last_checkpoint > self.every:
             self.checkpoint()
 
     def advance(self, max_steps=None):
-        """Run; returns True when done. Ctrl-C writes a checkpoint and raises KeyboardInterrupt."""
-        bar = self._progress()
+        """Run; returns True when done. Ctrl-C writes a checkpoint and raises KeyboardInterrupt.
+
+        While stepping, SIGINT only raises a flag that is acted on between steps, so a checkpoint never
+        sees a half-recorded step.
+        """
+        bar, interrupted = self._progress(), []
+        previous = signal.signal(signal.SIGINT, lambda signum, frame: interrupted.append(signum))
         try:
-            done = self.sim.advance(max_steps=max_steps, on_step=lambda sim: self._on_step(sim, bar))
+            done = self.sim.advance(max_steps=max_steps, on_step=lambda sim: self._on_step(sim, bar, interrupted))
         except (KeyboardInterrupt, StabilityError):
             self.checkpoint()          # the last good state: a bad step is never committed
             raise
         finally:
+            signal.signal(signal.SIGINT, previous)
             if bar is not None:
                 bar.close()
         if not done:
