@@ -123,7 +123,11 @@ class ExplicitRungeKutta(Integrator):
         return np.array([1 + zi * b @ np.linalg.solve(eye - zi * A, np.ones(len(b))) for zi in z])
 
     def stability_limit(self):
-        """``safety`` times the largest dt with |R(dt lambda)| <= 1 for the leading eigenvalues."""
+        """``safety`` times the largest dt with |R(dt lambda)| <= 1 for the leading eigenvalues of K(t0).
+
+        Estimated once, at the start time: where the operator changes in time (a time-dependent Robin h)
+        prefer an implicit integrator, or pass a dt with margin.
+        """
         lam = leading_eigenvalues(self.system.matrix(self.t))
         lam = lam[np.abs(lam) > 1e-12 * np.abs(lam).max(initial=0.0)]
         if not lam.size:
