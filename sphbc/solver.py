@@ -136,11 +136,7 @@ class LinearSystem:
         """Group the face table by condition, and the flux particles by the closure that closes them."""
         ps, pb = self.problem.particles, self.problem
         self.tag_faces = {tag: np.flatnonzero(ps.face_tag == tag) for tag in ps.tag_names}
-        dirichlet_face = np.zeros(len(ps.face_particle), bool)
-        for tag, faces in self.tag_faces.items():
-            idx = ps.face_particle[faces]
-            beta = pb.boundary[tag].coefficients(ps.x[idx], 0.0, pb.conductivity[idx], idx)[1]
-            dirichlet_face[faces] = np.broadcast_to(np.asarray(beta) == 0, (len(faces),))
+        dirichlet_face = self.condition_coefficients(0.0)[1] == 0
         self.dirichlet = np.unique(ps.face_particle[dirichlet_face])
         self.flux_faces = np.flatnonzero(~np.isin(ps.face_particle, self.dirichlet))
         self.flux = np.unique(ps.face_particle[self.flux_faces])
@@ -187,8 +183,8 @@ class LinearSystem:
                 raise ValueError(f"closure {name!r} needs planar walls, but face {tag!r} is curved; "
                                  f"use esmaili, mls1d or lsq2 there")
 
-    def _face_coefficients(self, t):
-        """(a, g) of every flux face at time t (n.grad T = a T + g), and the Dirichlet particles' values."""
+    def condition_coefficients(self, t):
+        """(alpha, beta, gamma) of every row of the face table at time t: alpha T + beta dT/dn = gamma."""
         ps, pb = self.problem.particles, self.problem
         alpha = np.empty(len(ps.face_particle))
         beta, gamma = np.empty_like(alpha), np.empty_like(alpha)
@@ -197,6 +193,12 @@ class LinearSystem:
             coefs = pb.boundary[tag].coefficients(ps.x[idx], t, pb.conductivity[idx], idx)
             alpha[faces], beta[faces], gamma[faces] = (np.broadcast_to(np.asarray(c, float), (len(faces),))
                                                        for c in coefs)
+        return alpha, beta, gamma
+
+    def _face_coefficients(self, t):
+        """(a, g) of every flux face at time t (n.grad T = a T + g), and the Dirichlet particles' values."""
+        ps = self.problem.particles
+        alpha, beta, gamma = self.condition_coefficients(t)
         flux = self.flux_faces
         if (beta[flux] == 0).any():
             raise ValueError("a boundary condition switched between Dirichlet and flux form in time")
@@ -443,17 +445,11 @@ def temperature_bounds(problem, margin=0.05):
     pb = problem
     if pb.source is not None or any(bc.time_dependent or bc.time_dependent_data for bc in pb.boundary.values()):
         return None
-    ps = pb.particles
-    values = [pb.initial[ps.interior]]
-    for tag, bc in pb.boundary.items():
-        idx = ps.face_particle[ps.face_tag == tag]
-        alpha, beta, gamma = (np.broadcast_to(np.asarray(c, float), idx.shape)
-                              for c in bc.coefficients(ps.x[idx], 0.0, pb.conductivity[idx], idx))
-        fixed = alpha != 0
-        if np.any(~fixed & (gamma != 0)):
-            return None                    # a prescribed non-zero flux adds or removes heat: no bound
-        values.append(gamma[fixed] / alpha[fixed])
-    values = np.concatenate(values)
+    alpha, _, gamma = pb.system().condition_coefficients(0.0)
+    fixed = alpha != 0
+    if np.any(~fixed & (gamma != 0)):
+        return None                        # a prescribed non-zero flux adds or removes heat: no bound
+    values = np.concatenate([pb.initial[pb.particles.interior], gamma[fixed] / alpha[fixed]])
     lo, hi = values.min(), values.max()
     pad = margin * max(hi - lo, 1e-12 * max(abs(lo), abs(hi), 1.0))
     return lo - pad, hi + pad
