@@ -50,7 +50,7 @@ class Run:
     def _on_step(self, sim, bar, interrupted):
         if len(self.probe_index):
             self.probe_t.append(sim.integrator.t)
-            self.probe_T.append(sim.system.expand(sim.integrator.y, sim.integrator.t)[self.probe_index])
+            self.probe_T.append(sim.system.expand(sim.integrator.y, sim.integrator.t, rows=self.probe_index))
         if bar is not None:
             bar.update(1)
         if interrupted:

@@ -280,9 +280,11 @@ class LinearSystem:
         """K(t) y + f(t)."""
         return self.matrix(t) @ y + self.forcing(t)
 
-    def expand(self, y, t):
-        """All temperatures T = P(t) y + p(t)."""
-        return self._at(t)[0] @ y + self.offsets(t)
+    def expand(self, y, t, rows=None):
+        """All temperatures T = P(t) y + p(t), or only those of the particles ``rows``."""
+        if rows is None:
+            return self._at(t)[0] @ y + self.offsets(t)
+        return self._at(t)[0][rows] @ y + self.offsets(t)[rows]
 
 
 def _closure_name(spec):
