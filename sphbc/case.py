@@ -288,7 +288,6 @@ class Case:
     """A validated case: the particles, the problem, the run settings and the outputs it asks for."""
 
     def __init__(self, case, n_threads=None):
-        self.raw = case
         self.text = case.get("_text", "")
         self.name = str(case.get("name", "case"))
         if not self.name.replace("_", "").replace("-", "").isalnum():
@@ -316,12 +315,11 @@ class Case:
         if missing:
             raise CaseError(f"[boundary] has no condition for the tags {missing}; add [boundary.{missing[0]}]")
         conditions = {tag: build_condition(tag, table, dim) for tag, table in boundary.items()}
-        initial = _value(case.get("initial", 0.0), dim, "initial")
         source = case.get("source")
         source = None if source is None else _value(source, dim, "source")
         try:
             self.problem = HeatProblem(
-                ps, initial=initial(ps.x, 0.0) if callable(initial) else initial, source=source,
+                ps, initial=self._at_particles(case.get("initial", 0.0), "initial"), source=source,
                 boundary=conditions, kernel=numerics.get("kernel", "cubic_spline"),
                 hdx=_number(numerics.get("hdx", 1.2), "numerics.hdx", positive=True),
                 laplacian=numerics.get("laplacian", "consistent"), closure=numerics.get("closure", "esmaili"),
@@ -359,9 +357,13 @@ class Case:
         self.probes = np.array([_vector(p, f"output.probes[{i}]", dim) for i, p in enumerate(probes)]).reshape(-1, dim)
         self.reference = self._reference(case.get("reference"))
 
-    def _material(self, value, key):
+    def _at_particles(self, value, key):
+        """A number, or an expression evaluated at the particles at t = 0."""
         value = _value(value, self.particles.dim, key)
-        values = value(self.particles.x, 0.0) if callable(value) else value
+        return value(self.particles.x, 0.0) if callable(value) else value
+
+    def _material(self, value, key):
+        values = self._at_particles(value, key)
         if np.any(np.asarray(values) <= 0):
             raise CaseError(f"{key} must be positive everywhere")
         return values
