@@ -15,7 +15,9 @@ def as_positions(x, name="x"):
     if not np.issubdtype(arr.dtype, np.number) or np.iscomplexobj(arr):
         raise ValueError(f"{name} must hold real numbers; got dtype {arr.dtype}")
     arr = np.ascontiguousarray(arr, dtype=np.float64)
-    if not np.isfinite(arr).all():
+    with np.errstate(over="ignore", invalid="ignore"):
+        total = np.sum(arr)
+    if not np.isfinite(total) and not np.isfinite(arr).all():   # a finite sum: every entry is finite
         bad = int(np.flatnonzero(~np.isfinite(arr).all(axis=1))[0])
         raise ValueError(f"{name} has non-finite coordinates (first at row {bad}); remove or fix those particles")
     return arr
@@ -51,8 +53,9 @@ def find_neighbours(x, radius, n_threads=None):
         Neighbours of i are ``indices[indptr[i]:indptr[i+1]]`` (order within a row unspecified).
     """
     x = as_positions(x)
-    r = as_radius(radius, len(x))
-    return query_neighbours(x, r, x, r, self_index=np.arange(len(x)), n_threads=n_threads)
+    r = as_radius(radius, 1 if np.ndim(radius) == 0 else len(x))     # one radius for all is not repeated
+    check_size(x)
+    return _cells.neighbour_lists(x, r, x, r, None, resolve_threads(n_threads))
 
 
 def query_neighbours(xq, rq, x, rx, self_index=None, n_threads=None):
@@ -60,11 +63,16 @@ def query_neighbours(xq, rq, x, rx, self_index=None, n_threads=None):
 
     Inputs must already be validated (``as_positions``, ``as_radius``).
     """
-    if len(x) >= 2**31:
-        raise ValueError(f"at most 2**31 - 1 particles are supported; got {len(x)}")
+    check_size(x)
     if xq.shape[1] != x.shape[1]:
         raise ValueError(f"query points have dimension {xq.shape[1]} but particles {x.shape[1]}")
     if self_index is None:
         self_index = np.full(len(xq), -1)
-    return _cells.neighbour_lists(xq, rq, np.ascontiguousarray(self_index, dtype=np.int64),
-                                  x, rx, resolve_threads(n_threads))
+    return _cells.neighbour_lists(xq, rq, x, rx, np.ascontiguousarray(self_index, dtype=np.int64),
+                                  resolve_threads(n_threads))
+
+
+def check_size(x):
+    """The 4-byte neighbour indices hold at most 2**31 - 1 particles."""
+    if len(x) >= 2**31:
+        raise ValueError(f"at most 2**31 - 1 particles are supported; got {len(x)}")

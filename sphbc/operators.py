@@ -13,7 +13,7 @@ from scipy import sparse
 
 from ._core import _sums
 from .kernels import Kernel
-from .neighbours import as_radius, query_neighbours
+from .neighbours import as_radius, find_neighbours, query_neighbours
 from .parallel import resolve_threads
 from .registry import get, register
 
@@ -58,10 +58,14 @@ def pairs(x, volume, h, kernel, rows=None, conductivity=None, n_threads=None):
         raise ValueError(f"kernel must be a Kernel instance; got {kernel!r}")
     h = as_radius(h, n, "h")
     k = np.ones(n) if conductivity is None else as_radius(conductivity, n, "conductivity")
-    rows = np.arange(n) if rows is None else np.ascontiguousarray(rows, dtype=np.int64)
     radius = kernel.radius_scale * h
     n_threads = resolve_threads(n_threads)
-    indptr, indices = query_neighbours(x[rows], radius[rows], x, radius, self_index=rows, n_threads=n_threads)
+    if rows is None:
+        rows = np.arange(n)
+        indptr, indices = find_neighbours(x, radius, n_threads=n_threads)
+    else:
+        rows = np.ascontiguousarray(rows, dtype=np.int64)
+        indptr, indices = query_neighbours(x[rows], radius[rows], x, radius, self_index=rows, n_threads=n_threads)
     dwdr = pair_kernel_derivative(kernel, x, h, rows, indptr, indices, n_threads)
     return Pairs(x, np.ascontiguousarray(volume, dtype=float), k, h, rows, indptr, indices, dwdr, n_threads)
 

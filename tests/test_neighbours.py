@@ -1,8 +1,11 @@
+import warnings
+
 import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
 import sphbc
+from sphbc._core import _cells
 
 
 def brute(x, radius):
@@ -51,6 +54,34 @@ def test_matches_ckdtree(name, x, radius):
     assert ours == set(map(tuple, pairs.tolist()))
 
 
+@pytest.mark.skipif(not _cells.HAVE_SIMD, reason="this CPU has no AVX2: only the scalar loop runs")
+@pytest.mark.parametrize("name,x,radius", list(layouts()), ids=[c[0] for c in layouts()])
+def test_simd_gather_matches_scalar_loop(name, x, radius):
+    fast = sphbc.find_neighbours(x, radius)
+    previous = _cells.use_simd(False)
+    try:
+        slow = sphbc.find_neighbours(x, radius)
+    finally:
+        _cells.use_simd(previous)
+    assert np.array_equal(fast[0], slow[0]) and np.array_equal(fast[1], slow[1])
+
+
+@pytest.mark.parametrize("dim", [1, 2, 3])
+def test_same_pairs_in_any_input_order(dim):
+    """The cell layout follows the input order (row- or column-major lattice, shuffled): the pairs do not."""
+    n = {1: 500, 2: 40, 3: 12}[dim]
+    g = np.arange(n) / n
+    lattice = np.stack(np.meshgrid(*[g] * dim, indexing="ij"), -1).reshape(-1, dim)
+    radius = 2.4 / n
+    expected = {(i, j) for i, j in cKDTree(lattice).query_pairs(radius * (1 - 1e-12))}
+    for perm in (np.arange(len(lattice)), np.lexsort(lattice.T),
+                 np.random.default_rng(dim).permutation(len(lattice))):
+        indptr, indices = sphbc.find_neighbours(lattice[perm], radius)
+        rows = perm[np.repeat(np.arange(len(perm)), np.diff(indptr))]
+        got = {(min(a, b), max(a, b)) for a, b in zip(rows.tolist(), perm[indices].tolist())}
+        assert got == expected and len(indices) == 2 * len(expected)
+
+
 def test_threads_identical():
     rng = np.random.default_rng(1)
     x = rng.random((30000, 2))
@@ -72,6 +103,13 @@ def test_threads_identical():
 def test_bad_input(x, radius, match):
     with pytest.raises(ValueError, match=match):
         sphbc.find_neighbours(x, radius)
+
+
+def test_huge_but_finite_coordinates_are_accepted():
+    x = np.array([[1e308, 0.0], [1e308, 0.5], [0.0, 1e308]])     # their sum overflows
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert as_sets(*sphbc.find_neighbours(x, 1.0)) == [{1}, {0}, set()]
 
 
 def test_empty_and_far_apart():

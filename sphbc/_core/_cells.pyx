@@ -1,5 +1,10 @@
 """Cell-list neighbour search (counting sort, 3^dim stencil), gathered per query point.
 
+Memory layout. The points are sorted by cell; memory axis 0 (contiguous) is the coordinate along which
+consecutive query points move most, so that neighbouring queries read neighbouring memory, and its
+cells are ``FAST_SPLIT`` times finer than the search radius. A row of cells along axis 0 is one
+contiguous run of sorted points, so every query scans 3^(dim-1) runs, read from a per-cell table.
+
 Each thread fills a contiguous range of query rows into its own buffer; the buffers are joined in
 row order, so the result is the same for any number of threads. Inputs are validated by
 ``sphbc.neighbours``.
@@ -10,21 +15,81 @@ from cython.parallel cimport prange
 from cython.view cimport array as cvarray
 from libc.math cimport floor
 from libc.stdlib cimport free, malloc, realloc
-from libc.string cimport memcpy
+from libc.string cimport memcpy, memmove
 
 from ._typedefs cimport float64_t, index_t, offset_t
 
 
+cdef extern from *:
+    """
+    #if defined(__linux__)
+    #include <sys/mman.h>
+    #endif
+    /* Transparent huge pages for a large fresh buffer: faulting in 4 KiB pages is a good part of
+       the cost of writing a 100 MB neighbour list. A hint; a no-op where it is not available. */
+    static void sphbc_advise_huge(void* p, size_t nbytes) {
+    #if defined(__linux__) && defined(MADV_HUGEPAGE)
+        size_t page = 4096;
+        size_t lo = ((size_t)p + page - 1) & ~(page - 1), hi = ((size_t)p + nbytes) & ~(page - 1);
+        if (hi > lo + ((size_t)1 << 22)) madvise((void*)lo, hi - lo, MADV_HUGEPAGE);
+    #endif
+    }
+    """
+    void advise_huge "sphbc_advise_huge"(void* p, size_t nbytes) noexcept nogil
+
+
+cdef extern from "_gather_simd.h" nogil:
+    bint have_avx2 "sphbc_have_avx2"()
+    offset_t gather_avx2 "sphbc_gather_avx2"(int dim, const float64_t* q, float64_t r2, offset_t me,
+                                             const float64_t* xs, offset_t nx, const index_t* order,
+                                             const index_t* runs, int n_runs, index_t* buf, offset_t n)
+
+HAVE_SIMD = bool(have_avx2())
+cdef bint simd = HAVE_SIMD
+
+
+def use_simd(bint on):
+    """Use the AVX2 gather where the CPU has it (the default), or the scalar loop; returns the previous setting."""
+    global simd
+    previous = simd
+    simd = on and HAVE_SIMD
+    return previous
+
+
+cdef enum:
+    PAD = 4             # elements read and written past a run by the 4-wide gather
+    FAST_SPLIT = 2      # cells along the contiguous axis: radius / FAST_SPLIT
+
+
 cdef struct Grid:
-    float64_t lo[3]
-    float64_t inv_size
-    offset_t n[3]
+    int dim
+    int coord[3]            # coordinate of memory axis a; axis 0 is contiguous in memory
+    float64_t lo[3]         # per memory axis
+    float64_t inv_size[3]   # per memory axis
+    offset_t n[3]           # cells per memory axis (1 beyond dim)
+
+
+cdef struct Search:
+    Grid* g
+    int runs                        # runs a query scans: 3^(dim-1)
+    const index_t* run_table        # (cells, runs, 2) first and past-the-end sorted point of each run
+    const offset_t* query_cell
+    const float64_t* xq             # (nq, dim) query points
+    const float64_t* rq             # query radii: (nq,) or one for all
+    offset_t rq_step                # 1, or 0 for one radius
+    const offset_t* self_index      # (nq,) point excluded from each row; NULL: query i is point i
+    const float64_t* xs             # (dim, nx) sorted points, one coordinate after the other
+    const float64_t* rs2            # (nx,) sorted squared radii (variable radii only)
+    const index_t* order            # sorted position -> point index
+    offset_t nx
+    bint simd
+    offset_t* row_end               # OUT (nq,) end of each row in its thread's buffer
 
 
 cdef inline offset_t cell_coord(Grid* g, float64_t v, int a) noexcept nogil:
     if g.n[a] == 1:
         return 0
-    cdef offset_t c = <offset_t> floor((v - g.lo[a]) * g.inv_size)
+    cdef offset_t c = <offset_t> floor((v - g.lo[a]) * g.inv_size[a])
     if c < 0:
         return 0
     if c >= g.n[a]:
@@ -32,157 +97,258 @@ cdef inline offset_t cell_coord(Grid* g, float64_t v, int a) noexcept nogil:
     return c
 
 
-cdef inline offset_t cell_id(Grid* g, const float64_t* p, int dim) noexcept nogil:
+cdef inline offset_t cell_id(Grid* g, const float64_t* p) noexcept nogil:
     cdef offset_t cid = 0
     cdef int a
-    for a in range(dim - 1, -1, -1):
-        cid = cid * g.n[a] + cell_coord(g, p[a], a)
+    for a in range(g.dim - 1, -1, -1):
+        cid = cid * g.n[a] + cell_coord(g, p[g.coord[a]], a)
     return cid
 
 
-cdef offset_t fill_rows(
-    Grid* g, int dim, const float64_t* xq, const float64_t* rq, const offset_t* self_index,  # IN  queries
-    const float64_t* xs, const float64_t* rs, const index_t* order,                          # IN  points, cell order, 3 coords
-    const offset_t* cell_start, bint uniform, offset_t i0, offset_t i1,                      # IN
-    offset_t* counts, index_t** out,                                                         # OUT
-) noexcept nogil:
-    """Neighbour rows i0..i1-1 into a fresh buffer ``*out``; returns the number of pairs, -1 if out of memory."""
-    cdef offset_t cap = (i1 - i0) * 16 + 64
-    cdef offset_t n = 0, start, i, k, k0, k1, lo[3], hi[3], cy, cz, base, c, me
-    cdef float64_t r2, dx, dy, dz, ri, rmax, q[3]
-    cdef index_t j
+cdef inline offset_t scan_run(const Search* s, int dim, bint uniform, const float64_t* q, float64_t r2,
+                              offset_t me, index_t k0, index_t k1, index_t* buf, offset_t n) noexcept nogil:
+    """Append the points k0..k1-1 within reach of q to ``buf`` at n (branch-free); returns the new n."""
+    cdef index_t k, j
+    cdef float64_t d, d2, reach2
     cdef int a
+    for k in range(k0, k1):
+        d2 = 0.0
+        for a in range(dim):
+            d = q[a] - s.xs[a * s.nx + k]
+            d2 = d2 + d * d
+        reach2 = r2
+        if not uniform and s.rs2[k] > r2:
+            reach2 = s.rs2[k]
+        j = s.order[k]
+        buf[n] = j
+        n = n + ((d2 < reach2) & (j != me))
+    return n
+
+
+cdef inline offset_t fill_rows(const Search* s, int dim, bint uniform, offset_t i0, offset_t i1,
+                               index_t** out) noexcept nogil:
+    """Neighbour rows i0..i1-1 into a fresh buffer ``*out``; ``s.row_end[i]`` = end of row i in it.
+
+    Returns the number of pairs, -1 if out of memory. ``dim`` and ``uniform`` are passed as constants by
+    ``fill_chunk`` so that the compiler specialises the loop.
+    """
+    cdef offset_t cap = 24 * (i1 - i0) + 64, n = 0, i, me, candidates
+    cdef const index_t* runs
+    cdef float64_t r2
+    cdef int r
     cdef index_t* buf = <index_t*> malloc(cap * sizeof(index_t))
     cdef index_t* grown
     if buf == NULL:
         return -1
+    advise_huge(buf, cap * sizeof(index_t))
     for i in range(i0, i1):
-        start = n
-        ri = rq[i]
-        me = self_index[i]
-        q[1] = 0.0
-        q[2] = 0.0
-        for a in range(3):
-            lo[a] = 0
-            hi[a] = 0
-        for a in range(dim):
-            q[a] = xq[dim * i + a]
-            c = cell_coord(g, q[a], a)
-            lo[a] = c - 1 if c > 0 else 0
-            hi[a] = c + 1 if c + 1 < g.n[a] else g.n[a] - 1
-        for cz in range(lo[2], hi[2] + 1):
-            for cy in range(lo[1], hi[1] + 1):
-                base = (cz * g.n[1] + cy) * g.n[0]
-                k0 = cell_start[base + lo[0]]
-                k1 = cell_start[base + hi[0] + 1]
-                if n + (k1 - k0) > cap:
-                    while n + (k1 - k0) > cap:
-                        cap = 2 * cap
-                    grown = <index_t*> realloc(buf, cap * sizeof(index_t))
-                    if grown == NULL:
-                        free(buf)
-                        return -1
-                    buf = grown
-                for k in range(k0, k1):     # branch-free: write always, keep if accepted
-                    dx = q[0] - xs[3 * k]
-                    dy = q[1] - xs[3 * k + 1]
-                    dz = q[2] - xs[3 * k + 2]
-                    r2 = dx * dx + dy * dy + dz * dz
-                    rmax = ri
-                    if not uniform:
-                        rmax = rs[k] if rs[k] > ri else ri
-                    j = order[k]
-                    buf[n] = j
-                    n = n + ((r2 < rmax * rmax) & (j != me))
-        counts[i] = n - start
+        runs = s.run_table + 2 * s.runs * s.query_cell[i]
+        candidates = PAD
+        for r in range(s.runs):
+            candidates += runs[2 * r + 1] - runs[2 * r]
+        if n + candidates > cap:           # every candidate is written once, kept or not
+            while n + candidates > cap:
+                cap = 2 * cap
+            grown = <index_t*> realloc(buf, cap * sizeof(index_t))   # mremap: no copy
+            if grown == NULL:
+                free(buf)
+                return -1
+            buf = grown
+            advise_huge(buf, cap * sizeof(index_t))
+        me = i if s.self_index == NULL else s.self_index[i]
+        r2 = s.rq[i * s.rq_step] * s.rq[i * s.rq_step]
+        if uniform and s.simd:
+            n = gather_avx2(dim, s.xq + dim * i, r2, me, s.xs, s.nx, s.order, runs, s.runs, buf, n)
+        else:
+            for r in range(s.runs):
+                n = scan_run(s, dim, uniform, s.xq + dim * i, r2, me, runs[2 * r], runs[2 * r + 1], buf, n)
+        s.row_end[i] = n
     out[0] = buf
     return n
 
 
-cdef void scan(const float64_t[:, ::1] x, const float64_t[::1] r, float64_t* lo, float64_t* hi,  # IN, IN/OUT
-               float64_t* rmax, bint* uniform, float64_t r0) noexcept nogil:                      # IN/OUT
-    """Grow the bounding box and largest radius by the points x; clear ``uniform`` if a radius != r0."""
+cdef offset_t fill_chunk(const Search* s, bint uniform, offset_t i0, offset_t i1, index_t** out) noexcept nogil:
+    """``fill_rows`` specialised for the dimension and for uniform or variable radii."""
+    if uniform:
+        if s.g.dim == 1:
+            return fill_rows(s, 1, True, i0, i1, out)
+        if s.g.dim == 2:
+            return fill_rows(s, 2, True, i0, i1, out)
+        return fill_rows(s, 3, True, i0, i1, out)
+    return fill_rows(s, s.g.dim, False, i0, i1, out)
+
+
+def memory_axes(xq):
+    """Coordinates by how far consecutive query points move along them (median step), largest first."""
+    sample = np.asarray(xq[:4097])
+    if len(sample) < 2:
+        return list(range(sample.shape[1]))
+    step = np.median(np.abs(np.diff(sample, axis=0)), axis=0)
+    return [int(a) for a in np.argsort(-step, kind="stable")]
+
+
+cdef void scan_box(const float64_t[:, ::1] x, float64_t* lo, float64_t* hi) noexcept nogil:   # IN, IN/OUT
+    """Grow the bounding box lo, hi by the points x."""
     cdef Py_ssize_t i
     cdef int a
+    cdef float64_t v
     for i in range(x.shape[0]):
         for a in range(x.shape[1]):
-            if x[i, a] < lo[a]:
-                lo[a] = x[i, a]
-            if x[i, a] > hi[a]:
-                hi[a] = x[i, a]
-        if r[i] > rmax[0]:
-            rmax[0] = r[i]
+            v = x[i, a]
+            lo[a] = v if v < lo[a] else lo[a]
+            hi[a] = v if v > hi[a] else hi[a]
+
+
+cdef void scan_radii(const float64_t[::1] r, float64_t* rmax, bint* uniform) noexcept nogil:  # IN, IN/OUT
+    """Grow the largest radius rmax by r; clear ``uniform`` if a radius differs from the incoming rmax
+    (call first with rmax = r[0])."""
+    cdef Py_ssize_t i
+    cdef float64_t r0 = rmax[0]
+    for i in range(r.shape[0]):
         if r[i] != r0:
             uniform[0] = False
+        rmax[0] = r[i] if r[i] > rmax[0] else rmax[0]
 
 
-cdef Grid make_grid(const float64_t[:, ::1] xq, const float64_t[::1] rq,
-                    const float64_t[:, ::1] x, const float64_t[::1] rx) except *:
-    """Cells of size >= the largest radius over the joint bounding box (coarser if that is too many cells)."""
+cdef Grid make_grid(const float64_t[:, ::1] xq, const float64_t[:, ::1] x, float64_t rmax,
+                    bint same) except *:
+    """Cells of at least the largest radius (axis 0: a FAST_SPLIT-th of it) over the joint bounding box,
+    coarser if that is too many cells."""
     cdef Grid g
     cdef int a, dim = x.shape[1]
     cdef float64_t lo[3]
     cdef float64_t hi[3]
-    cdef float64_t size = 0.0
-    cdef bint uniform = True
     for a in range(3):
         lo[a] = np.inf
         hi[a] = -np.inf
     with nogil:
-        scan(x, rx, lo, hi, &size, &uniform, 0.0)
-        scan(xq, rq, lo, hi, &size, &uniform, 0.0)
-    extent = np.array([max(hi[a] - lo[a], 0.0) for a in range(dim)])
+        scan_box(x, lo, hi)
+        if not same:
+            scan_box(xq, lo, hi)
+    coord = memory_axes(xq)
+    extent = np.array([max(hi[c] - lo[c], 0.0) for c in coord])
     if not np.isfinite(extent).all():
         raise ValueError("the particle coordinates span more than the float range; rescale them")
-    cap = 4.0 * (x.shape[0] + xq.shape[0]) + 64
-    while np.prod(np.floor(extent / size) + 1) > cap:   # sparse, spread-out input: coarser cells, same pairs
-        size *= 2.0
+    size = np.full(dim, rmax * (1.0 + 1e-9))    # a little over: rounding never moves a neighbour out of reach
+    size[0] /= FAST_SPLIT
+    cap = 4.0 * (x.shape[0] + (0 if same else xq.shape[0])) + 64
+    with np.errstate(over="ignore"):                     # an overflowing cell count is just too many cells
+        while np.prod(np.floor(extent / size) + 1) > cap:   # sparse, spread-out input: coarser cells, same pairs
+            size *= 2.0
     cells = np.floor(extent / size) + 1
-    g.inv_size = 1.0 / size
+    g.dim = dim
     for a in range(3):
-        g.lo[a] = lo[a] if a < dim else 0.0
+        g.coord[a] = coord[a] if a < dim else 0
+        g.lo[a] = lo[coord[a]] if a < dim else 0.0
+        g.inv_size[a] = 1.0 / size[a] if a < dim else 0.0
         g.n[a] = <offset_t> cells[a] if a < dim else 1
     return g
 
 
-def neighbour_lists(const float64_t[:, ::1] xq, const float64_t[::1] rq, const offset_t[::1] self_index,
-                    const float64_t[:, ::1] x, const float64_t[::1] rx, int n_threads):
+cdef void fill_run_table(Grid* g, const offset_t* cell_start, int reach0, index_t* table) noexcept nogil:
+    """For every cell, the runs of sorted points in the cell rows around it (cells c0 -+ reach0 on axis 0)."""
+    cdef offset_t c0, c1, c2, r1, r2, lo0, hi0, base
+    cdef index_t* t = table
+    cdef int d1, d2
+    for c2 in range(g.n[2]):
+        for c1 in range(g.n[1]):
+            for c0 in range(g.n[0]):
+                lo0 = c0 - reach0 if c0 >= reach0 else 0
+                hi0 = c0 + reach0 if c0 + reach0 < g.n[0] else g.n[0] - 1
+                for d2 in range(-1 if g.dim == 3 else 0, 2 if g.dim == 3 else 1):
+                    for d1 in range(-1 if g.dim >= 2 else 0, 2 if g.dim >= 2 else 1):
+                        r1 = c1 + d1
+                        r2 = c2 + d2
+                        if 0 <= r1 < g.n[1] and 0 <= r2 < g.n[2]:
+                            base = (r2 * g.n[1] + r1) * g.n[0]
+                            t[0] = <index_t> cell_start[base + lo0]
+                            t[1] = <index_t> cell_start[base + hi0 + 1]
+                        else:
+                            t[0] = 0
+                            t[1] = 0
+                        t += 2
+
+
+def neighbour_lists(const float64_t[:, ::1] xq, const float64_t[::1] rq, const float64_t[:, ::1] x,
+                    const float64_t[::1] rx, self_index, int n_threads):
     """CSR rows: for query i every j with |xq_i - x_j| < max(rq_i, rx_j) and j != self_index[i].
 
+    ``rq`` and ``rx`` hold one radius per point or one for all. ``self_index=None`` says that the
+    query points are the points (``xq`` is ``x``): row i leaves out i itself.
     Returns ``(indptr int64 (nq+1,), indices int32 (nnz,))``.
     """
     cdef offset_t nq = xq.shape[0], nx = x.shape[0], i, k, cid, n_cells, b
     cdef int dim = x.shape[1], a
+    indptr = np.zeros(nq + 1, dtype=np.int64)
     if nq == 0 or nx == 0:
-        return np.zeros(nq + 1, dtype=np.int64), np.zeros(0, dtype=np.int32)
-    cdef Grid g = make_grid(xq, rq, x, rx)
-    cdef bint uniform = np.all(np.asarray(rx) == rx[0]) and np.all(np.asarray(rq) == rx[0])
+        return indptr, np.zeros(0, dtype=np.int32)
+    cdef offset_t[::1] row_end = indptr
+    cdef bint same = self_index is None
+    cdef const offset_t[::1] exclude = None if same else self_index
+    cdef float64_t rmax = rx[0]
+    cdef bint uniform = True
+    with nogil:
+        scan_radii(rx, &rmax, &uniform)
+        scan_radii(rq, &rmax, &uniform)
+    cdef Grid g = make_grid(xq, x, rmax, same)
     n_cells = g.n[0] * g.n[1] * g.n[2]
 
-    # counting sort of the points by cell; sorted copies padded to 3 coordinates
+    # counting sort of the points by cell, coordinates stored one after the other (padded for the gather)
     cdef offset_t[::1] cell_start = np.zeros(n_cells + 1, dtype=np.int64)
-    cdef index_t[::1] order = np.empty(nx, dtype=np.int32)
-    cdef float64_t[:, ::1] xs = np.zeros((nx, 3))
-    cdef float64_t[::1] rs = np.empty(nx)
+    cdef offset_t[::1] point_cell = np.empty(nx, dtype=np.int64)
+    order_array = np.empty(nx + PAD, dtype=np.int32)
+    xs_array = np.empty(dim * nx + PAD)
+    order_array[nx:] = 0
+    xs_array[dim * nx:] = 0.0
+    cdef index_t[::1] order = order_array
+    cdef float64_t[::1] xs = xs_array
+    cdef float64_t[::1] rs2 = np.empty(0 if uniform else nx)
     with nogil:
         for i in range(nx):
-            cell_start[cell_id(&g, &x[i, 0], dim) + 1] += 1
+            cid = cell_id(&g, &x[i, 0])
+            point_cell[i] = cid
+            cell_start[cid + 1] += 1
         for k in range(n_cells):
             cell_start[k + 1] += cell_start[k]
-    cdef offset_t[::1] slot = np.asarray(cell_start[:n_cells]).copy()
     with nogil:
-        for i in range(nx):
-            cid = cell_id(&g, &x[i, 0], dim)
-            k = slot[cid]
-            slot[cid] = k + 1
+        for i in range(nx):                 # cell_start[c] moves from the start to the end of cell c ...
+            k = cell_start[point_cell[i]]
+            cell_start[point_cell[i]] = k + 1
             order[k] = <index_t> i
             for a in range(dim):
-                xs[k, a] = x[i, a]
-            rs[k] = rx[i]
+                xs[a * nx + k] = x[i, a]
+            if not uniform:
+                rs2[k] = rx[i if rx.shape[0] > 1 else 0] ** 2
+        memmove(&cell_start[1], &cell_start[0], n_cells * sizeof(offset_t))   # ... the start of cell c + 1
+        cell_start[0] = 0
+    cdef int runs = (1, 3, 9)[dim - 1]
+    cdef index_t[::1] run_table = np.empty(2 * runs * n_cells, dtype=np.int32)
+    cdef offset_t[::1] query_cell = point_cell
+    if not same:
+        query_cell = np.empty(nq, dtype=np.int64)
+        with nogil:
+            for i in range(nq):
+                query_cell[i] = cell_id(&g, &xq[i, 0])
+    with nogil:
+        fill_run_table(&g, &cell_start[0], FAST_SPLIT, &run_table[0])
+    cdef Search s
+    s.g = &g
+    s.runs = runs
+    s.run_table = &run_table[0]
+    s.query_cell = &query_cell[0]
+    s.xq = &xq[0, 0]
+    s.rq = &rq[0]
+    s.rq_step = 1 if rq.shape[0] > 1 else 0
+    s.self_index = NULL if same else &exclude[0]
+    s.xs = &xs[0]
+    s.rs2 = NULL if uniform else &rs2[0]
+    s.order = &order[0]
+    s.nx = nx
+    s.simd = simd
+    s.row_end = &row_end[1]
 
     # one contiguous range of rows per thread, each into its own buffer
     cdef offset_t n_chunks = max(1, min(n_threads, nq // 4096))
-    cdef offset_t[::1] counts = np.empty(nq, dtype=np.int64)
     cdef offset_t[::1] chunk_pairs = np.zeros(n_chunks, dtype=np.int64)
     cdef index_t** buffers = <index_t**> malloc(n_chunks * sizeof(index_t*))
     if buffers == NULL:
@@ -190,9 +356,7 @@ def neighbour_lists(const float64_t[:, ::1] xq, const float64_t[::1] rq, const o
     for b in range(n_chunks):
         buffers[b] = NULL
     for b in prange(n_chunks, nogil=True, schedule="static", chunksize=1, num_threads=n_threads):
-        chunk_pairs[b] = fill_rows(&g, dim, &xq[0, 0], &rq[0], &self_index[0], &xs[0, 0], &rs[0], &order[0],
-                                   &cell_start[0], uniform, b * nq // n_chunks, (b + 1) * nq // n_chunks,
-                                   &counts[0], &buffers[b])
+        chunk_pairs[b] = fill_chunk(&s, uniform, b * nq // n_chunks, (b + 1) * nq // n_chunks, &buffers[b])
     cdef offset_t total = 0, at
     cdef index_t* joined = NULL
     try:
@@ -206,13 +370,13 @@ def neighbour_lists(const float64_t[:, ::1] xq, const float64_t[::1] rq, const o
         at = chunk_pairs[0]
         for b in range(1, n_chunks):
             memcpy(joined + at, buffers[b], chunk_pairs[b] * sizeof(index_t))
+            for i in range(b * nq // n_chunks, (b + 1) * nq // n_chunks):
+                row_end[i + 1] += at
             at += chunk_pairs[b]
     finally:
         for b in range(n_chunks):
             free(buffers[b])
         free(buffers)
-    indptr = np.zeros(nq + 1, dtype=np.int64)
-    np.cumsum(counts, out=indptr[1:])
     if total == 0:
         free(joined)
         return indptr, np.zeros(0, dtype=np.int32)
