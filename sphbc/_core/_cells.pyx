@@ -13,7 +13,6 @@ import numpy as np
 
 from cython.parallel cimport prange
 from cython.view cimport array as cvarray
-from libc.math cimport floor
 from libc.stdlib cimport free, malloc, realloc
 from libc.string cimport memcpy, memmove
 
@@ -77,9 +76,11 @@ cdef struct Search:
     const float64_t* xq             # (nq, dim) query points
     const float64_t* rq             # query radii: (nq,) or one for all
     offset_t rq_step                # 1, or 0 for one radius
-    const offset_t* self_index      # (nq,) point excluded from each row; NULL: query i is point i
+    const offset_t* self_index      # (nq,) point excluded from each row; NULL: query i is point first_row + i
+    offset_t first_row
     const float64_t* xs             # (dim, nx) sorted points, one coordinate after the other
-    const float64_t* rs2            # (nx,) sorted squared radii (variable radii only)
+    const float64_t* rs2            # (nx,) sorted squared radii, or NULL: every point has point_r2
+    float64_t point_r2
     const index_t* order            # sorted position -> point index
     offset_t nx
     bint simd
@@ -87,11 +88,11 @@ cdef struct Search:
 
 
 cdef inline offset_t cell_coord(Grid* g, float64_t v, int a) noexcept nogil:
-    if g.n[a] == 1:
+    """Cell of coordinate v on memory axis a, clamped to the grid (a query outside the points' box still
+    finds every point within reach: the reach covers the edge cells)."""
+    if g.n[a] == 1 or v <= g.lo[a]:
         return 0
-    cdef offset_t c = <offset_t> floor((v - g.lo[a]) * g.inv_size[a])
-    if c < 0:
-        return 0
+    cdef offset_t c = <offset_t> ((v - g.lo[a]) * g.inv_size[a])     # >= 0: the cast truncates as floor
     if c >= g.n[a]:
         return g.n[a] - 1
     return c
@@ -117,8 +118,9 @@ cdef inline offset_t scan_run(const Search* s, int dim, bint uniform, const floa
             d = q[a] - s.xs[a * s.nx + k]
             d2 = d2 + d * d
         reach2 = r2
-        if not uniform and s.rs2[k] > r2:
-            reach2 = s.rs2[k]
+        if not uniform:
+            reach2 = s.rs2[k] if s.rs2 != NULL else s.point_r2
+            reach2 = r2 if r2 > reach2 else reach2
         j = s.order[k]
         buf[n] = j
         n = n + ((d2 < reach2) & (j != me))
@@ -155,7 +157,7 @@ cdef inline offset_t fill_rows(const Search* s, int dim, bint uniform, offset_t 
                 return -1
             buf = grown
             advise_huge(buf, cap * sizeof(index_t))
-        me = i if s.self_index == NULL else s.self_index[i]
+        me = s.first_row + i if s.self_index == NULL else s.self_index[i]
         r2 = s.rq[i * s.rq_step] * s.rq[i * s.rq_step]
         if uniform and s.simd:
             n = gather_avx2(dim, s.xq + dim * i, r2, me, s.xs, s.nx, s.order, runs, s.runs, buf, n)
@@ -199,21 +201,18 @@ cdef void scan_box(const float64_t[:, ::1] x, float64_t* lo, float64_t* hi) noex
             hi[a] = v if v > hi[a] else hi[a]
 
 
-cdef void scan_radii(const float64_t[::1] r, float64_t* rmax, bint* uniform) noexcept nogil:  # IN, IN/OUT
-    """Grow the largest radius rmax by r; clear ``uniform`` if a radius differs from the incoming rmax
-    (call first with rmax = r[0])."""
+cdef void scan_radii(const float64_t[::1] r, float64_t* rmin, float64_t* rmax) noexcept nogil:   # IN, OUT
     cdef Py_ssize_t i
-    cdef float64_t r0 = rmax[0]
+    rmin[0] = r[0]
+    rmax[0] = r[0]
     for i in range(r.shape[0]):
-        if r[i] != r0:
-            uniform[0] = False
+        rmin[0] = r[i] if r[i] < rmin[0] else rmin[0]
         rmax[0] = r[i] if r[i] > rmax[0] else rmax[0]
 
 
-cdef Grid make_grid(const float64_t[:, ::1] xq, const float64_t[:, ::1] x, float64_t rmax,
-                    bint same) except *:
-    """Cells of at least the largest radius (axis 0: a FAST_SPLIT-th of it) over the joint bounding box,
-    coarser if that is too many cells."""
+cdef Grid make_grid(const float64_t[:, ::1] x, float64_t rmax, axes) except *:
+    """Cells of at least rmax (memory axis 0: a FAST_SPLIT-th of it) over the bounding box of x, coarser
+    if that is too many cells."""
     cdef Grid g
     cdef int a, dim = x.shape[1]
     cdef float64_t lo[3]
@@ -223,23 +222,20 @@ cdef Grid make_grid(const float64_t[:, ::1] xq, const float64_t[:, ::1] x, float
         hi[a] = -np.inf
     with nogil:
         scan_box(x, lo, hi)
-        if not same:
-            scan_box(xq, lo, hi)
-    coord = memory_axes(xq)
-    extent = np.array([max(hi[c] - lo[c], 0.0) for c in coord])
+    extent = np.array([max(hi[c] - lo[c], 0.0) for c in axes])
     if not np.isfinite(extent).all():
         raise ValueError("the particle coordinates span more than the float range; rescale them")
     size = np.full(dim, rmax * (1.0 + 1e-9))    # a little over: rounding never moves a neighbour out of reach
     size[0] /= FAST_SPLIT
-    cap = 4.0 * (x.shape[0] + (0 if same else xq.shape[0])) + 64
+    cap = 4.0 * x.shape[0] + 64
     with np.errstate(over="ignore"):                     # an overflowing cell count is just too many cells
         while np.prod(np.floor(extent / size) + 1) > cap:   # sparse, spread-out input: coarser cells, same pairs
             size *= 2.0
     cells = np.floor(extent / size) + 1
     g.dim = dim
     for a in range(3):
-        g.coord[a] = coord[a] if a < dim else 0
-        g.lo[a] = lo[coord[a]] if a < dim else 0.0
+        g.coord[a] = axes[a] if a < dim else 0
+        g.lo[a] = lo[axes[a]] if a < dim else 0.0
         g.inv_size[a] = 1.0 / size[a] if a < dim else 0.0
         g.n[a] = <offset_t> cells[a] if a < dim else 1
     return g
@@ -269,118 +265,163 @@ cdef void fill_run_table(Grid* g, const offset_t* cell_start, int reach0, index_
                         t += 2
 
 
+cdef class CellList:
+    """Points sorted by cell, with the run table: built once, then queried row block by row block.
+
+    Parameters
+    ----------
+    x : (N, d) points; rx : (N,) or (1,) their radii
+    rmax : the largest radius any query will use (cells are sized for it)
+    axes_from : (M, d) the query points, whose order picks the memory layout (see the module docstring)
+    """
+    cdef Grid g
+    cdef int runs
+    cdef offset_t nx
+    cdef float64_t rmax, rx_max, rx_min
+    cdef const float64_t[:, ::1] x
+    cdef offset_t[::1] point_cell
+    cdef index_t[::1] order
+    cdef index_t[::1] run_table
+    cdef float64_t[::1] xs
+    cdef float64_t[::1] rs2
+
+    def __init__(self, const float64_t[:, ::1] x, const float64_t[::1] rx, float64_t rmax, axes_from):
+        cdef offset_t nx = x.shape[0], i, k, cid, n_cells
+        cdef int dim = x.shape[1], a
+        self.x = x
+        self.nx = nx
+        with nogil:
+            scan_radii(rx, &self.rx_min, &self.rx_max)
+        self.rmax = max(rmax, self.rx_max)
+        self.g = make_grid(x, self.rmax, memory_axes(axes_from))
+        n_cells = self.g.n[0] * self.g.n[1] * self.g.n[2]
+        # counting sort by cell, coordinates one after the other (padded for the 4-wide gather)
+        cdef offset_t[::1] cell_start = np.zeros(n_cells + 1, dtype=np.int64)
+        self.point_cell = np.empty(nx, dtype=np.int64)
+        order = np.empty(nx + PAD, dtype=np.int32)
+        xs = np.empty(dim * nx + PAD)
+        order[nx:] = 0
+        xs[dim * nx:] = 0.0
+        self.order = order
+        self.xs = xs
+        cdef bint point_radii = self.rx_min != self.rx_max
+        self.rs2 = np.empty(nx if point_radii else 0)
+        with nogil:
+            for i in range(nx):
+                cid = cell_id(&self.g, &x[i, 0])
+                self.point_cell[i] = cid
+                cell_start[cid + 1] += 1
+            for k in range(n_cells):
+                cell_start[k + 1] += cell_start[k]
+            for i in range(nx):                 # cell_start[c] moves from the start to the end of cell c ...
+                k = cell_start[self.point_cell[i]]
+                cell_start[self.point_cell[i]] = k + 1
+                self.order[k] = <index_t> i
+                for a in range(dim):
+                    self.xs[a * nx + k] = x[i, a]
+                if point_radii:
+                    self.rs2[k] = rx[i] * rx[i]
+            memmove(&cell_start[1], &cell_start[0], n_cells * sizeof(offset_t))   # ... the start of cell c + 1
+            cell_start[0] = 0
+        self.runs = (1, 3, 9)[dim - 1]
+        self.run_table = np.empty(2 * self.runs * n_cells, dtype=np.int32)
+        with nogil:
+            fill_run_table(&self.g, &cell_start[0], FAST_SPLIT, &self.run_table[0])
+
+    def rows(self, const float64_t[:, ::1] xq, const float64_t[::1] rq, self_index, offset_t i0, offset_t i1,
+             int n_threads):
+        """CSR rows of the queries i0..i1-1: every j with |xq_i - x_j| < max(rq_i, rx_j), j != self_index[i].
+
+        ``rq`` holds one radius per query or one for all. ``self_index=None``: the queries are the points
+        (``xq`` is ``x``) and row i leaves out i itself. Returns ``(indptr int64, indices int32)``.
+        """
+        cdef offset_t nq = i1 - i0, i, b, total = 0, at
+        cdef int dim = self.g.dim
+        cdef bint same = self_index is None
+        cdef const offset_t[::1] exclude
+        if not same:
+            exclude = self_index
+        indptr = np.zeros(nq + 1, dtype=np.int64)
+        if nq <= 0 or self.nx == 0:
+            return indptr, np.zeros(0, dtype=np.int32)
+        cdef offset_t[::1] row_end = indptr
+        cdef float64_t rq_min, rq_max
+        cdef const float64_t[::1] rq_rows = rq
+        if rq.shape[0] > 1:
+            rq_rows = rq[i0:i1]
+        with nogil:
+            scan_radii(rq_rows, &rq_min, &rq_max)
+        if rq_max > self.rmax:
+            raise ValueError(f"query radius {rq_max} exceeds the {self.rmax} this cell list was built for")
+        cdef offset_t[::1] query_cell
+        if same:
+            query_cell = self.point_cell[i0:i1]
+        else:
+            query_cell = np.empty(nq, dtype=np.int64)
+            with nogil:
+                for i in range(nq):
+                    query_cell[i] = cell_id(&self.g, &xq[i0 + i, 0])
+        cdef bint uniform = rq_min >= self.rx_max     # max(rq_i, rx_j) is rq_i for every pair
+        cdef Search s
+        s.g = &self.g
+        s.runs = self.runs
+        s.run_table = &self.run_table[0]
+        s.query_cell = &query_cell[0]
+        s.xq = &xq[i0, 0]
+        s.rq = &rq_rows[0]
+        s.rq_step = 1 if rq_rows.shape[0] > 1 else 0
+        s.self_index = NULL if same else &exclude[i0]
+        s.first_row = i0
+        s.xs = &self.xs[0]
+        s.rs2 = &self.rs2[0] if self.rs2.shape[0] else NULL
+        s.point_r2 = self.rx_max * self.rx_max
+        s.order = &self.order[0]
+        s.nx = self.nx
+        s.simd = simd
+        s.row_end = &row_end[1]
+
+        # one contiguous range of rows per thread, each into its own buffer, joined in row order
+        cdef offset_t n_chunks = max(1, min(n_threads, nq // 4096))
+        cdef offset_t[::1] chunk_pairs = np.zeros(n_chunks, dtype=np.int64)
+        cdef index_t** buffers = <index_t**> malloc(n_chunks * sizeof(index_t*))
+        if buffers == NULL:
+            raise MemoryError("neighbour search: cannot allocate the chunk table")
+        for b in range(n_chunks):
+            buffers[b] = NULL
+        for b in prange(n_chunks, nogil=True, schedule="static", chunksize=1, num_threads=n_threads):
+            chunk_pairs[b] = fill_chunk(&s, uniform, b * nq // n_chunks, (b + 1) * nq // n_chunks, &buffers[b])
+        cdef index_t* joined = NULL
+        try:
+            if np.min(chunk_pairs) < 0:
+                raise MemoryError("neighbour search ran out of memory; use a smaller radius")
+            total = int(np.sum(chunk_pairs))
+            joined = <index_t*> realloc(buffers[0], max(total, 1) * sizeof(index_t))   # mremap: no copy
+            if joined == NULL:
+                raise MemoryError("neighbour search ran out of memory; use a smaller radius")
+            buffers[0] = NULL
+            at = chunk_pairs[0]
+            for b in range(1, n_chunks):
+                memcpy(joined + at, buffers[b], chunk_pairs[b] * sizeof(index_t))
+                for i in range(b * nq // n_chunks, (b + 1) * nq // n_chunks):
+                    row_end[i + 1] += at
+                at += chunk_pairs[b]
+        finally:
+            for b in range(n_chunks):
+                free(buffers[b])
+            free(buffers)
+        if total == 0:
+            free(joined)
+            return indptr, np.zeros(0, dtype=np.int32)
+        cdef cvarray owner = cvarray(shape=(total,), itemsize=sizeof(index_t), format="i", allocate_buffer=False)
+        owner.data = <char*> joined
+        owner.callback_free_data = free
+        return indptr, np.asarray(owner)
+
+
 def neighbour_lists(const float64_t[:, ::1] xq, const float64_t[::1] rq, const float64_t[:, ::1] x,
                     const float64_t[::1] rx, self_index, int n_threads):
-    """CSR rows: for query i every j with |xq_i - x_j| < max(rq_i, rx_j) and j != self_index[i].
-
-    ``rq`` and ``rx`` hold one radius per point or one for all. ``self_index=None`` says that the
-    query points are the points (``xq`` is ``x``): row i leaves out i itself.
-    Returns ``(indptr int64 (nq+1,), indices int32 (nnz,))``.
-    """
-    cdef offset_t nq = xq.shape[0], nx = x.shape[0], i, k, cid, n_cells, b
-    cdef int dim = x.shape[1], a
-    indptr = np.zeros(nq + 1, dtype=np.int64)
-    if nq == 0 or nx == 0:
-        return indptr, np.zeros(0, dtype=np.int32)
-    cdef offset_t[::1] row_end = indptr
-    cdef bint same = self_index is None
-    cdef const offset_t[::1] exclude = None if same else self_index
-    cdef float64_t rmax = rx[0]
-    cdef bint uniform = True
-    with nogil:
-        scan_radii(rx, &rmax, &uniform)
-        scan_radii(rq, &rmax, &uniform)
-    cdef Grid g = make_grid(xq, x, rmax, same)
-    n_cells = g.n[0] * g.n[1] * g.n[2]
-
-    # counting sort of the points by cell, coordinates stored one after the other (padded for the gather)
-    cdef offset_t[::1] cell_start = np.zeros(n_cells + 1, dtype=np.int64)
-    cdef offset_t[::1] point_cell = np.empty(nx, dtype=np.int64)
-    order_array = np.empty(nx + PAD, dtype=np.int32)
-    xs_array = np.empty(dim * nx + PAD)
-    order_array[nx:] = 0
-    xs_array[dim * nx:] = 0.0
-    cdef index_t[::1] order = order_array
-    cdef float64_t[::1] xs = xs_array
-    cdef float64_t[::1] rs2 = np.empty(0 if uniform else nx)
-    with nogil:
-        for i in range(nx):
-            cid = cell_id(&g, &x[i, 0])
-            point_cell[i] = cid
-            cell_start[cid + 1] += 1
-        for k in range(n_cells):
-            cell_start[k + 1] += cell_start[k]
-    with nogil:
-        for i in range(nx):                 # cell_start[c] moves from the start to the end of cell c ...
-            k = cell_start[point_cell[i]]
-            cell_start[point_cell[i]] = k + 1
-            order[k] = <index_t> i
-            for a in range(dim):
-                xs[a * nx + k] = x[i, a]
-            if not uniform:
-                rs2[k] = rx[i if rx.shape[0] > 1 else 0] ** 2
-        memmove(&cell_start[1], &cell_start[0], n_cells * sizeof(offset_t))   # ... the start of cell c + 1
-        cell_start[0] = 0
-    cdef int runs = (1, 3, 9)[dim - 1]
-    cdef index_t[::1] run_table = np.empty(2 * runs * n_cells, dtype=np.int32)
-    cdef offset_t[::1] query_cell = point_cell
-    if not same:
-        query_cell = np.empty(nq, dtype=np.int64)
-        with nogil:
-            for i in range(nq):
-                query_cell[i] = cell_id(&g, &xq[i, 0])
-    with nogil:
-        fill_run_table(&g, &cell_start[0], FAST_SPLIT, &run_table[0])
-    cdef Search s
-    s.g = &g
-    s.runs = runs
-    s.run_table = &run_table[0]
-    s.query_cell = &query_cell[0]
-    s.xq = &xq[0, 0]
-    s.rq = &rq[0]
-    s.rq_step = 1 if rq.shape[0] > 1 else 0
-    s.self_index = NULL if same else &exclude[0]
-    s.xs = &xs[0]
-    s.rs2 = NULL if uniform else &rs2[0]
-    s.order = &order[0]
-    s.nx = nx
-    s.simd = simd
-    s.row_end = &row_end[1]
-
-    # one contiguous range of rows per thread, each into its own buffer
-    cdef offset_t n_chunks = max(1, min(n_threads, nq // 4096))
-    cdef offset_t[::1] chunk_pairs = np.zeros(n_chunks, dtype=np.int64)
-    cdef index_t** buffers = <index_t**> malloc(n_chunks * sizeof(index_t*))
-    if buffers == NULL:
-        raise MemoryError("neighbour search: cannot allocate the chunk table")
-    for b in range(n_chunks):
-        buffers[b] = NULL
-    for b in prange(n_chunks, nogil=True, schedule="static", chunksize=1, num_threads=n_threads):
-        chunk_pairs[b] = fill_chunk(&s, uniform, b * nq // n_chunks, (b + 1) * nq // n_chunks, &buffers[b])
-    cdef offset_t total = 0, at
-    cdef index_t* joined = NULL
-    try:
-        if np.min(chunk_pairs) < 0:
-            raise MemoryError("neighbour search ran out of memory; use a smaller radius")
-        total = int(np.sum(chunk_pairs))
-        joined = <index_t*> realloc(buffers[0], max(total, 1) * sizeof(index_t))   # mremap: no copy
-        if joined == NULL:
-            raise MemoryError("neighbour search ran out of memory; use a smaller radius")
-        buffers[0] = NULL
-        at = chunk_pairs[0]
-        for b in range(1, n_chunks):
-            memcpy(joined + at, buffers[b], chunk_pairs[b] * sizeof(index_t))
-            for i in range(b * nq // n_chunks, (b + 1) * nq // n_chunks):
-                row_end[i + 1] += at
-            at += chunk_pairs[b]
-    finally:
-        for b in range(n_chunks):
-            free(buffers[b])
-        free(buffers)
-    if total == 0:
-        free(joined)
-        return indptr, np.zeros(0, dtype=np.int32)
-    cdef cvarray owner = cvarray(shape=(total,), itemsize=sizeof(index_t), format="i", allocate_buffer=False)
-    owner.data = <char*> joined
-    owner.callback_free_data = free
-    return indptr, np.asarray(owner)
+    """All rows of ``CellList(x, rx, max(rq), xq).rows(xq, rq, self_index, 0, len(xq))``."""
+    if xq.shape[0] == 0 or x.shape[0] == 0:
+        return np.zeros(xq.shape[0] + 1, dtype=np.int64), np.zeros(0, dtype=np.int32)
+    cells = CellList(x, rx, float(np.max(rq)), xq)
+    return cells.rows(xq, rq, self_index, 0, xq.shape[0], n_threads)
