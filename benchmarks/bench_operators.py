@@ -7,6 +7,11 @@ process so that its peak memory (max RSS) is its own. Neighbour lists and pair k
 built once per stage (sphbc's ``operators.pairs``, cKDTree pairs for numpy) and not counted in the
 times; "pairs/s" counts neighbour entries (both directions of a pair) per second.
 
+The two "one-off" stages time a whole single evaluation of the consistent Laplacian from the
+particles, neighbour search included: over the whole neighbour lists (``operators.pairs`` then
+``apply``) and block by block without them (``operators.apply_in_blocks``, what ``sphbc.laplacian``
+does); their ratio is in the "vs lists" column.
+
 Run: python benchmarks/bench_operators.py [--n-side 1000] [--repeats 3]
 """
 import argparse
@@ -18,7 +23,7 @@ import time
 
 import numpy as np
 
-STAGES = ["baseline", "brookshaw", "consistent", "assemble", "matvec"]
+STAGES = ["baseline", "brookshaw", "consistent", "assemble", "matvec", "oneoff_lists", "oneoff_blocks"]
 
 
 def lattice(n_side):
@@ -60,6 +65,16 @@ def stage(name, n_side, threads, repeats):
     T = np.sin(3 * ps.x[:, 0]) * np.cos(2 * ps.x[:, 1])
     kernel = sphbc.get("kernel", "cubic_spline", dim=2)
     h = 1.2 * ps.dx
+    consistent = sphbc.get("laplacian", "consistent")
+    if name == "oneoff_lists":
+        seconds = best(lambda: consistent.apply(operators.pairs(ps.x, ps.volume, h, kernel, n_threads=threads), T),
+                       repeats)
+    elif name == "oneoff_blocks":
+        seconds = best(lambda: operators.apply_in_blocks(consistent, ps.x, ps.volume, h, kernel, T,
+                                                         n_threads=threads), repeats)
+    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    if name.startswith("oneoff"):
+        return {"stage": name, "threads": threads, "seconds": seconds, "pairs": None, "peak_mb": peak_mb}
     pairs = operators.pairs(ps.x, ps.volume, h, kernel, n_threads=threads)
     n_pairs = len(pairs.indices)
     if name == "baseline":
@@ -102,15 +117,18 @@ def main():
     n = (args.n_side + 1) ** 2
     print(f"2D lattice, N = {n}, {base['pairs']} neighbour entries (both directions)")
     print(f"{'stage':<28} {'threads':>7} {'seconds':>9} {'pairs/s':>10} {'vs numpy':>9} {'vs 1 thread':>11} "
-          f"{'peak MB':>8}")
+          f"{'peak MB':>8} {'vs lists':>8}")
     labels = {"baseline": "cKDTree + numpy brookshaw", "brookshaw": "brookshaw matrix-free",
               "consistent": "consistent matrix-free", "assemble": "consistent assembly (CSR)",
-              "matvec": "CSR matvec"}
+              "matvec": "CSR matvec", "oneoff_lists": "one-off, whole lists", "oneoff_blocks": "one-off, blocks"}
+    lists = {r["threads"]: r["seconds"] for r in rows if r["stage"] == "oneoff_lists"}
     for r in rows:
-        rate = r["pairs"] / r["seconds"]
-        print(f"{labels[r['stage']]:<28} {r['threads']:>7} {r['seconds']:>9.4f} {rate:>10.3g} "
-              f"{base['seconds'] / r['seconds']:>9.1f} {one[r['stage']]['seconds'] / r['seconds']:>11.2f} "
-              f"{r['peak_mb']:>8.0f}")
+        oneoff = r["pairs"] is None
+        rate = "" if oneoff else f"{r['pairs'] / r['seconds']:.3g}"
+        versus = "" if oneoff else f"{base['seconds'] / r['seconds']:.1f}"
+        print(f"{labels[r['stage']]:<28} {r['threads']:>7} {r['seconds']:>9.4f} {rate:>10} {versus:>9} "
+              f"{one[r['stage']]['seconds'] / r['seconds']:>11.2f} {r['peak_mb']:>8.0f} "
+              f"{lists[r['threads']] / r['seconds'] if oneoff else '':>8.3}")
 
 
 if __name__ == "__main__":

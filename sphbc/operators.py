@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import sparse
 
-from ._core import _sums
+from ._core import _cells, _sums
 from .kernels import Kernel
 from .neighbours import as_radius, find_neighbours, query_neighbours
 from .parallel import resolve_threads
@@ -53,21 +53,54 @@ def pair_kernel_derivative(kernel, x, h, rows, indptr, indices, n_threads):
 
 def pairs(x, volume, h, kernel, rows=None, conductivity=None, n_threads=None):
     """Build the :class:`Pairs` of ``rows`` (default all particles) for a kernel of support radius_scale*h."""
+    h, k, radius, n_threads = _pair_inputs(x, h, kernel, conductivity, n_threads)
+    if rows is None:
+        rows = np.arange(len(x))
+        indptr, indices = find_neighbours(x, radius, n_threads=n_threads)
+    else:
+        rows = np.ascontiguousarray(rows, dtype=np.int64)
+        indptr, indices = query_neighbours(x[rows], radius[rows], x, radius, self_index=rows, n_threads=n_threads)
+    return _pairs_of_rows(x, volume, k, h, kernel, rows, indptr, indices, n_threads)
+
+
+def _pair_inputs(x, h, kernel, conductivity, n_threads):
+    """Validated (h, conductivity, support radius, threads) for ``pairs`` and ``apply_in_blocks``."""
     n = len(x)
     if not isinstance(kernel, Kernel):
         raise ValueError(f"kernel must be a Kernel instance; got {kernel!r}")
     h = as_radius(h, n, "h")
     k = np.ones(n) if conductivity is None else as_radius(conductivity, n, "conductivity")
-    radius = kernel.radius_scale * h
-    n_threads = resolve_threads(n_threads)
-    if rows is None:
-        rows = np.arange(n)
-        indptr, indices = find_neighbours(x, radius, n_threads=n_threads)
-    else:
-        rows = np.ascontiguousarray(rows, dtype=np.int64)
-        indptr, indices = query_neighbours(x[rows], radius[rows], x, radius, self_index=rows, n_threads=n_threads)
+    return h, k, as_radius(kernel.radius_scale * h, n, "radius_scale * h"), resolve_threads(n_threads)
+
+
+def _pairs_of_rows(x, volume, k, h, kernel, rows, indptr, indices, n_threads):
     dwdr = pair_kernel_derivative(kernel, x, h, rows, indptr, indices, n_threads)
     return Pairs(x, np.ascontiguousarray(volume, dtype=float), k, h, rows, indptr, indices, dwdr, n_threads)
+
+
+ROWS_PER_BLOCK = 16384
+
+
+def apply_in_blocks(op, x, volume, h, kernel, T, conductivity=None, n_threads=None, block=ROWS_PER_BLOCK):
+    """``op.apply(pairs(x, volume, h, kernel, conductivity=...), T)`` without the whole neighbour list.
+
+    The points are sorted into one cell list; then each block of ``block`` rows gets its neighbour
+    rows, kernel derivatives and weights, is applied, and is dropped. Memory is one block's lists
+    (about ``block * 20`` pairs in 2D) instead of all pairs, and they stay in cache: faster for a single
+    evaluation (``python benchmarks/bench_operators.py``). Every Laplacian works, since rows may be
+    any subset.
+    """
+    h, k, radius, n_threads = _pair_inputs(x, h, kernel, conductivity, n_threads)
+    out = np.empty(len(x))
+    if len(x) == 0:
+        return out
+    cells = _cells.CellList(x, radius, float(radius.max()), x)
+    for i0 in range(0, len(x), block):
+        i1 = min(len(x), i0 + block)
+        indptr, indices = cells.rows(x, radius, None, i0, i1, n_threads)
+        block_pairs = _pairs_of_rows(x, volume, k, h, kernel, np.arange(i0, i1), indptr, indices, n_threads)
+        out[i0:i1] = op.apply(block_pairs, T)
+    return out
 
 
 class Laplacian(abc.ABC):
@@ -188,4 +221,4 @@ def laplacian(ps, T, kind="consistent", kernel="cubic_spline", hdx=1.2, conducti
     T = np.asarray(T, dtype=float)
     if T.shape != (ps.n,) or not np.isfinite(T).all():
         raise ValueError(f"T must be a finite array of shape ({ps.n},); got shape {T.shape}")
-    return op.apply(pairs(ps.x, ps.volume, hdx * ps.dx, kern, conductivity=conductivity, n_threads=n_threads), T)
+    return apply_in_blocks(op, ps.x, ps.volume, hdx * ps.dx, kern, T, conductivity=conductivity, n_threads=n_threads)

@@ -61,6 +61,29 @@ def test_matrix_free_matches_assembled(kind, dim):
     assert_allclose(L.sum(axis=1), 0, atol=1e-13 * np.abs(L).max() * 30)   # constants are in the null space
 
 
+class AssembledOnly(operators.Laplacian):
+    """A plug-in with no matrix-free loop: ``apply`` falls back to ``assemble(pairs) @ T``."""
+    name = "assembled_only"
+
+    def assemble(self, pairs):
+        return operators.Consistent().assemble(pairs)
+
+
+@pytest.mark.parametrize("op", [operators.Consistent(), operators.Brookshaw(), operators.FatehiManzari(),
+                                AssembledOnly()], ids=lambda op: op.name)
+@pytest.mark.parametrize("dim", [1, 2, 3])
+def test_blocks_match_whole_lists(op, dim):
+    """Block by block (several blocks, a short last one) equals one pass over all neighbour lists."""
+    ps = layout(dim, {1: 0.002, 2: 0.04, 3: 0.1}[dim])
+    kernel = sphbc.get("kernel", "quintic_spline", dim=dim)
+    rng = np.random.default_rng(dim)
+    k, T = rng.uniform(0.5, 2.0, ps.n), rng.normal(size=ps.n)
+    whole = op.apply(operators.pairs(ps.x, ps.volume, 1.2 * ps.dx, kernel, conductivity=k), T)
+    blocks = operators.apply_in_blocks(op, ps.x, ps.volume, 1.2 * ps.dx, kernel, T, conductivity=k, block=97)
+    assert ps.n > 3 * 97 and ps.n % 97
+    assert_allclose(blocks, whole, rtol=0, atol=1e-13 * np.abs(whole).max())
+
+
 def brookshaw_brute_force(x, V, k, h, kernel, T):
     """Independent O(N^2) numpy sum of the Brookshaw / Cleary-Monaghan formula."""
     xij = x[:, None, :] - x[None, :, :]
