@@ -82,6 +82,22 @@ def test_same_pairs_in_any_input_order(dim):
         assert got == expected and len(indices) == 2 * len(expected)
 
 
+@pytest.mark.parametrize("n_threads", [1, 2])
+def test_cell_list_blocks_match_one_query(n_threads):
+    """Rows asked block by block (two thread chunks a block, the last block short) equal all rows at once."""
+    x = np.random.default_rng(3).random((20000, 2))
+    radius = np.full(len(x), 0.012)
+    indptr, indices = sphbc.find_neighbours(x, radius, n_threads=n_threads)
+    cells = _cells.CellList(x, radius, 0.012, x)
+    for i0 in range(0, len(x), 8500):
+        i1 = min(len(x), i0 + 8500)
+        block_indptr, block_indices = cells.rows(x, radius, None, i0, i1, n_threads)
+        assert np.array_equal(block_indptr, indptr[i0:i1 + 1] - indptr[i0])
+        assert np.array_equal(block_indices, indices[indptr[i0]:indptr[i1]])
+    with pytest.raises(ValueError, match="exceeds"):
+        cells.rows(x, 2 * radius, None, 0, 10, n_threads)
+
+
 def test_threads_identical():
     rng = np.random.default_rng(1)
     x = rng.random((30000, 2))

@@ -5,9 +5,9 @@ consecutive query points move most, so that neighbouring queries read neighbouri
 cells are ``FAST_SPLIT`` times finer than the search radius. A row of cells along axis 0 is one
 contiguous run of sorted points, so every query scans 3^(dim-1) runs, read from a per-cell table.
 
-Each thread fills a contiguous range of query rows into its own buffer; the buffers are joined in
-row order, so the result is the same for any number of threads. Inputs are validated by
-``sphbc.neighbours``.
+``CellList`` keeps the sorted points, so that rows can be asked for block by block. Each thread fills a
+contiguous range of query rows into its own buffer; the buffers are joined in row order, so the result
+is the same for any number of threads. Inputs are validated by ``sphbc.neighbours``.
 """
 import numpy as np
 
@@ -25,12 +25,14 @@ cdef extern from *:
     #include <sys/mman.h>
     #endif
     /* Transparent huge pages for a large fresh buffer: faulting in 4 KiB pages is a good part of
-       the cost of writing a 100 MB neighbour list. A hint; a no-op where it is not available. */
+       the cost of writing a 100 MB neighbour list. A hint; a no-op where it is not available. The
+       range is rounded out to whole pages: a large malloc block is its own mapping, and advising all
+       of it keeps it one mapping, which realloc can then grow in place (mremap) instead of copying. */
     static void sphbc_advise_huge(void* p, size_t nbytes) {
     #if defined(__linux__) && defined(MADV_HUGEPAGE)
         size_t page = 4096;
-        size_t lo = ((size_t)p + page - 1) & ~(page - 1), hi = ((size_t)p + nbytes) & ~(page - 1);
-        if (hi > lo + ((size_t)1 << 22)) madvise((void*)lo, hi - lo, MADV_HUGEPAGE);
+        size_t lo = (size_t)p & ~(page - 1), hi = ((size_t)p + nbytes + page - 1) & ~(page - 1);
+        if (nbytes >= ((size_t)1 << 22)) madvise((void*)lo, hi - lo, MADV_HUGEPAGE);
     #endif
     }
     """
