@@ -70,7 +70,9 @@ def _pair_inputs(x, h, kernel, conductivity, n_threads):
         raise ValueError(f"kernel must be a Kernel instance; got {kernel!r}")
     h = as_radius(h, n, "h")
     k = np.ones(n) if conductivity is None else as_radius(conductivity, n, "conductivity")
-    return h, k, as_radius(kernel.radius_scale * h, n, "radius_scale * h"), resolve_threads(n_threads)
+    with np.errstate(over="ignore"):                   # an overflowing support is reported by as_radius
+        radius = as_radius(kernel.radius_scale * h, n, "kernel.radius_scale * h")
+    return h, k, radius, resolve_threads(n_threads)
 
 
 def _pairs_of_rows(x, volume, k, h, kernel, rows, indptr, indices, n_threads):
@@ -90,6 +92,8 @@ def apply_in_blocks(op, x, volume, h, kernel, T, conductivity=None, n_threads=No
     evaluation (``python benchmarks/bench_operators.py``). Every Laplacian works, since rows may be
     any subset.
     """
+    if not (isinstance(block, (int, np.integer)) and block > 0):
+        raise ValueError(f"block must be a positive number of rows; got {block!r}")
     h, k, radius, n_threads = _pair_inputs(x, h, kernel, conductivity, n_threads)
     out = np.empty(len(x))
     if len(x) == 0:
@@ -209,7 +213,8 @@ class FatehiManzari(CompiledLaplacian):
 def laplacian(ps, T, kind="consistent", kernel="cubic_spline", hdx=1.2, conductivity=None, n_threads=None):
     r"""Evaluate :math:`\nabla\cdot(k\nabla T)` (:math:`\nabla^2 T` when ``conductivity`` is None) at every particle.
 
-    Matrix-free for the built-ins. ``kind`` is a laplacian name, class or instance; ``kernel`` likewise.
+    Evaluated block of rows by block (:func:`apply_in_blocks`), matrix-free for the built-ins; no whole
+    neighbour list is stored. ``kind`` is a laplacian name, class or instance; ``kernel`` likewise.
     """
     op = get("laplacian", kind)
     kern = get("kernel", kernel, dim=ps.dim)

@@ -82,6 +82,8 @@ def test_blocks_match_whole_lists(op, dim):
     blocks = operators.apply_in_blocks(op, ps.x, ps.volume, 1.2 * ps.dx, kernel, T, conductivity=k, block=97)
     assert ps.n > 3 * 97 and ps.n % 97
     assert_allclose(blocks, whole, rtol=0, atol=1e-13 * np.abs(whole).max())
+    with pytest.raises(ValueError, match="block must be a positive"):
+        operators.apply_in_blocks(op, ps.x, ps.volume, 1.2 * ps.dx, kernel, T, block=0)
 
 
 def brookshaw_brute_force(x, V, k, h, kernel, T):
