@@ -338,16 +338,17 @@ cdef class CellList:
         (``xq`` is ``x``) and row i leaves out i itself. Returns ``(indptr int64, indices int32)``.
         """
         cdef offset_t nq = i1 - i0, i, b, total = 0, at
-        cdef int dim = self.g.dim
         cdef bint same = self_index is None
         cdef const offset_t[::1] exclude
+        cdef const offset_t* exclude_rows = NULL
         if not same:
             exclude = self_index
+            exclude_rows = &exclude[i0]
         indptr = np.zeros(nq + 1, dtype=np.int64)
         if nq <= 0 or self.nx == 0:
             return indptr, np.zeros(0, dtype=np.int32)
         cdef offset_t[::1] row_end = indptr
-        cdef float64_t rq_min, rq_max
+        cdef float64_t rq_min = 0.0, rq_max = 0.0
         cdef const float64_t[::1] rq_rows = rq
         if rq.shape[0] > 1:
             rq_rows = rq[i0:i1]
@@ -372,7 +373,7 @@ cdef class CellList:
         s.xq = &xq[i0, 0]
         s.rq = &rq_rows[0]
         s.rq_step = 1 if rq_rows.shape[0] > 1 else 0
-        s.self_index = NULL if same else &exclude[i0]
+        s.self_index = exclude_rows
         s.first_row = i0
         s.xs = &self.xs[0]
         s.rs2 = &self.rs2[0] if self.rs2.shape[0] else NULL
