@@ -280,7 +280,6 @@ cdef class CellList:
     cdef int runs
     cdef offset_t nx
     cdef float64_t rmax, rx_max, rx_min
-    cdef const float64_t[:, ::1] x
     cdef offset_t[::1] point_cell
     cdef index_t[::1] order
     cdef index_t[::1] run_table
@@ -290,7 +289,8 @@ cdef class CellList:
     def __init__(self, const float64_t[:, ::1] x, const float64_t[::1] rx, float64_t rmax, axes_from):
         cdef offset_t nx = x.shape[0], i, k, cid, n_cells
         cdef int dim = x.shape[1], a
-        self.x = x
+        if nx == 0:
+            raise ValueError("a cell list needs at least one point")
         self.nx = nx
         with nogil:
             scan_radii(rx, &self.rx_min, &self.rx_max)
@@ -345,7 +345,7 @@ cdef class CellList:
             exclude = self_index
             exclude_rows = &exclude[i0]
         indptr = np.zeros(nq + 1, dtype=np.int64)
-        if nq <= 0 or self.nx == 0:
+        if nq <= 0:
             return indptr, np.zeros(0, dtype=np.int32)
         cdef offset_t[::1] row_end = indptr
         cdef float64_t rq_min = 0.0, rq_max = 0.0
