@@ -11,7 +11,8 @@ from .neighbours import find_neighbours
 from .operators import Laplacian, laplacian
 from .particles import ParticleSet
 from .registry import available, get, register
-from .solver import HeatProblem, Result, solve, solve_steady
+from .problem import HeatProblem
+from .simulation import Result, solve, solve_steady
 
 __version__ = "0.1.0"
 __all__ = ["BoundaryCondition", "Closure", "Dirichlet", "HeatProblem", "Integrator", "Kernel", "Laplacian",

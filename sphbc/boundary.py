@@ -365,7 +365,9 @@ class LSQ2(Closure):
         s = np.zeros((nb, kmax, faces.normal.shape[2]))
         w = np.zeros((nb, kmax))
         s[st.row, slot] = st.offset / np.repeat(st.h, counts)[:, None]
-        w[st.row, slot] = st.W / st.W.max(initial=1.0)
+        w[st.row, slot] = st.W
+        peak = w.max(axis=1, keepdims=True)
+        w /= np.where(peak > 0, peak, 1.0)           # each row's weights up to 1: the fit is unit-free
         phi = _monomials(s, degree) * (w > 0)[..., None]
         m, F = phi.shape[2], faces.a.shape[1]
         kkt = np.zeros((nb, m + F, m + F))

@@ -12,10 +12,11 @@ import sys
 
 import numpy as np
 
-from . import geometry
+from . import expressions, geometry
 from .particles import ParticleSet
 from .registry import available, get
-from .solver import HeatProblem
+from .problem import HeatProblem
+from .references import REFERENCES
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -27,62 +28,12 @@ class CaseError(ValueError):
     """A case file that cannot be used; the message names the key and how to fix it."""
 
 
-FUNCTIONS = {name: getattr(np, name) for name in
-             ("sin", "cos", "tan", "exp", "log", "sqrt", "abs", "tanh", "sinh", "cosh", "arctan", "arcsin",
-              "arccos", "minimum", "maximum", "where")}
-CONSTANTS = {"pi": np.pi, "e": np.e}
-_NODES = (ast.Expression, ast.BinOp, ast.UnaryOp, ast.Constant, ast.Name, ast.Load, ast.Call, ast.Compare,
-          ast.Add, ast.Sub, ast.Mult, ast.Div, ast.Pow, ast.Mod, ast.USub, ast.UAdd, ast.Lt, ast.LtE, ast.Gt,
-          ast.GtE)
-
-
 def expression(text, dim, key):
-    """Compile the expression ``text`` into ``f(x, t) -> (n,) array``; CaseError names ``key`` if it is bad."""
-    if len(text) > 2000:
-        raise CaseError(f"{key}: the expression is longer than 2000 characters")
+    """:func:`sphbc.expressions.expression`, its ValueError turned into a CaseError (it names ``key``)."""
     try:
-        tree = ast.parse(text.strip(), mode="eval")
-    except SyntaxError as exc:
-        raise CaseError(f"{key}: {text!r} is not a valid expression ({exc.msg})") from None
-    variables = ["x", "y", "z"][:dim] + ["t"]
-    for node in ast.walk(tree):
-        if not isinstance(node, _NODES):
-            raise CaseError(f"{key}: {type(node).__name__} is not allowed in {text!r}; use numbers, "
-                            f"{', '.join(variables)}, + - * / ** %, comparisons and {', '.join(FUNCTIONS)}")
-        if isinstance(node, ast.Constant) and not isinstance(node.value, (int, float)) or \
-                isinstance(node, ast.Constant) and isinstance(node.value, bool):
-            raise CaseError(f"{key}: only numbers may appear as constants in {text!r}")
-        if isinstance(node, ast.Name) and node.id not in variables and node.id not in FUNCTIONS \
-                and node.id not in CONSTANTS:
-            hint = difflib.get_close_matches(node.id, variables + list(FUNCTIONS) + list(CONSTANTS), n=1)
-            raise CaseError(f"{key}: unknown name {node.id!r} in {text!r}"
-                            + (f"; did you mean {hint[0]!r}?" if hint else f"; use {', '.join(variables)}"))
-        if isinstance(node, ast.Call) and not (isinstance(node.func, ast.Name) and node.func.id in FUNCTIONS
-                                               and not node.keywords):
-            called = node.func.id if isinstance(node.func, ast.Name) else ""
-            hint = difflib.get_close_matches(called, FUNCTIONS, n=1)
-            raise CaseError(f"{key}: only the functions {', '.join(FUNCTIONS)} may be called in {text!r}"
-                            + (f"; did you mean {hint[0]!r}?" if hint else ""))
-    for node in ast.walk(tree):   # float constants: 10**10**10 overflows to inf instead of running forever
-        if isinstance(node, ast.Constant):
-            node.value = float(node.value)
-    code = compile(tree, f"<{key}>", "eval")
-
-    def evaluate(x, t=0.0):
-        x = np.atleast_2d(np.asarray(x, dtype=float))
-        names = dict(CONSTANTS, **FUNCTIONS, t=np.float64(t))
-        names.update({v: x[:, a] for a, v in enumerate(["x", "y", "z"][:dim])})
-        try:
-            with np.errstate(all="ignore"):
-                out = np.broadcast_to(np.asarray(eval(code, {"__builtins__": {}}, names), dtype=float), (len(x),))
-        except ArithmeticError as exc:     # float overflow or division by zero in constant parts
-            raise CaseError(f"{key}: {text!r} is not finite ({exc})") from None
-        if not np.isfinite(out).all():
-            raise CaseError(f"{key}: {text!r} is not finite at t={t!r} (first at x={x[~np.isfinite(out)][0]})")
-        return out.copy()
-
-    evaluate.text = text
-    return evaluate
+        return expressions.expression(text, dim, key)
+    except ValueError as exc:
+        raise CaseError(str(exc)) from None
 
 
 def _check_keys(table, allowed, where, required=()):
@@ -385,33 +336,3 @@ class Case:
         kwargs = {k: (v if isinstance(v, (int, float)) else _vector(v, f"reference.{k}")) for k, v in table.items()
                   if k != "solution"}
         return lambda x, t: fn(x, t, **kwargs)
-
-
-def _radial(x, t, center=(0.0, 0.0), R=1.0, alpha=1.0, Bi=1.0, T0=1.0, T_inf=0.0):
-    from .analytic import disc_robin
-    return T_inf + (T0 - T_inf) * disc_robin(np.linalg.norm(x - np.asarray(center), axis=1), t, R=R, alpha=alpha,
-                                             Bi=Bi)
-
-
-def _slab(x, t, L=1.0, alpha=1.0, Bi=1.0, T0=1.0, T_inf=0.0):
-    from .analytic import slab_robin
-    return T_inf + (T0 - T_inf) * slab_robin(x[:, 0], t, L=L, alpha=alpha, Bi=Bi)
-
-
-def _box(x, t, lower=(0.0, 0.0), upper=(1.0, 1.0), alpha=1.0, k=1.0, h=1.0, T0=1.0, T_inf=0.0):
-    from .analytic import box_robin
-    return T_inf + (T0 - T_inf) * box_robin(x, t, lower, upper, alpha=alpha, k=k, h=h)
-
-
-def _insulated(x, t, alpha=1.0):
-    from .analytic import insulated_square
-    return insulated_square(x[:, 0], x[:, 1], t, alpha=alpha)
-
-
-REFERENCES = {
-    "slab_robin": (_slab, ("L", "alpha", "Bi", "T0", "T_inf")),
-    "box_robin": (_box, ("lower", "upper", "alpha", "k", "h", "T0", "T_inf")),
-    "disc_robin": (_radial, ("center", "R", "alpha", "Bi", "T0", "T_inf")),
-    "insulated_square": (_insulated, ("alpha",)),
-    "expression": (None, ("T",)),
-}

@@ -14,7 +14,7 @@ from . import __version__, io
 from .case import Case, CaseError, read
 from .registry import GROUPS, available
 from .integrators import StabilityError
-from .solver import Simulation
+from .simulation import Simulation
 
 log = logging.getLogger("sphbc")
 

@@ -33,7 +33,7 @@ class Integrator(abc.ABC):
 
     Parameters
     ----------
-    system : sphbc.solver.LinearSystem
+    system : sphbc.system.LinearSystem
     y0 : (n,) array, initial interior temperatures
     t0 : float
     dt : float, the step (``step`` may be given another)

@@ -9,7 +9,8 @@ import numpy as np
 
 from . import analytic, geometry
 from .boundary import Dirichlet, Neumann, Robin
-from .solver import HeatProblem, solve
+from .problem import HeatProblem
+from .simulation import solve
 
 
 def _slab(n, closure, condition, exact):

@@ -13,7 +13,7 @@ from hypothesis.extra import numpy as hnp
 
 import sphbc
 from sphbc import case as casefile
-from sphbc.solver import Simulation
+from sphbc.simulation import Simulation
 
 STATS = Counter()
 EXAMPLES = int(os.environ.get("SPHBC_FUZZ_EXAMPLES", 0))     # > 0: that many random examples (reliability report)

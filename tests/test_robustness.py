@@ -4,7 +4,7 @@ import pytest
 
 import sphbc
 from sphbc import cli
-from sphbc.solver import temperature_bounds
+from sphbc.simulation import temperature_bounds
 
 
 class HeatGeneratingWall(sphbc.BoundaryCondition):
@@ -29,7 +29,7 @@ def test_growth_beyond_the_maximum_principle_is_stopped():
 def test_non_finite_values_are_stopped_with_the_step_and_cause():
     ps = sphbc.geometry.line(0.0, 1.0, 0.05)
     pb = sphbc.HeatProblem(ps, initial=1.0, boundary={"xmin": sphbc.Neumann(0.0), "xmax": HeatGeneratingWall()})
-    run = sphbc.solver.Simulation(pb, 100.0, integrator="backward_euler", dt=0.01)   # x1.1 a step
+    run = sphbc.simulation.Simulation(pb, 100.0, integrator="backward_euler", dt=0.01)   # x1.1 a step
     run.bounds = None                       # only the finiteness check is left
     with pytest.raises(sphbc.StabilityError, match="non-finite temperature at step \\d+.*too large"):
         run.advance()
@@ -77,5 +77,5 @@ def test_same_case_twice_and_with_one_or_two_threads_is_bit_identical(tmp_path):
 def test_explicit_time_step_is_deterministic():
     ps = sphbc.geometry.box([0, 0], [1, 1], 1 / 24).perturbed(0.2, seed=1)
     pb = sphbc.HeatProblem(ps, initial=1.0, boundary={t: sphbc.Robin(h=2.0) for t in ps.tag_names})
-    dts = {sphbc.solver.Simulation(pb, 0.01, integrator="rk2").integrator.dt for _ in range(3)}
+    dts = {sphbc.simulation.Simulation(pb, 0.01, integrator="rk2").integrator.dt for _ in range(3)}
     assert len(dts) == 1

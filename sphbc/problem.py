@@ -1,0 +1,103 @@
+r"""Heat problems on particles: :math:`\rho c\, dT/dt = \nabla\cdot(k\nabla T) + Q` with a condition per
+boundary tag, and the checks of their properties (METHOD.md sections 1 and 2)."""
+import math
+import warnings
+
+import numpy as np
+
+from .boundary import BoundaryCondition
+from .parallel import resolve_threads
+from .particles import ParticleSet
+from .registry import get
+from .system import LinearSystem
+
+
+def _per_particle(value, n, name, positive=True):
+    arr = np.asarray(value, dtype=float)
+    arr = np.full(n, float(arr)) if arr.ndim == 0 else arr
+    if arr.shape != (n,):
+        raise ValueError(f"{name} must be a scalar or an array of shape ({n},); got shape {arr.shape}")
+    if not np.isfinite(arr).all() or (positive and arr.min() <= 0):
+        raise ValueError(f"{name} must be finite{' and positive' if positive else ''}; got min {arr.min()!r}")
+    return arr
+
+
+class HeatProblem:
+    r"""rho c dT/dt = div(k grad T) + Q on a particle set with conditions per boundary tag.
+
+    Parameters
+    ----------
+    particles : ParticleSet
+    conductivity, density, heat_capacity : float or (N,) array, > 0
+    initial : float, (N,) array or callable(x) -> (N,)
+    source : None, float or callable(x, t), volumetric heat source Q
+    boundary : dict tag -> BoundaryCondition
+        Every boundary tag of the particle set must be covered.
+    kernel, laplacian, closure : plug-in names, classes or instances
+    hdx : float, smoothing length h = hdx * dx
+    n_threads : int, optional
+    """
+
+    def __init__(self, particles, conductivity=1.0, density=1.0, heat_capacity=1.0, initial=0.0, source=None,
+                 boundary=None, kernel="cubic_spline", hdx=1.2, laplacian="consistent", closure="esmaili",
+                 n_threads=None):
+        if not isinstance(particles, ParticleSet):
+            raise ValueError(f"particles must be a sphbc.ParticleSet; got {type(particles).__name__}")
+        ps = self.particles = particles
+        n = ps.n
+        self.conductivity = _per_particle(conductivity, n, "conductivity")
+        self.density = _per_particle(density, n, "density")
+        self.heat_capacity = _per_particle(heat_capacity, n, "heat_capacity")
+        if not (isinstance(hdx, (int, float)) and math.isfinite(hdx) and 0.5 <= hdx <= 5):
+            raise ValueError(f"hdx={hdx!r} must be a number between 0.5 and 5 (typically 1.2 to 2)")
+        self.hdx = float(hdx)
+        self.kernel = get("kernel", kernel, dim=ps.dim)
+        self.laplacian = get("laplacian", laplacian)
+        self.closure = closure
+        self.n_threads = resolve_threads(n_threads)
+        self.initial = initial(ps.x) if callable(initial) else initial
+        self.initial = _per_particle(self.initial, n, "initial", positive=False)
+        if source is not None and not callable(source):
+            source = float(_per_particle(source, 1, "source", positive=False)[0])
+        self.source = source
+        self.boundary = self._check_boundary(boundary or {})
+        if not (~ps.is_boundary).any():
+            raise ValueError("the particle set has no interior particles")
+        if self.laplacian.name == "brookshaw" and ps.is_boundary.any():
+            warnings.warn("the brookshaw Laplacian does not converge next to walls with boundary particles and no "
+                          "ghosts (errors of 2-23 % that do not shrink with dx); use laplacian='consistent'",
+                          stacklevel=2)
+        self._system = None
+
+    def _check_boundary(self, boundary):
+        ps = self.particles
+        unknown = sorted(set(boundary) - set(ps.tag_names))
+        if unknown:
+            raise ValueError(f"boundary names tags {unknown} that the particle set does not have; "
+                             f"its tags are {list(ps.tag_names)}")
+        missing = sorted(set(ps.tag_names) - set(boundary))
+        if missing:
+            raise ValueError(f"boundary conditions missing for tags {missing}; add an entry for each "
+                             f"(e.g. sphbc.Neumann(q=0.0) for insulated)")
+        for tag, bc in boundary.items():
+            if not isinstance(bc, BoundaryCondition):
+                raise ValueError(f"boundary[{tag!r}] must be a sphbc.BoundaryCondition; got {bc!r}")
+        return dict(boundary)
+
+    @property
+    def smoothing_length(self):
+        """Smoothing length of each particle, hdx * dx (not the heat-transfer coefficient of a Robin face)."""
+        return np.full(self.particles.n, self.hdx * self.particles.dx)
+
+    @property
+    def diffusivity(self):
+        """alpha = k / (rho c) per particle."""
+        return self.conductivity / (self.density * self.heat_capacity)
+
+    def system(self):
+        """The :class:`LinearSystem` of the interior unknowns (built once)."""
+        if self._system is None:
+            self._system = LinearSystem(self)
+        return self._system
+
+

@@ -1,0 +1,197 @@
+"""Running a heat problem: the time loop (restartable bit for bit), steady solves and their results
+(METHOD.md section 6)."""
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import sparse
+from scipy.sparse.linalg import spsolve
+
+from .integrators import StabilityError
+from .particles import ParticleSet
+from .problem import HeatProblem
+from .registry import get
+
+
+@dataclass
+class Result:
+    """Temperatures ``T`` (n_out, N) of all particles at ``times``."""
+    times: np.ndarray
+    T: np.ndarray
+    particles: ParticleSet
+    problem: HeatProblem
+    stats: dict = field(default_factory=dict)
+
+
+def _output_times(t_end, output_times):
+    if not (isinstance(t_end, (int, float)) and math.isfinite(t_end) and t_end > 0):
+        raise ValueError(f"t_end={t_end!r} must be a positive finite time")
+    times = np.array([t_end] if output_times is None else output_times, dtype=float).ravel()
+    if not (np.isfinite(times).all() and (times >= 0).all() and (times <= t_end * (1 + 1e-12)).all()
+            and (np.diff(times) > 0).all()):
+        raise ValueError("output_times must be increasing times in [0, t_end]")
+    return times
+
+
+def default_dt(problem, t_end):
+    """Implicit default: about one diffusion time dx^2/alpha a step, 50 to 2000 steps to t_end."""
+    steps = t_end * problem.diffusivity.max() / problem.particles.dx ** 2
+    return t_end / int(np.clip(math.ceil(steps), 50, 2000))
+
+
+class Simulation:
+    """A run of ``problem`` from t = 0 to ``t_end`` on a fixed step schedule, restartable bit for bit.
+
+    Each output interval [t_k-1, t_k] is split into equal steps no longer than dt; the state (the
+    integrator's, the position in the schedule, the outputs so far) round-trips through
+    :meth:`state` / :meth:`restore`, so a restarted run performs the same floating-point operations.
+    ``dt=None``: the stability limit for explicit schemes, :func:`default_dt` for implicit ones, one step
+    per output interval for ``exponential``. An explicit dt above the stability limit raises ValueError.
+    """
+
+    def __init__(self, problem, t_end, integrator="backward_euler", dt=None, output_times=None):
+        self.problem = problem
+        self.t_end = t_end
+        self.times = _output_times(t_end, output_times)
+        self.system = problem.system()
+        self.integrator = get("integrator", integrator, system=self.system,
+                              y0=problem.initial[self.system.interior], dt=dt)
+        integ = self.integrator
+        if integ.explicit:
+            limit = integ.stability_limit()
+            if dt is None:
+                integ.dt = limit
+            elif dt > limit:
+                raise ValueError(f"dt={dt:.4g} exceeds the stability limit {limit:.4g} of {integ.name} for this "
+                                 f"operator; use dt <= {limit:.4g} or an implicit integrator (backward_euler, bdf2)")
+        elif dt is None:
+            integ.dt = np.inf if integ.name == "exponential" else default_dt(problem, t_end)
+        if not (integ.dt > 0):
+            raise ValueError(f"dt={dt!r} must be positive")
+        self.interval, self.step_in_interval = 0, 0
+        self.outputs = []
+        self.run_seconds = 0.0
+        self.bounds = temperature_bounds(problem)
+        integ.validator = self._check_bounds
+
+    def _check_bounds(self, y, t, step):
+        """Stop at the first step that leaves the maximum-principle bounds (see :func:`temperature_bounds`)."""
+        if self.bounds is None:
+            return
+        lo, hi = self.bounds
+        outside = np.maximum(lo - y, y - hi)
+        k = int(np.argmax(outside))
+        if outside[k] > 0:
+            i = int(self.system.interior[k])
+            raise StabilityError(
+                f"{self.integrator.name}: T = {y[k]:.6g} at particle {i} (x = {self.problem.particles.x[i]}) at step "
+                f"{step}, t = {t:.6g}, leaves [{lo:.6g}, {hi:.6g}], the range of the initial, boundary and ambient "
+                f"temperatures (plus 5 %); likely causes: dt too large, too few neighbours (increase hdx) or a wrong "
+                f"boundary normal")
+
+    def schedule(self, k):
+        """(number of steps, step size) of output interval k."""
+        start = self.times[k - 1] if k else 0.0
+        length = self.times[k] - start
+        if length <= 1e-14 * self.t_end:
+            return 0, 0.0
+        steps = max(1, math.ceil(length / self.integrator.dt - 1e-9))
+        return steps, length / steps
+
+    @property
+    def total_steps(self):
+        return sum(self.schedule(k)[0] for k in range(len(self.times)))
+
+    @property
+    def done(self):
+        return self.interval == len(self.times)
+
+    def advance(self, max_steps=None, on_step=None):
+        """Step until the end (or ``max_steps`` more steps); ``on_step(simulation)`` after each step.
+
+        Returns True when the run is complete.
+        """
+        integ, taken = self.integrator, 0
+        start = time.perf_counter()
+        try:
+            while not self.done:
+                steps, size = self.schedule(self.interval)
+                while self.step_in_interval < steps:
+                    if max_steps is not None and taken >= max_steps:
+                        return False
+                    integ.step(size)
+                    self.step_in_interval += 1
+                    taken += 1
+                    if on_step is not None:
+                        on_step(self)
+                integ.t = float(self.times[self.interval])
+                self.outputs.append(self.system.expand(integ.y, integ.t))
+                self.interval, self.step_in_interval = self.interval + 1, 0
+            return True
+        finally:
+            self.run_seconds += time.perf_counter() - start
+
+    def result(self):
+        """The :class:`Result` of the outputs reached so far."""
+        stats = dict(setup_seconds=self.system.setup_seconds, run_seconds=self.run_seconds,
+                     steps=self.integrator.n_steps, dt=self.integrator.dt, integrator=self.integrator.name)
+        return Result(self.times[:len(self.outputs)], np.array(self.outputs).reshape(-1, self.system.n),
+                      self.problem.particles, self.problem, stats)
+
+    def state(self):
+        """The run's state as a dict of numpy arrays (for checkpoints)."""
+        out = {f"integrator_{k}": np.asarray(v) for k, v in self.integrator.state().items()}
+        out.update(interval=np.asarray(self.interval), step_in_interval=np.asarray(self.step_in_interval),
+                   outputs=np.array(self.outputs).reshape(-1, self.system.n), times=self.times,
+                   n_particles=np.asarray(self.system.n), integrator=np.asarray(self.integrator.name),
+                   run_seconds=np.asarray(self.run_seconds))
+        return out
+
+    def restore(self, state):
+        """Continue from a :meth:`state` of the same problem and schedule."""
+        if (str(state["integrator"]) != self.integrator.name or int(state["n_particles"]) != self.system.n
+                or not np.array_equal(state["times"], self.times)):
+            raise ValueError("the checkpoint belongs to another run (integrator, particles or output times differ)")
+        self.integrator.restore({k[len("integrator_"):]: v for k, v in state.items() if k.startswith("integrator_")})
+        self.interval, self.step_in_interval = int(state["interval"]), int(state["step_in_interval"])
+        self.outputs = list(state["outputs"])
+        self.run_seconds = float(state["run_seconds"])
+
+
+def temperature_bounds(problem, margin=0.05):
+    """(lo, hi) that a source-free solution must stay within, or None where no such bound holds.
+
+    With no source, insulated or convective (Robin) flux conditions, Dirichlet values and time-independent
+    data, the maximum principle keeps T within the range of the initial, boundary and ambient
+    temperatures. The bound is widened by ``margin`` times that range: the corrected operators are not
+    monotone and may overshoot slightly, a blow-up grows far beyond it.
+    """
+    pb = problem
+    if pb.source is not None or any(bc.time_dependent or bc.time_dependent_data for bc in pb.boundary.values()):
+        return None
+    alpha, _, gamma = pb.system().condition_coefficients(0.0)
+    fixed = alpha != 0
+    if np.any(~fixed & (gamma != 0)):
+        return None                        # a prescribed non-zero flux adds or removes heat: no bound
+    values = np.concatenate([pb.initial[pb.particles.interior], gamma[fixed] / alpha[fixed]])
+    lo, hi = values.min(), values.max()
+    pad = margin * max(hi - lo, 1e-12 * max(abs(lo), abs(hi), 1.0))
+    return lo - pad, hi + pad
+
+
+def solve(problem, t_end, integrator="backward_euler", dt=None, output_times=None):
+    """Integrate ``problem`` from t = 0 to ``t_end``; returns a :class:`Result` (see :class:`Simulation`)."""
+    run = Simulation(problem, t_end, integrator, dt, output_times)
+    run.advance()
+    return run.result()
+
+
+def solve_steady(problem, t=0.0):
+    """Steady state K T = -f with the data frozen at time ``t``; a :class:`Result` with one time."""
+    system = problem.system()
+    y = spsolve(sparse.csc_matrix(system.matrix(t)), -system.forcing(t))
+    if not np.isfinite(y).all():
+        raise ValueError("the steady problem is singular (e.g. insulated everywhere with no fixed temperature); "
+                         "add a Dirichlet or Robin condition")
+    return Result(np.array([t]), system.expand(y, t)[None, :], problem.particles, problem)

@@ -1,0 +1,46 @@
+"""Every computed temperature is independent of the unit of length: x -> L x, t -> L^2 t, h -> h / L."""
+import warnings
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+import sphbc
+
+SCALES = (1e-3, 1e5)
+SIZES = {1: 20, 2: 10, 3: 6}
+
+
+def robin_box(dim, L, n, laplacian="consistent", closure="lsq2", eps=0.2):
+    """Unit box (or slab) scaled by L, 20 % disorder, Robin at Bi = 1 on every face."""
+    dx = L / n
+    ps = sphbc.geometry.line(0.0, L, dx) if dim == 1 else sphbc.geometry.box([0.0] * dim, [L] * dim, dx)
+    ps = ps.perturbed(eps, seed=3)
+    boundary = {tag: sphbc.Robin(h=1.0 / L, T_inf=0.25) for tag in ps.tag_names}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")        # brookshaw warns about walls; not the point here
+        return sphbc.HeatProblem(ps, initial=lambda x: 1.0 + 0.5 * np.cos(np.pi * x[:, 0] / L),
+                                 boundary=boundary, laplacian=laplacian, closure=closure)
+
+
+def temperatures(dim, L, laplacian, closure, n=None, integrator="backward_euler"):
+    pb = robin_box(dim, L, n or SIZES[dim], laplacian, closure)
+    t_end = 0.02 * L**2
+    return sphbc.solve(pb, t_end, integrator=integrator, dt=t_end / 4, output_times=[0.5 * t_end, t_end]).T
+
+
+@pytest.mark.parametrize("dim", [1, 2, 3])
+@pytest.mark.parametrize("laplacian", sphbc.available("laplacian"))
+@pytest.mark.parametrize("closure", sphbc.available("closure"))
+def test_temperatures_do_not_depend_on_the_unit_of_length(dim, laplacian, closure):
+    reference = temperatures(dim, 1.0, laplacian, closure)
+    for L in SCALES:
+        assert_allclose(temperatures(dim, L, laplacian, closure), reference, rtol=1e-9, atol=0,
+                        err_msg=f"L = {L}")
+
+
+@pytest.mark.parametrize("dim,n,L", [(2, 20, 1e5), (3, 8, 1e4)])
+def test_lsq2_at_large_lengths(dim, n, L):
+    """The review's cases: 2D n = 20 at L = 1e5 was 11x less accurate, 3D n = 8 at L = 1e4 refused to run."""
+    assert_allclose(temperatures(dim, L, "consistent", "lsq2", n, "exponential"),
+                    temperatures(dim, 1.0, "consistent", "lsq2", n, "exponential"), rtol=1e-9, atol=0)
