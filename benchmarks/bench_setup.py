@@ -29,7 +29,7 @@ def main():
     print(f"{'closure':<18} {'setup s':>8} {'vs Dirichlet':>12}")
     print(f"{'(dirichlet)':<18} {dirichlet:>8.2f} {1.0:>12.2f}")
     for closure in ("esmaili", "esmaili_corrected", "mls1d", "ghost", "lsq2"):
-        seconds = setup_seconds(ps, {t: sphbc.Robin(h=2.0) for t in ps.tag_names}, closure)
+        seconds = setup_seconds(ps, {t: sphbc.Robin(h=2.0, T_inf=0.0) for t in ps.tag_names}, closure)
         print(f"{closure:<18} {seconds:>8.2f} {seconds / dirichlet:>12.2f}")
 
 

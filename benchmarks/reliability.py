@@ -48,7 +48,7 @@ class Collect:
 def long_run(n_side, steps):
     """A 2D Robin square with 20 % disorder, bdf2, all run-time checks on; (particles, steps, error, seconds)."""
     ps = sphbc.geometry.box([0, 0], [1, 1], 1.0 / n_side).perturbed(0.2, seed=7)
-    pb = sphbc.HeatProblem(ps, initial=1.0, closure="lsq2", boundary={t: sphbc.Robin(h=2.0) for t in ps.tag_names})
+    pb = sphbc.HeatProblem(ps, initial=1.0, closure="lsq2", boundary={t: sphbc.Robin(h=2.0, T_inf=0.0) for t in ps.tag_names})
     start = time.perf_counter()
     res = sphbc.solve(pb, 0.1, integrator="bdf2", dt=0.1 / steps)
     error = np.abs(res.T[-1] - sphbc.analytic.box_robin(ps.x, 0.1, [0, 0], [1, 1], h=2.0)).max()

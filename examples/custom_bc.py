@@ -21,7 +21,7 @@ class LinearisedRadiation(sphbc.BoundaryCondition):
     """-k dT/dn = h_r (T - T_env), h_r = 4 emissivity sigma T_ref^3."""
 
     name = "linearised_radiation"
-    time_dependent_data = False          # constant data: the exponential integrator may be used
+    time_dependent = time_dependent_data = False   # constant: the exponential integrator may be used
 
     def __init__(self, emissivity, T_ref, T_env, closure=None):
         super().__init__(closure)
@@ -34,9 +34,10 @@ class LinearisedRadiation(sphbc.BoundaryCondition):
 
 @sphbc.register("boundary_condition")
 class PulsedFlux(sphbc.BoundaryCondition):
-    """-k dT/dn = q until t_off, insulated afterwards (time-dependent data: the base class default)."""
+    """-k dT/dn = q until t_off, insulated afterwards (time-dependent data: the base class default, kept)."""
 
     name = "pulsed_flux"
+    time_dependent = False               # alpha = 0 and beta = k at all times; only gamma changes
 
     def __init__(self, q, t_off, closure=None):
         super().__init__(closure)

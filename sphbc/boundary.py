@@ -54,14 +54,16 @@ def _check_data(value, name, minimum=None):
 class BoundaryCondition(abc.ABC):
     r"""Plug-in base: :math:`\alpha T + \beta\, n\cdot\nabla T = \gamma` on a boundary tag.
 
-    A subclass sets ``name`` and implements ``coefficients``. Class attributes say what changes in time:
-    ``time_dependent`` (:math:`\alpha` or :math:`\beta`; the operator is rebuilt at every step, default
-    False) and ``time_dependent_data`` (:math:`\gamma`; default True, the safe assumption: set it False
-    to allow the exponential integrator and steady solves). ``closure`` overrides the problem's closure.
+    A subclass sets ``name`` and implements ``coefficients``. Two attributes say what changes in time:
+    ``time_dependent`` (:math:`\alpha` or :math:`\beta`: the closures and the operator are rebuilt at
+    every step) and ``time_dependent_data`` (:math:`\gamma`). Both default to True, the safe assumption;
+    a condition whose coefficients are constant sets them False, which allows the exponential integrator
+    and steady solves and lets implicit schemes keep one factorisation. ``closure`` overrides the
+    problem's closure.
     """
 
     name = None
-    time_dependent = False
+    time_dependent = True
     time_dependent_data = True
 
     def __init__(self, closure=None):
@@ -80,7 +82,10 @@ class BoundaryCondition(abc.ABC):
 
 
 class DataCondition(BoundaryCondition):
-    """A condition whose data are constants, per-particle arrays or callables of (x, t)."""
+    """A condition whose data are constants, per-particle arrays or callables of (x, t); its alpha and
+    beta are constant unless a subclass says otherwise."""
+
+    time_dependent = False
 
     @property
     def time_dependent_data(self):
@@ -90,11 +95,11 @@ class DataCondition(BoundaryCondition):
 
 @register("boundary_condition")
 class Dirichlet(DataCondition):
-    """Prescribed temperature T = value."""
+    """Prescribed temperature T = value (required: a number, a per-particle array or callable(x, t))."""
 
     name = "dirichlet"
 
-    def __init__(self, value=0.0, closure=None):
+    def __init__(self, value, closure=None):
         super().__init__(closure)
         self.value = _check_data(value, "value")
 
@@ -104,11 +109,11 @@ class Dirichlet(DataCondition):
 
 @register("boundary_condition")
 class Neumann(DataCondition):
-    """Prescribed flux -k dT/dn = q (q > 0: heat leaves)."""
+    """Prescribed flux -k dT/dn = q (q > 0: heat leaves; q = 0 insulates). q is required."""
 
     name = "neumann"
 
-    def __init__(self, q=0.0, closure=None):
+    def __init__(self, q, closure=None):
         super().__init__(closure)
         self.q = _check_data(q, "q")
 
@@ -118,11 +123,11 @@ class Neumann(DataCondition):
 
 @register("boundary_condition")
 class Robin(DataCondition):
-    """Convection -k dT/dn = h (T - T_inf), h >= 0 the heat-transfer coefficient."""
+    """Convection -k dT/dn = h (T - T_inf), h >= 0 the heat-transfer coefficient; both are required."""
 
     name = "robin"
 
-    def __init__(self, h=1.0, T_inf=0.0, closure=None):
+    def __init__(self, h, T_inf, closure=None):
         super().__init__(closure)
         self.h = _check_data(h, "h", minimum=0.0)
         self.T_inf = _check_data(T_inf, "T_inf")

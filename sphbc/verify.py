@@ -22,13 +22,13 @@ def _slab(n, closure, condition, exact):
 
 def _square(n, closure):
     ps = geometry.box([0, 0], [1, 1], 1.0 / n)
-    return (HeatProblem(ps, initial=1.0, closure=closure, boundary={t: Robin(h=2.0) for t in ps.tag_names}),
+    return (HeatProblem(ps, initial=1.0, closure=closure, boundary={t: Robin(h=2.0, T_inf=0.0) for t in ps.tag_names}),
             lambda x, t: analytic.box_robin(x, t, [0, 0], [1, 1], h=2.0))
 
 
 def _cube(n, closure):
     ps = geometry.box([0, 0, 0], [1, 1, 1], 1.0 / n)
-    return (HeatProblem(ps, initial=1.0, closure=closure, boundary={t: Robin(h=2.0) for t in ps.tag_names}),
+    return (HeatProblem(ps, initial=1.0, closure=closure, boundary={t: Robin(h=2.0, T_inf=0.0) for t in ps.tag_names}),
             lambda x, t: analytic.box_robin(x, t, [0] * 3, [1] * 3, h=2.0))
 
 
@@ -47,7 +47,7 @@ def _insulated(n, closure):
 
 def _disc(n, closure):
     ps = geometry.disc([0, 0], 1.0, 1.0 / n)
-    return (HeatProblem(ps, initial=1.0, closure=closure, boundary={"outer": Robin(h=1.0)}),
+    return (HeatProblem(ps, initial=1.0, closure=closure, boundary={"outer": Robin(h=1.0, T_inf=0.0)}),
             lambda x, t: analytic.disc_robin(np.linalg.norm(x, axis=1), t, Bi=1.0))
 
 
@@ -55,9 +55,9 @@ def _disc(n, closure):
 CASES = [
     ("slab_dirichlet", "1D slab, T = 0 at both ends (case 2)", _dirichlet_slab, 40, "-", 0.1, 7.6e-5),
     ("slab_robin", "1D slab, insulated + Robin Bi = 1 (case 1)",
-     lambda n, c: _slab(n, c, Robin(h=1.0), lambda x, t: analytic.slab_robin(x, t, Bi=1.0)), 40, "esmaili", 0.1, 1.1e-2),
+     lambda n, c: _slab(n, c, Robin(h=1.0, T_inf=0.0), lambda x, t: analytic.slab_robin(x, t, Bi=1.0)), 40, "esmaili", 0.1, 1.1e-2),
     ("slab_robin", "1D slab, insulated + Robin Bi = 1 (case 1)",
-     lambda n, c: _slab(n, c, Robin(h=1.0), lambda x, t: analytic.slab_robin(x, t, Bi=1.0)), 40, "lsq2", 0.1, 1.5e-4),
+     lambda n, c: _slab(n, c, Robin(h=1.0, T_inf=0.0), lambda x, t: analytic.slab_robin(x, t, Bi=1.0)), 40, "lsq2", 0.1, 1.5e-4),
     ("slab_flux", "1D slab, insulated + flux q = 1 (case 3)",
      lambda n, c: _slab(n, c, Neumann(q=1.0), lambda x, t: analytic.slab_flux(x, t, q=1.0)), 40, "esmaili", 0.1, 2.2e-2),
     ("slab_flux", "1D slab, insulated + flux q = 1 (case 3)",

@@ -113,7 +113,7 @@ def test_disc_robin(closure):
     errors = []
     for n in (10, 20, 40):
         ps = sphbc.geometry.disc([0.0, 0.0], 1.0, 1.0 / n)
-        pb = sphbc.HeatProblem(ps, initial=1.0, closure=closure, boundary={"outer": sphbc.Robin(h=1.0)})
+        pb = sphbc.HeatProblem(ps, initial=1.0, closure=closure, boundary={"outer": sphbc.Robin(h=1.0, T_inf=0.0)})
         res = sphbc.solve(pb, 0.1, integrator="exponential")
         errors.append(np.abs(res.T[-1] - analytic.disc_robin(np.linalg.norm(ps.x, axis=1), 0.1, Bi=1.0)).max())
     assert order(errors) >= (1.8 if closure == "lsq2" else 0.9)
@@ -121,7 +121,7 @@ def test_disc_robin(closure):
 
 def test_ghost_rejects_curved_walls():
     ps = sphbc.geometry.disc([0.0, 0.0], 1.0, 0.1)
-    pb = sphbc.HeatProblem(ps, initial=1.0, closure="ghost", boundary={"outer": sphbc.Robin(h=1.0)})
+    pb = sphbc.HeatProblem(ps, initial=1.0, closure="ghost", boundary={"outer": sphbc.Robin(h=1.0, T_inf=0.0)})
     with pytest.raises(ValueError, match="planar walls.*'outer' is curved"):
         pb.system()
 
@@ -133,7 +133,7 @@ def test_cube_robin(closure):
     for n in (8, 16):
         ps = sphbc.geometry.box([0, 0, 0], [1, 1, 1], 1.0 / n)
         pb = sphbc.HeatProblem(ps, initial=1.0, closure=closure,
-                               boundary={t: sphbc.Robin(h=2.0) for t in ps.tag_names})
+                               boundary={t: sphbc.Robin(h=2.0, T_inf=0.0) for t in ps.tag_names})
         res = sphbc.solve(pb, 0.05, integrator="exponential")
         errors.append(np.abs(res.T[-1] - analytic.box_robin(ps.x, 0.05, [0] * 3, [1] * 3, h=2.0)).max())
     assert order(errors) >= (1.7 if closure == "lsq2" else 0.9)
@@ -148,7 +148,7 @@ def test_lsq2_insensitive_to_disorder(dim):
         for eps in (0.0, 0.2):
             p = ps.perturbed(eps, seed=11) if eps else ps
             pb = sphbc.HeatProblem(p, initial=1.0, closure="lsq2",
-                                   boundary={t: sphbc.Robin(h=2.0) for t in p.tag_names})
+                                   boundary={t: sphbc.Robin(h=2.0, T_inf=0.0) for t in p.tag_names})
             res = sphbc.solve(pb, 0.1, integrator="exponential")
             errors.append(np.abs(res.T[-1] - analytic.box_robin(p.x, 0.1, [0] * dim, [1] * dim, h=2.0)).max())
         assert errors[1] < 3 * errors[0], errors
@@ -190,13 +190,13 @@ def test_robin_tends_to_dirichlet():
 
 def test_dirichlet_wins_at_corners_and_per_condition_closure():
     ps = sphbc.geometry.box([0, 0], [1, 1], 0.1)
-    bc = {"xmin": sphbc.Dirichlet(3.0), "xmax": sphbc.Robin(h=1.0, closure="lsq2"),
-          "ymin": sphbc.Robin(h=1.0, closure="lsq2"), "ymax": sphbc.Robin(h=1.0, closure="lsq2")}
+    bc = {"xmin": sphbc.Dirichlet(3.0), "xmax": sphbc.Robin(h=1.0, T_inf=0.0, closure="lsq2"),
+          "ymin": sphbc.Robin(h=1.0, T_inf=0.0, closure="lsq2"), "ymax": sphbc.Robin(h=1.0, T_inf=0.0, closure="lsq2")}
     res = sphbc.solve(sphbc.HeatProblem(ps, initial=1.0, boundary=bc, closure="esmaili"), 0.01,
                       integrator="exponential")
     on_xmin = ps.x[:, 0] == 0
     assert_allclose(res.T[-1][on_xmin], 3.0)                   # corners (0,0) and (0,1) included
-    every = {t: (sphbc.Dirichlet(3.0) if t == "xmin" else sphbc.Robin(h=1.0)) for t in ps.tag_names}
+    every = {t: (sphbc.Dirichlet(3.0) if t == "xmin" else sphbc.Robin(h=1.0, T_inf=0.0)) for t in ps.tag_names}
     ref = sphbc.solve(sphbc.HeatProblem(ps, initial=1.0, boundary=every, closure="lsq2"), 0.01,
                       integrator="exponential")
     assert_allclose(res.T[-1], ref.T[-1], atol=1e-13)
@@ -222,8 +222,8 @@ def test_time_dependent_data():
 
 
 @pytest.mark.parametrize("make,match", [
-    (lambda: sphbc.Robin(h=-1.0), "h must be >= 0"),
-    (lambda: sphbc.Robin(h=np.nan), "finite"),
+    (lambda: sphbc.Robin(h=-1.0, T_inf=0.0), "h must be >= 0"),
+    (lambda: sphbc.Robin(h=np.nan, T_inf=0.0), "finite"),
     (lambda: sphbc.Neumann(q=np.inf), "finite"),
     (lambda: sphbc.Dirichlet(value="hot"), "finite number"),
 ])
@@ -236,18 +236,18 @@ def test_per_particle_arrays():
     ps = sphbc.geometry.line(0.0, 1.0, 0.05)
     h = np.full(ps.n, 2.0)
     a = sphbc.solve(sphbc.HeatProblem(ps, initial=1.0, boundary={"xmin": sphbc.Neumann(np.zeros(ps.n)),
-                                                                 "xmax": sphbc.Robin(h=h)}), 0.1).T[-1]
+                                                                 "xmax": sphbc.Robin(h=h, T_inf=0.0)}), 0.1).T[-1]
     b = sphbc.solve(sphbc.HeatProblem(ps, initial=1.0, boundary={"xmin": sphbc.Neumann(0.0),
-                                                                 "xmax": sphbc.Robin(h=2.0)}), 0.1).T[-1]
+                                                                 "xmax": sphbc.Robin(h=2.0, T_inf=0.0)}), 0.1).T[-1]
     assert np.array_equal(a, b)
     with pytest.raises(ValueError, match="one value per particle"):
-        sphbc.HeatProblem(ps, boundary={"xmin": sphbc.Neumann(0.0), "xmax": sphbc.Robin(h=h[:3])}).system()
+        sphbc.HeatProblem(ps, boundary={"xmin": sphbc.Neumann(0.0), "xmax": sphbc.Robin(h=h[:3], T_inf=0.0)}).system()
 
 
 def test_bad_data_at_run_time():
     ps = sphbc.geometry.line(0.0, 1.0, 0.1)
     pb = sphbc.HeatProblem(ps, boundary={"xmin": sphbc.Neumann(q=lambda x, t: np.nan + x[:, 0]),
-                                         "xmax": sphbc.Robin(h=lambda x, t: -1.0 + 0 * x[:, 0])})
+                                         "xmax": sphbc.Robin(h=lambda x, t: -1.0 + 0 * x[:, 0], T_inf=0.0)})
     with pytest.raises(ValueError, match="not finite|h must be >= 0"):
         sphbc.solve(pb, 0.1)
 
@@ -261,7 +261,7 @@ def test_too_few_neighbours():
     ps = sphbc.ParticleSet(x[:, None], 0.05, boundary=boundary, normals=np.where(x < 0.5, -1.0, 1.0)[:, None],
                            tags=np.where(x < 0.5, "xmin", "xmax"), dx=0.05)
     for closure in CLOSURES:
-        pb = sphbc.HeatProblem(ps, closure=closure, boundary={"xmin": sphbc.Robin(h=1.0), "xmax": sphbc.Robin(h=1.0)})
+        pb = sphbc.HeatProblem(ps, closure=closure, boundary={"xmin": sphbc.Robin(h=1.0, T_inf=0.0), "xmax": sphbc.Robin(h=1.0, T_inf=0.0)})
         with pytest.raises(ValueError, match="boundary particle 0 has too few interior neighbours.*increase hdx"):
             pb.system()
 
@@ -282,20 +282,61 @@ def test_sparse_corners_get_a_wider_support():
 
 def test_a_named_closure_wins_at_corners_and_two_named_ones_may_not_meet():
     ps = sphbc.geometry.box([0, 0], [1, 1], 0.1)
-    bc = {t: sphbc.Robin(h=1.0) for t in ps.tag_names}
-    bc["xmin"] = sphbc.Robin(h=1.0, closure="lsq2")
+    bc = {t: sphbc.Robin(h=1.0, T_inf=0.0) for t in ps.tag_names}
+    bc["xmin"] = sphbc.Robin(h=1.0, T_inf=0.0, closure="lsq2")
     system = sphbc.HeatProblem(ps, boundary=bc, closure="esmaili").system()
     corner = int(np.flatnonzero(np.all(ps.x == 0, axis=1))[0])
     on = {name: set(system.flux[rows].tolist()) for name, rows in system.groups.items()}
     assert corner in on["lsq2"] and corner not in on["esmaili"]
     assert {int(i) for i in np.flatnonzero(ps.x[:, 0] == 0)} == on["lsq2"]
-    bc["ymin"] = sphbc.Robin(h=1.0, closure="mls1d")
+    bc["ymin"] = sphbc.Robin(h=1.0, T_inf=0.0, closure="mls1d")
     with pytest.raises(ValueError, match="name different closures"):
         sphbc.HeatProblem(ps, boundary=bc).system()
 
 
 def test_unknown_closure():
     ps = sphbc.geometry.line(0.0, 1.0, 0.1)
-    pb = sphbc.HeatProblem(ps, closure="nope", boundary={"xmin": sphbc.Neumann(), "xmax": sphbc.Robin()})
+    pb = sphbc.HeatProblem(ps, closure="nope", boundary={"xmin": sphbc.Neumann(q=0.0), "xmax": sphbc.Robin(h=1.0, T_inf=0.0)})
     with pytest.raises(ValueError, match="unknown closure 'nope'; available: esmaili"):
         pb.system()
+
+
+@pytest.mark.parametrize("make,missing", [(lambda: sphbc.Robin(), "h"), (lambda: sphbc.Robin(h=1.0), "T_inf"),
+                                          (lambda: sphbc.Robin(T_inf=0.0), "h"), (lambda: sphbc.Dirichlet(), "value"),
+                                          (lambda: sphbc.Neumann(), "q")])
+def test_condition_data_are_required(make, missing):
+    """No silent defaults: a condition without its data is refused, naming what is missing."""
+    with pytest.raises(TypeError, match=f"missing [12] required .*'{missing}'"):
+        make()
+
+
+class GrowingConvection(sphbc.BoundaryCondition):
+    """A plug-in Robin condition with h = 1 + 4 t that does not declare anything about time."""
+
+    name = "growing_convection"
+
+    def coefficients(self, x, t, conductivity, index):
+        h = 1.0 + 4.0 * t
+        return h, conductivity, h * 0.5
+
+
+def test_plug_in_coefficients_that_change_in_time_are_honoured():
+    """The safe default: a plug-in's alpha and beta are re-evaluated every step unless it says they are constant."""
+    ps = sphbc.geometry.line(0.0, 1.0, 0.05)
+    assert GrowingConvection().time_dependent and GrowingConvection().time_dependent_data
+    builtin = sphbc.Robin(h=lambda x, t: 1.0 + 4.0 * t + 0 * x[:, 0], T_inf=0.5)
+    runs = [sphbc.solve(sphbc.HeatProblem(ps, initial=1.0, closure="lsq2",
+                                          boundary={"xmin": sphbc.Neumann(q=0.0), "xmax": bc}), 0.5, dt=0.01).T[-1]
+            for bc in (GrowingConvection(), builtin)]
+    assert_allclose(runs[0], runs[1], rtol=1e-13)
+    frozen = sphbc.solve(sphbc.HeatProblem(ps, initial=1.0, closure="lsq2", boundary={
+        "xmin": sphbc.Neumann(q=0.0), "xmax": sphbc.Robin(h=1.0, T_inf=0.5)}), 0.5, dt=0.01).T[-1]
+    assert np.abs(runs[0] - frozen).max() > 1e-2
+
+
+def test_built_in_conditions_declare_what_is_constant():
+    varying = lambda x, t: t + 0 * x[:, 0]          # noqa: E731
+    assert not any(bc.time_dependent for bc in (sphbc.Dirichlet(value=varying), sphbc.Neumann(q=varying),
+                                                sphbc.Robin(h=2.0, T_inf=varying)))
+    assert sphbc.Robin(h=varying, T_inf=0.0).time_dependent
+    assert not sphbc.Robin(h=2.0, T_inf=1.0).time_dependent_data and sphbc.Robin(h=2.0, T_inf=varying).time_dependent_data

@@ -62,7 +62,7 @@ def test_default_run_writes_outputs_that_read_back(tmp_path, capsys):
     data = np.load(tmp_path / "plate_robin.npz")
     # the same case through the Python API, independently of the command
     ps = sphbc.geometry.box([0, 0], [1, 1], 0.025)
-    pb = sphbc.HeatProblem(ps, initial=1.0, closure="lsq2", boundary={t: sphbc.Robin(h=2.0) for t in ps.tag_names})
+    pb = sphbc.HeatProblem(ps, initial=1.0, closure="lsq2", boundary={t: sphbc.Robin(h=2.0, T_inf=0.0) for t in ps.tag_names})
     times = np.linspace(0.01, 0.1, 10)
     ref = sphbc.solve(pb, 0.1, integrator="bdf2", dt=0.0005, output_times=times)
     assert_allclose(data["T"], ref.T, rtol=0, atol=1e-13)
@@ -223,13 +223,16 @@ def test_expressions():
     ("log(x - 5)", "not finite"),
 ])
 def test_unsafe_or_bad_expressions(text, match):
-    with pytest.raises(casefile.CaseError, match=match):
+    """Refused when read (CaseError) or, for values that are not finite, when evaluated (ValueError); the
+    message names the key either way."""
+    with pytest.raises(ValueError, match=match) as error:
         casefile.expression(text, 2, "source")(np.ones((3, 2)), 0.0)
+    assert "source" in str(error.value)
 
 
 def base_case():
     return {"geometry": {"type": "box", "lower": [0, 0], "upper": [1, 1], "dx": 0.1},
-            "boundary": {t: {"type": "robin", "h": 1.0} for t in ("xmin", "xmax", "ymin", "ymax")},
+            "boundary": {t: {"type": "robin", "h": 1.0, "T_inf": 0.0} for t in ("xmin", "xmax", "ymin", "ymax")},
             "time": {"t_end": 0.1}}
 
 
@@ -266,11 +269,15 @@ CASE_ERRORS = [
     (replace("material", {"conductivity": -1.0}), "positive everywhere"),
     (drop("boundary", "ymax"), "no condition for the tags \\['ymax'\\]"),
     (edit("boundary", xmn={"type": "robin"}), "no tag 'xmn'; did you mean 'xmin'"),
+    (edit("boundary", xmin={"type": "robin", "T_inf": 0.0}), r"\[boundary.xmin\] needs the key 'h'"),
+    (edit("boundary", xmin={"type": "robin", "h": 1.0}), r"\[boundary.xmin\] needs the key 'T_inf'"),
+    (edit("boundary", xmin={"type": "dirichlet"}), r"\[boundary.xmin\] needs the key 'value'"),
+    (edit("boundary", xmin={"type": "neumann"}), r"\[boundary.xmin\] needs the key 'q'"),
     (edit("boundary", xmin={"type": "robbin"}), "did you mean 'robin'"),
-    (edit("boundary", xmin={"type": "robin", "H": 1.0}), "unknown key 'H'"),
-    (edit("boundary", xmin={"type": "robin", "h": -1.0}), "h must be >= 0"),
+    (edit("boundary", xmin={"type": "robin", "H": 1.0, "T_inf": 0.0}), "unknown key 'H'"),
+    (edit("boundary", xmin={"type": "robin", "h": -1.0, "T_inf": 0.0}), "h must be >= 0"),
     (edit("boundary", xmin={"h": 1.0}), "must be a table with a 'type'"),
-    (edit("boundary", xmin={"type": "robin", "closure": "lsq3"}), "closure 'lsq3' is unknown"),
+    (edit("boundary", xmin={"type": "robin", "h": 1.0, "T_inf": 0.0, "closure": "lsq3"}), "closure 'lsq3' is unknown"),
     (replace("numerics", {"integrator": "bdf3"}), "did you mean 'bdf2'"),
     (replace("numerics", {"hdx": "big"}), "hdx must be a finite number"),
     (replace("time", {"t_end": 0}), "t_end must be positive"),

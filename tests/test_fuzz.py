@@ -114,7 +114,7 @@ def test_heat_problem_fuzz(data):
     material = {key: data.draw(st.one_of(floats, hnp.arrays(np.float64, (n,), elements=floats)))
                 for key in ("conductivity", "density", "heat_capacity") if data.draw(st.booleans())}
     initial = data.draw(st.one_of(floats, hnp.arrays(np.float64, (n,), elements=floats)))
-    conditions = {tag: data.draw(st.sampled_from([sphbc.Neumann(q=0.0), sphbc.Robin(h=2.0), sphbc.Dirichlet(1.0)]))
+    conditions = {tag: data.draw(st.sampled_from([sphbc.Neumann(q=0.0), sphbc.Robin(h=2.0, T_inf=0.0), sphbc.Dirichlet(1.0)]))
                   for tag in ("a", "b") if data.draw(st.booleans())}
     hdx = data.draw(st.one_of(st.floats(0.5, 3.0), floats))
     closure = data.draw(st.sampled_from(sphbc.available("closure")))

@@ -11,7 +11,7 @@ class HeatGeneratingWall(sphbc.BoundaryCondition):
     """A misuse: -k dT/dn = h (T - T_inf) with h = -3 < 0: the wall feeds heat back and T grows like e^{9t}."""
 
     name = "heat_generating_wall"
-    time_dependent_data = False
+    time_dependent = time_dependent_data = False
 
     def coefficients(self, x, t, conductivity, index):
         return -3.0, conductivity, 0.0
@@ -40,10 +40,10 @@ def test_bounds_apply_only_where_the_maximum_principle_holds():
     ps = sphbc.geometry.line(0.0, 1.0, 0.1)
     robin = {"xmin": sphbc.Dirichlet(3.0), "xmax": sphbc.Robin(h=1.0, T_inf=-2.0)}
     assert temperature_bounds(sphbc.HeatProblem(ps, initial=1.0, boundary=robin)) == pytest.approx((-2.25, 3.25))
-    flux = {"xmin": sphbc.Neumann(q=1.0), "xmax": sphbc.Robin(h=1.0)}
+    flux = {"xmin": sphbc.Neumann(q=1.0), "xmax": sphbc.Robin(h=1.0, T_inf=0.0)}
     assert temperature_bounds(sphbc.HeatProblem(ps, initial=1.0, boundary=flux)) is None
     assert temperature_bounds(sphbc.HeatProblem(ps, initial=1.0, boundary=robin, source=1.0)) is None
-    varying = {"xmin": sphbc.Dirichlet(lambda x, t: t + 0 * x[:, 0]), "xmax": sphbc.Robin(h=1.0)}
+    varying = {"xmin": sphbc.Dirichlet(lambda x, t: t + 0 * x[:, 0]), "xmax": sphbc.Robin(h=1.0, T_inf=0.0)}
     assert temperature_bounds(sphbc.HeatProblem(ps, initial=1.0, boundary=varying)) is None
 
 
@@ -51,7 +51,7 @@ def test_cli_keeps_the_last_good_state(tmp_path, capsys):
     sphbc.register("boundary_condition", replace=True)(HeatGeneratingWall)
     case = tmp_path / "bad.toml"
     case.write_text('name = "bad"\ninitial = 1.0\n[geometry]\ntype = "line"\nx0 = 0.0\nx1 = 1.0\ndx = 0.05\n'
-                    '[boundary.xmin]\ntype = "neumann"\n[boundary.xmax]\ntype = "heat_generating_wall"\n'
+                    '[boundary.xmin]\ntype = "neumann"\nq = 0.0\n[boundary.xmax]\ntype = "heat_generating_wall"\n'
                     '[numerics]\nintegrator = "backward_euler"\ndt = 0.01\n[time]\nt_end = 1.0\n')
     assert cli.main(["run", str(case), "-o", str(tmp_path), "-q"]) == 2
     err = capsys.readouterr().err
@@ -76,6 +76,6 @@ def test_same_case_twice_and_with_one_or_two_threads_is_bit_identical(tmp_path):
 
 def test_explicit_time_step_is_deterministic():
     ps = sphbc.geometry.box([0, 0], [1, 1], 1 / 24).perturbed(0.2, seed=1)
-    pb = sphbc.HeatProblem(ps, initial=1.0, boundary={t: sphbc.Robin(h=2.0) for t in ps.tag_names})
+    pb = sphbc.HeatProblem(ps, initial=1.0, boundary={t: sphbc.Robin(h=2.0, T_inf=0.0) for t in ps.tag_names})
     dts = {sphbc.simulation.Simulation(pb, 0.01, integrator="rk2").integrator.dt for _ in range(3)}
     assert len(dts) == 1
