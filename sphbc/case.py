@@ -296,6 +296,8 @@ class Case:
             self.output_times = _vector(times, "time.output_times")
             if not (all(0 <= t <= self.t_end for t in self.output_times) and np.all(np.diff(self.output_times) > 0)):
                 raise CaseError("time.output_times must be increasing times in [0, t_end]")
+        if self.output_times[0] > 0:
+            self.output_times.insert(0, 0.0)               # the initial state is always the first output
         output = case.get("output", {})
         _check_keys(output, {"folder", "vtu", "npz", "png", "probes", "checkpoint_every"}, "output")
         self.output = {"folder": str(output.get("folder", "sphbc-output")), "vtu": bool(output.get("vtu", True)),

@@ -4,6 +4,7 @@ import hashlib
 import importlib.resources
 import logging
 import pathlib
+import shlex
 import signal
 import sys
 import time
@@ -132,15 +133,15 @@ def command_run(args):
     if missing:
         raise CaseError("this case writes outputs that need packages not installed: " + "; ".join(missing)
                         + ". Install them (pip install \"sphbc[all]\") or switch those outputs off in [output]")
-    folder.mkdir(parents=True, exist_ok=True)
+    io.prepare_folder(folder)
     run = Run(case, folder, quiet=args.quiet, checkpoint_every=args.checkpoint_every)
     if args.restart:
         run.restore(args.restart)
     try:
         done = run.advance(max_steps=args.stop_after_steps)
     except KeyboardInterrupt:
-        print(f"\ninterrupted at t = {run.sim.integrator.t:.6g}; continue with: sphbc run "
-              f"{args.case or ''} --restart {run.checkpoint_path}".replace("  ", " "), file=sys.stderr)
+        print(f"\ninterrupted at t = {run.sim.integrator.t:.6g}; continue with: "
+              f"{continue_command(args.argv, run.checkpoint_path)}", file=sys.stderr)
         return 130
     except StabilityError as exc:
         raise StabilityError(f"{exc}. The last good state (t = {run.sim.integrator.t:.6g}) is in "
@@ -157,6 +158,19 @@ def command_run(args):
               f"{res.stats['setup_seconds'] + res.stats['run_seconds']:>7.2f}")
         print(f"outputs in {folder}/")
     return 0
+
+
+def continue_command(argv, checkpoint):
+    """The command line that continues an interrupted run: the same arguments, ``--restart checkpoint``."""
+    kept, skip = [], False
+    for word in argv:
+        if skip:
+            skip = False
+        elif word in ("--restart", "--stop-after-steps"):
+            skip = True
+        elif not word.startswith(("--restart=", "--stop-after-steps=")):
+            kept.append(word)
+    return shlex.join(["sphbc"] + kept + ["--restart", str(checkpoint)])
 
 
 def command_list(args):
@@ -204,7 +218,9 @@ def parser():
 
 
 def main(argv=None):
+    argv = sys.argv[1:] if argv is None else list(argv)
     args = parser().parse_args(argv)
+    args.argv = argv
     logging.basicConfig(level=logging.INFO if getattr(args, "verbose", False) else logging.WARNING,
                         format="%(levelname)s: %(message)s")
     signal.signal(signal.SIGINT, signal.default_int_handler)

@@ -29,7 +29,11 @@ class Integrator(abc.ABC):
     1. set the class attributes ``name``, ``order`` (nominal order) and ``explicit``;
     2. implement ``_step_impl(t, y, dt) -> y_new`` using ``self.system`` (``matrix(t)``,
        ``forcing(t)``, ``rhs(t, y)``); ``step`` rejects a non-finite result with :class:`StabilityError`;
-    3. explicit schemes may override ``stability_limit()`` (the largest stable dt).
+    3. explicit schemes may override ``stability_limit()`` (the largest stable dt);
+    4. a scheme that keeps a history overrides ``_side_step_impl``: :meth:`peek` uses it to reach a time
+       between two steps without changing the state (the base calls ``_step_impl``);
+    5. a scheme that does not keep the maximum principle for some steps overrides ``keeps_bounds(dt)``;
+       the ``validator`` (the bounds check of a run) is then skipped for those steps.
 
     Parameters
     ----------
@@ -58,18 +62,34 @@ class Integrator(abc.ABC):
     def step(self, dt=None):
         """Advance one step of ``dt`` (default ``self.dt``); :class:`StabilityError` on a bad new state."""
         dt = self.dt if dt is None else dt
+        y = self._checked(self._step_impl, dt)
+        self.y, self.t, self.n_steps = y, self.t + dt, self.n_steps + 1
+        return y
+
+    def peek(self, dt):
+        """y at ``t + dt`` by one side step of the scheme, the state unchanged (for output times between
+        steps). Implicit schemes factorise for it without caching the factorisation."""
+        return self._checked(self._side_step_impl, dt)
+
+    def _side_step_impl(self, t, y, dt):
+        return self._step_impl(t, y, dt)
+
+    def _checked(self, impl, dt):
         with np.errstate(over="ignore", invalid="ignore"):   # reported below, with the step and the cause
-            y = self._step_impl(self.t, self.y, dt)
+            y = impl(self.t, self.y, dt)
         bad = np.flatnonzero(~np.isfinite(y))
         if bad.size:
             raise StabilityError(
                 f"{self.name}: non-finite temperature at step {self.n_steps + 1}, t={self.t + dt:.6g}, "
                 f"interior unknown {bad[0]}; dt={dt:.3g} is probably too large for this operator, or a particle "
                 f"has too few neighbours")
-        if self.validator is not None:
+        if self.validator is not None and self.keeps_bounds(dt):
             self.validator(y, self.t + dt, self.n_steps + 1)
-        self.y, self.t, self.n_steps = y, self.t + dt, self.n_steps + 1
         return y
+
+    def keeps_bounds(self, dt):
+        """Whether a step of ``dt`` keeps the maximum principle (up to the operator's own overshoot)."""
+        return True
 
     def stability_limit(self):
         """Largest stable dt (inf for unconditionally stable schemes)."""
@@ -175,51 +195,92 @@ class RK4(ExplicitRungeKutta):
     b, c = [1 / 6, 1 / 3, 1 / 3, 1 / 6], [0.0, 0.5, 0.5, 1.0]
 
 
-class ImplicitTheta(Integrator):
-    """Implicit one-step scheme solving (I - theta dt K) y1 = ... with a sparse LU cached per (K, dt)."""
+class ImplicitScheme(Integrator):
+    """Implicit scheme solving (I - c K) y1 = rhs (c = dt for backward Euler), with the sparse LU
+    factorisations of I - c K kept for the ``cache_size`` most recent c (and t, where K varies in time)."""
 
     explicit = False
-    theta = 1.0
+    cache_size = 2
 
     def __init__(self, system, y0, t0=0.0, dt=None):
         super().__init__(system, y0, t0, dt)
         self._lu = {}
+        self._cached = True
 
-    def solve(self, t, dt, rhs):
-        """Solve (I - theta dt K(t)) x = rhs, factorising once per (theta, dt, t if K varies)."""
-        key = (self.theta, round(dt, 15), t if self.system.time_dependent_matrix else None)
+    def solve(self, t, c, rhs):
+        """Solve (I - c K(t)) x = rhs; the factorisation is kept unless this is a side step."""
+        key = (c, t if self.system.time_dependent_matrix else None)
         lu = self._lu.get(key)
         if lu is None:
-            if self.system.time_dependent_matrix:
-                self._lu.clear()
             K = self.system.matrix(t)
-            lu = splu(sparse.csc_matrix(sparse.identity(K.shape[0]) - self.theta * dt * K))
-            self._lu[key] = lu
+            lu = splu(sparse.csc_matrix(sparse.identity(K.shape[0]) - c * K))
+            if self._cached:
+                while len(self._lu) >= self.cache_size:
+                    del self._lu[next(iter(self._lu))]      # the oldest goes first
+                self._lu[key] = lu
         return lu.solve(rhs)
 
+    def peek(self, dt):
+        self._cached = False
+        try:
+            return super().peek(dt)
+        finally:
+            self._cached = True
 
-@register("integrator")
-class BackwardEuler(ImplicitTheta):
-    """Backward Euler, order 1, L-stable: the default."""
-    name, order = "backward_euler", 1
-
-    def _step_impl(self, t, y, dt):
+    def backward_euler(self, t, y, dt):
+        """One backward-Euler step: (I - dt K(t + dt)) y1 = y + dt f(t + dt)."""
         return self.solve(t + dt, dt, y + dt * self.system.forcing(t + dt))
 
 
 @register("integrator")
-class CrankNicolson(ImplicitTheta):
-    """Crank-Nicolson, order 2, A-stable but not L-stable: it rings when the initial data violate the BC."""
-    name, order, theta = "crank_nicolson", 2, 0.5
+class BackwardEuler(ImplicitScheme):
+    """Backward Euler, order 1, L-stable: the default."""
+    name, order = "backward_euler", 1
 
     def _step_impl(self, t, y, dt):
-        explicit_half = y + 0.5 * dt * self.system.rhs(t, y)
-        return self.solve(t + dt, dt, explicit_half + 0.5 * dt * self.system.forcing(t + dt))
+        return self.backward_euler(t, y, dt)
 
 
 @register("integrator")
-class BDF2(ImplicitTheta):
-    """Second-order backward differentiation, L-stable; started (and restarted on a new dt) by backward Euler."""
+class CrankNicolson(ImplicitScheme):
+    r"""Crank-Nicolson, order 2, A-stable but not L-stable, with a Rannacher start.
+
+    Its amplification tends to -1 for stiff modes, so initial data that violate the boundary condition
+    ring. The first ``rannacher_steps`` steps (default 2) are therefore each taken as two backward-Euler
+    half steps (Rannacher 1984), which damp those modes; the global order stays 2 and the half steps
+    use the same matrix :math:`I - 	frac{dt}{2} K` as the Crank-Nicolson steps. The maximum principle is
+    checked only on steps that keep it: backward-Euler half steps, and Crank-Nicolson steps with
+    :math:`	frac{dt}{2} \max_i |K_{ii}| \le 1` (the explicit half is then a non-negative combination).
+    """
+
+    name, order = "crank_nicolson", 2
+
+    def __init__(self, system, y0, t0=0.0, dt=None, rannacher_steps=2):
+        super().__init__(system, y0, t0, dt)
+        if not (isinstance(rannacher_steps, (int, np.integer)) and rannacher_steps >= 0):
+            raise ValueError(f"rannacher_steps={rannacher_steps!r} must be a whole number >= 0 (0: no Rannacher "
+                             f"start)")
+        self.rannacher_steps = int(rannacher_steps)
+
+    def _starting(self):
+        return self.n_steps < self.rannacher_steps
+
+    def _step_impl(self, t, y, dt):
+        if self._starting():
+            return self.backward_euler(t + 0.5 * dt, self.backward_euler(t, y, 0.5 * dt), 0.5 * dt)
+        explicit_half = y + 0.5 * dt * self.system.rhs(t, y)
+        return self.solve(t + dt, 0.5 * dt, explicit_half + 0.5 * dt * self.system.forcing(t + dt))
+
+    def keeps_bounds(self, dt):
+        if self._starting():
+            return True
+        return 0.5 * dt * np.abs(self.system.matrix(self.t).diagonal()).max(initial=0.0) <= 1.0
+
+
+@register("integrator")
+class BDF2(ImplicitScheme):
+    """Second-order backward differentiation, L-stable; started (and restarted when dt changes) by backward
+    Euler. Its two factorisations (I - dt K for the start, I - 2/3 dt K) fill the cache of two."""
     name, order = "bdf2", 2
 
     def __init__(self, system, y0, t0=0.0, dt=None):
@@ -229,14 +290,16 @@ class BDF2(ImplicitTheta):
     def _step_impl(self, t, y, dt):
         prev = self._previous
         if prev is None or not np.isclose(prev[1], dt, rtol=1e-12):
-            self.theta = 1.0
-            new = self.solve(t + dt, dt, y + dt * self.system.forcing(t + dt))
+            new = self.backward_euler(t, y, dt)
         else:
-            self.theta = 2.0 / 3.0
             rhs = (4.0 * y - prev[0]) / 3.0 + (2.0 / 3.0) * dt * self.system.forcing(t + dt)
-            new = self.solve(t + dt, dt, rhs)
+            new = self.solve(t + dt, (2.0 / 3.0) * dt, rhs)
         self._previous = (y, dt)
         return new
+
+    def _side_step_impl(self, t, y, dt):
+        """Backward Euler: a side step must not touch the two-step history."""
+        return self.backward_euler(t, y, dt)
 
     def state(self):
         out = super().state()

@@ -10,6 +10,7 @@ import importlib.util
 import json
 import os
 import pathlib
+import tempfile
 import xml.sax.saxutils
 
 import numpy as np
@@ -20,6 +21,21 @@ def missing_extras(vtu=True, png=True):
     need = [("meshio", "VTU output", vtu), ("matplotlib", "PNG plots", png)]
     return [f"{name} ({what}; pip install {name})" for name, what, wanted in need
             if wanted and importlib.util.find_spec(name) is None]
+
+
+def prepare_folder(folder):
+    """Create the output ``folder`` if needed and check that files can be written there, before any computing."""
+    folder = pathlib.Path(folder)
+    if folder.exists() and not folder.is_dir():
+        raise ValueError(f"the output folder {str(folder)!r} is a file; choose another folder with -o")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as exc:
+        raise ValueError(f"cannot write to the output folder {str(folder)!r} ({exc.strerror}); choose another "
+                         f"folder with -o, or set [output] folder in the case file") from None
+    return folder
 
 
 @contextlib.contextmanager
@@ -52,7 +68,8 @@ def write_vtu_series(folder, name, result, fields):
         data.update({key: value[k] for key, value in fields.items()})
         with atomic(folder / file) as tmp:
             meshio.write_points_cells(tmp, _points3(ps.x), cells, point_data=data, file_format="vtu")
-        entries.append(f'    <DataSet timestep="{t!r}" group="" part="0" file={xml.sax.saxutils.quoteattr(file)}/>')
+        entries.append(f'    <DataSet timestep="{float(t)!r}" group="" part="0" '
+                       f'file={xml.sax.saxutils.quoteattr(file)}/>')
     with atomic(folder / f"{name}.pvd") as tmp:
         tmp.write_text('<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1">\n  <Collection>\n'
                        + "\n".join(entries) + "\n  </Collection>\n</VTKFile>\n")

@@ -1,6 +1,7 @@
 """Running a heat problem: the time loop (restartable bit for bit), steady solves and their results
 (METHOD.md section 6)."""
 import math
+import numbers
 import time
 from dataclasses import dataclass, field
 
@@ -41,35 +42,40 @@ def default_dt(problem, t_end):
 
 
 class Simulation:
-    """A run of ``problem`` from t = 0 to ``t_end`` on a fixed step schedule, restartable bit for bit.
+    """A run of ``problem`` from t = 0 on a uniform grid of steps, restartable bit for bit.
 
-    Each output interval [t_k-1, t_k] is split into equal steps no longer than dt; the state (the
-    integrator's, the position in the schedule, the outputs so far) round-trips through
-    :meth:`state` / :meth:`restore`, so a restarted run performs the same floating-point operations.
-    ``dt=None``: the stability limit for explicit schemes, :func:`default_dt` for implicit ones, one step
-    per output interval for ``exponential``. An explicit dt above the stability limit raises ValueError.
+    The step is ``t_end / ceil(t_end / dt)``, the same for the whole run, so output times do not change
+    the sequence of steps (nor add factorisations to an implicit scheme's cache). An output time that
+    falls between two steps is reached by one side step from the step before it
+    (:meth:`Integrator.peek`), which leaves the state as it was. The state (the integrator's and the
+    outputs so far) round-trips through :meth:`state` / :meth:`restore`, so a restarted run performs the
+    same floating-point operations. ``dt=None``: the stability limit for explicit schemes,
+    :func:`default_dt` for implicit ones, a single step for ``exponential`` (every output is then a side
+    step from t = 0, exact in time). An explicit dt above the stability limit raises ValueError.
+    ``options`` go to the integrator (e.g. ``rannacher_steps`` of crank_nicolson).
     """
 
-    def __init__(self, problem, t_end, integrator="backward_euler", dt=None, output_times=None):
+    def __init__(self, problem, t_end, integrator="backward_euler", dt=None, output_times=None, **options):
         self.problem = problem
         self.t_end = t_end
         self.times = _output_times(t_end, output_times)
         self.system = problem.system()
         self.integrator = get("integrator", integrator, system=self.system,
-                              y0=problem.initial[self.system.interior], dt=dt)
+                              y0=problem.initial[self.system.interior], dt=dt, **options)
         integ = self.integrator
         if integ.explicit:
             limit = integ.stability_limit()
             if dt is None:
-                integ.dt = limit
+                dt = limit
             elif dt > limit:
                 raise ValueError(f"dt={dt:.4g} exceeds the stability limit {limit:.4g} of {integ.name} for this "
                                  f"operator; use dt <= {limit:.4g} or an implicit integrator (backward_euler, bdf2)")
         elif dt is None:
-            integ.dt = np.inf if integ.name == "exponential" else default_dt(problem, t_end)
-        if not (integ.dt > 0):
-            raise ValueError(f"dt={dt!r} must be positive")
-        self.interval, self.step_in_interval = 0, 0
+            dt = np.inf if integ.name == "exponential" else default_dt(problem, t_end)
+        if not (isinstance(dt, numbers.Real) and dt > 0):
+            raise ValueError(f"dt={dt!r} must be a positive number of time units")
+        self.grid_steps = max(1, math.ceil(t_end / dt - 1e-9))
+        integ.dt = t_end / self.grid_steps
         self.outputs = []
         self.run_seconds = 0.0
         self.bounds = temperature_bounds(problem)
@@ -85,50 +91,53 @@ class Simulation:
         if outside[k] > 0:
             i = int(self.system.interior[k])
             raise StabilityError(
-                f"{self.integrator.name}: T = {y[k]:.6g} at particle {i} (x = {self.problem.particles.x[i]}) at step "
-                f"{step}, t = {t:.6g}, leaves [{lo:.6g}, {hi:.6g}], the range of the initial, boundary and ambient "
-                f"temperatures (plus 5 %); likely causes: dt too large, too few neighbours (increase hdx) or a wrong "
-                f"boundary normal")
+                f"{self.integrator.name}: T = {y[k]:.6g} at particle {i} (x = {self.problem.particles.x[i].tolist()}) "
+                f"at step {step}, t = {t:.6g}, leaves [{lo:.6g}, {hi:.6g}], the range of the initial, boundary and "
+                f"ambient temperatures (plus 5 %); likely causes: dt too large, too few neighbours (increase hdx) or "
+                f"a wrong boundary normal")
 
-    def schedule(self, k):
-        """(number of steps, step size) of output interval k."""
-        start = self.times[k - 1] if k else 0.0
-        length = self.times[k] - start
-        if length <= 1e-14 * self.t_end:
-            return 0, 0.0
-        steps = max(1, math.ceil(length / self.integrator.dt - 1e-9))
-        return steps, length / steps
+    def grid_time(self, k):
+        """Time after k steps."""
+        return self.t_end * k / self.grid_steps
 
     @property
     def total_steps(self):
-        return sum(self.schedule(k)[0] for k in range(len(self.times)))
+        """Steps to the last output time."""
+        return min(self.grid_steps, math.floor(self.times[-1] / self.integrator.dt + 1e-9))
 
     @property
     def done(self):
-        return self.interval == len(self.times)
+        return len(self.outputs) == len(self.times)
+
+    def _record_outputs(self):
+        """Record every output time before the next step (by a side step where it is not on the grid)."""
+        integ = self.integrator
+        tol = 1e-9 * integ.dt
+        next_step = self.grid_time(integ.n_steps + 1)
+        while not self.done and self.times[len(self.outputs)] < next_step - tol:
+            t = float(self.times[len(self.outputs)])
+            y = integ.y if t <= integ.t + tol else integ.peek(t - integ.t)
+            self.outputs.append(self.system.expand(y, t))
 
     def advance(self, max_steps=None, on_step=None):
-        """Step until the end (or ``max_steps`` more steps); ``on_step(simulation)`` after each step.
+        """Step until the last output (or ``max_steps`` more steps); ``on_step(simulation)`` after each step.
 
         Returns True when the run is complete.
         """
         integ, taken = self.integrator, 0
         start = time.perf_counter()
         try:
-            while not self.done:
-                steps, size = self.schedule(self.interval)
-                while self.step_in_interval < steps:
-                    if max_steps is not None and taken >= max_steps:
-                        return False
-                    integ.step(size)
-                    self.step_in_interval += 1
-                    taken += 1
-                    if on_step is not None:
-                        on_step(self)
-                integ.t = float(self.times[self.interval])
-                self.outputs.append(self.system.expand(integ.y, integ.t))
-                self.interval, self.step_in_interval = self.interval + 1, 0
-            return True
+            while True:
+                self._record_outputs()
+                if self.done:
+                    return True
+                if max_steps is not None and taken >= max_steps:
+                    return False
+                integ.step()
+                integ.t = self.grid_time(integ.n_steps)      # no drift from summing the steps
+                taken += 1
+                if on_step is not None:
+                    on_step(self)
         finally:
             self.run_seconds += time.perf_counter() - start
 
@@ -142,8 +151,7 @@ class Simulation:
     def state(self):
         """The run's state as a dict of numpy arrays (for checkpoints)."""
         out = {f"integrator_{k}": np.asarray(v) for k, v in self.integrator.state().items()}
-        out.update(interval=np.asarray(self.interval), step_in_interval=np.asarray(self.step_in_interval),
-                   outputs=np.array(self.outputs).reshape(-1, self.system.n), times=self.times,
+        out.update(outputs=np.array(self.outputs).reshape(-1, self.system.n), times=self.times,
                    n_particles=np.asarray(self.system.n), integrator=np.asarray(self.integrator.name),
                    run_seconds=np.asarray(self.run_seconds))
         return out
@@ -151,10 +159,11 @@ class Simulation:
     def restore(self, state):
         """Continue from a :meth:`state` of the same problem and schedule."""
         if (str(state["integrator"]) != self.integrator.name or int(state["n_particles"]) != self.system.n
-                or not np.array_equal(state["times"], self.times)):
-            raise ValueError("the checkpoint belongs to another run (integrator, particles or output times differ)")
+                or not np.array_equal(state["times"], self.times)
+                or float(state["integrator_dt"]) != self.integrator.dt):
+            raise ValueError("the checkpoint belongs to another run (integrator, particles, step or output times "
+                             "differ)")
         self.integrator.restore({k[len("integrator_"):]: v for k, v in state.items() if k.startswith("integrator_")})
-        self.interval, self.step_in_interval = int(state["interval"]), int(state["step_in_interval"])
         self.outputs = list(state["outputs"])
         self.run_seconds = float(state["run_seconds"])
 
@@ -180,9 +189,10 @@ def temperature_bounds(problem, margin=0.05):
     return lo - pad, hi + pad
 
 
-def solve(problem, t_end, integrator="backward_euler", dt=None, output_times=None):
-    """Integrate ``problem`` from t = 0 to ``t_end``; returns a :class:`Result` (see :class:`Simulation`)."""
-    run = Simulation(problem, t_end, integrator, dt, output_times)
+def solve(problem, t_end, integrator="backward_euler", dt=None, output_times=None, **options):
+    """Integrate ``problem`` from t = 0 to ``t_end``; returns a :class:`Result` (see :class:`Simulation`;
+    ``options`` go to the integrator)."""
+    run = Simulation(problem, t_end, integrator, dt, output_times, **options)
     run.advance()
     return run.result()
 

@@ -3,10 +3,14 @@ import csv
 import json
 import os
 import pathlib
+import shlex
+import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
+from xml.etree import ElementTree
 
 import meshio
 import numpy as np
@@ -63,15 +67,16 @@ def test_default_run_writes_outputs_that_read_back(tmp_path, capsys):
     # the same case through the Python API, independently of the command
     ps = sphbc.geometry.box([0, 0], [1, 1], 0.025)
     pb = sphbc.HeatProblem(ps, initial=1.0, closure="lsq2", boundary={t: sphbc.Robin(h=2.0, T_inf=0.0) for t in ps.tag_names})
-    times = np.linspace(0.01, 0.1, 10)
+    times = np.linspace(0.0, 0.1, 11)                    # the initial state, then n_outputs = 10
     ref = sphbc.solve(pb, 0.1, integrator="bdf2", dt=0.0005, output_times=times)
     assert_allclose(data["T"], ref.T, rtol=0, atol=1e-13)
     assert_allclose(data["times"], times)
     exact = sphbc.analytic.box_robin(ps.x, 0.1, [0, 0], [1, 1], h=2.0)
     assert np.abs(data["T"][-1] - exact).max() < 1e-3
-    pvd = (tmp_path / "plate_robin.pvd").read_text()
-    assert pvd.count("<DataSet") == 10
-    for k in (0, 9):
+    entries = ElementTree.parse(tmp_path / "plate_robin.pvd").getroot().findall("Collection/DataSet")
+    assert [float(e.get("timestep")) for e in entries] == pytest.approx(times, abs=1e-15)
+    assert [e.get("file") for e in entries] == [f"plate_robin_{k:04d}.vtu" for k in range(11)]
+    for k in (0, 10):
         mesh = meshio.read(tmp_path / f"plate_robin_{k:04d}.vtu")
         assert_allclose(mesh.points[:, :2], ps.x)
         assert np.array_equal(mesh.point_data["T"], data["T"][k])
@@ -145,12 +150,13 @@ def test_ctrl_c_checkpoints_and_the_restart_finishes_identically(tmp_path):
     proc.send_signal(signal.SIGINT)
     err = proc.communicate(timeout=60)[1]
     assert proc.returncode == 130, err
-    assert "--restart" in err
+    printed = shlex.split(err.split("continue with: ")[1].strip())    # the printed command, run as printed
+    assert printed[0] == "sphbc" and printed[-2:] == ["--restart", str(checkpoint)]
+    assert printed[1:-2] == ["run", str(path), "-q", "-o", str(tmp_path / "a"), "--checkpoint-every", "0.3"]
     state = np.load(checkpoint)
     assert 0 < int(state["integrator_n_steps"]) < 50000
     assert not list((tmp_path / "a").glob(".*tmp*")) and not (tmp_path / "a" / "slab.npz").exists()
-    subprocess.run(cmd + ["-o", str(tmp_path / "a"), "--restart", str(checkpoint)], env=env, check=True, timeout=120,
-                   cwd=tmp_path)
+    subprocess.run([sys.executable, "-m"] + printed, env=env, check=True, timeout=120, cwd=tmp_path)
     subprocess.run(cmd + ["-o", str(tmp_path / "b")], env=env, check=True, timeout=120, cwd=tmp_path)
     assert np.array_equal(np.load(tmp_path / "a" / "slab.npz")["T"], np.load(tmp_path / "b" / "slab.npz")["T"])
 
@@ -329,3 +335,33 @@ def test_particle_file_geometry(tmp_path):
                     f"{ps.normal[i,1]},{ps.tag[i].split('+')[0]}\n")
     case["geometry"] = {"type": "file", "path": "p.csv", "dx": 0.1}
     assert casefile.Case(case).particles.n == ps.n
+
+
+def test_running_from_an_unbuilt_source_folder_says_what_to_do(tmp_path):
+    """``python -m sphbc`` in a source folder without the compiled core explains itself (not a bare ImportError)."""
+    source = pathlib.Path(sphbc.__file__).parent
+    shutil.copytree(source, tmp_path / "sphbc", ignore=shutil.ignore_patterns("*.so", "*.pyd", "__pycache__"))
+    code = ("import sys; sys.meta_path[:] = [f for f in sys.meta_path if 'Editable' not in getattr(f, '__name__', '')]; "
+            "import runpy; runpy.run_module('sphbc', run_name='__main__')")     # an editable install would serve it
+    done = subprocess.run([sys.executable, "-c", code, "--help"], cwd=tmp_path, capture_output=True, text=True,
+                          env={**os.environ, "PYTHONPATH": str(tmp_path)})
+    assert done.returncode != 0
+    assert "compiled core is not built in" in done.stderr and "Run from another folder" in done.stderr
+
+
+def test_unusable_output_folders_are_refused_before_computing(tmp_path, capsys, monkeypatch):
+    path = write_case(tmp_path)
+    (tmp_path / "file").write_text("not a folder")
+    built = []
+    monkeypatch.setattr(cli, "Run", lambda *args, **kwargs: built.append(args))
+    folders = {str(tmp_path / "file"): "is a file", str(tmp_path / "file" / "sub"): "cannot write to the output folder"}
+    if pathlib.Path("/sys/kernel").is_dir():
+        try:
+            tempfile.TemporaryFile(dir="/sys/kernel").close()
+        except OSError:                                # a folder that exists but takes no files, even for root
+            folders["/sys/kernel"] = "cannot write to the output folder"
+    for folder, match in folders.items():
+        assert cli.main(["run", str(path), "-o", folder, "-q"]) == 2
+        err = capsys.readouterr().err
+        assert match in err and repr(folder) in err and "Traceback" not in err
+    assert not built                                   # refused before the run was set up

@@ -4,7 +4,7 @@ from scipy import sparse
 from scipy.linalg import expm
 
 import sphbc
-from sphbc import registry
+from sphbc import analytic, registry
 
 
 class SmallSystem:
@@ -110,3 +110,64 @@ def test_non_finite_step_is_reported():
     with pytest.raises(FloatingPointError, match="non-finite temperature at step .* dt=10"):
         for _ in range(2000):
             integ.step()
+
+
+def dirichlet_slab():
+    """The review's case: 1D slab at 1 between walls at 0 (the initial data violate the boundary values)."""
+    ps = sphbc.geometry.line(0.0, 1.0, 0.02)
+    return ps, sphbc.HeatProblem(ps, initial=1.0, boundary={"xmin": sphbc.Dirichlet(value=0.0),
+                                                            "xmax": sphbc.Dirichlet(value=0.0)})
+
+
+def test_crank_nicolson_with_a_rannacher_start_runs_with_second_order():
+    ps, pb = dirichlet_slab()
+    exact_in_time = sphbc.solve(pb, 0.1, integrator="exponential").T[-1]
+    errors = [np.abs(sphbc.solve(pb, 0.1, integrator="crank_nicolson", dt=dt).T[-1] - exact_in_time).max()
+              for dt in (0.01, 0.005, 0.0025)]
+    orders = np.log2(np.array(errors[:-1]) / errors[1:])
+    assert (np.abs(orders - 2) < 0.2).all(), (errors, orders)
+    total = np.abs(sphbc.solve(pb, 0.1, integrator="crank_nicolson", dt=0.01).T[-1]
+                   - analytic.slab_dirichlet(ps.x[:, 0], 0.1)).max()
+    assert total < 2.5e-3, total                                  # 1.9e-3: the time error of dt = 0.01
+    ringing = sphbc.solve(pb, 0.1, integrator="crank_nicolson", dt=0.01, rannacher_steps=0).T[-1]
+    assert np.abs(ringing - exact_in_time).max() > 30 * errors[0]    # what the start removes
+
+
+def test_crank_nicolson_checks_the_maximum_principle_on_the_steps_that_keep_it():
+    _, pb = dirichlet_slab()
+    integ = sphbc.simulation.Simulation(pb, 0.1, integrator="crank_nicolson", dt=0.01).integrator
+    diagonal = np.abs(pb.system().matrix(0.0).diagonal()).max()
+    assert integ.keeps_bounds(0.01)                               # Rannacher half steps: backward Euler
+    integ.n_steps = 2
+    assert not integ.keeps_bounds(0.01) and integ.keeps_bounds(1.0 / diagonal)
+    with pytest.raises(ValueError, match="rannacher_steps"):
+        sphbc.solve(pb, 0.1, integrator="crank_nicolson", rannacher_steps=-1)
+
+
+@pytest.mark.parametrize("name", ["backward_euler", "bdf2", "crank_nicolson"])
+def test_output_times_do_not_change_the_steps(name):
+    """40 log-spaced outputs: the same steps and final field as one output, at most two factorisations kept."""
+    _, pb = dirichlet_slab()
+    times = np.geomspace(1e-3, 0.1, 40)
+    run = sphbc.simulation.Simulation(pb, 0.1, integrator=name, dt=0.004, output_times=times)
+    run.advance()
+    single = sphbc.solve(pb, 0.1, integrator=name, dt=0.004)
+    assert run.integrator.n_steps == single.stats["steps"] == 25
+    assert len(run.integrator._lu) <= 2
+    np.testing.assert_array_equal(run.result().T[-1], single.T[-1])
+    exact_in_time = sphbc.solve(pb, 0.1, integrator="exponential", output_times=times).T
+    order = {"backward_euler": 1, "bdf2": 2, "crank_nicolson": 2}[name]
+    error = np.abs(run.result().T - exact_in_time).max(axis=1)
+    assert error[-1] < (0.02 if order == 1 else 2e-3), error      # side steps add no larger error than steps
+
+
+def test_bdf2_restarts_only_when_the_step_changes():
+    calls = []
+    integ = sphbc.get("integrator", "bdf2", system=SmallSystem(), y0=Y0, dt=0.01)
+    original = integ.backward_euler
+    integ.backward_euler = lambda *args: calls.append(args[2]) or original(*args)
+    for dt in (0.01, 0.01, 0.01, 0.02, 0.02):
+        integ.step(dt)
+    assert calls == [0.01, 0.02]
+    integ.peek(0.005)
+    assert calls == [0.01, 0.02, 0.005] and integ._previous[1] == 0.02 and len(integ._lu) == 2
