@@ -5,6 +5,8 @@ theta = (T - T_inf)/(T0 - T_inf), Fo = alpha t / L^2, Bi = h L / k. Series are v
 import numpy as np
 from scipy import optimize, special
 
+from .messages import plain
+
 
 def _bracketed_roots(f, brackets):
     return np.array([optimize.brentq(f, lo, hi, xtol=1e-15, rtol=1e-15, maxiter=200) for lo, hi in brackets])
@@ -17,7 +19,7 @@ def slab_eigenvalues(Bi, n_terms=200):
     """
     n = np.arange(n_terms)
     if not Bi >= 0:
-        raise ValueError(f"Bi={Bi!r} must be >= 0")
+        raise ValueError(f"Bi={plain(Bi)} must be >= 0")
     if np.isinf(Bi):
         return (n + 0.5) * np.pi
     if Bi == 0:
@@ -102,7 +104,7 @@ def insulated_square(x, y, t, alpha=1.0):
 def disc_eigenvalues(Bi, n_terms=100):
     r"""Roots of :math:`\lambda J_1(\lambda) = Bi\, J_0(\lambda)`, one between consecutive zeros of J1 and J0."""
     if not Bi >= 0:
-        raise ValueError(f"Bi={Bi!r} must be >= 0")
+        raise ValueError(f"Bi={plain(Bi)} must be >= 0")
     j0 = special.jn_zeros(0, n_terms)
     if np.isinf(Bi):
         return j0

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .messages import plain
 from .neighbours import query_neighbours
 from .registry import register
 
@@ -36,7 +37,7 @@ def field(value, x, t, index, name):
                              f"the set; got shape {arr.shape}")
         out = np.broadcast_to(arr, (len(x),)) if arr.ndim == 0 else arr[index]
     if not np.isfinite(out).all():
-        raise ValueError(f"{name} is not finite at t={t!r} (first at particle {index[~np.isfinite(out)][0]})")
+        raise ValueError(f"{name} is not finite at t={plain(t)} (first at particle {index[~np.isfinite(out)][0]})")
     return out
 
 
@@ -45,9 +46,9 @@ def _check_data(value, name, minimum=None):
         return value
     arr = np.asarray(value)
     if not np.issubdtype(arr.dtype, np.number) or not np.isfinite(arr).all():
-        raise ValueError(f"{name}={value!r} must be a finite number, an array of one per particle, or callable(x, t)")
+        raise ValueError(f"{name}={plain(value)} must be a finite number, an array of one per particle, or callable(x, t)")
     if minimum is not None and (arr < minimum).any():
-        raise ValueError(f"{name} must be >= {minimum}; got min {arr.min()!r}")
+        raise ValueError(f"{name} must be >= {minimum}; got min {plain(arr.min())}")
     return value
 
 
@@ -136,7 +137,7 @@ class Robin(DataCondition):
     def coefficients(self, x, t, conductivity, index):
         h = field(self.h, x, t, index, "h")
         if (h < 0).any():
-            raise ValueError(f"Robin h must be >= 0; got {h.min()!r} at t={t!r}")
+            raise ValueError(f"Robin h must be >= 0; got {plain(h.min())} at t={plain(t)}")
         return h, conductivity, h * field(self.T_inf, x, t, index, "T_inf")
 
 

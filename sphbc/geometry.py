@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 
+from .messages import plain
 from .particles import ParticleSet
 
 _AXES = "xyz"
@@ -14,12 +15,12 @@ _AXES = "xyz"
 
 def _count(length, dx, name):
     if not (np.isfinite(dx) and dx > 0):
-        raise ValueError(f"dx={dx!r} must be a positive finite spacing")
+        raise ValueError(f"dx={plain(dx)} must be a positive finite spacing")
     if not (np.isfinite(length) and length > 0):
-        raise ValueError(f"{name} must give a positive finite extent; got {length!r}")
+        raise ValueError(f"{name} must give a positive finite extent; got {plain(length)}")
     n = int(round(length / dx))
     if n < 2:
-        raise ValueError(f"dx={dx!r} leaves fewer than 2 cells across {name}={length!r}; use dx <= {length / 2!r}")
+        raise ValueError(f"dx={plain(dx)} leaves fewer than 2 cells across {name}={plain(length)}; use dx <= {plain(length / 2)}")
     return n
 
 
@@ -122,7 +123,7 @@ def disc(center, radius, dx):
 def annulus(center, r_inner, r_outer, dx):
     """Annulus r_inner <= |x - center| <= r_outer of rings; boundary tags "inner" and "outer"."""
     if not (0 < r_inner < r_outer):
-        raise ValueError(f"need 0 < r_inner < r_outer; got r_inner={r_inner!r}, r_outer={r_outer!r}")
+        raise ValueError(f"need 0 < r_inner < r_outer; got r_inner={plain(r_inner)}, r_outer={plain(r_outer)}")
     (x, vol, boundary, faces), dr = _disc_rings(center, r_inner, r_outer, dx, inner_boundary=True)
     return ParticleSet(x, vol, boundary, dx=dr, faces=faces)
 

@@ -10,6 +10,7 @@ import numpy as np
 from scipy import sparse
 from scipy.sparse.linalg import ArpackError, ArpackNoConvergence, eigs, expm_multiply, splu
 
+from .messages import plain
 from .registry import register
 
 
@@ -258,7 +259,7 @@ class CrankNicolson(ImplicitScheme):
     def __init__(self, system, y0, t0=0.0, dt=None, rannacher_steps=2):
         super().__init__(system, y0, t0, dt)
         if not (isinstance(rannacher_steps, (int, np.integer)) and rannacher_steps >= 0):
-            raise ValueError(f"rannacher_steps={rannacher_steps!r} must be a whole number >= 0 (0: no Rannacher "
+            raise ValueError(f"rannacher_steps={plain(rannacher_steps)} must be a whole number >= 0 (0: no Rannacher "
                              f"start)")
         self.rannacher_steps = int(rannacher_steps)
 

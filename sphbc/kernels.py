@@ -10,6 +10,7 @@ import math
 import numpy as np
 
 from ._core import _kernels
+from .messages import plain
 from .registry import register
 
 
@@ -27,7 +28,7 @@ class Kernel(abc.ABC):
 
     def __init__(self, dim=1):
         if dim not in (1, 2, 3):
-            raise ValueError(f"dim={dim!r} is not supported; use 1, 2 or 3")
+            raise ValueError(f"dim={plain(dim)} is not supported; use 1, 2 or 3")
         if dim not in self.sigma:
             raise ValueError(f"kernel {self.name!r} has no normalisation for dim={dim}; "
                              f"it defines {sorted(self.sigma)}")

@@ -2,6 +2,7 @@
 import numpy as np
 
 from ._core import _cells
+from .messages import plain
 from .parallel import resolve_threads
 
 
@@ -31,7 +32,7 @@ def as_radius(radius, n, name="radius"):
     if r.shape != (n,):
         raise ValueError(f"{name} must be a scalar or have shape ({n},); got shape {np.shape(radius)}")
     if n and not (np.isfinite(r).all() and r.min() > 0):
-        raise ValueError(f"{name} must be positive and finite; got min {r.min()!r}")
+        raise ValueError(f"{name} must be positive and finite; got min {plain(r.min())}")
     return np.ascontiguousarray(r)
 
 

@@ -13,6 +13,7 @@ from scipy import sparse
 
 from ._core import _cells, _sums
 from .kernels import Kernel
+from .messages import plain
 from .neighbours import as_positions, as_radius, find_neighbours, query_neighbours
 from .parallel import resolve_threads
 from .registry import get, register
@@ -93,7 +94,7 @@ def apply_in_blocks(op, x, volume, h, kernel, T, conductivity=None, n_threads=No
     Every Laplacian works, since rows may be any subset.
     """
     if not (isinstance(block, (int, np.integer)) and block > 0):
-        raise ValueError(f"block must be a positive number of rows; got {block!r}")
+        raise ValueError(f"block must be a positive number of rows; got {plain(block)}")
     x = as_positions(x)
     h, k, radius, n_threads = _pair_inputs(x, h, kernel, conductivity, n_threads)
     out = np.empty(len(x))
@@ -223,7 +224,7 @@ def laplacian(ps, T, kind="consistent", kernel="cubic_spline", hdx=1.2, conducti
         warnings.warn("the brookshaw Laplacian does not converge next to walls with truncated supports "
                       "(boundary particles and no ghosts); use 'consistent' for accuracy", stacklevel=2)
     if not (np.isfinite(hdx) and hdx > 0):
-        raise ValueError(f"hdx={hdx!r} must be positive (typically 1.2 to 2)")
+        raise ValueError(f"hdx={plain(hdx)} must be positive (typically 1.2 to 2)")
     T = np.asarray(T, dtype=float)
     if T.shape != (ps.n,) or not np.isfinite(T).all():
         raise ValueError(f"T must be a finite array of shape ({ps.n},); got shape {T.shape}")

@@ -1,6 +1,7 @@
 """Particle sets: positions, volumes, and boundary particles lying on the boundary with their faces."""
 import numpy as np
 
+from .messages import plain
 from .neighbours import as_positions, find_neighbours
 
 
@@ -42,7 +43,7 @@ class ParticleSet:
         if dx is None:
             dx = float(np.median(vol)) ** (1.0 / d)
         if not (np.isfinite(dx) and dx > 0):
-            raise ValueError(f"dx={dx!r} must be a positive finite spacing")
+            raise ValueError(f"dx={plain(dx)} must be a positive finite spacing")
         self.x, self.volume, self.is_boundary, self.dx = x, vol, mask, float(dx)
         self.face_particle, self.face_tag, self.face_normal = (
             self._faces_from_arrays(normals, tags) if faces is None else self._check_faces(*faces))
@@ -135,7 +136,7 @@ class ParticleSet:
     def perturbed(self, eps=0.2, seed=0):
         """Copy with interior particles moved uniformly by up to ``eps * dx`` per coordinate."""
         if not (0 <= eps < 0.5):
-            raise ValueError(f"eps={eps!r} must lie in [0, 0.5) (a fraction of dx)")
+            raise ValueError(f"eps={plain(eps)} must lie in [0, 0.5) (a fraction of dx)")
         rng = np.random.default_rng(seed)
         x = self.x.copy()
         inner = ~self.is_boundary

@@ -6,6 +6,7 @@ import warnings
 import numpy as np
 
 from .boundary import BoundaryCondition
+from .messages import plain
 from .parallel import resolve_threads
 from .particles import ParticleSet
 from .registry import get
@@ -13,12 +14,17 @@ from .system import LinearSystem
 
 
 def _per_particle(value, n, name, positive=True):
-    arr = np.asarray(value, dtype=float)
+    """``value`` as a finite (n,) float array (a scalar is broadcast); ValueError naming ``name`` otherwise."""
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number or an array of numbers, one per particle; got "
+                         f"{plain(value)[:80]}") from None
     arr = np.full(n, float(arr)) if arr.ndim == 0 else arr
     if arr.shape != (n,):
         raise ValueError(f"{name} must be a scalar or an array of shape ({n},); got shape {arr.shape}")
     if not np.isfinite(arr).all() or (positive and arr.min() <= 0):
-        raise ValueError(f"{name} must be finite{' and positive' if positive else ''}; got min {arr.min()!r}")
+        raise ValueError(f"{name} must be finite{' and positive' if positive else ''}; got min {plain(arr.min())}")
     return arr
 
 
@@ -49,7 +55,7 @@ class HeatProblem:
         self.density = _per_particle(density, n, "density")
         self.heat_capacity = _per_particle(heat_capacity, n, "heat_capacity")
         if not (isinstance(hdx, (int, float)) and math.isfinite(hdx) and 0.5 <= hdx <= 5):
-            raise ValueError(f"hdx={hdx!r} must be a number between 0.5 and 5 (typically 1.2 to 2)")
+            raise ValueError(f"hdx={plain(hdx)} must be a number between 0.5 and 5 (typically 1.2 to 2)")
         self.hdx = float(hdx)
         self.kernel = get("kernel", kernel, dim=ps.dim)
         self.laplacian = get("laplacian", laplacian)

@@ -3,6 +3,7 @@
 Built-ins register explicitly with the decorator when sphbc is imported; third-party plug-ins are
 read from the entry-point groups below, lazily, only when a name is not found (numcodecs/fsspec style).
 """
+import importlib
 from importlib import metadata
 from types import MappingProxyType
 
@@ -12,6 +13,13 @@ GROUPS = MappingProxyType({
     "closure": "sphbc.closures",
     "boundary_condition": "sphbc.boundary_conditions",
     "integrator": "sphbc.integrators",
+})
+BASES = MappingProxyType({                  # the class every plug-in of a kind derives from (module, name)
+    "kernel": ("sphbc.kernels", "Kernel"),
+    "laplacian": ("sphbc.operators", "Laplacian"),
+    "closure": ("sphbc.boundary", "Closure"),
+    "boundary_condition": ("sphbc.boundary", "BoundaryCondition"),
+    "integrator": ("sphbc.integrators", "Integrator"),
 })
 _registry = {kind: {} for kind in GROUPS}
 
@@ -30,6 +38,7 @@ def register(kind, *, replace=False):
     _check_kind(kind)
 
     def decorator(cls):
+        _check_plugin(kind, cls)
         name = getattr(cls, "name", None)
         if not isinstance(name, str) or not name:
             raise ValueError(f"{cls.__qualname__} needs a class attribute `name` (a non-empty str) to be registered")
@@ -42,6 +51,20 @@ def register(kind, *, replace=False):
         return cls
 
     return decorator
+
+
+def _check_plugin(kind, cls):
+    """A plug-in must be a concrete subclass of its kind's base class: what would fail later fails here."""
+    module, base_name = BASES[kind]
+    base = getattr(importlib.import_module(module), base_name)
+    if not (isinstance(cls, type) and issubclass(cls, base)):
+        raise ValueError(f"{getattr(cls, '__qualname__', cls)!s} cannot be registered as a {kind}: it must subclass "
+                         f"sphbc.{base_name} (write `class {getattr(cls, '__name__', 'Mine')}(sphbc.{base_name})`), "
+                         f"which supplies what the solver calls on top of the methods you write")
+    missing = sorted(getattr(cls, "__abstractmethods__", ()))
+    if missing:
+        raise ValueError(f"{cls.__qualname__} cannot be registered as a {kind}: it does not implement "
+                         f"{', '.join(missing)}")
 
 
 def _entry_points(kind):

@@ -10,6 +10,7 @@ from scipy import sparse
 from scipy.sparse.linalg import spsolve
 
 from .integrators import StabilityError
+from .messages import plain
 from .particles import ParticleSet
 from .problem import HeatProblem
 from .registry import get
@@ -27,7 +28,7 @@ class Result:
 
 def _output_times(t_end, output_times):
     if not (isinstance(t_end, (int, float)) and math.isfinite(t_end) and t_end > 0):
-        raise ValueError(f"t_end={t_end!r} must be a positive finite time")
+        raise ValueError(f"t_end={plain(t_end)} must be a positive finite time")
     times = np.array([t_end] if output_times is None else output_times, dtype=float).ravel()
     if not (np.isfinite(times).all() and (times >= 0).all() and (times <= t_end * (1 + 1e-12)).all()
             and (np.diff(times) > 0).all()):
@@ -73,7 +74,7 @@ class Simulation:
         elif dt is None:
             dt = np.inf if integ.name == "exponential" else default_dt(problem, t_end)
         if not (isinstance(dt, numbers.Real) and dt > 0):
-            raise ValueError(f"dt={dt!r} must be a positive number of time units")
+            raise ValueError(f"dt={plain(dt)} must be a positive number of time units")
         self.grid_steps = max(1, math.ceil(t_end / dt - 1e-9))
         integ.dt = t_end / self.grid_steps
         self.outputs = []

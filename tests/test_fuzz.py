@@ -4,6 +4,7 @@ error with a message, or in a finite result; never another exception, a hang or 
 ``STATS`` counts the cases run for ``benchmarks/reliability.py``."""
 import copy
 import os
+import re
 from collections import Counter
 
 import numpy as np
@@ -47,6 +48,15 @@ def set_path(case, path, value):
     table[path[-1]] = value
 
 
+def assert_plain_message(exc):
+    """A message exists and shows numbers as a user writes them, never as numpy reprs (np.float64(1.0))."""
+    assert str(exc), "an error without a message"
+    assert not NUMPY_REPR.search(str(exc)), str(exc)
+
+
+NUMPY_REPR = re.compile(r"\bnp\.[a-z_]+[0-9]*\(")
+
+
 def finite_or_value_error(make):
     """Run ``make()`` -> Simulation; return 'ok' for a finite result, 'error' for a ValueError-family error."""
     try:
@@ -55,7 +65,7 @@ def finite_or_value_error(make):
             return "error"
         sim.advance(max_steps=30)
     except ValueError as exc:
-        assert str(exc), "an error without a message"
+        assert_plain_message(exc)
         return "error"
     assert all(np.isfinite(T).all() for T in sim.outputs) and np.isfinite(sim.integrator.y).all()
     return "ok"
@@ -86,7 +96,7 @@ def test_toml_text_fuzz(text):
     try:
         casefile.Case(casefile.read(text=text))
     except ValueError as exc:
-        assert str(exc)
+        assert_plain_message(exc)
 
 
 floats = st.floats(allow_nan=True, allow_infinity=True, width=64)
@@ -125,3 +135,19 @@ def test_heat_problem_fuzz(data):
         return Simulation(pb, 0.01, "backward_euler", 0.002)
 
     finite_or_value_error(make)
+
+
+def test_messages_show_plain_numbers():
+    """The review's example: a box too small for dx named its extent as np.float64(1.0)."""
+    errors = []
+    for make in (lambda: sphbc.geometry.box([0, 0], [1, 1], 2.0), lambda: sphbc.geometry.line(0.0, 1.0, np.float64(0.9)),
+                 lambda: sphbc.HeatProblem(sphbc.geometry.line(0, 1, 0.1), conductivity=np.array([-1.0] * 11),
+                                           boundary={t: sphbc.Neumann(q=0.0) for t in ("xmin", "xmax")})):
+        try:
+            make()
+        except ValueError as exc:
+            errors.append(exc)
+    assert len(errors) == 3
+    for exc in errors:
+        assert_plain_message(exc)
+    assert "upper[0] - lower[0]=1.0; use dx <= 0.5" in str(errors[0])

@@ -48,7 +48,7 @@ def test_clash_raises_unless_replace():
 
 def test_register_needs_name():
     with pytest.raises(ValueError, match="class attribute `name`"):
-        sphbc.register("closure")(type("Nameless", (), {}))
+        sphbc.register("closure")(type("Nameless", (sphbc.boundary.Esmaili,), {"name": None}))
 
 
 def test_registry_view_is_read_only():
@@ -71,3 +71,30 @@ def test_import_does_not_load_plugins(fake_plugin):
     import sys
     sphbc.available("kernel")
     assert "sphbc_fake_plugin" not in sys.modules
+
+
+def test_plugins_that_would_fail_later_are_refused_at_registration():
+    """The review's case: a kernel written as a plain class with w and dw_dq registered, then solve failed."""
+    class PlainKernel:
+        name, radius_scale = "plain", 2.0
+
+        def w(self, q):
+            return q
+
+        def dw_dq(self, q):
+            return q
+
+    with pytest.raises(ValueError, match=r"cannot be registered as a kernel: it must subclass sphbc.Kernel"):
+        sphbc.register("kernel")(PlainKernel)
+
+    class Unfinished(sphbc.Kernel):
+        name, radius_scale, sigma = "unfinished", 2.0, {1: 1.0}
+
+        def w(self, q):
+            return q
+
+    with pytest.raises(ValueError, match="does not implement dw_dq"):
+        sphbc.register("kernel")(Unfinished)
+    with pytest.raises(ValueError, match="must subclass sphbc.BoundaryCondition"):
+        sphbc.register("boundary_condition")(sphbc.kernels.CubicSpline)
+    assert "plain" not in sphbc.available("kernel") and "unfinished" not in sphbc.available("kernel")

@@ -154,3 +154,11 @@ def test_bad_solve_arguments():
         sphbc.solve(pb, 0.1, integrator="leapfrog")
     with pytest.raises(ValueError, match="dt"):
         sphbc.solve(pb, 0.1, dt=-1.0)
+
+
+@pytest.mark.parametrize("argument", ["conductivity", "density", "heat_capacity", "initial", "source"])
+@pytest.mark.parametrize("value", ["one", [1.0, "a"], object()])
+def test_non_numeric_properties_name_the_argument(argument, value):
+    ps = sphbc.geometry.line(0.0, 1.0, 0.1)
+    with pytest.raises(ValueError, match=f"^{argument} must be a number or an array of numbers"):
+        sphbc.HeatProblem(ps, boundary={t: sphbc.Neumann(q=0.0) for t in ps.tag_names}, **{argument: value})
