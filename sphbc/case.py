@@ -93,8 +93,9 @@ GEOMETRY_KEYS = {"line": ("x0", "x1", "dx"), "box": ("lower", "upper", "dx"), "d
 
 
 def load_particles(path, dx=None):
-    """A ParticleSet from .npz (arrays x, volume, boundary, normal, tag[, dx]) or .csv (header
-    x[,y[,z]],volume,boundary,nx[,ny[,nz]],tag)."""
+    """A ParticleSet from .npz (arrays x, volume[, boundary, normal, tag, dx, face_particle, face_tag,
+    face_normal]: what sphbc writes) or .csv (header x[,y[,z]],volume,boundary,nx[,ny[,nz]],tag); see the
+    README for both formats."""
     path = pathlib.Path(path)
     if not path.is_file():
         raise CaseError(f"geometry.path: no file {str(path)!r}")
@@ -104,10 +105,15 @@ def load_particles(path, dx=None):
             if missing:
                 raise CaseError(f"geometry.path: {path.name} lacks the arrays {sorted(missing)}")
             arrays = {k: data[k] for k in data.files}
-        x = arrays["x"]
-        boundary = arrays.get("boundary")
-        return ParticleSet(x, arrays["volume"], boundary=boundary, normals=arrays.get("normal"),
-                           tags=arrays.get("tag"), dx=float(arrays["dx"]) if "dx" in arrays else dx)
+        face_keys = ("face_particle", "face_tag", "face_normal")
+        present = [k for k in face_keys if k in arrays]
+        if present and len(present) < 3:
+            raise CaseError(f"geometry.path: {path.name} has {', '.join(present)} but not "
+                            f"{', '.join(sorted(set(face_keys) - set(present)))}; a face table needs all three")
+        faces = tuple(arrays[k] for k in face_keys) if present else None
+        return ParticleSet(arrays["x"], arrays["volume"], boundary=arrays.get("boundary"),
+                           normals=arrays.get("normal"), tags=arrays.get("tag"),
+                           dx=float(arrays["dx"]) if "dx" in arrays else dx, faces=faces)
     if path.suffix == ".csv":
         table = np.genfromtxt(path, delimiter=",", names=True, dtype=None, encoding="utf-8")
         names = table.dtype.names or ()

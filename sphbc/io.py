@@ -77,13 +77,15 @@ def write_vtu_series(folder, name, result, fields):
 
 
 def write_npz(path, result, metadata, fields):
-    """Compressed npz: x, volume, boundary, normal, tag, times, T, extra fields, and ``metadata`` as JSON."""
+    """Compressed npz: the particles (x, volume, boundary, normal, tag, dx and the face table face_particle,
+    face_tag, face_normal), times, T, extra fields, and ``metadata`` as JSON. It reads back as particles."""
     ps = result.particles
     with atomic(path) as tmp:
         with open(tmp, "wb") as f:
             np.savez_compressed(f, x=ps.x, volume=ps.volume, boundary=ps.is_boundary, normal=ps.normal,
-                                tag=ps.tag.astype(str), dx=ps.dx, times=result.times, T=result.T,
-                                metadata=json.dumps(metadata), **fields)
+                                tag=ps.tag.astype(str), dx=ps.dx, face_particle=ps.face_particle,
+                                face_tag=ps.face_tag.astype(str), face_normal=ps.face_normal, times=result.times,
+                                T=result.T, metadata=json.dumps(metadata), **fields)
     return path
 
 

@@ -365,3 +365,35 @@ def test_unusable_output_folders_are_refused_before_computing(tmp_path, capsys, 
         err = capsys.readouterr().err
         assert match in err and repr(folder) in err and "Traceback" not in err
     assert not built                                   # refused before the run was set up
+
+
+def test_a_written_npz_reads_back_as_the_same_particles(tmp_path):
+    """sphbc reads its own output: the face table keeps corner particles on both faces, so lsq2 runs and the
+    run on the read-back particles repeats the original one exactly."""
+    case = base_case()
+    case["numerics"] = {"closure": "lsq2"}
+    case["geometry"]["perturb"] = 0.2
+    case["output"] = {"vtu": False, "png": False}
+    original = casefile.Case(case)
+    run = cli.Run(original, tmp_path, quiet=True)
+    run.advance()
+    run.write_outputs()
+    case["geometry"] = {"type": "file", "path": "case.npz"}
+    case["_base"] = str(tmp_path)
+    again = casefile.Case(case)
+    a, b = original.particles, again.particles
+    assert np.array_equal(a.x, b.x) and np.array_equal(a.volume, b.volume) and a.dx == b.dx
+    assert np.array_equal(a.face_particle, b.face_particle) and list(a.face_tag) == list(b.face_tag)
+    assert np.array_equal(a.face_normal, b.face_normal)
+    first = sphbc.solve(original.problem, 0.05, dt=0.01).T
+    assert np.array_equal(first, sphbc.solve(again.problem, 0.05, dt=0.01).T)
+
+
+def test_an_incomplete_face_table_is_refused(tmp_path):
+    ps = sphbc.geometry.box([0, 0], [1, 1], 0.1)
+    np.savez(tmp_path / "p.npz", x=ps.x, volume=ps.volume, boundary=ps.is_boundary, face_particle=ps.face_particle)
+    case = base_case()
+    case["geometry"] = {"type": "file", "path": "p.npz"}
+    case["_base"] = str(tmp_path)
+    with pytest.raises(casefile.CaseError, match="face_particle but not face_normal, face_tag"):
+        casefile.Case(case)

@@ -120,3 +120,19 @@ def test_bad_particle_sets(kwargs, match):
 def test_bad_geometry(call, match):
     with pytest.raises(ValueError, match=match):
         call()
+
+
+def test_user_face_table_as_the_readme_documents_it():
+    """``faces=(particle, tag, normal)``: a corner on two faces keeps each face's normal (a disordered box
+    rebuilt from its own table, and the README's one-corner example)."""
+    box = sphbc.geometry.box([0, 0], [1, 1], 0.1).perturbed(0.2, seed=2)
+    ps = sphbc.ParticleSet(box.x, box.volume, boundary=box.is_boundary, dx=box.dx,
+                           faces=(box.face_particle, box.face_tag, box.face_normal))
+    corner = int(np.flatnonzero((box.x == 0).all(axis=1))[0])
+    tags, normals = ps.faces_of(corner)
+    assert sorted(tags) == ["xmin", "ymin"] and {tuple(n) for n in normals} == {(-1.0, 0.0), (0.0, -1.0)}
+    assert ps.tag[corner] in ("xmin+ymin", "ymin+xmin")
+    np.testing.assert_allclose(ps.normal[corner], [-2 ** -0.5, -2 ** -0.5])
+    single = sphbc.ParticleSet([[0.0, 0.0], [0.1, 0.1]], 0.01, boundary=[True, False], dx=0.1,
+                               faces=([0, 0], ["xmin", "ymin"], [[-1, 0], [0, -1]]))
+    assert single.tag_names == ("xmin", "ymin")
