@@ -13,7 +13,7 @@ def main(quick=False, Bi=1.0, t_end=0.1):
     errors = {}
     for n in (20, 40) if quick else (20, 40, 80):
         ps = sphbc.geometry.line(0.0, 1.0, 1.0 / n)
-        for closure in ("esmaili", "mls1d", "lsq2"):
+        for closure in ("esmaili", "mls1d", "ghost", "lsq2"):
             problem = sphbc.HeatProblem(ps, conductivity=1.0, initial=1.0, closure=closure,
                                         boundary={"xmin": sphbc.Neumann(q=0.0), "xmax": sphbc.Robin(h=Bi, T_inf=0.0)})
             res = sphbc.solve(problem, t_end, integrator="exponential")

@@ -259,7 +259,9 @@ class Esmaili(NormalClosure):
     .. math:: \sum_j c_j (T_j - T_b) = S (a T_b + g),\ c_j = V_j n\cdot\nabla_b W_{bj},\ S = \sum_j c_j s_j
               \ \Rightarrow\ T_b = \frac{\sum_j c_j T_j - S g}{\sum_j c_j + S a}
 
-    with :math:`s_j = (x_j - x_b)\cdot n`. For Robin a convex combination of interior values and T_inf.
+    with :math:`s_j = (x_j - x_b)\cdot n`. For Robin on planar and convex walls the weights are
+    non-negative, a convex combination of interior values and T_inf; on concave walls (the inner wall of
+    an annulus) some are slightly negative (-7e-5 at r_inner = 0.1, dx = 0.05; tested).
     """
 
     name = "esmaili"

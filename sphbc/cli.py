@@ -116,7 +116,8 @@ class Run:
             log.info("wrote %s", io.plot_field(out / f"{name}_T.png", ps, res.T[-1], title, "T"))
             if errors is not None:
                 log.info("wrote %s", io.plot_field(out / f"{name}_error.png", ps, fields["error"][-1],
-                                                   f"{name}: T - T_exact at t = {res.times[-1]:g}", "error"))
+                                                   f"{name}: T - T_exact at t = {res.times[-1]:g}", "error",
+                                                   signed=True))
         return res, errors
 
 

@@ -100,11 +100,25 @@ def write_probes(path, probes, times, values):
     return path
 
 
-def plot_field(path, particles, values, title, label):
-    """PNG of a particle field: a line in 1D, coloured markers in 2D, the mid-plane z slice in 3D."""
+def plot_field(path, particles, values, title, label, signed=False):
+    """PNG of a particle field (see :func:`field_figure`)."""
+    import matplotlib.pyplot as plt
+    fig = field_figure(particles, values, title, label, signed)
+    with atomic(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+    return path
+
+
+def field_figure(particles, values, title, label, signed=False):
+    """Figure of a particle field: a line in 1D, coloured markers in 2D, the mid-plane z slice in 3D.
+
+    ``signed`` fields (errors) take a diverging colour map centred at 0.
+    """
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
     x = particles.x
     fig, ax = plt.subplots(figsize=(6, 4.5), constrained_layout=True)
     if particles.dim == 1:
@@ -116,16 +130,16 @@ def plot_field(path, particles, values, title, label):
         keep = np.ones(len(x), bool) if particles.dim == 2 else \
             np.abs(x[:, 2] - np.median(x[:, 2])) <= 0.5 * particles.dx
         size = max(2.0, min(40.0, 2e4 / max(keep.sum(), 1)))
-        sc = ax.scatter(x[keep, 0], x[keep, 1], c=values[keep], s=size, cmap="inferno")
+        extent = float(np.abs(values[keep]).max(initial=0.0)) or 1.0
+        colours = dict(cmap="RdBu_r", vmin=-extent, vmax=extent) if signed else dict(cmap="inferno")
+        sc = ax.scatter(x[keep, 0], x[keep, 1], c=values[keep], s=size, **colours)
         fig.colorbar(sc, ax=ax, label=label)
         ax.set_aspect("equal")
         ax.set_xlabel("x")
         ax.set_ylabel("y")
+    ax.xaxis.set_major_locator(MaxNLocator(5))            # room for labels such as -0.75 on narrow axes
     ax.set_title(title, fontsize=10)
-    with atomic(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
-    return path
+    return fig
 
 
 def write_checkpoint(path, state, fingerprint):

@@ -113,12 +113,10 @@ class Laplacian(abc.ABC):
     """Plug-in base: row weights w_ij of div(k grad T) on :class:`Pairs`.
 
     Subclasses implement ``assemble(pairs) -> scipy.sparse.csr_array (n_rows, N)``; ``apply`` is
-    ``assemble(pairs) @ T`` unless a subclass provides a matrix-free loop. ``conservative`` says whether
-    V_i w_ij = V_j w_ji (pairwise antisymmetric fluxes: total heat conserved).
+    ``assemble(pairs) @ T`` unless a subclass provides a matrix-free loop.
     """
 
     name = None
-    conservative = False
 
     @abc.abstractmethod
     def assemble(self, pairs):
@@ -173,7 +171,6 @@ class Brookshaw(CompiledLaplacian):
     """
 
     name = "brookshaw"
-    conservative = True
     _c_type = _sums.Brookshaw
 
 
@@ -204,7 +201,10 @@ class FatehiManzari(CompiledLaplacian):
 
     with :math:`\widetilde{\nabla T}_i = B_i \sum_j V_j (T_j - T_i)\nabla_i W_{ij}`,
     :math:`B_i = [\sum_j V_j (x_j - x_i)\otimes\nabla_i W_{ij}]^{-1}` and the symmetric :math:`\hat B_i`
-    solved per particle so that the operator is exact for quadratics when the corrected gradient is.
+    solved per particle so that the operator is exact for quadratics where the corrected gradient is:
+    on lattices away from walls (tested to round-off). Where the support is truncated (walls) or the
+    particles disordered, the corrected gradient of a quadratic is not exact and neither is the
+    Laplacian: O(1) errors at and next to walls, about 20 % inside with 20 % disorder (tested).
     Variable conductivity: :math:`k_i L_i + \widetilde{\nabla k}\cdot\widetilde{\nabla T}`.
     """
 

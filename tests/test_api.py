@@ -26,9 +26,18 @@ def test_api_contract():
                      (sphbc.geometry.annulus([0, 0], 0.5, 1.0, dx), {"inner", "outer"}),
                      (sphbc.geometry.ball([0, 0, 0], 1.0, 0.25), {"outer"})):
         assert set(ps.tag_names) == tags
+    ball = ps
     ps = sphbc.ParticleSet(ps.x, ps.volume, boundary=ps.is_boundary, normals=ps.normal, tags=ps.tag, dx=ps.dx)
-    ps = sphbc.geometry.box([0, 0], [1, 1], dx).perturbed(eps=0.2, seed=1)
-    ps.x, ps.volume, ps.is_boundary, ps.normal, ps.tag, ps.dx
+    assert np.array_equal(ps.x, ball.x) and np.array_equal(ps.volume, ball.volume) and ps.dx == ball.dx
+    assert np.array_equal(ps.is_boundary, ball.is_boundary) and list(ps.tag) == list(ball.tag)
+    np.testing.assert_allclose(ps.normal, ball.normal, atol=1e-15)
+    lattice = sphbc.geometry.box([0, 0], [1, 1], dx)
+    ps = lattice.perturbed(eps=0.2, seed=1)
+    n = ps.n
+    assert ps.x.shape == (n, 2) and ps.volume.shape == (n,) and ps.is_boundary.dtype == bool and ps.dx == dx
+    assert ps.normal.shape == (n, 2) and ps.tag.shape == (n,) and set(ps.tag[ps.is_boundary]) >= {"xmin", "ymax"}
+    moved = np.abs(ps.x - lattice.x).max(axis=1)
+    assert moved[ps.is_boundary].max() == 0 and 0 < moved[~ps.is_boundary].max() <= 0.2 * dx
 
     problem = sphbc.HeatProblem(
         ps, conductivity=1.0, density=1.0, heat_capacity=1.0, initial=1.0, source=None,

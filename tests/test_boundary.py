@@ -340,3 +340,22 @@ def test_built_in_conditions_declare_what_is_constant():
                                                 sphbc.Robin(h=2.0, T_inf=varying)))
     assert sphbc.Robin(h=varying, T_inf=0.0).time_dependent
     assert not sphbc.Robin(h=2.0, T_inf=1.0).time_dependent_data and sphbc.Robin(h=2.0, T_inf=varying).time_dependent_data
+
+
+def esmaili_weights(ps):
+    """Per tag: the smallest closure weight over the interior values and the largest row sum."""
+    pb = sphbc.HeatProblem(ps, initial=1.0, boundary={t: sphbc.Robin(h=1.0, T_inf=0.0) for t in ps.tag_names},
+                           closure="esmaili")
+    P = pb.system().closure_rows(0.0)[0].tocsr()
+    rows = {tag: np.unique(ps.face_particle[ps.face_tag == tag]) for tag in ps.tag_names}
+    return {tag: (P[r].data.min(), np.asarray(P[r].sum(axis=1)).max()) for tag, r in rows.items()}
+
+
+def test_esmaili_weights_are_convex_on_planar_and_convex_walls_only():
+    """What its docstring says: non-negative weights summing below 1 (the rest goes to T_inf) on a disordered
+    box and on a disc; slightly negative ones on the concave inner wall of an annulus."""
+    for ps in (sphbc.geometry.box([0, 0], [1, 1], 0.05).perturbed(0.2, seed=1), sphbc.geometry.disc([0, 0], 1.0, 0.05)):
+        for smallest, row_sum in esmaili_weights(ps).values():
+            assert smallest >= 0 and row_sum < 1
+    annulus = esmaili_weights(sphbc.geometry.annulus([0, 0], 0.1, 1.0, 0.05))
+    assert -1e-4 < annulus["inner"][0] < -1e-5 and annulus["outer"][0] >= 0

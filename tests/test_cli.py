@@ -327,14 +327,17 @@ def test_particle_file_geometry(tmp_path):
     case["geometry"] = {"type": "file", "path": "p.npz"}
     case["_base"] = str(tmp_path)
     loaded = casefile.Case(case).particles
-    assert_allclose(loaded.x, ps.x) and set(loaded.tag_names) == {"xmin", "xmax", "ymin", "ymax", } | set()
+    assert_allclose(loaded.x, ps.x)
+    assert set(loaded.tag_names) == {"xmin", "xmax", "ymin", "ymax"}
     with open(tmp_path / "p.csv", "w") as f:
         f.write("x,y,volume,boundary,nx,ny,tag\n")
         for i in range(ps.n):
             f.write(f"{ps.x[i,0]},{ps.x[i,1]},{ps.volume[i]},{int(ps.is_boundary[i])},{ps.normal[i,0]},"
                     f"{ps.normal[i,1]},{ps.tag[i].split('+')[0]}\n")
     case["geometry"] = {"type": "file", "path": "p.csv", "dx": 0.1}
-    assert casefile.Case(case).particles.n == ps.n
+    from_csv = casefile.Case(case).particles
+    assert_allclose(from_csv.x, ps.x)
+    assert np.array_equal(from_csv.is_boundary, ps.is_boundary) and from_csv.dx == 0.1
 
 
 def test_running_from_an_unbuilt_source_folder_says_what_to_do(tmp_path):
@@ -397,3 +400,20 @@ def test_an_incomplete_face_table_is_refused(tmp_path):
     case["_base"] = str(tmp_path)
     with pytest.raises(casefile.CaseError, match="face_particle but not face_normal, face_tag"):
         casefile.Case(case)
+
+
+def test_plots_centre_signed_fields_and_keep_tick_labels_apart():
+    """The error plot uses a diverging map centred at 0; the disc's x tick labels do not overlap."""
+    import matplotlib.pyplot as plt
+    ps = sphbc.geometry.disc([0.0, 0.0], 1.0, 0.05)
+    error = 1e-3 * ps.x[:, 0] + 2e-4
+    fig = io.field_figure(ps, error, "error", "error", signed=True)
+    scatter = fig.axes[0].collections[0]
+    assert scatter.get_cmap().name == "RdBu_r" and scatter.get_clim() == pytest.approx((-1.2e-3, 1.2e-3))
+    assert io.field_figure(ps, error, "T", "T").axes[0].collections[0].get_cmap().name == "inferno"
+    fig.set_dpi(110)                                   # as written by plot_field
+    fig.canvas.draw()
+    boxes = [label.get_window_extent() for label in fig.axes[0].get_xticklabels() if label.get_text()]
+    gap = min(b.x0 - a.x1 for a, b in zip(boxes, boxes[1:]))
+    assert len(boxes) >= 3 and gap > 0.25 * np.mean([b.width for b in boxes])     # 11 labels touched before
+    plt.close("all")

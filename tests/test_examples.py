@@ -30,3 +30,14 @@ def test_disorder_study_example(tmp_path, monkeypatch):
     assert len(rows) == (3 + 2) * len(module["CLOSURES"]) * len(module["EPS"])   # quick: 3 1D + 2 2D resolutions
     ratios = module["sensitivity"](rows)
     assert all(r < 3 for (dim, n, closure), r in ratios.items() if closure == "lsq2")
+
+
+def test_slab_example_prints_the_readme_rows(capsys):
+    """The README's 1D table (dx = 1/20 and 1/40 in quick mode), ghost rows included, prints from the example."""
+    errors = runpy.run_path(str(EXAMPLES / "slab_robin.py"))["main"](quick=True)
+    readme = {"esmaili": (1.44e-2, 7.28e-3), "mls1d": (1.31e-2, 6.61e-3), "ghost": (1.30e-2, 6.60e-3),
+              "lsq2": (3.95e-4, 1.00e-4)}
+    for closure, figures in readme.items():
+        for n, figure in zip((20, 40), figures):
+            assert errors[n, closure] == pytest.approx(figure, rel=5e-3)
+    assert "ghost" in capsys.readouterr().out

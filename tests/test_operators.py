@@ -47,17 +47,21 @@ def test_consistent_variable_conductivity(dim, dx):
 
 @pytest.mark.parametrize("kind", ["consistent", "brookshaw", "fatehi_manzari"])
 @pytest.mark.parametrize("dim", [1, 2, 3])
-def test_matrix_free_matches_assembled(kind, dim):
+def test_matrix_free_and_assembled_match_the_numpy_reference(kind, dim):
+    """Both compiled paths against the independent O(N^2) numpy sums below (variable k, 20 % disorder)."""
     ps = layout(dim, {1: 0.02, 2: 0.05, 3: 0.125}[dim])
     kernel = sphbc.get("kernel", "wendland_c2", dim=dim)
     rng = np.random.default_rng(0)
     k = rng.uniform(0.5, 2.0, ps.n)
     T = rng.normal(size=ps.n)
-    pairs = operators.pairs(ps.x, ps.volume, 1.3 * ps.dx, kernel, conductivity=k)
+    h = np.full(ps.n, 1.3 * ps.dx)
+    pairs = operators.pairs(ps.x, ps.volume, h, kernel, conductivity=k)
     op = sphbc.get("laplacian", kind)
     L = op.assemble(pairs)
-    scale = np.abs(L).max() * np.abs(T).max() * 30
-    assert_allclose(op.apply(pairs, T), L @ T, rtol=0, atol=1e-14 * scale)
+    ref = REFERENCES[kind](ps.x, ps.volume, k, h, kernel, T)
+    scale = np.abs(ref).max()
+    assert_allclose(op.apply(pairs, T), ref, rtol=0, atol=1e-11 * scale)
+    assert_allclose(L @ T, ref, rtol=0, atol=1e-11 * scale)
     assert_allclose(L.sum(axis=1), 0, atol=1e-13 * np.abs(L).max() * 30)   # constants are in the null space
 
 
@@ -73,15 +77,19 @@ class AssembledOnly(operators.Laplacian):
                                 AssembledOnly()], ids=lambda op: op.name)
 @pytest.mark.parametrize("dim", [1, 2, 3])
 def test_blocks_match_whole_lists(op, dim):
-    """Block by block (several blocks, a short last one) equals one pass over all neighbour lists."""
+    """Block by block (several blocks, a short last one) equals one pass over all neighbour lists and the
+    numpy reference."""
     ps = layout(dim, {1: 0.002, 2: 0.04, 3: 0.1}[dim])
     kernel = sphbc.get("kernel", "quintic_spline", dim=dim)
     rng = np.random.default_rng(dim)
     k, T = rng.uniform(0.5, 2.0, ps.n), rng.normal(size=ps.n)
-    whole = op.apply(operators.pairs(ps.x, ps.volume, 1.2 * ps.dx, kernel, conductivity=k), T)
-    blocks = operators.apply_in_blocks(op, ps.x, ps.volume, 1.2 * ps.dx, kernel, T, conductivity=k, block=97)
+    h = np.full(ps.n, 1.2 * ps.dx)
+    whole = op.apply(operators.pairs(ps.x, ps.volume, h, kernel, conductivity=k), T)
+    blocks = operators.apply_in_blocks(op, ps.x, ps.volume, h, kernel, T, conductivity=k, block=97)
     assert ps.n > 3 * 97 and ps.n % 97
     assert_allclose(blocks, whole, rtol=0, atol=1e-13 * np.abs(whole).max())
+    reference = REFERENCES["consistent" if op.name == "assembled_only" else op.name]
+    assert_allclose(blocks, reference(ps.x, ps.volume, k, h, kernel, T), rtol=0, atol=1e-11 * np.abs(whole).max())
     with pytest.raises(ValueError, match="block must be a positive"):
         operators.apply_in_blocks(op, ps.x, ps.volume, 1.2 * ps.dx, kernel, T, block=0)
 
@@ -97,6 +105,56 @@ def brookshaw_brute_force(x, V, k, h, kernel, T):
     kbar = 4 * k[:, None] * k[None, :] / (k[:, None] + k[None, :])
     terms = V[None, :] * kbar * (T[:, None] - T[None, :]) * x_dot_grad / (r**2 + 0.01 * hij**2)
     return terms.sum(axis=1)
+
+
+def neighbourhoods(x, h, kernel):
+    """For each particle i: (j, dx = x_j - x_i, r, F = dW/dr / r) over all j != i within the support."""
+    for i in range(len(x)):
+        dx = x - x[i]
+        r = np.linalg.norm(dx, axis=1)
+        j = np.flatnonzero((r > 0) & (r < kernel.radius_scale * h[i]))
+        yield i, j, dx[j], r[j], kernel.dW_dr(r[j], h[i]) / r[j]
+
+
+def consistent_brute_force(x, V, k, h, kernel, T):
+    """Independent numpy form of METHOD.md section 4: per particle A m = sum_j psi_j (T_j - T_i),
+    psi = V F [dx; dx_c dx_d (c <= d)], A = sum_j psi phi^T, phi = (dx, dx_c dx_d with 1/2 on the diagonal);
+    div(k grad T) = k_i trace(Hessian) + grad k . grad T, both gradients from the same fit."""
+    dim = x.shape[1]
+    pairs = [(a, b) for a in range(dim) for b in range(a, dim)]
+    out = np.empty(len(x))
+    for i, j, dx, r, F in neighbourhoods(x, h, kernel):
+        phi = np.hstack([dx, np.stack([dx[:, a] * dx[:, b] * (0.5 if a == b else 1.0) for a, b in pairs], 1)])
+        psi = (V[j] * F)[:, None] * np.hstack([dx, np.stack([dx[:, a] * dx[:, b] for a, b in pairs], 1)])
+        fit = np.linalg.solve(psi.T @ phi, psi.T)           # moments = fit @ (values_j - value_i)
+        m_T, m_k = fit @ (T[j] - T[i]), fit @ (k[j] - k[i])
+        hessian_trace = sum(m_T[dim + q] for q, (a, b) in enumerate(pairs) if a == b)
+        out[i] = k[i] * hessian_trace + m_k[:dim] @ m_T[:dim]
+    return out
+
+
+def fatehi_manzari_brute_force(x, V, k, h, kernel, T):
+    """Independent numpy form of Fatehi & Manzari (2011): corrected gradient
+    g = [sum V F dx dx^T]^-1 sum V F dx (T_j - T_i), L_i = sum_j kappa_j (T_j - T_i - dx . g) with
+    kappa_j = -2 V_j F_j u^T B u (u = dx / r) and the symmetric B fixed by: L exact for every quadratic
+    whose corrected gradient is exact; div(k grad T) = k_i L_i + g_k . g_T."""
+    dim = x.shape[1]
+    pairs = [(a, b) for a in range(dim) for b in range(a, dim)]
+    out = np.empty(len(x))
+    for i, j, dx, r, F in neighbourhoods(x, h, kernel):
+        c = -V[j] * F
+        mu = np.stack([dx[:, a] * dx[:, b] * (1.0 if a == b else 2.0) for a, b in pairs], 1)
+        nu = mu / r[:, None] ** 2
+        beta = np.linalg.solve((c[:, None] * mu).T @ nu, [1.0 if a == b else 0.0 for a, b in pairs])
+        kappa = 2 * c * (nu @ beta)
+        gradient = np.linalg.solve((c[:, None] * dx).T @ dx, (c[:, None] * dx).T)    # g = gradient @ (f_j - f_i)
+        g_T, g_k = gradient @ (T[j] - T[i]), gradient @ (k[j] - k[i])
+        out[i] = k[i] * kappa @ (T[j] - T[i] - dx @ g_T) + g_k @ g_T
+    return out
+
+
+REFERENCES = {"brookshaw": brookshaw_brute_force, "consistent": consistent_brute_force,
+              "fatehi_manzari": fatehi_manzari_brute_force}
 
 
 @pytest.mark.parametrize("dim", [1, 2, 3])
@@ -189,3 +247,18 @@ def test_bad_field():
         sphbc.laplacian(ps, np.zeros(ps.n), hdx=0)
     with pytest.raises(ValueError, match="unknown laplacian"):
         sphbc.laplacian(ps, np.zeros(ps.n), kind="nope")
+
+
+def test_fatehi_manzari_is_exact_for_quadratics_only_on_full_lattice_supports():
+    """What its docstring and the README claim: round-off far from walls on a lattice; O(1) errors at and
+    next to walls; about 20 % inside with 20 % disorder."""
+    dx = 0.05
+    for eps, far_error in ((0.0, 1e-10), (0.2, 0.4)):
+        ps = layout(2, dx, eps)
+        x = ps.x
+        lap = sphbc.laplacian(ps, x[:, 0] ** 2 + 3 * x[:, 0] * x[:, 1] - 0.5 * x[:, 1] ** 2, kind="fatehi_manzari")
+        far = np.minimum(x, 1 - x).min(axis=1) > 2.4 * dx * (1 + eps) + 1e-9
+        assert np.abs(lap[far] - 1).max() < far_error
+        if eps:
+            assert np.abs(lap[far] - 1).max() > 0.05
+        assert np.abs(lap[ps.is_boundary] - 1).max() > 1.0 and np.abs(lap[~far & ~ps.is_boundary] - 1).max() > 0.1

@@ -98,21 +98,17 @@ def test_consistent_exact_for_random_quadratics(layout, seed):
 def robin_problem(ps, kernel, hdx, closure, field, gradient, rng):
     """A Robin problem on every tag whose ambient temperature makes ``field`` satisfy the condition.
 
-    -k n.grad T = h (T - T_inf)  =>  T_inf = T + k n.grad T / h, with the face normal of each tag
-    (constant on box faces; radial on discs and balls).
+    -k n.grad T = h (T - T_inf)  =>  T_inf = T + k n.grad T / h, per particle with the normal of its face
+    on that tag (a corner gets each face's own normal).
     """
     k = rng.uniform(0.5, 2.0)
     conditions = {}
     for tag in ps.tag_names:
-        normals = ps.face_normal[ps.face_tag == tag]
+        rows = np.flatnonzero(ps.face_tag == tag)
+        p, n = ps.face_particle[rows], ps.face_normal[rows]
         h = rng.uniform(0.1, 10.0)
-        if np.ptp(normals, axis=0).max() < 1e-12:
-            normal = normals[0]
-            T_inf = (lambda n, h: lambda x, t: field(x) + k * gradient(x) @ n / h)(normal, h)
-        else:
-            center = ps.x[ps.interior].mean(axis=0) * 0.0
-            T_inf = (lambda h: lambda x, t: field(x) + k * np.einsum(
-                "nd,nd->n", gradient(x), (x - center) / np.linalg.norm(x - center, axis=1, keepdims=True)) / h)(h)
+        T_inf = np.zeros(ps.n)
+        T_inf[p] = field(ps.x[p]) + k * np.einsum("nd,nd->n", gradient(ps.x[p]), n) / h
         conditions[tag] = sphbc.Robin(h=h, T_inf=T_inf)
     return sphbc.HeatProblem(ps, conductivity=k, boundary=conditions, kernel=kernel, hdx=hdx, closure=closure)
 

@@ -321,8 +321,8 @@ def assemble(PairOperator op, int n_threads):
     cdef float64_t[:, ::1] buf = buffers
     cdef Py_ssize_t off = w_size
     indptr_arr = np.asarray(op.indptr) + np.arange(nr + 1)
-    indices_arr = np.empty(indptr_arr[-1], dtype=np.int32)
-    data_arr = np.empty(indptr_arr[-1])
+    indices_arr = np.empty(indptr_arr[nr], dtype=np.int32)
+    data_arr = np.empty(indptr_arr[nr])
     status_arr = np.zeros(nr, dtype=np.int8)
     cdef offset_t[::1] out_indptr = indptr_arr
     cdef index_t[::1] out_indices = indices_arr
