@@ -12,6 +12,7 @@ README = pathlib.Path(__file__).resolve().parents[1] / "README.md"
 BLOCKS = re.findall(r"```python\n(.*?)```", README.read_text(), flags=re.S)
 
 
+@pytest.mark.filterwarnings("ignore:kernel .lucy. has no C fast path")
 def test_readme_python_blocks_run():
     assert len(BLOCKS) >= 2
     for _ in range(2):
@@ -26,6 +27,7 @@ def test_readme_python_blocks_run():
 
 
 @pytest.mark.parametrize("dim", [1, 2, 3])
+@pytest.mark.filterwarnings("ignore:kernel .lucy. has no C fast path")
 def test_readme_kernel_plugin_is_normalised(dim):
     """Its sigma makes W integrate to 1 (quadrature over the support), and dw_dq is the derivative of w."""
     namespace = {}
