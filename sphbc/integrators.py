@@ -249,9 +249,9 @@ class CrankNicolson(ImplicitScheme):
     Its amplification tends to -1 for stiff modes, so initial data that violate the boundary condition
     ring. The first ``rannacher_steps`` steps (default 2) are therefore each taken as two backward-Euler
     half steps (Rannacher 1984), which damp those modes; the global order stays 2 and the half steps
-    use the same matrix :math:`I - 	frac{dt}{2} K` as the Crank-Nicolson steps. The maximum principle is
+    use the same matrix :math:`I - \tfrac{dt}{2} K` as the Crank-Nicolson steps. The maximum principle is
     checked only on steps that keep it: backward-Euler half steps, and Crank-Nicolson steps with
-    :math:`	frac{dt}{2} \max_i |K_{ii}| \le 1` (the explicit half is then a non-negative combination).
+    :math:`\tfrac{dt}{2} \max_i |K_{ii}| \le 1` (the explicit half is then a non-negative combination).
     """
 
     name, order = "crank_nicolson", 2

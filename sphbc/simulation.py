@@ -64,6 +64,8 @@ class Simulation:
         self.integrator = get("integrator", integrator, system=self.system,
                               y0=problem.initial[self.system.interior], dt=dt, **options)
         integ = self.integrator
+        if dt is not None and not (isinstance(dt, numbers.Real) and dt > 0):
+            raise ValueError(f"dt={plain(dt)} must be a positive number of time units, or None for the default")
         if integ.explicit:
             limit = integ.stability_limit()
             if dt is None:
@@ -73,8 +75,6 @@ class Simulation:
                                  f"operator; use dt <= {limit:.4g} or an implicit integrator (backward_euler, bdf2)")
         elif dt is None:
             dt = np.inf if integ.name == "exponential" else default_dt(problem, t_end)
-        if not (isinstance(dt, numbers.Real) and dt > 0):
-            raise ValueError(f"dt={plain(dt)} must be a positive number of time units")
         self.grid_steps = max(1, math.ceil(t_end / dt - 1e-9))
         integ.dt = t_end / self.grid_steps
         self.outputs = []
