@@ -199,6 +199,19 @@ class Faces:
     def take(self, rows):
         return Faces(self.normal[rows], self.a[rows], self.active[rows])
 
+    def merged(self):
+        """Faces of a particle that share one normal (tags ``"a+b"``) as one condition with the mean a and g.
+
+        Returns (faces, weight): the first face of each group stays active with the mean a, and
+        ``weight[b, f, g]`` averages the data g of group f, so the merged g_f = sum_g weight[b, f, g] g_g.
+        """
+        F = self.a.shape[1]
+        close = np.abs(self.normal[:, :, None] - self.normal[:, None, :]).max(axis=-1, initial=0.0) < 1e-9
+        same = self.active[:, :, None] & self.active[:, None, :] & close
+        weight = same / np.maximum(same.sum(axis=2, keepdims=True), 1)
+        first = self.active & ~(same & np.tril(np.ones((F, F), bool), -1)).any(axis=2)
+        return Faces(self.normal, np.einsum("bfg,bg->bf", weight, self.a), first), weight
+
 
 class Closure(abc.ABC):
     """Plug-in base: rows T_b = sum_j P_bj T_j + sum_f G_bf g_bf over interior neighbours.
@@ -356,8 +369,9 @@ class LSQ2(Closure):
     r"""Second-order closure: weighted least-squares quadratic around x_b with the face conditions exact.
 
     Minimise :math:`\sum_j W_{bj} (\phi_j\cdot u - T_j)^2` over :math:`u = (T_b, \nabla T, \nabla\nabla T)`
-    subject to :math:`n_f\cdot\nabla T = a_f T_b + g_f` for every flux face f. The rank of the local fit
-    is checked: a rank-deficient particle gets a 1.5x wider support, and if that is not enough a linear fit.
+    subject to :math:`n_f\cdot\nabla T = a_f T_b + g_f` for every flux face f (faces that share one
+    normal, as tags ``"a+b"`` give, count once with their mean a and g). The rank of the local fit is
+    checked: a rank-deficient particle gets a 1.5x wider support, and if that is not enough a linear fit.
     """
 
     name = "lsq2"
@@ -367,6 +381,7 @@ class LSQ2(Closure):
 
     def fit(self, st, faces, degree):
         """(data, G, ok) of the constrained fits of ``degree`` for every row of the stencil."""
+        faces, weight = faces.merged()          # two identical constraints would make the fit singular
         counts = st.counts()
         nb, kmax = len(st.boundary), max(int(counts.max(initial=0)), 1)
         slot = np.arange(len(st.indices)) - np.repeat(st.indptr[:-1], counts)
@@ -395,7 +410,7 @@ class LSQ2(Closure):
         z = np.linalg.solve(kkt, e0[..., None])[..., 0]
         data = (w * np.einsum("bkm,bm->bk", phi, z[:, :m]))[st.row, slot]
         G = z[:, m:] * st.h[:, None] * faces.active
-        return data, G, ok
+        return data, np.einsum("bf,bfg->bg", G, weight), ok
 
 
 def _segments(indptr, rows):

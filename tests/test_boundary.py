@@ -359,3 +359,22 @@ def test_esmaili_weights_are_convex_on_planar_and_convex_walls_only():
             assert smallest >= 0 and row_sum < 1
     annulus = esmaili_weights(sphbc.geometry.annulus([0, 0], 0.1, 1.0, 0.05))
     assert -1e-4 < annulus["inner"][0] < -1e-5 and annulus["outer"][0] >= 0
+
+
+def test_lsq2_takes_faces_that_share_one_normal():
+    """Tags "xmin+ymin" with one normal (what a CSV particle file gives) state the same constraint twice;
+    lsq2 counts it once and stays exact for quadratics that satisfy it (it refused such corners before)."""
+    box = sphbc.geometry.box([0, 0], [1, 1], 0.1).perturbed(0.2, seed=4)
+    ps = sphbc.ParticleSet(box.x, box.volume, boundary=box.is_boundary, normals=box.normal,
+                           tags=np.array(list(box.tag), dtype=object), dx=box.dx)
+    corner = int(np.flatnonzero((ps.x == 0).all(axis=1))[0])
+    assert len(ps.faces_of(corner)[0]) == 2 and np.ptp(ps.faces_of(corner)[1], axis=0).max() == 0
+    field = lambda x: 1 + x[:, 0] ** 2 - 2 * x[:, 0] * x[:, 1] + 0.5 * x[:, 1]   # noqa: E731
+    gradient = np.stack([2 * ps.x[:, 0] - 2 * ps.x[:, 1], -2 * ps.x[:, 0] + 0.5], axis=1)
+    h, k = 3.0, 1.5
+    T_inf = field(ps.x) + k * np.einsum("nd,nd->n", gradient, ps.normal) / h
+    pb = sphbc.HeatProblem(ps, conductivity=k, closure="lsq2",
+                           boundary={t: sphbc.Robin(h=h, T_inf=T_inf) for t in ps.tag_names})
+    system = pb.system()
+    T = field(ps.x)
+    assert_allclose(system.expand(T[system.interior], 0.0), T, atol=1e-10)
