@@ -7,6 +7,7 @@ from . import analytic, geometry
 from .boundary import BoundaryCondition, Closure, Dirichlet, Neumann, Robin
 from .integrators import Integrator, StabilityError
 from .kernels import Kernel
+from .linear_solvers import LinearSolver, LinearSolverError
 from .neighbours import find_neighbours
 from .operators import Laplacian, laplacian
 from .particles import ParticleSet
@@ -16,5 +17,6 @@ from .simulation import Result, solve, solve_steady
 
 __version__ = "0.1.0"
 __all__ = ["BoundaryCondition", "Closure", "Dirichlet", "HeatProblem", "Integrator", "Kernel", "Laplacian",
-           "Neumann", "ParticleSet", "Result", "Robin", "StabilityError", "analytic", "available", "find_neighbours", "geometry",
-           "get", "laplacian", "register", "solve", "solve_steady", "__version__"]
+           "LinearSolver", "LinearSolverError", "Neumann", "ParticleSet", "Result", "Robin", "StabilityError",
+           "analytic", "available", "find_neighbours", "geometry", "get", "laplacian", "register", "solve",
+           "solve_steady", "__version__"]

@@ -256,8 +256,9 @@ class Case:
         props = {k: self._material(material.get(k, 1.0), f"material.{k}") for k in
                  ("conductivity", "density", "heat_capacity")}
         numerics = case.get("numerics", {})
-        _check_keys(numerics, {"kernel", "hdx", "laplacian", "closure", "integrator", "dt"}, "numerics")
-        for kind in ("kernel", "laplacian", "closure", "integrator"):
+        _check_keys(numerics, {"kernel", "hdx", "laplacian", "closure", "integrator", "dt", "linear_solver"},
+                    "numerics")
+        for kind in ("kernel", "laplacian", "closure", "integrator", "linear_solver"):
             if kind in numerics:
                 _choice(numerics[kind], available(kind), f"numerics.{kind}")
         boundary = case["boundary"]
@@ -280,6 +281,7 @@ class Case:
                 boundary=conditions, kernel=numerics.get("kernel", "cubic_spline"),
                 hdx=_number(numerics.get("hdx", 1.2), "numerics.hdx", positive=True),
                 laplacian=numerics.get("laplacian", "consistent"), closure=numerics.get("closure", "esmaili"),
+                linear_solver=numerics.get("linear_solver", "auto"),
                 n_threads=n_threads, **props)
         except CaseError:
             raise

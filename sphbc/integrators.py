@@ -8,10 +8,10 @@ import abc
 
 import numpy as np
 from scipy import sparse
-from scipy.sparse.linalg import ArpackError, ArpackNoConvergence, eigs, expm_multiply, splu
+from scipy.sparse.linalg import ArpackError, ArpackNoConvergence, eigs, expm_multiply
 
 from .messages import plain
-from .registry import register
+from .registry import get, register
 
 
 class StabilityError(FloatingPointError, ValueError):
@@ -197,29 +197,31 @@ class RK4(ExplicitRungeKutta):
 
 
 class ImplicitScheme(Integrator):
-    """Implicit scheme solving (I - c K) y1 = rhs (c = dt for backward Euler), with the sparse LU
-    factorisations of I - c K kept for the ``cache_size`` most recent c (and t, where K varies in time)."""
+    """Implicit scheme solving (I - c K) y1 = rhs (c = dt for backward Euler) with a linear solver plug-in;
+    what it prepares (an LU, a preconditioner) is kept for the ``cache_size`` most recent c (and t, where K
+    varies in time). ``linear_solver``: a plug-in spec, default the system's (``HeatProblem(linear_solver=)``)."""
 
     explicit = False
     cache_size = 2
 
-    def __init__(self, system, y0, t0=0.0, dt=None):
+    def __init__(self, system, y0, t0=0.0, dt=None, linear_solver=None):
         super().__init__(system, y0, t0, dt)
-        self._lu = {}
+        self.linear_solver = get("linear_solver", linear_solver or getattr(system, "linear_solver", "direct"))
+        self._prepared = {}
         self._cached = True
 
     def solve(self, t, c, rhs):
-        """Solve (I - c K(t)) x = rhs; the factorisation is kept unless this is a side step."""
+        """Solve (I - c K(t)) x = rhs; what the solver prepares is kept unless this is a side step."""
         key = (c, t if self.system.time_dependent_matrix else None)
-        lu = self._lu.get(key)
-        if lu is None:
+        solve = self._prepared.get(key)
+        if solve is None:
             K = self.system.matrix(t)
-            lu = splu(sparse.csc_matrix(sparse.identity(K.shape[0]) - c * K))
+            solve = self.linear_solver.prepare(sparse.identity(K.shape[0], format="csr") - c * K)
             if self._cached:
-                while len(self._lu) >= self.cache_size:
-                    del self._lu[next(iter(self._lu))]      # the oldest goes first
-                self._lu[key] = lu
-        return lu.solve(rhs)
+                while len(self._prepared) >= self.cache_size:
+                    del self._prepared[next(iter(self._prepared))]      # the oldest goes first
+                self._prepared[key] = solve
+        return solve(rhs)
 
     def peek(self, dt):
         self._cached = False
@@ -256,8 +258,8 @@ class CrankNicolson(ImplicitScheme):
 
     name, order = "crank_nicolson", 2
 
-    def __init__(self, system, y0, t0=0.0, dt=None, rannacher_steps=2):
-        super().__init__(system, y0, t0, dt)
+    def __init__(self, system, y0, t0=0.0, dt=None, linear_solver=None, rannacher_steps=2):
+        super().__init__(system, y0, t0, dt, linear_solver)
         if not (isinstance(rannacher_steps, (int, np.integer)) and rannacher_steps >= 0):
             raise ValueError(f"rannacher_steps={plain(rannacher_steps)} must be a whole number >= 0 (0: no Rannacher "
                              f"start)")
@@ -284,8 +286,8 @@ class BDF2(ImplicitScheme):
     Euler. Its two factorisations (I - dt K for the start, I - 2/3 dt K) fill the cache of two."""
     name, order = "bdf2", 2
 
-    def __init__(self, system, y0, t0=0.0, dt=None):
-        super().__init__(system, y0, t0, dt)
+    def __init__(self, system, y0, t0=0.0, dt=None, linear_solver=None):
+        super().__init__(system, y0, t0, dt, linear_solver)
         self._previous = None   # (y_{n-1}, dt) of the last step
 
     def _step_impl(self, t, y, dt):

@@ -41,12 +41,14 @@ class HeatProblem:
         Every boundary tag of the particle set must be covered.
     kernel, laplacian, closure : plug-in names, classes or instances
     hdx : float, smoothing length h = hdx * dx
+    linear_solver : plug-in name, class or instance (kind ``linear_solver``) for implicit steps and
+        steady solves; ``auto`` picks direct or amg by dimension and size
     n_threads : int, optional
     """
 
     def __init__(self, particles, conductivity=1.0, density=1.0, heat_capacity=1.0, initial=0.0, source=None,
                  boundary=None, kernel="cubic_spline", hdx=1.2, laplacian="consistent", closure="esmaili",
-                 n_threads=None):
+                 n_threads=None, linear_solver="auto"):
         if not isinstance(particles, ParticleSet):
             raise ValueError(f"particles must be a sphbc.ParticleSet; got {type(particles).__name__}")
         ps = self.particles = particles
@@ -59,6 +61,7 @@ class HeatProblem:
         self.hdx = float(hdx)
         self.kernel = get("kernel", kernel, dim=ps.dim)
         self.laplacian = get("laplacian", laplacian)
+        self.linear_solver = get("linear_solver", linear_solver, dim=ps.dim)
         self.closure = closure
         self.n_threads = resolve_threads(n_threads)
         self.initial = initial(ps.x) if callable(initial) else initial

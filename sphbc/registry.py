@@ -13,6 +13,7 @@ GROUPS = MappingProxyType({
     "closure": "sphbc.closures",
     "boundary_condition": "sphbc.boundary_conditions",
     "integrator": "sphbc.integrators",
+    "linear_solver": "sphbc.linear_solvers",
 })
 BASES = MappingProxyType({                  # the class every plug-in of a kind derives from (module, name)
     "kernel": ("sphbc.kernels", "Kernel"),
@@ -20,6 +21,7 @@ BASES = MappingProxyType({                  # the class every plug-in of a kind 
     "closure": ("sphbc.boundary", "Closure"),
     "boundary_condition": ("sphbc.boundary", "BoundaryCondition"),
     "integrator": ("sphbc.integrators", "Integrator"),
+    "linear_solver": ("sphbc.linear_solvers", "LinearSolver"),
 })
 _registry = {kind: {} for kind in GROUPS}
 

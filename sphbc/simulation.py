@@ -6,10 +6,8 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import sparse
-from scipy.sparse.linalg import spsolve
-
 from .integrators import StabilityError
+from .linear_solvers import LinearSolverError
 from .messages import plain
 from .particles import ParticleSet
 from .problem import HeatProblem
@@ -201,8 +199,12 @@ def solve(problem, t_end, integrator="backward_euler", dt=None, output_times=Non
 def solve_steady(problem, t=0.0):
     """Steady state K T = -f with the data frozen at time ``t``; a :class:`Result` with one time."""
     system = problem.system()
-    y = spsolve(sparse.csc_matrix(system.matrix(t)), -system.forcing(t))
+    singular = ("the steady problem is singular (e.g. insulated everywhere with no fixed temperature); add a "
+                "Dirichlet or Robin condition")
+    try:
+        y = system.linear_solver.prepare(system.matrix(t))(-system.forcing(t))
+    except LinearSolverError as exc:
+        raise LinearSolverError(f"{singular} ({exc})") from None
     if not np.isfinite(y).all():
-        raise ValueError("the steady problem is singular (e.g. insulated everywhere with no fixed temperature); "
-                         "add a Dirichlet or Robin condition")
+        raise LinearSolverError(singular)
     return Result(np.array([t]), system.expand(y, t)[None, :], problem.particles, problem)

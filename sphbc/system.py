@@ -19,6 +19,7 @@ class LinearSystem:
 
     def __init__(self, problem):
         self.problem = pb = problem
+        self.linear_solver = pb.linear_solver
         ps = pb.particles
         self.interior = ps.interior
         self.n = ps.n

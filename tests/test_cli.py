@@ -285,6 +285,7 @@ CASE_ERRORS = [
     (edit("boundary", xmin={"h": 1.0}), "must be a table with a 'type'"),
     (edit("boundary", xmin={"type": "robin", "h": 1.0, "T_inf": 0.0, "closure": "lsq3"}), "closure 'lsq3' is unknown"),
     (replace("numerics", {"integrator": "bdf3"}), "did you mean 'bdf2'"),
+    (replace("numerics", {"linear_solver": "amgg"}), "numerics.linear_solver 'amgg' is unknown; did you mean 'amg'"),
     (replace("numerics", {"hdx": "big"}), "hdx must be a finite number"),
     (replace("time", {"t_end": 0}), "t_end must be positive"),
     (replace("time", {}), "needs the key 't_end'"),

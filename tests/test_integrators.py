@@ -153,7 +153,7 @@ def test_output_times_do_not_change_the_steps(name):
     run.advance()
     single = sphbc.solve(pb, 0.1, integrator=name, dt=0.004)
     assert run.integrator.n_steps == single.stats["steps"] == 25
-    assert len(run.integrator._lu) <= 2
+    assert len(run.integrator._prepared) <= 2
     np.testing.assert_array_equal(run.result().T[-1], single.T[-1])
     exact_in_time = sphbc.solve(pb, 0.1, integrator="exponential", output_times=times).T
     order = {"backward_euler": 1, "bdf2": 2, "crank_nicolson": 2}[name]
@@ -170,4 +170,4 @@ def test_bdf2_restarts_only_when_the_step_changes():
         integ.step(dt)
     assert calls == [0.01, 0.02]
     integ.peek(0.005)
-    assert calls == [0.01, 0.02, 0.005] and integ._previous[1] == 0.02 and len(integ._lu) == 2
+    assert calls == [0.01, 0.02, 0.005] and integ._previous[1] == 0.02 and len(integ._prepared) == 2

@@ -10,6 +10,7 @@ BUILT_IN = {
     "boundary_condition": {"dirichlet", "neumann", "robin"},
     "integrator": {"forward_euler", "rk2", "ssp_rk3", "rk4", "backward_euler", "bdf2", "crank_nicolson",
                    "exponential"},
+    "linear_solver": {"direct", "krylov", "amg", "auto"},
 }
 
 

@@ -1,0 +1,166 @@
+"""Sparse linear solvers for implicit steps and steady solves: plug-ins of kind ``linear_solver``.
+
+A solver prepares a matrix once (an LU factorisation, a preconditioner) and then solves with it for
+every right-hand side; the implicit integrators keep what a solver prepared for the two most recent
+matrices. ``direct`` (SuperLU), ``krylov`` (GMRES with ILU or Jacobi), ``amg`` (GMRES preconditioned by
+pyamg's smoothed or root-node aggregation, which handles the non-symmetric SPH matrices) and ``auto``
+(the default: by dimension and size, at the crossover ``benchmarks/bench_linear_solvers.py`` measures).
+"""
+import abc
+import importlib.util
+
+import numpy as np
+from scipy import sparse
+from scipy.sparse.linalg import LinearOperator, gmres, spilu, splu
+
+from .messages import plain
+from .registry import get, register
+
+
+class LinearSolverError(ValueError):
+    """An iterative solve that did not reach its tolerance, or a singular matrix."""
+
+
+class LinearSolver(abc.ABC):
+    """Plug-in base: ``prepare(A)`` returns ``solve(b) -> x`` for the sparse square matrix A.
+
+    Parameters
+    ----------
+    dim : int, optional
+        Space dimension of the problem, for solvers that choose by it.
+    rtol : float
+        Iterative solvers stop at a residual ``|b - A x| <= rtol |b|``. The default 1e-10 keeps the
+        answer within 1e-8 (relative) of the direct one for the matrices of implicit steps (tested),
+        far below any time-discretisation error.
+    maxiter : int
+        Iterations allowed to an iterative solver before it raises :class:`LinearSolverError`.
+    """
+
+    name = None
+
+    def __init__(self, dim=None, rtol=1e-10, maxiter=1000):
+        if not (isinstance(rtol, (int, float)) and 0 < rtol < 1):
+            raise ValueError(f"rtol={plain(rtol)} must be a number between 0 and 1 (e.g. 1e-10)")
+        if not (isinstance(maxiter, (int, np.integer)) and maxiter > 0):
+            raise ValueError(f"maxiter={plain(maxiter)} must be a positive whole number")
+        self.dim, self.rtol, self.maxiter = dim, float(rtol), int(maxiter)
+
+    @abc.abstractmethod
+    def prepare(self, A):
+        """A callable ``solve(b) -> x`` for the sparse matrix ``A``, built once and reused."""
+
+
+@register("linear_solver")
+class Direct(LinearSolver):
+    """Sparse LU (SuperLU, ``scipy.sparse.linalg.splu``): exact to round-off; fill-in grows fast in 3D."""
+
+    name = "direct"
+
+    def prepare(self, A):
+        try:
+            return splu(sparse.csc_matrix(A)).solve
+        except RuntimeError as exc:              # "Factor is exactly singular"
+            raise LinearSolverError(f"the matrix is singular ({exc})") from None
+
+
+class Iterative(LinearSolver):
+    """Restarted GMRES(50) (``scipy.sparse.linalg.gmres``) with the preconditioner of ``preconditioner(A)``."""
+
+    restart = 50
+
+    @abc.abstractmethod
+    def preconditioner(self, A):
+        """An operator approximating A^-1, or None."""
+
+    def prepare(self, A):
+        A = sparse.csr_matrix(A)
+        M = self.preconditioner(A)
+
+        def solve(b):
+            x, info = gmres(A, b, rtol=self.rtol, atol=0.0, M=M, restart=self.restart, maxiter=self.maxiter)
+            if info != 0 or not np.isfinite(x).all():
+                residual = np.linalg.norm(b - A @ x) / max(np.linalg.norm(b), 1e-300)
+                raise LinearSolverError(
+                    f"linear solver {self.name!r}: GMRES stopped at a relative residual of {residual:.3g} after "
+                    f"{self.maxiter} restarts (asked {self.rtol:.3g}); use linear_solver='direct', or raise maxiter")
+            return x
+
+        return solve
+
+
+@register("linear_solver")
+class Krylov(Iterative):
+    """GMRES with an incomplete LU (``scipy.sparse.linalg.spilu``) or a Jacobi (diagonal) preconditioner."""
+
+    name = "krylov"
+
+    def __init__(self, dim=None, rtol=1e-10, maxiter=1000, preconditioner="ilu"):
+        super().__init__(dim, rtol, maxiter)
+        if preconditioner not in ("ilu", "jacobi"):
+            raise ValueError(f"preconditioner={plain(preconditioner)} is unknown; use 'ilu' or 'jacobi'")
+        self.kind = preconditioner
+
+    def preconditioner(self, A):
+        if self.kind == "jacobi":
+            inverse = 1.0 / A.diagonal()
+            return LinearOperator(A.shape, lambda v: inverse * v.ravel())
+        ilu = spilu(sparse.csc_matrix(A), drop_tol=1e-4, fill_factor=10)
+        return LinearOperator(A.shape, ilu.solve)
+
+
+@register("linear_solver")
+class AMG(Iterative):
+    """GMRES preconditioned by one V-cycle of pyamg's algebraic multigrid, built once per matrix.
+
+    ``aggregation="smoothed"`` (default) or ``"rootnode"``, both in their non-symmetric form.
+    Needs the optional package pyamg (``pip install "sphbc[amg]"``).
+    """
+
+    name = "amg"
+
+    def __init__(self, dim=None, rtol=1e-10, maxiter=1000, aggregation="smoothed"):
+        super().__init__(dim, rtol, maxiter)
+        if aggregation not in ("smoothed", "rootnode"):
+            raise ValueError(f"aggregation={plain(aggregation)} is unknown; use 'smoothed' or 'rootnode'")
+        if not amg_available():
+            raise ValueError("linear_solver='amg' needs pyamg: pip install pyamg (or \"sphbc[amg]\"); or use "
+                             "linear_solver='krylov' or 'direct'")
+        self.aggregation = aggregation
+
+    def preconditioner(self, A):
+        import pyamg
+        build = pyamg.smoothed_aggregation_solver if self.aggregation == "smoothed" else pyamg.rootnode_solver
+        A = A.copy()
+        if A.nnz < 2**31:          # pyamg's kernels want the int32 indices its own products have
+            A.indices, A.indptr = A.indices.astype(np.int32), A.indptr.astype(np.int32)
+        return build(A, symmetry="nonsymmetric").aspreconditioner(cycle="V")
+
+
+def amg_available():
+    """Whether pyamg is installed."""
+    return importlib.util.find_spec("pyamg") is not None
+
+
+@register("linear_solver")
+class Auto(LinearSolver):
+    """``direct`` below ``CROSSOVER[dim]`` unknowns (and in 1D), ``amg`` above when pyamg is installed.
+
+    Measured by ``python benchmarks/bench_linear_solvers.py`` (backward-Euler matrices of a Robin box with
+    lsq2, set-up plus the run's default number of steps, one thread): in 3D AMG took 1.7x the LU's time
+    at 1331 unknowns, 0.33x at 3375 and 0.21x at 13824 (LU fill-in). In 2D the LU's cheaper solves keep
+    it ahead over the default 2000 steps (AMG 1.8x slower at 9e4 and at 2e5 unknowns), while for 10
+    steps AMG is 4.2x faster at 9e4; the LU's set-up (40 s at 2e5, growing like N^1.5) and memory
+    decide above 2e5. For few large steps in 2D pass ``linear_solver="amg"``.
+    """
+
+    name = "auto"
+    CROSSOVER = {1: np.inf, 2: 2e5, 3: 3000}
+
+    def prepare(self, A):
+        return self.choice(A.shape[0]).prepare(A)
+
+    def choice(self, n):
+        """The solver for a matrix of n unknowns."""
+        limit = self.CROSSOVER.get(self.dim, self.CROSSOVER[3])
+        name = "amg" if n >= limit and amg_available() else "direct"
+        return get("linear_solver", name, dim=self.dim, rtol=self.rtol, maxiter=self.maxiter)

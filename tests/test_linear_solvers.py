@@ -1,0 +1,81 @@
+"""Linear solver plug-ins: every solver gives the direct answer, preconditioners are built once per matrix."""
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+import sphbc
+from sphbc import linear_solvers
+
+SOLVERS = [("direct", {}), ("krylov", {"preconditioner": "ilu"}), ("krylov", {"preconditioner": "jacobi"}),
+           ("amg", {"aggregation": "smoothed"}), ("amg", {"aggregation": "rootnode"}), ("auto", {})]
+
+
+def robin_box(dim, n, linear_solver="direct", source=None):
+    ps = sphbc.geometry.box([0.0] * dim, [1.0] * dim, 1.0 / n).perturbed(0.2, seed=1)
+    return sphbc.HeatProblem(ps, initial=lambda x: 1.0 + x[:, 0], closure="lsq2", source=source,
+                             boundary={t: sphbc.Robin(h=2.0, T_inf=0.1) for t in ps.tag_names},
+                             linear_solver=linear_solver)
+
+
+@pytest.mark.parametrize("dim,n", [(2, 30), (3, 10)])
+@pytest.mark.parametrize("name,options", SOLVERS, ids=lambda v: str(v))
+def test_every_solver_gives_the_direct_answer(dim, n, name, options):
+    """Implicit steps of every scheme and the steady state within 1e-8 (relative) of the sparse LU."""
+    solver = sphbc.get("linear_solver", name, dim=dim, **options)
+    for integrator in ("backward_euler", "bdf2", "crank_nicolson"):
+        direct = sphbc.solve(robin_box(dim, n), 0.05, integrator=integrator, dt=0.005).T
+        ours = sphbc.solve(robin_box(dim, n, solver), 0.05, integrator=integrator, dt=0.005).T
+        assert_allclose(ours, direct, rtol=1e-8, atol=0, err_msg=integrator)
+    steady = sphbc.solve_steady(robin_box(dim, n, source=1.0)).T
+    assert_allclose(sphbc.solve_steady(robin_box(dim, n, solver, source=1.0)).T, steady, rtol=1e-8, atol=0)
+
+
+class Counting(linear_solvers.Krylov):
+    """Counts the matrices it prepares."""
+
+    name = "counting"
+    prepared = 0
+
+    def prepare(self, A):
+        type(self).prepared += 1
+        return super().prepare(A)
+
+
+def test_preconditioners_are_built_once_per_matrix():
+    """bdf2: one for the backward-Euler start, one for the bdf2 steps, reused for all 20 steps; a side step to
+    an output between steps prepares its own and does not keep it."""
+    Counting.prepared = 0
+    run = sphbc.simulation.Simulation(robin_box(2, 20, Counting()), 0.1, integrator="bdf2", dt=0.005,
+                                      output_times=[0.0525, 0.1])
+    run.advance()
+    assert run.integrator.n_steps == 20 and Counting.prepared == 3 and len(run.integrator._prepared) == 2
+
+
+def test_auto_picks_by_dimension_and_size(monkeypatch):
+    auto = sphbc.get("linear_solver", "auto", dim=3)
+    assert auto.choice(2000).name == "direct" and auto.choice(5000).name == "amg"
+    assert sphbc.get("linear_solver", "auto", dim=2).choice(5000).name == "direct"
+    assert sphbc.get("linear_solver", "auto", dim=1).choice(10**7).name == "direct"
+    monkeypatch.setattr(linear_solvers, "amg_available", lambda: False)
+    assert auto.choice(10**6).name == "direct"                          # without pyamg
+    with pytest.raises(ValueError, match="needs pyamg: pip install pyamg"):
+        sphbc.get("linear_solver", "amg")
+
+
+def test_a_solve_that_does_not_converge_says_so():
+    pb = robin_box(2, 20, sphbc.get("linear_solver", "krylov", preconditioner="jacobi", rtol=1e-14, maxiter=1))
+    with pytest.raises(sphbc.LinearSolverError, match="GMRES stopped at a relative residual of .* use "
+                                                      "linear_solver='direct'"):
+        sphbc.solve(pb, 0.1, dt=0.05)
+
+
+@pytest.mark.parametrize("make,match", [
+    (lambda: sphbc.get("linear_solver", "krylov", rtol=2.0), "rtol=2.0 must be a number between 0 and 1"),
+    (lambda: sphbc.get("linear_solver", "krylov", maxiter=0), "maxiter=0 must be a positive whole number"),
+    (lambda: sphbc.get("linear_solver", "krylov", preconditioner="multigrid"), "use 'ilu' or 'jacobi'"),
+    (lambda: sphbc.get("linear_solver", "amg", aggregation="classical"), "use 'smoothed' or 'rootnode'"),
+    (lambda: robin_box(2, 10, "lu"), "unknown linear_solver 'lu'; available: amg, auto, direct, krylov"),
+])
+def test_bad_solver_options(make, match):
+    with pytest.raises(ValueError, match=match):
+        make()
