@@ -20,6 +20,7 @@ import numpy as np
 
 from .messages import plain
 from .neighbours import query_neighbours
+from .polynomials import monomials
 from .registry import register
 
 
@@ -355,15 +356,6 @@ class Ghost(NormalClosure):
         return omega / scale, st.sum(omega * d / scale), ok
 
 
-def _monomials(s, degree):
-    """(1, s, s_c s_d with 1/2 on the diagonal) for offsets s (..., d); degree 1 or 2."""
-    d = s.shape[-1]
-    cols = [np.ones(s.shape[:-1])] + [s[..., a] for a in range(d)]
-    if degree == 2:
-        cols += [s[..., a] * s[..., b] * (0.5 if a == b else 1.0) for a in range(d) for b in range(a, d)]
-    return np.stack(cols, axis=-1)
-
-
 @register("closure")
 class LSQ2(Closure):
     r"""Second-order closure: weighted least-squares quadratic around x_b with the face conditions exact.
@@ -391,7 +383,7 @@ class LSQ2(Closure):
         w[st.row, slot] = st.W
         peak = w.max(axis=1, keepdims=True)
         w /= np.where(peak > 0, peak, 1.0)           # each row's weights up to 1: the fit is unit-free
-        phi = _monomials(s, degree) * (w > 0)[..., None]
+        phi = monomials(s, degree) * (w > 0)[..., None]
         m, F = phi.shape[2], faces.a.shape[1]
         kkt = np.zeros((nb, m + F, m + F))
         kkt[:, :m, :m] = np.einsum("bk,bki,bkj->bij", w, phi, phi)
@@ -411,6 +403,20 @@ class LSQ2(Closure):
         data = (w * np.einsum("bkm,bm->bk", phi, z[:, :m]))[st.row, slot]
         G = z[:, m:] * st.h[:, None] * faces.active
         return data, np.einsum("bf,bfg->bg", G, weight), ok
+
+
+@register("closure")
+class LSQ4(LSQ2):
+    """Fourth-order closure: the constrained least-squares fit of lsq2 with a polynomial of degree 4.
+
+    The fit needs more neighbours: the support is first 9/7 of the interior one (4.5 dx with order=4's
+    3.5 dx, METHOD.md section 9), then 1.2x and 1.44x that; where degree 4 stays rank-deficient, degree 3,
+    then 2 (the rank check of lsq2).
+    """
+
+    name = "lsq4"
+    attempts = tuple({"factor": 9 / 7 * grow, "degree": degree}
+                     for degree, grows in ((4, (1.0, 1.2, 1.44)), (3, (1.44,)), (2, (1.44, 2.0))) for grow in grows)
 
 
 def _segments(indptr, rows):

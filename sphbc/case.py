@@ -256,8 +256,9 @@ class Case:
         props = {k: self._material(material.get(k, 1.0), f"material.{k}") for k in
                  ("conductivity", "density", "heat_capacity")}
         numerics = case.get("numerics", {})
-        _check_keys(numerics, {"kernel", "hdx", "laplacian", "closure", "integrator", "dt", "linear_solver"},
+        _check_keys(numerics, {"kernel", "hdx", "laplacian", "closure", "integrator", "dt", "linear_solver", "order"},
                     "numerics")
+        order = _number(numerics.get("order", 2), "numerics.order", integer=True)
         for kind in ("kernel", "laplacian", "closure", "integrator", "linear_solver"):
             if kind in numerics:
                 _choice(numerics[kind], available(kind), f"numerics.{kind}")
@@ -279,8 +280,8 @@ class Case:
             self.problem = HeatProblem(
                 ps, initial=self._at_particles(case.get("initial", 0.0), "initial"), source=source,
                 boundary=conditions, kernel=numerics.get("kernel", "cubic_spline"),
-                hdx=_number(numerics.get("hdx", 1.2), "numerics.hdx", positive=True),
-                laplacian=numerics.get("laplacian", "consistent"), closure=numerics.get("closure", "esmaili"),
+                hdx=_number(numerics["hdx"], "numerics.hdx", positive=True) if "hdx" in numerics else None,
+                laplacian=numerics.get("laplacian"), closure=numerics.get("closure"), order=order,
                 linear_solver=numerics.get("linear_solver", "auto"),
                 n_threads=n_threads, **props)
         except CaseError:

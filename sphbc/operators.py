@@ -16,6 +16,7 @@ from .kernels import Kernel
 from .messages import plain
 from .neighbours import as_positions, as_radius, find_neighbours, query_neighbours
 from .parallel import resolve_threads
+from .polynomials import laplacian_of_monomials, monomials
 from .registry import get, register
 
 
@@ -31,6 +32,7 @@ class Pairs:
     indices: np.ndarray   # (nnz,) int32
     dwdr: np.ndarray      # (nnz,) dW/dr(r_ij, (h_i + h_j)/2)
     n_threads: int
+    radius_scale: float   # the support is radius_scale * h
 
     @property
     def shape(self):
@@ -78,7 +80,8 @@ def _pair_inputs(x, h, kernel, conductivity, n_threads):
 
 def _pairs_of_rows(x, volume, k, h, kernel, rows, indptr, indices, n_threads):
     dwdr = pair_kernel_derivative(kernel, x, h, rows, indptr, indices, n_threads)
-    return Pairs(x, np.ascontiguousarray(volume, dtype=float), k, h, rows, indptr, indices, dwdr, n_threads)
+    return Pairs(x, np.ascontiguousarray(volume, dtype=float), k, h, rows, indptr, indices, dwdr, n_threads,
+                 float(kernel.radius_scale))
 
 
 ROWS_PER_BLOCK = 16384
@@ -210,6 +213,75 @@ class FatehiManzari(CompiledLaplacian):
 
     name = "fatehi_manzari"
     _c_type = _sums.FatehiManzari
+
+
+@register("laplacian")
+class Consistent4(Laplacian):
+    r"""Fourth-order consistent Laplacian: generalised moving least squares of total degree 4.
+
+    Row i over its neighbours j within the support :math:`R = ` radius_scale h_i, itself included, with
+    scaled offsets :math:`s_j = (x_j - x_i)/R`, the monomials :math:`P_j` of degree <= 4 (15 in 2D, 35 in
+    3D) and the Wendland weight :math:`\phi_j = (1 - |s_j|)^4 (1 + 4 |s_j|)`:
+
+    .. math:: w_{ij} = \phi_j P_j \cdot (P^T \Phi P)^{-1} b / R^2,
+
+    b the Laplacian of each monomial at 0 (METHOD.md section 9). Exact for every polynomial of degree 4
+    at interior particles, their supports truncated by walls and disordered (tested to 1e-12); the rows
+    of boundary particles themselves (half or quarter supports) are ill-conditioned and not used. Variable conductivity:
+    :math:`k_i \Delta T + \nabla k\cdot\nabla T` with both gradients from the same fit. It needs about
+    twice the neighbours of the second-order operators: ``HeatProblem(order=4)`` sets hdx = 1.75 (a
+    support of 3.5 dx with the default kernels). numpy, evaluated in blocks of rows.
+    """
+
+    name = "consistent4"
+    degree = 4
+    rows_per_block = 2048
+
+    def assemble(self, pairs):
+        rows, cols, data = [], [], []
+        for r0 in range(0, len(pairs.rows), self.rows_per_block):
+            r1 = min(len(pairs.rows), r0 + self.rows_per_block)
+            block = self._block(pairs, r0, r1)
+            rows.append(block[0] + r0), cols.append(block[1]), data.append(block[2])
+        if not rows:
+            return sparse.csr_array(pairs.shape)
+        return sparse.csr_array((np.concatenate(data), (np.concatenate(rows), np.concatenate(cols))),
+                                shape=pairs.shape)
+
+    def _block(self, pairs, r0, r1):
+        """(row, column, weight) of the rows r0..r1: each row's own particle in slot 0, its neighbours after."""
+        x, d = pairs.x, pairs.x.shape[1]
+        start, stop = pairs.indptr[r0], pairs.indptr[r1]
+        counts = np.diff(pairs.indptr[r0:r1 + 1])
+        nr = r1 - r0
+        J = np.full((nr, int(counts.max(initial=0)) + 1), -1, dtype=np.int64)
+        J[:, 0] = pairs.rows[r0:r1]
+        J[np.repeat(np.arange(nr), counts), np.arange(stop - start) - np.repeat(pairs.indptr[r0:r1] - start, counts)
+          + 1] = pairs.indices[start:stop]
+        valid = J >= 0
+        Jv = np.where(valid, J, 0)
+        R = pairs.radius_scale * pairs.h[J[:, 0]]
+        s = (x[Jv] - x[J[:, 0]][:, None, :]) / R[:, None, None]
+        q = np.linalg.norm(s, axis=-1)
+        phi = np.where(valid & (q < 1), (1 - q) ** 4 * (1 + 4 * q), 0.0)
+        P = monomials(s, self.degree)
+        m = P.shape[-1]
+        rhs = np.zeros((nr, m, d + 1))
+        rhs[:, :, 0] = laplacian_of_monomials(d, self.degree)
+        rhs[:, 1:d + 1, 1:] = np.eye(d)                                  # gradient: the linear monomials
+        M = np.einsum("rk,rki,rkj->rij", phi, P, P)
+        singular = np.linalg.cond(M) > 1e12
+        if singular.any():
+            i = int(J[np.argmax(singular), 0])
+            raise ValueError(f"consistent4 Laplacian: the degree-4 fit of particle {i} at {x[i].tolist()} is "
+                             f"singular ({int(valid[np.argmax(singular)].sum())} particles in its support); "
+                             f"increase hdx (order 4 needs about 2x the neighbours of order 2)")
+        W = phi[..., None] * np.einsum("rkm,rmc->rkc", P, np.linalg.solve(M, rhs))
+        lap, grad = W[..., 0] / R[:, None] ** 2, W[..., 1:] / R[:, None, None]
+        k = pairs.conductivity
+        grad_k = np.einsum("rkc,rk->rc", grad, np.where(valid, k[Jv], 0.0))
+        w = k[J[:, 0]][:, None] * lap + np.einsum("rc,rkc->rk", grad_k, grad)
+        return np.nonzero(valid)[0], J[valid], w[valid]
 
 
 def laplacian(ps, T, kind="consistent", kernel="cubic_spline", hdx=1.2, conductivity=None, n_threads=None):

@@ -28,6 +28,10 @@ def _per_particle(value, n, name, positive=True):
     return arr
 
 
+ORDERS = {2: {"laplacian": "consistent", "closure": "esmaili", "hdx": 1.2},
+          4: {"laplacian": "consistent4", "closure": "lsq4", "hdx": 1.75}}
+
+
 class HeatProblem:
     r"""rho c dT/dt = div(k grad T) + Q on a particle set with conditions per boundary tag.
 
@@ -39,16 +43,20 @@ class HeatProblem:
     source : None, float or callable(x, t), volumetric heat source Q
     boundary : dict tag -> BoundaryCondition
         Every boundary tag of the particle set must be covered.
-    kernel, laplacian, closure : plug-in names, classes or instances
-    hdx : float, smoothing length h = hdx * dx
+    kernel, laplacian, closure : plug-in names, classes or instances; by default those of ``order``
+    hdx : float, smoothing length h = hdx * dx; by default that of ``order``
+    order : 2 or 4
+        The consistency order of the defaults: 2 (``consistent``, ``esmaili``, hdx = 1.2) or 4
+        (``consistent4``, ``lsq4``, hdx = 1.75: a support of 3.5 dx for kernels of support 2h, 5.25 dx
+        for the quintic spline). Arguments given explicitly win.
     linear_solver : plug-in name, class or instance (kind ``linear_solver``) for implicit steps and
         steady solves; ``auto`` picks direct or amg by dimension and size
     n_threads : int, optional
     """
 
     def __init__(self, particles, conductivity=1.0, density=1.0, heat_capacity=1.0, initial=0.0, source=None,
-                 boundary=None, kernel="cubic_spline", hdx=1.2, laplacian="consistent", closure="esmaili",
-                 n_threads=None, linear_solver="auto"):
+                 boundary=None, kernel="cubic_spline", hdx=None, laplacian=None, closure=None,
+                 n_threads=None, linear_solver="auto", order=2):
         if not isinstance(particles, ParticleSet):
             raise ValueError(f"particles must be a sphbc.ParticleSet; got {type(particles).__name__}")
         ps = self.particles = particles
@@ -56,6 +64,13 @@ class HeatProblem:
         self.conductivity = _per_particle(conductivity, n, "conductivity")
         self.density = _per_particle(density, n, "density")
         self.heat_capacity = _per_particle(heat_capacity, n, "heat_capacity")
+        if order not in ORDERS:
+            raise ValueError(f"order={plain(order)} is not available; use 2 or 4")
+        self.order = order
+        defaults = ORDERS[order]
+        hdx = defaults["hdx"] if hdx is None else hdx
+        laplacian = defaults["laplacian"] if laplacian is None else laplacian
+        closure = defaults["closure"] if closure is None else closure
         if not (isinstance(hdx, (int, float)) and math.isfinite(hdx) and 0.5 <= hdx <= 5):
             raise ValueError(f"hdx={plain(hdx)} must be a number between 0.5 and 5 (typically 1.2 to 2)")
         self.hdx = float(hdx)

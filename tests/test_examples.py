@@ -2,6 +2,7 @@
 import pathlib
 import runpy
 
+import numpy as np
 import pytest
 
 EXAMPLES = pathlib.Path(__file__).resolve().parents[1] / "examples"
@@ -41,3 +42,13 @@ def test_slab_example_prints_the_readme_rows(capsys):
         for n, figure in zip((20, 40), figures):
             assert errors[n, closure] == pytest.approx(figure, rel=5e-3)
     assert "ghost" in capsys.readouterr().out
+
+
+def test_fourth_order_example(capsys):
+    errors = runpy.run_path(str(EXAMPLES / "fourth_order.py"))["main"](quick=True)
+    for case in ("square, h = 2", "disc, Bi = 1"):
+        second = [e for (name, order, n), e in sorted(errors.items()) if name == case and order == 2]
+        fourth = [e for (name, order, n), e in sorted(errors.items()) if name == case and order == 4]
+        assert np.log2(fourth[0] / fourth[1]) > 3.6 and np.log2(second[0] / second[1]) > 1.7
+        assert all(f < 0.15 * s for f, s in zip(fourth, second))
+    assert "nnz/row" in capsys.readouterr().out

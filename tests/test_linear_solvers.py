@@ -1,5 +1,4 @@
 """Linear solver plug-ins: every solver gives the direct answer, preconditioners are built once per matrix."""
-import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 

@@ -5,8 +5,8 @@ from sphbc import registry
 
 BUILT_IN = {
     "kernel": {"cubic_spline", "quintic_spline", "wendland_c2", "wendland_c4"},
-    "laplacian": {"consistent", "brookshaw", "fatehi_manzari"},
-    "closure": {"esmaili", "esmaili_corrected", "mls1d", "lsq2", "ghost"},
+    "laplacian": {"consistent", "brookshaw", "fatehi_manzari", "consistent4"},
+    "closure": {"esmaili", "esmaili_corrected", "mls1d", "lsq2", "ghost", "lsq4"},
     "boundary_condition": {"dirichlet", "neumann", "robin"},
     "integrator": {"forward_euler", "rk2", "ssp_rk3", "rk4", "backward_euler", "bdf2", "crank_nicolson",
                    "exponential"},

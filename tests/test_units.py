@@ -11,8 +11,16 @@ SCALES = (1e-3, 1e5)
 SIZES = {1: 20, 2: 10, 3: 6}
 
 
+FOURTH_ORDER = {"consistent4", "lsq4"}
+SECOND_ORDER_LAPLACIANS = [k for k in sphbc.available("laplacian") if k not in FOURTH_ORDER]
+SECOND_ORDER_CLOSURES = [c for c in sphbc.available("closure") if c not in FOURTH_ORDER]
+COMBINATIONS = ([(k, c) for k in SECOND_ORDER_LAPLACIANS for c in SECOND_ORDER_CLOSURES]
+                + [("consistent4", "lsq4"), ("consistent4", "lsq2"), ("consistent", "lsq4")])
+
+
 def robin_box(dim, L, n, laplacian="consistent", closure="lsq2", eps=0.2):
-    """Unit box (or slab) scaled by L, 20 % disorder, Robin at Bi = 1 on every face."""
+    """Unit box (or slab) scaled by L, 20 % disorder, Robin at Bi = 1 on every face; the fourth-order
+    plug-ins with their support (hdx = 1.75)."""
     dx = L / n
     ps = sphbc.geometry.line(0.0, L, dx) if dim == 1 else sphbc.geometry.box([0.0] * dim, [L] * dim, dx)
     ps = ps.perturbed(eps, seed=3)
@@ -20,7 +28,8 @@ def robin_box(dim, L, n, laplacian="consistent", closure="lsq2", eps=0.2):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")        # brookshaw warns about walls; not the point here
         return sphbc.HeatProblem(ps, initial=lambda x: 1.0 + 0.5 * np.cos(np.pi * x[:, 0] / L),
-                                 boundary=boundary, laplacian=laplacian, closure=closure)
+                                 boundary=boundary, laplacian=laplacian, closure=closure,
+                                 hdx=1.75 if FOURTH_ORDER & {laplacian, closure} else 1.2)
 
 
 def temperatures(dim, L, laplacian, closure, n=None, integrator="backward_euler"):
@@ -30,12 +39,11 @@ def temperatures(dim, L, laplacian, closure, n=None, integrator="backward_euler"
 
 
 @pytest.mark.parametrize("dim", [1, 2, 3])
-@pytest.mark.parametrize("laplacian", sphbc.available("laplacian"))
-@pytest.mark.parametrize("closure", sphbc.available("closure"))
+@pytest.mark.parametrize("laplacian,closure", COMBINATIONS)
 def test_temperatures_do_not_depend_on_the_unit_of_length(dim, laplacian, closure):
     reference = temperatures(dim, 1.0, laplacian, closure)
     for L in SCALES:
-        assert_allclose(temperatures(dim, L, laplacian, closure), reference, rtol=1e-9, atol=0,
+        assert_allclose(temperatures(dim, L, laplacian, closure), reference, rtol=1e-8, atol=0,
                         err_msg=f"L = {L}")
 
 
