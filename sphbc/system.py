@@ -31,9 +31,11 @@ class LinearSystem:
         self._build = StencilBuilder(ps.x, ps.volume, ~ps.is_boundary, pb.smoothing_length, pb.kernel, pb.n_threads)
         self._faces_setup()
         self.time_dependent_matrix = any(bc.time_dependent for bc in pb.boundary.values())
-        self.time_dependent_forcing = (callable(pb.source) or self.time_dependent_matrix
+        self.time_dependent_offsets = (self.time_dependent_matrix
                                        or any(bc.time_dependent_data for bc in pb.boundary.values()))
+        self.time_dependent_forcing = callable(pb.source) or self.time_dependent_offsets
         self._cache = {}
+        self._constant = {}           # offsets and forcing, where they do not change in time
         self.matrix(0.0)
         self.setup_seconds = time.perf_counter() - start
 
@@ -157,8 +159,20 @@ class LinearSystem:
             self._cache[key] = (P, G, (self.L @ P).tocsr())
         return self._cache[key]
 
+    def _once(self, name, varies, compute, t):
+        """``compute(t)``, or its value at the first call where it does not vary in time."""
+        if varies:
+            return compute(t)
+        if name not in self._constant:
+            self._constant[name] = compute(t)
+            self._constant[name].flags.writeable = False
+        return self._constant[name]
+
     def offsets(self, t):
         """p(t) (N,): the part of the boundary temperatures that does not depend on T_int."""
+        return self._once("offsets", self.time_dependent_offsets, self._offsets, t)
+
+    def _offsets(self, t):
         G = self._at(t)[1]
         _, g, dvalue = self._face_coefficients(t)
         p = np.zeros(self.n)
@@ -172,6 +186,9 @@ class LinearSystem:
 
     def forcing(self, t):
         """f(t) (n_int,)."""
+        return self._once("forcing", self.time_dependent_forcing, self._forcing, t)
+
+    def _forcing(self, t):
         pb = self.problem
         f = self.L @ self.offsets(t)
         if pb.source is not None:

@@ -162,3 +162,22 @@ def test_non_numeric_properties_name_the_argument(argument, value):
     ps = sphbc.geometry.line(0.0, 1.0, 0.1)
     with pytest.raises(ValueError, match=f"^{argument} must be a number or an array of numbers"):
         sphbc.HeatProblem(ps, boundary={t: sphbc.Neumann(q=0.0) for t in ps.tag_names}, **{argument: value})
+
+
+def test_constant_forcing_is_computed_once(monkeypatch):
+    """Constant data: f and p are evaluated once for the whole run; time-dependent data every step."""
+    from sphbc.system import LinearSystem
+    calls = []
+    original = LinearSystem._forcing
+    monkeypatch.setattr(LinearSystem, "_forcing", lambda self, t: calls.append(t) or original(self, t))
+    ps = sphbc.geometry.line(0.0, 1.0, 0.05)
+    for T_inf, expected in ((0.5, 1), (lambda x, t: 0.5 + t + 0 * x[:, 0], 50)):
+        calls.clear()
+        pb = sphbc.HeatProblem(ps, initial=1.0, boundary={"xmin": sphbc.Neumann(q=0.0),
+                                                          "xmax": sphbc.Robin(h=1.0, T_inf=T_inf)})
+        res = sphbc.solve(pb, 0.5, dt=0.01)
+        assert len(calls) == expected and np.isfinite(res.T).all()
+    with pytest.raises(ValueError, match="read-only"):
+        pb = sphbc.HeatProblem(ps, initial=1.0, boundary={"xmin": sphbc.Neumann(q=0.0),
+                                                          "xmax": sphbc.Robin(h=1.0, T_inf=0.5)})
+        pb.system().forcing(0.0)[0] = 1.0            # the cached value cannot be changed by accident

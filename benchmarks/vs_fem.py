@@ -1,0 +1,109 @@
+"""sphbc against finite elements (scikit-fem P1 and P2) on the 2D Robin square: time to a given accuracy.
+
+The unit square, k = rho c = 1, Robin h = 2 on every edge, T0 = 1, t = 0.1, max error over all nodes or
+particles against ``sphbc.analytic.box_robin``. Both sides integrate in time with BDF2 (started by one
+backward-Euler step) and a sparse LU, one thread; at each resolution the number of steps is doubled
+until the error changes by less than 10 %, so the time-step error stays below the space error. The
+time of a resolution is its last run: set-up (geometry or mesh, assembly, closures) plus the steps.
+For each method it prints error, unknowns and time per resolution, then the time to reach max errors
+of 1e-3 and 1e-4 (the fastest run that reaches it) and the ratio to scikit-fem P2.
+
+scikit-fem is a dependency of this benchmark only: pip install scikit-fem.
+Run: OMP_NUM_THREADS=1 python benchmarks/vs_fem.py [--quick]
+"""
+import argparse
+import os
+import time
+
+os.environ.setdefault("SPHBC_NUM_THREADS", "1")
+
+import numpy as np                                       # noqa: E402
+from scipy.sparse.linalg import splu                     # noqa: E402
+
+import sphbc                                             # noqa: E402
+
+H, T_END = 2.0, 0.1
+
+
+def exact(x):
+    return sphbc.analytic.box_robin(x, T_END, [0.0, 0.0], [1.0, 1.0], h=H)
+
+
+def fem_run(order, n, steps):
+    """(max error, unknowns) of scikit-fem P``order`` on an n x n triangulated square, BDF2 with ``steps``."""
+    import skfem
+    from skfem.helpers import dot, grad
+    mesh = skfem.MeshTri.init_tensor(np.linspace(0, 1, n + 1), np.linspace(0, 1, n + 1))
+    element = skfem.ElementTriP2() if order == 2 else skfem.ElementTriP1()
+    basis = skfem.Basis(mesh, element)
+    facets = skfem.FacetBasis(mesh, element)
+    stiffness = skfem.BilinearForm(lambda u, v, w: dot(grad(u), grad(v))).assemble(basis)
+    mass = skfem.BilinearForm(lambda u, v, w: u * v).assemble(basis)
+    robin = skfem.BilinearForm(lambda u, v, w: H * u * v).assemble(facets)
+    A = stiffness + robin
+    dt = T_END / steps
+    first = splu((mass + dt * A).tocsc())
+    bdf2 = splu((3 * mass + 2 * dt * A).tocsc())
+    previous = np.ones(basis.N)
+    current = first.solve(mass @ previous)
+    for _ in range(steps - 1):
+        previous, current = current, bdf2.solve(mass @ (4 * current - previous))
+    return np.abs(current - exact(basis.doflocs.T)).max(), basis.N
+
+
+def sphbc_run(order, n, steps):
+    """(max error, unknowns) of sphbc at ``order`` (2: consistent + lsq2, 4: consistent4 + lsq4), n across."""
+    ps = sphbc.geometry.box([0.0, 0.0], [1.0, 1.0], 1.0 / n)
+    pb = sphbc.HeatProblem(ps, initial=1.0, order=order, closure="lsq2" if order == 2 else None,
+                           linear_solver="direct", boundary={t: sphbc.Robin(h=H, T_inf=0.0) for t in ps.tag_names})
+    T = sphbc.solve(pb, T_END, integrator="bdf2", dt=T_END / steps).T[-1]
+    return np.abs(T - exact(ps.x)).max(), len(ps.interior)
+
+
+def converged_in_time(run, n):
+    """(error, unknowns, seconds of the last run, steps): steps doubled until the error changes < 10 %."""
+    steps, previous = 10, None
+    while True:
+        start = time.perf_counter()
+        error, unknowns = run(n, steps)
+        seconds = time.perf_counter() - start
+        if previous is not None and abs(error - previous) < 0.1 * error:
+            return error, unknowns, seconds, steps
+        previous, steps = error, 2 * steps
+
+
+METHODS = {
+    "scikit-fem P2": (lambda n, s: fem_run(2, n, s), (4, 6, 8, 10, 12, 14, 16, 24, 32)),
+    "scikit-fem P1": (lambda n, s: fem_run(1, n, s), (8, 16, 32, 48, 64, 96, 128)),
+    "sphbc order 2 (lsq2)": (lambda n, s: sphbc_run(2, n, s), (10, 20, 30, 40, 60, 80)),
+    "sphbc order 4": (lambda n, s: sphbc_run(4, n, s), (8, 10, 12, 14, 16, 20, 24, 32)),
+}
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="the two coarsest resolutions of each method")
+    args = parser.parse_args()
+    print(f"{'method':<22} {'n':>4} {'unknowns':>9} {'steps':>6} {'max error':>10} {'seconds':>8}")
+    reached = {}
+    for name, (run, sizes) in METHODS.items():
+        for n in sizes[:2] if args.quick else sizes:
+            error, unknowns, seconds, steps = converged_in_time(run, n)
+            print(f"{name:<22} {n:>4} {unknowns:>9} {steps:>6} {error:>10.3e} {seconds:>8.3f}", flush=True)
+            for target in (1e-3, 1e-4):
+                if error <= target and seconds < reached.get((name, target), (np.inf,))[0]:
+                    reached[name, target] = (seconds, unknowns)
+    print(f"\n{'method':<22} {'time to 1e-3':>13} {'vs P2':>6} {'time to 1e-4':>13} {'vs P2':>6}")
+    for name in METHODS:
+        cells = []
+        for target in (1e-3, 1e-4):
+            if (name, target) in reached:
+                seconds, base = reached[name, target][0], reached.get(("scikit-fem P2", target), (np.nan,))[0]
+                cells.append(f"{seconds:>12.3f}s {seconds / base:>6.2f}")
+            else:
+                cells.append(f"{'not reached':>13} {'':>6}")
+        print(f"{name:<22} {cells[0]} {cells[1]}")
+
+
+if __name__ == "__main__":
+    main()
