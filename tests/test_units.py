@@ -1,4 +1,5 @@
-"""Every computed temperature is independent of the unit of length: x -> L x, t -> L^2 t, h -> h / L."""
+"""Every computed temperature is independent of the unit of length (x -> L x, t -> L^2 t, h -> h / L) and of
+the order of the particles."""
 import warnings
 
 import numpy as np
@@ -52,3 +53,24 @@ def test_lsq2_at_large_lengths(dim, n, L):
     """The review's cases: 2D n = 20 at L = 1e5 was 11x less accurate, 3D n = 8 at L = 1e4 refused to run."""
     assert_allclose(temperatures(dim, L, "consistent", "lsq2", n, "exponential"),
                     temperatures(dim, 1.0, "consistent", "lsq2", n, "exponential"), rtol=1e-9, atol=0)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("laplacian,closure,order", [("consistent", "lsq2", 2), ("brookshaw", "esmaili", 2),
+                                                     ("fatehi_manzari", "mls1d", 2), ("consistent", "ghost", 2),
+                                                     ("consistent", "esmaili_corrected", 2), (None, None, 4)])
+def test_temperatures_do_not_depend_on_the_order_of_the_particles(dim, laplacian, closure, order):
+    """A shuffled copy of a disordered box (face table permuted with it) gives the same temperatures; only the
+    summation order changes, amplified to about 1e-9 by the conditioning of the least-squares closures."""
+    ps = sphbc.geometry.box([0.0] * dim, [1.0] * dim, 1 / 10 if dim == 2 else 1 / 6).perturbed(0.2, seed=1)
+    perm = np.random.default_rng(0).permutation(ps.n)
+    shuffled = sphbc.ParticleSet(ps.x[perm], ps.volume[perm], boundary=ps.is_boundary[perm], dx=ps.dx,
+                                 faces=(np.argsort(perm)[ps.face_particle], ps.face_tag, ps.face_normal))
+    runs = []
+    for particles in (ps, shuffled):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")        # brookshaw warns about walls
+            pb = sphbc.HeatProblem(particles, initial=lambda x: 1 + x[:, 0], laplacian=laplacian, closure=closure,
+                                   order=order, boundary={t: sphbc.Robin(h=2.0, T_inf=0.1) for t in ps.tag_names})
+        runs.append(sphbc.solve(pb, 0.05, dt=0.01).T[-1])
+    assert_allclose(runs[1], runs[0][perm], rtol=1e-8, atol=0)
