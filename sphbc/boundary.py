@@ -47,7 +47,8 @@ def _check_data(value, name, minimum=None):
         return value
     arr = np.asarray(value)
     if not np.issubdtype(arr.dtype, np.number) or not np.isfinite(arr).all():
-        raise ValueError(f"{name}={plain(value)} must be a finite number, an array of one per particle, or callable(x, t)")
+        raise ValueError(f"{name}={plain(value)} must be a finite number, an array of one per particle, or "
+                         f"callable(x, t)")
     if minimum is not None and (arr < minimum).any():
         raise ValueError(f"{name} must be >= {minimum}; got min {plain(arr.min())}")
     return value

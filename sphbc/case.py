@@ -208,7 +208,8 @@ def build_condition(name, table, dim):
     kind = _choice(table["type"], available("boundary_condition"), f"{where}.type")
     params = {k: v for k, v in table.items() if k != "type"}
     if kind in BUILT_IN_CONDITIONS:
-        _check_keys(params, set(BUILT_IN_CONDITIONS[kind]) | {"closure"}, where, required=BUILT_IN_CONDITIONS[kind])
+        _check_keys(params, set(BUILT_IN_CONDITIONS[kind]) | {"closure"}, where,
+                    required=BUILT_IN_CONDITIONS[kind])
     if "closure" in params:
         _choice(params["closure"], available("closure"), f"{where}.closure")
     kwargs = {k: (v if k == "closure" else _value(v, dim, f"{where}.{k}")) for k, v in params.items()}

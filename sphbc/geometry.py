@@ -20,7 +20,8 @@ def _count(length, dx, name):
         raise ValueError(f"{name} must give a positive finite extent; got {plain(length)}")
     n = int(round(length / dx))
     if n < 2:
-        raise ValueError(f"dx={plain(dx)} leaves fewer than 2 cells across {name}={plain(length)}; use dx <= {plain(length / 2)}")
+        raise ValueError(f"dx={plain(dx)} leaves fewer than 2 cells across {name}={plain(length)}; "
+                         f"use dx <= {plain(length / 2)}")
     return n
 
 

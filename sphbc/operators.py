@@ -227,8 +227,9 @@ class Consistent4(Laplacian):
 
     b the Laplacian of each monomial at 0 (METHOD.md section 9). Exact for every polynomial of degree 4
     at interior particles, their supports truncated by walls and disordered (tested to 1e-12); the rows
-    of boundary particles themselves (half or quarter supports) are ill-conditioned and not used. Variable conductivity:
-    :math:`k_i \Delta T + \nabla k\cdot\nabla T` with both gradients from the same fit. It needs about
+    of boundary particles themselves (half or quarter supports) are ill-conditioned and not used.
+    Variable conductivity: :math:`k_i \Delta T + \nabla k\cdot\nabla T` with both gradients from the
+    same fit. It needs about
     twice the neighbours of the second-order operators: ``HeatProblem(order=4)`` sets hdx = 1.75 (a
     support of 3.5 dx with the default kernels). numpy, evaluated in blocks of rows.
     """

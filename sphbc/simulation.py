@@ -6,6 +6,7 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+
 from .integrators import StabilityError
 from .linear_solvers import LinearSolverError
 from .messages import plain
@@ -58,12 +59,12 @@ class Simulation:
         self.problem = problem
         self.t_end = t_end
         self.times = _output_times(t_end, output_times)
+        if dt is not None and not (isinstance(dt, numbers.Real) and dt > 0):
+            raise ValueError(f"dt={plain(dt)} must be a positive number of time units, or None for the default")
         self.system = problem.system()
         self.integrator = get("integrator", integrator, system=self.system,
                               y0=problem.initial[self.system.interior], dt=dt, **options)
         integ = self.integrator
-        if dt is not None and not (isinstance(dt, numbers.Real) and dt > 0):
-            raise ValueError(f"dt={plain(dt)} must be a positive number of time units, or None for the default")
         if integ.explicit:
             limit = integ.stability_limit()
             if dt is None:
