@@ -20,7 +20,7 @@ import numpy as np
 
 from .messages import plain
 from .neighbours import query_neighbours
-from .polynomials import monomials
+from .polynomials import exponents, monomials
 from .registry import register
 
 
@@ -363,8 +363,11 @@ class LSQ2(Closure):
 
     Minimise :math:`\sum_j W_{bj} (\phi_j\cdot u - T_j)^2` over :math:`u = (T_b, \nabla T, \nabla\nabla T)`
     subject to :math:`n_f\cdot\nabla T = a_f T_b + g_f` for every flux face f (faces that share one
-    normal, as tags ``"a+b"`` give, count once with their mean a and g). The rank of the local fit is
-    checked: a rank-deficient particle gets a 1.5x wider support, and if that is not enough a linear fit.
+    normal, as tags ``"a+b"`` give, count once with their mean a and g). It is solved through the QR
+    factors of :math:`W^{1/2}\Phi` and the augmented system of the constrained problem (Bjorck, Numerical
+    Methods for Least Squares Problems, SIAM 1996, section 5.1), so round-off grows with the condition of
+    the fit, not its square. The rank of the local fit is checked: a rank-deficient particle gets a 1.5x
+    wider support, and if that is not enough a linear fit.
     """
 
     name = "lsq2"
@@ -376,7 +379,8 @@ class LSQ2(Closure):
         """(data, G, ok) of the constrained fits of ``degree`` for every row of the stencil."""
         faces, weight = faces.merged()          # two identical constraints would make the fit singular
         counts = st.counts()
-        nb, kmax = len(st.boundary), max(int(counts.max(initial=0)), 1)
+        d = faces.normal.shape[2]
+        nb, kmax = len(st.boundary), max(int(counts.max(initial=0)), len(exponents(d, degree)))
         slot = np.arange(len(st.indices)) - np.repeat(st.indptr[:-1], counts)
         s = np.zeros((nb, kmax, faces.normal.shape[2]))
         w = np.zeros((nb, kmax))
@@ -386,23 +390,28 @@ class LSQ2(Closure):
         w /= np.where(peak > 0, peak, 1.0)           # each row's weights up to 1: the fit is unit-free
         phi = monomials(s, degree) * (w > 0)[..., None]
         m, F = phi.shape[2], faces.a.shape[1]
-        kkt = np.zeros((nb, m + F, m + F))
-        kkt[:, :m, :m] = np.einsum("bk,bki,bkj->bij", w, phi, phi)
+        q, r = np.linalg.qr(np.sqrt(w)[..., None] * phi)      # sqrt(W) phi = Q R: no normal equations
         C = np.zeros((nb, F, m))
         C[:, :, 0] = -faces.a * st.h[:, None]
         C[:, :, 1:1 + faces.normal.shape[2]] = faces.normal
         C *= faces.active[..., None]
-        kkt[:, :m, m:] = np.swapaxes(C, 1, 2)
-        kkt[:, m:, :m] = C
-        kkt[:, m:, m:] = np.eye(F) * ~faces.active[:, None, :]
-        cond = np.linalg.cond(kkt) if nb else np.zeros(0)
+        scale = 1.0 / np.maximum(np.linalg.norm(C, axis=2), 1.0)   # unit constraint rows (h -> inf stays posed)
+        C *= scale[..., None]
+        aug = np.zeros((nb, 2 * m + F, 2 * m + F))
+        aug[:, :m, :m] = np.eye(m)
+        aug[:, :m, m:2 * m] = r
+        aug[:, m:2 * m, :m] = np.swapaxes(r, 1, 2)
+        aug[:, m:2 * m, 2 * m:] = np.swapaxes(C, 1, 2)
+        aug[:, 2 * m:, m:2 * m] = C
+        aug[:, 2 * m:, 2 * m:] = np.eye(F) * ~faces.active[:, None, :]
+        cond = np.linalg.cond(aug) if nb else np.zeros(0)
         ok = np.isfinite(cond) & (cond < self.max_condition) & (counts >= m - faces.active.sum(axis=1))
-        e0 = np.zeros((nb, m + F))
-        e0[:, 0] = 1.0
-        kkt[~ok] = np.eye(m + F)
-        z = np.linalg.solve(kkt, e0[..., None])[..., 0]
-        data = (w * np.einsum("bkm,bm->bk", phi, z[:, :m]))[st.row, slot]
-        G = z[:, m:] * st.h[:, None] * faces.active
+        e0 = np.zeros((nb, 2 * m + F))
+        e0[:, m] = 1.0
+        aug[~ok] = np.eye(2 * m + F)
+        z = np.linalg.solve(aug, e0[..., None])[..., 0]       # aug is symmetric: T_b = z . (Q^T sqrt(W) T, 0, g)
+        data = (np.sqrt(w) * np.einsum("bkm,bm->bk", q, z[:, :m]))[st.row, slot]
+        G = z[:, 2 * m:] * scale * st.h[:, None] * faces.active
         return data, np.einsum("bf,bfg->bg", G, weight), ok
 
 

@@ -29,7 +29,7 @@ class LinearSolver(abc.ABC):
     dim : int, optional
         Space dimension of the problem, for solvers that choose by it.
     rtol : float
-        Iterative solvers stop at a residual ``|b - A x| <= rtol |b|``. The default 1e-10 keeps the
+        Iterative solvers stop at a residual ``|b - A x| <= rtol |b|``. The default 1e-11 keeps the
         answer within 1e-8 (relative) of the direct one for the matrices of implicit steps (tested),
         far below any time-discretisation error.
     maxiter : int
@@ -38,9 +38,9 @@ class LinearSolver(abc.ABC):
 
     name = None
 
-    def __init__(self, dim=None, rtol=1e-10, maxiter=1000):
+    def __init__(self, dim=None, rtol=1e-11, maxiter=1000):
         if not (isinstance(rtol, (int, float)) and 0 < rtol < 1):
-            raise ValueError(f"rtol={plain(rtol)} must be a number between 0 and 1 (e.g. 1e-10)")
+            raise ValueError(f"rtol={plain(rtol)} must be a number between 0 and 1 (e.g. 1e-11)")
         if not (isinstance(maxiter, (int, np.integer)) and maxiter > 0):
             raise ValueError(f"maxiter={plain(maxiter)} must be a positive whole number")
         self.dim, self.rtol, self.maxiter = dim, float(rtol), int(maxiter)
@@ -94,7 +94,7 @@ class Krylov(Iterative):
 
     name = "krylov"
 
-    def __init__(self, dim=None, rtol=1e-10, maxiter=1000, preconditioner="ilu"):
+    def __init__(self, dim=None, rtol=1e-11, maxiter=1000, preconditioner="ilu"):
         super().__init__(dim, rtol, maxiter)
         if preconditioner not in ("ilu", "jacobi"):
             raise ValueError(f"preconditioner={plain(preconditioner)} is unknown; use 'ilu' or 'jacobi'")
@@ -118,7 +118,7 @@ class AMG(Iterative):
 
     name = "amg"
 
-    def __init__(self, dim=None, rtol=1e-10, maxiter=1000, aggregation="smoothed"):
+    def __init__(self, dim=None, rtol=1e-11, maxiter=1000, aggregation="smoothed"):
         super().__init__(dim, rtol, maxiter)
         if aggregation not in ("smoothed", "rootnode"):
             raise ValueError(f"aggregation={plain(aggregation)} is unknown; use 'smoothed' or 'rootnode'")
