@@ -13,6 +13,8 @@ import sys
 import numpy as np
 
 from . import expressions, geometry
+from .geometry.extras import shapely
+from .geometry.mesh import load_mesh
 from .particles import ParticleSet
 from .registry import available, get
 from .problem import HeatProblem
@@ -89,7 +91,131 @@ def _value(value, dim, key):
 
 GEOMETRY_KEYS = {"line": ("x0", "x1", "dx"), "box": ("lower", "upper", "dx"), "disc": ("center", "radius", "dx"),
                  "annulus": ("center", "r_inner", "r_outer", "dx"), "ball": ("center", "radius", "dx"),
-                 "file": ("path",)}
+                 "polygon": ("outer", "dx"), "mesh": ("path", "dx"), "csg": ("parts", "expression", "dx"),
+                 "points": ("path",), "file": ("path",)}
+GEOMETRY_OPTIONS = {"polygon": ("holes", "tags", "relax"), "mesh": ("tags", "tag_where", "feature_angle", "relax"),
+                    "csg": ("relax",), "points": ("dx",), "file": ("dx",)}
+# parts of a csg geometry: the shape class, its required and optional keys
+PARTS = {"box": ("Box", ("lower", "upper"), ("tag",)), "disc": ("Disc", ("center", "radius"), ("tag",)),
+         "polygon": ("Polygon", ("outer",), ("holes", "tag")), "sphere": ("Sphere", ("center", "radius"), ("tag",)),
+         "cylinder": ("Cylinder", ("p0", "p1", "radius"), ("tag",)), "mesh": ("Mesh", ("path",), ("tag",))}
+
+
+def _ring(value, key):
+    if not isinstance(value, list) or len(value) < 3:
+        raise CaseError(f"{key} must be a list of at least 3 [x, y] vertices; got {value!r}")
+    return [_vector(v, f"{key}[{k}]", 2) for k, v in enumerate(value)]
+
+
+def _rings(value, key):
+    if not isinstance(value, list):
+        raise CaseError(f"{key} must be a list of vertex lists (one per hole); got {value!r}")
+    return [_ring(r, f"{key}[{k}]") for k, r in enumerate(value)]
+
+
+def _ring_tags(value, key):
+    """Polygon tags: a list with, per ring, a string or a list of strings (one per edge)."""
+    ok = isinstance(value, list) and all(isinstance(t, str) or (isinstance(t, list) and all(isinstance(e, str)
+                                                                                           for e in t)) for t in value)
+    if not ok:
+        raise CaseError(f"{key} must be a list with one entry per ring (outer first): a tag or a list of tags, one "
+                        f"per edge; got {value!r}")
+    return value
+
+
+def _flag(value, key):
+    if not isinstance(value, bool):
+        raise CaseError(f"{key} must be true or false; got {value!r}")
+    return value
+
+
+def _group_tags(value, key):
+    if not isinstance(value, dict) or not all(isinstance(v, str) for v in value.values()):
+        raise CaseError(f"{key} must be a table of physical group = tag (strings); got {value!r}")
+    return value
+
+
+def _tag_where(table, key):
+    """Triangle tags from a table of tag = expression of x, y, z (the triangle's centroid): the first true one."""
+    if not isinstance(table, dict) or not table or not all(isinstance(v, str) for v in table.values()):
+        raise CaseError(f"{key} must be a table of tag = expression of x, y, z (true on the triangles of that tag), "
+                        f"e.g. base = \"y < 1e-6\"; got {table!r}")
+    tests = [(tag, expression(text, 3, f"{key}.{tag}")) for tag, text in table.items()]
+
+    def tags(centroids, normals):
+        out = np.full(len(centroids), None, dtype=object)
+        for tag, test in reversed(tests):
+            out[np.broadcast_to(test(centroids, 0.0), (len(centroids),)) != 0] = tag
+        return out
+
+    return tags
+
+
+def _part(name, table, base):
+    """One named part of a csg geometry as a sphbc.geometry shape."""
+    where = f"geometry.parts.{name}"
+    if not isinstance(table, dict) or "type" not in table:
+        raise CaseError(f"[{where}] must be a table with a 'type' ({', '.join(PARTS)})")
+    kind = _choice(table["type"], list(PARTS), f"{where}.type")
+    cls, needed, optional = PARTS[kind]
+    _check_keys(table, {"type", *needed, *optional}, where, required=needed)
+    args = {}
+    for key in (*needed, *optional):
+        if key not in table:
+            continue
+        value, k = table[key], f"{where}.{key}"
+        if key == "radius":
+            args[key] = _number(value, k, positive=True)
+        elif key == "outer":
+            args[key] = _ring(value, k)
+        elif key == "holes":
+            args[key] = _rings(value, k)
+        elif key == "tag":
+            if not isinstance(value, str) or not value:
+                raise CaseError(f"{k} must be a non-empty string; got {value!r}")
+            args[key] = value
+        elif key == "path":
+            args["mesh"] = str(base / value)
+        else:
+            args[key] = _vector(value, k)
+    return getattr(geometry, cls)(**args)
+
+
+def _csg(expression_text, parts, base):
+    """The shape of an expression of part names with |, & and - (and parentheses)."""
+    if not isinstance(parts, dict) or not parts:
+        raise CaseError("geometry.parts must be a table of named parts, e.g. [geometry.parts.plate]")
+    shapes = {name: _part(name, table, base) for name, table in parts.items()}
+    try:
+        tree = ast.parse(str(expression_text).strip(), mode="eval").body
+    except SyntaxError:
+        raise CaseError(f"geometry.expression {expression_text!r} is not an expression of part names with "
+                        f"|, & and -") from None
+    operators = {ast.BitOr: "__or__", ast.BitAnd: "__and__", ast.Sub: "__sub__"}
+
+    def build(node):
+        if isinstance(node, ast.Name):
+            if node.id not in shapes:
+                hint = difflib.get_close_matches(node.id, list(shapes), n=1)
+                raise CaseError(f"geometry.expression names the part {node.id!r}, which is not in [geometry.parts]"
+                                + (f"; did you mean {hint[0]!r}?" if hint else f" (parts: {', '.join(shapes)})"))
+            return shapes[node.id]
+        if isinstance(node, ast.BinOp) and type(node.op) in operators:
+            return getattr(build(node.left), operators[type(node.op)])(build(node.right))
+        raise CaseError(f"geometry.expression may use part names, |, &, - and parentheses only; got {expression_text!r}")
+
+    return build(tree)
+
+
+def _measure(kind, table, base):
+    """(area or volume, dimension) a generator fills, for the particle estimate (csg: its bounding box)."""
+    if kind == "polygon":
+        return shapely.Polygon(_ring(table["outer"], "geometry.outer")).area, 2
+    if kind == "mesh":
+        return abs(load_mesh(str(base / table["path"]))[0].volume), 3
+    shape = _csg(table["expression"], table["parts"], base)
+    bounds = shape.region().bounds if shape.dim == 2 else shape.mesh().bounds.ravel()
+    return float(np.prod(np.subtract(bounds[shape.dim:], bounds[:shape.dim]))), shape.dim
 
 
 def load_particles(path, dx=None):
@@ -129,14 +255,40 @@ def load_particles(path, dx=None):
     raise CaseError(f"geometry.path: use a .npz or .csv particle file; got {path.name}")
 
 
+def load_cloud(path, dx=None):
+    """:func:`sphbc.geometry.from_points` of a .npz (array x[, volume]) or .csv (columns x, y[, z][, volume])."""
+    path = pathlib.Path(path)
+    if not path.is_file():
+        raise CaseError(f"geometry.path: no file {str(path)!r}")
+    if path.suffix == ".npz":
+        with np.load(path, allow_pickle=False) as data:
+            if "x" not in data.files:
+                raise CaseError(f"geometry.path: {path.name} lacks the array 'x' (positions)")
+            x, volume = data["x"], data["volume"] if "volume" in data.files else None
+    elif path.suffix == ".csv":
+        table = np.genfromtxt(path, delimiter=",", names=True)
+        names = table.dtype.names or ()
+        axes = [a for a in "xyz" if a in names]
+        if len(axes) < 2:
+            raise CaseError(f"geometry.path: {path.name} needs the columns x, y[, z] (and optionally volume)")
+        x = np.stack([table[a] for a in axes], axis=1)
+        volume = table["volume"] if "volume" in names else None
+    else:
+        raise CaseError(f"geometry.path: use a .npz or .csv point file; got {path.name}")
+    return geometry.from_points(x, dx=dx, volumes=volume)
+
+
 MAX_PARTICLES = 2e7
 
 
-def _particle_estimate(kind, table):
+def _particle_estimate(kind, table, base):
     """Particles a generator would make, from the extents and dx (0 for particle files)."""
-    if kind == "file":
+    if kind in ("file", "points"):
         return 0.0
     dx = _number(table["dx"], "geometry.dx", positive=True)
+    if kind in ("polygon", "mesh", "csg"):
+        measure, dim = _measure(kind, table, base)
+        return measure / dx**dim
     if kind == "line":
         return abs(_number(table["x1"], "geometry.x1") - _number(table["x0"], "geometry.x0")) / dx
     if kind == "box":
@@ -149,41 +301,57 @@ def _particle_estimate(kind, table):
     return np.pi * r**2 if kind == "disc" else 4 / 3 * np.pi * r**3
 
 
+def _generate(kind, table, base):
+    """The ParticleSet of a checked [geometry] table."""
+    dx = _number(table["dx"], "geometry.dx", positive=True) if "dx" in table else None
+    relax = _flag(table.get("relax", False), "geometry.relax")
+    if kind == "file":
+        return load_particles(base / table["path"], dx)
+    if kind == "points":
+        return load_cloud(base / table["path"], dx)
+    if kind == "line":
+        return geometry.line(_number(table["x0"], "geometry.x0"), _number(table["x1"], "geometry.x1"), dx)
+    if kind == "box":
+        return geometry.box(_vector(table["lower"], "geometry.lower"), _vector(table["upper"], "geometry.upper"), dx)
+    if kind == "annulus":
+        return geometry.annulus(_vector(table["center"], "geometry.center", 2),
+                                _number(table["r_inner"], "geometry.r_inner", positive=True),
+                                _number(table["r_outer"], "geometry.r_outer", positive=True), dx)
+    if kind in ("disc", "ball"):
+        return getattr(geometry, kind)(_vector(table["center"], "geometry.center", 2 if kind == "disc" else 3),
+                                       _number(table["radius"], "geometry.radius", positive=True), dx)
+    if kind == "polygon":
+        tags = _ring_tags(table["tags"], "geometry.tags") if "tags" in table else None
+        return geometry.polygon(_ring(table["outer"], "geometry.outer"), dx, holes=_rings(table.get("holes", []),
+                                "geometry.holes"), tags=tags, relax=relax)
+    if kind == "mesh":
+        if "tags" in table and "tag_where" in table:
+            raise CaseError("[geometry] takes tags (physical groups of a .msh) or tag_where (expressions), not both")
+        tags = _group_tags(table["tags"], "geometry.tags") if "tags" in table else \
+            _tag_where(table["tag_where"], "geometry.tag_where") if "tag_where" in table else None
+        return geometry.from_mesh(str(base / table["path"]), dx, tags=tags, relax=relax,
+                                  feature_angle=_number(table.get("feature_angle", 30.0), "geometry.feature_angle"))
+    return _csg(table["expression"], table["parts"], base).particles(dx, relax=relax)
+
+
 def build_particles(table, base=pathlib.Path(".")):
-    _check_keys(table, {"type", "perturb", "seed", "x0", "x1", "dx", "lower", "upper", "center", "radius",
-                        "r_inner", "r_outer", "path"}, "geometry", required=("type",))
+    keys = {k for v in GEOMETRY_KEYS.values() for k in v} | {k for v in GEOMETRY_OPTIONS.values() for k in v}
+    _check_keys(table, keys | {"type", "perturb", "seed"}, "geometry", required=("type",))
     kind = _choice(table["type"], list(GEOMETRY_KEYS), "geometry.type")
-    needed = GEOMETRY_KEYS[kind]
-    extra = set(table) - set(needed) - {"type", "perturb", "seed"} - ({"dx"} if kind == "file" else set())
+    needed, optional = GEOMETRY_KEYS[kind], GEOMETRY_OPTIONS.get(kind, ())
+    extra = set(table) - set(needed) - set(optional) - {"type", "perturb", "seed"}
     if extra:
-        raise CaseError(f"[geometry] of type {kind!r} takes {', '.join(needed)}; remove {', '.join(sorted(extra))}")
+        raise CaseError(f"[geometry] of type {kind!r} takes {', '.join(needed + optional)}; "
+                        f"remove {', '.join(sorted(extra))}")
     for key in needed:
         if key not in table:
             raise CaseError(f"[geometry] of type {kind!r} needs the key {key!r}")
-    estimate = _particle_estimate(kind, table)
-    if estimate > MAX_PARTICLES:
-        raise CaseError(f"[geometry] would make about {estimate:.3g} particles; more than {MAX_PARTICLES:.0e} will not "
-                        f"fit this machine: use a larger dx")
     try:
-        if kind == "file":
-            dx = _number(table["dx"], "geometry.dx", positive=True) if "dx" in table else None
-            ps = load_particles(base / table["path"], dx)
-        elif kind == "line":
-            ps = geometry.line(_number(table["x0"], "geometry.x0"), _number(table["x1"], "geometry.x1"),
-                               _number(table["dx"], "geometry.dx", positive=True))
-        elif kind == "box":
-            ps = geometry.box(_vector(table["lower"], "geometry.lower"), _vector(table["upper"], "geometry.upper"),
-                              _number(table["dx"], "geometry.dx", positive=True))
-        elif kind == "annulus":
-            ps = geometry.annulus(_vector(table["center"], "geometry.center", 2),
-                                  _number(table["r_inner"], "geometry.r_inner", positive=True),
-                                  _number(table["r_outer"], "geometry.r_outer", positive=True),
-                                  _number(table["dx"], "geometry.dx", positive=True))
-        else:
-            dim = 2 if kind == "disc" else 3
-            ps = getattr(geometry, kind)(_vector(table["center"], "geometry.center", dim),
-                                         _number(table["radius"], "geometry.radius", positive=True),
-                                         _number(table["dx"], "geometry.dx", positive=True))
+        estimate = _particle_estimate(kind, table, base)
+        if estimate > MAX_PARTICLES:
+            raise CaseError(f"[geometry] would make about {estimate:.3g} particles; more than {MAX_PARTICLES:.0e} "
+                            f"will not fit this machine: use a larger dx")
+        ps = _generate(kind, table, base)
     except CaseError:
         raise
     except ValueError as exc:

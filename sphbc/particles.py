@@ -26,9 +26,12 @@ class ParticleSet:
     faces : tuple (particle, tag, normal), optional
         Face table of the boundary particles, one row per (particle, face); generators use it to give
         corner and edge particles the normal of each face. Overrides ``tags``.
+    material : str or (N,) array of str, optional
+        Material of each particle (default ``"body"``).
     """
 
-    def __init__(self, positions, volumes, boundary=None, normals=None, tags=None, dx=None, faces=None):
+    def __init__(self, positions, volumes, boundary=None, normals=None, tags=None, dx=None, faces=None,
+                 material=None):
         x = as_positions(positions, "positions")
         n, d = x.shape
         if n == 0:
@@ -58,6 +61,10 @@ class ParticleSet:
         self.tag = np.full(n, "", dtype=object)
         for i, name in zip(self.face_particle, self.face_tag):
             self.tag[i] = f"{self.tag[i]}+{name}" if self.tag[i] else name
+        material = "body" if material is None else material
+        self.material = np.broadcast_to(np.asarray(material, dtype=object), (n,)).copy()
+        if not all(isinstance(m, str) and m for m in self.material):
+            raise ValueError("material must be a non-empty string or one such string per particle")
         self._check_distinct()
 
     def _faces_from_arrays(self, normals, tags):
@@ -142,7 +149,7 @@ class ParticleSet:
         inner = ~self.is_boundary
         x[inner] += rng.uniform(-eps, eps, size=(inner.sum(), self.dim)) * self.dx
         return ParticleSet(x, self.volume, self.is_boundary, dx=self.dx,
-                           faces=(self.face_particle, self.face_tag, self.face_normal))
+                           faces=(self.face_particle, self.face_tag, self.face_normal), material=self.material)
 
     def __repr__(self):
         return (f"ParticleSet(n={self.n}, dim={self.dim}, boundary={int(self.is_boundary.sum())}, "

@@ -7,8 +7,8 @@ import math
 
 import numpy as np
 
-from .messages import plain
-from .particles import ParticleSet
+from ..messages import plain
+from ..particles import ParticleSet
 
 _AXES = "xyz"
 

@@ -1,0 +1,9 @@
+"""Particle sets of shapes: primitives, polygons, constructive solid geometry, surface meshes, point clouds."""
+from .csg import Box, Cylinder, Disc, Mesh, Polygon, Shape, Sphere
+from .mesh import from_mesh
+from .points import from_points
+from .polygon import polygon
+from .primitives import annulus, ball, box, disc, line
+
+__all__ = ["Box", "Cylinder", "Disc", "Mesh", "Polygon", "Shape", "Sphere",
+           "annulus", "ball", "box", "disc", "from_mesh", "from_points", "line", "polygon"]

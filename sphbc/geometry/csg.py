@@ -1,0 +1,287 @@
+"""Constructive solid geometry: primitives combined with ``|`` (union), ``&`` (intersection), ``-`` (difference).
+
+The combination is computed on polygons (shapely, 2D) or closed triangle meshes (manifold through
+trimesh, 3D); its boundary is then matched to the exact curves and surfaces of the primitives, so
+boundary particles lie on them with analytic normals (a disc hole's normals are exactly radial).
+"""
+import numpy as np
+
+from ..messages import plain
+from .extras import shapely, trimesh
+from .fill import assemble
+from .mesh import checked_with_tags, load_mesh, patches, sample_surface, triangle_tags
+from .polygon import Circle, Segment, particles_of_region, polygon_region
+
+ARC_SEGMENTS = 64           # polygon segments per quarter circle of discs (matched back to the circle)
+CYLINDER_SECTIONS = 256
+SPHERE_SUBDIVISIONS = 5
+_AXES = "xyz"
+
+
+def _vector(value, name, dim=None):
+    v = np.asarray(value, dtype=float)
+    if v.ndim != 1 or (dim is not None and len(v) != dim) or not np.isfinite(v).all():
+        raise ValueError(f"{name} must be a finite point{f' in {dim}D' if dim else ''}; got {value!r}")
+    return v
+
+
+def _positive(value, name):
+    if not (np.isfinite(value) and value > 0):
+        raise ValueError(f"{name}={plain(value)} must be positive and finite")
+    return float(value)
+
+
+class Shape:
+    """A region of the plane or of space; combine with ``|``, ``&`` and ``-``; ``particles(dx)`` fills it."""
+
+    dim = None
+
+    def __or__(self, other):
+        return _Boolean("union", self, other)
+
+    def __and__(self, other):
+        return _Boolean("intersection", self, other)
+
+    def __sub__(self, other):
+        return _Boolean("difference", self, other)
+
+    def particles(self, dx, relax=False, material=None):
+        """ParticleSet of the shape with spacing close to dx (:mod:`sphbc.geometry.fill`)."""
+        if not (np.isfinite(dx) and dx > 0):
+            raise ValueError(f"dx={plain(dx)} must be a positive finite spacing")
+        leaves = self.leaves()
+        if self.dim == 2:
+            curves = [c for leaf in leaves for c in leaf.curves()]
+            return particles_of_region(self.region(), curves, dx, relax=relax, material=material)
+        mesh = self.mesh()
+        if mesh.is_empty or not len(mesh.faces):
+            raise ValueError("the shape is empty; check the parts and the operations combining them")
+        surfaces, distances = [], []
+        for leaf in leaves:
+            surfaces += leaf.surfaces()
+            distances.append(leaf.distances(mesh.triangles_center))
+        owner = np.argmin(np.concatenate(distances), axis=0)
+        boundary = sample_surface(mesh, owner, surfaces, dx, mesh.bounds[0])
+        return assemble(boundary, dx, mesh.bounds[0], mesh.bounds[1], relax=relax, material=material)
+
+
+class _Boolean(Shape):
+    def __init__(self, operation, a, b):
+        if not (isinstance(a, Shape) and isinstance(b, Shape)):
+            raise TypeError(f"{operation} combines two shapes of sphbc.geometry; got {type(b).__name__}")
+        if a.dim != b.dim:
+            raise ValueError(f"cannot take the {operation} of a {a.dim}D and a {b.dim}D shape")
+        self.operation, self.parts, self.dim = operation, (a, b), a.dim
+
+    def leaves(self):
+        return [leaf for part in self.parts for leaf in part.leaves()]
+
+    def region(self):
+        a, b = (p.region() for p in self.parts)
+        return getattr(a, self.operation)(b)
+
+    def mesh(self):
+        return getattr(trimesh.boolean, self.operation)([p.mesh() for p in self.parts], engine="manifold")
+
+
+class _Primitive(Shape):
+    def leaves(self):
+        return [self]
+
+    def distances(self, points):
+        """(surfaces, n) distance of each point to each of this part's surfaces."""
+        return np.stack([s.distance(points) for s in self.surfaces()])
+
+
+class _Rectangle:
+    """Planar face {x : x[axis] = at, lower <= x <= upper elsewhere} of a box, outward normal side * e_axis."""
+
+    def __init__(self, axis, at, side, lower, upper, tag):
+        self.axis, self.at, self.lower, self.upper, self.tag = axis, at, lower, upper, tag
+        self.n = np.eye(3)[axis] * side
+
+    def project(self, p):
+        p = p.copy()
+        p[:, self.axis] = self.at
+        return p
+
+    def normal(self, p, face_normal=None):
+        return np.broadcast_to(self.n, p.shape)
+
+    def distance(self, p):
+        excess = np.maximum(self.lower - p, 0) + np.maximum(p - self.upper, 0)
+        excess[:, self.axis] = p[:, self.axis] - self.at
+        return np.linalg.norm(excess, axis=1)
+
+
+class Box(_Primitive):
+    """Box [lower, upper] in 2D or 3D; faces "xmin", "xmax", ... unless ``tag`` names them all."""
+
+    def __init__(self, lower, upper, tag=None):
+        self.lower, self.upper = _vector(lower, "lower"), _vector(upper, "upper")
+        if self.lower.shape != self.upper.shape or len(self.lower) not in (2, 3) or np.any(self.upper <= self.lower):
+            raise ValueError(f"Box needs lower < upper in 2D or 3D; got {lower!r} and {upper!r}")
+        self.dim, self.tag = len(self.lower), tag
+
+    def _face_tag(self, axis, side):
+        return self.tag or _AXES[axis] + ("min" if side < 0 else "max")
+
+    def region(self):
+        return shapely.box(*self.lower, *self.upper)
+
+    def curves(self):
+        (x0, y0), (x1, y1) = self.lower, self.upper
+        return [Segment([x0, y0], [x0, y1], self._face_tag(0, -1)), Segment([x1, y0], [x1, y1], self._face_tag(0, 1)),
+                Segment([x0, y0], [x1, y0], self._face_tag(1, -1)), Segment([x0, y1], [x1, y1], self._face_tag(1, 1))]
+
+    def mesh(self):
+        return trimesh.creation.box(bounds=[self.lower, self.upper])
+
+    def surfaces(self):
+        return [_Rectangle(a, (self.lower if s < 0 else self.upper)[a], s, self.lower, self.upper, self._face_tag(a, s))
+                for a in range(3) for s in (-1, 1)]
+
+
+class Disc(_Primitive):
+    """Disc of ``radius`` about ``center`` (2D), tag "disc"."""
+
+    dim = 2
+
+    def __init__(self, center, radius, tag="disc"):
+        self.center, self.radius, self.tag = _vector(center, "center", 2), _positive(radius, "radius"), tag
+
+    def region(self):
+        return shapely.Point(self.center).buffer(self.radius, quad_segs=ARC_SEGMENTS)
+
+    def curves(self):
+        return [Circle(self.center, self.radius, self.tag)]
+
+
+class Polygon(_Primitive):
+    """Polygon with holes (2D); ``tag`` a string for all edges, or per ring as in :func:`polygon`."""
+
+    dim = 2
+
+    def __init__(self, outer, holes=(), tag="polygon"):
+        tags = [tag] * (1 + len(holes)) if isinstance(tag, str) else tag
+        self._region, self._curves = polygon_region(outer, holes, tags)
+
+    def region(self):
+        return self._region
+
+    def curves(self):
+        return self._curves
+
+
+class _SphereSurface:
+    def __init__(self, center, radius, tag):
+        self.center, self.radius, self.tag = center, radius, tag
+
+    def project(self, p):
+        return self.center + self.radius * self.normal(p)
+
+    def normal(self, p, face_normal=None):
+        rel = p - self.center
+        return rel / np.linalg.norm(rel, axis=1, keepdims=True)
+
+    def distance(self, p):
+        return np.abs(np.linalg.norm(p - self.center, axis=1) - self.radius)
+
+
+class Sphere(_Primitive):
+    """Ball of ``radius`` about ``center`` (3D), tag "sphere"."""
+
+    dim = 3
+
+    def __init__(self, center, radius, tag="sphere"):
+        self.center, self.radius, self.tag = _vector(center, "center", 3), _positive(radius, "radius"), tag
+
+    def mesh(self):
+        m = trimesh.creation.icosphere(subdivisions=SPHERE_SUBDIVISIONS, radius=self.radius)
+        m.apply_translation(self.center)
+        return m
+
+    def surfaces(self):
+        return [_SphereSurface(self.center, self.radius, self.tag)]
+
+
+class _CylinderSide:
+    def __init__(self, p0, axis, length, radius, tag):
+        self.p0, self.axis, self.length, self.radius, self.tag = p0, axis, length, radius, tag
+
+    def _split(self, p):
+        s = (p - self.p0) @ self.axis
+        return s, p - self.p0 - np.outer(s, self.axis)
+
+    def project(self, p):
+        s, radial = self._split(p)
+        return self.p0 + np.outer(s, self.axis) + self.radius * radial / np.linalg.norm(radial, axis=1, keepdims=True)
+
+    def normal(self, p, face_normal=None):
+        radial = self._split(p)[1]
+        return radial / np.linalg.norm(radial, axis=1, keepdims=True)
+
+    def distance(self, p):
+        s, radial = self._split(p)
+        return np.hypot(np.linalg.norm(radial, axis=1) - self.radius, np.maximum(-s, 0) + np.maximum(s - self.length, 0))
+
+
+class _Cap:
+    def __init__(self, center, n, radius, tag):
+        self.center, self.n, self.radius, self.tag = center, n, radius, tag
+
+    def project(self, p):
+        return p - np.outer((p - self.center) @ self.n, self.n)
+
+    def normal(self, p, face_normal=None):
+        return np.broadcast_to(self.n, p.shape)
+
+    def distance(self, p):
+        axial = (p - self.center) @ self.n
+        radial = np.linalg.norm(p - self.center - np.outer(axial, self.n), axis=1)
+        return np.hypot(axial, np.maximum(radial - self.radius, 0))
+
+
+class Cylinder(_Primitive):
+    """Solid cylinder of ``radius`` with axis from p0 to p1 (3D), tag "cylinder" on the side and both caps."""
+
+    dim = 3
+
+    def __init__(self, p0, p1, radius, tag="cylinder"):
+        self.p0, self.p1 = _vector(p0, "p0", 3), _vector(p1, "p1", 3)
+        self.radius, self.tag = _positive(radius, "radius"), tag
+        self.length = float(np.linalg.norm(self.p1 - self.p0))
+        if self.length == 0:
+            raise ValueError("Cylinder needs p0 != p1 (the ends of its axis)")
+
+    def mesh(self):
+        return trimesh.creation.cylinder(radius=self.radius, segment=[self.p0, self.p1], sections=CYLINDER_SECTIONS)
+
+    def surfaces(self):
+        axis = (self.p1 - self.p0) / self.length
+        return [_CylinderSide(self.p0, axis, self.length, self.radius, self.tag),
+                _Cap(self.p0, -axis, self.radius, self.tag), _Cap(self.p1, axis, self.radius, self.tag)]
+
+
+class Mesh(_Primitive):
+    """Body of a closed triangle surface (path, trimesh or meshio mesh), tags as in :func:`from_mesh`."""
+
+    dim = 3
+
+    def __init__(self, mesh, tag="surface", feature_angle=30.0):
+        tm, groups = load_mesh(mesh)
+        tags = (lambda c, n: np.full(len(c), tag, dtype=object)) if isinstance(tag, str) else tag
+        self._mesh, raw = checked_with_tags(tm, triangle_tags(tm, groups, tags))
+        self._owner, self._patches = patches(self._mesh, raw, feature_angle)
+
+    def mesh(self):
+        return self._mesh.copy()
+
+    def surfaces(self):
+        return list(self._patches)
+
+    def distances(self, points):
+        _, distance, triangle = trimesh.proximity.closest_point(self._mesh, points)
+        out = np.full((len(self._patches), len(points)), np.inf)
+        out[self._owner[triangle], np.arange(len(points))] = distance
+        return out

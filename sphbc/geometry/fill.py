@@ -1,0 +1,147 @@
+"""From boundary particles to a particle set: lattice interior, clipped Voronoi volumes, checks.
+
+Every shape generator (polygon, CSG, surface mesh) places its boundary particles on the boundary and
+hands them here with dense samples of the boundary (points and outward normals). The interior is the
+lattice ``lower + dx * i`` clipped to the sites at least ``dx / 2`` inside (no slivers); a particle's
+volume is the part of the domain nearer to it than to any other particle (its Voronoi cell clipped
+to the domain), measured on sub-cells of the lattice near the boundary and exactly ``dx^d`` away from it.
+"""
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+from scipy.spatial import cKDTree
+
+from ..messages import plain
+from ..particles import ParticleSet
+from .relax import relax_interior
+
+MARGIN = 0.5        # interior particles keep at least MARGIN * dx from the boundary
+BAND = 2.5          # sites nearer than BAND * dx to the boundary get measured volumes
+SUBCELLS = {2: 4, 3: 2}   # sub-cells per lattice cell and axis for the volume measure (even: faces on the lattice split cells evenly)
+
+
+@dataclass
+class Boundary:
+    """Boundary particles with their face table, and dense samples of the boundary.
+
+    ``samples`` lie on the boundary at most ``spacing`` apart (well below dx), ``sample_normal`` are
+    their outward normals. They give the distance to the boundary and its side, the sign of
+    (p - s) . n for the nearest sample s. Sharp edges and corners carry their own samples with the
+    pseudo-normal (the sum of the normals of the faces meeting there; Baerentzen & Aanaes, IEEE TVCG
+    11, 2005) and no face sample lies nearer than ``spacing`` to them, so that a point beyond an
+    edge, even in the plane of one of its faces, is outside.
+    """
+    x: np.ndarray
+    face_particle: np.ndarray
+    face_tag: np.ndarray
+    face_normal: np.ndarray
+    samples: np.ndarray
+    sample_normal: np.ndarray
+    spacing: float
+
+    def __post_init__(self):
+        self.tree = cKDTree(self.samples)
+
+    def distance_and_side(self, points, upper=np.inf):
+        """(distance, signed offset) of each point: offset < 0 inside, > 0 outside; (inf, nan) beyond ``upper``."""
+        dist, near = self.tree.query(points, distance_upper_bound=upper, workers=-1)
+        found = np.flatnonzero(np.isfinite(dist))
+        side = np.full(len(points), np.nan)
+        side[found] = np.einsum("nd,nd->n", points[found] - self.samples[near[found]], self.sample_normal[near[found]])
+        return dist, side
+
+
+def check_spacing(boundary, dx, describe):
+    """Refuse boundary particles closer than 0.4 dx: dx is larger than the thinnest feature there."""
+    pairs = cKDTree(boundary.x).query_pairs(0.4 * dx, output_type="ndarray")
+    if len(pairs):
+        gap = np.linalg.norm(boundary.x[pairs[:, 0]] - boundary.x[pairs[:, 1]], axis=1)
+        i, j = pairs[np.argmin(gap)]
+        raise ValueError(f"dx={plain(dx)} is larger than the thinnest feature near {describe(boundary.x[i])}: "
+                         f"boundary particles of {_tags_of(boundary, i)} and {_tags_of(boundary, j)} come within "
+                         f"{plain(gap.min())} of each other there; use dx <= {plain(2 * gap.min())}")
+
+
+def _tags_of(boundary, i):
+    return "'" + "+".join(sorted(set(boundary.face_tag[boundary.face_particle == i]))) + "'"
+
+
+def lattice(lower, upper, dx):
+    """Sites ``lower + dx * i`` (i from -2) covering [lower, upper] padded by two cells; (sites, shape)."""
+    start = np.asarray(lower, float) - 2 * dx
+    shape = tuple(int(c) for c in np.ceil((np.asarray(upper) - start) / dx + 1e-9).astype(int) + 3)
+    axes = [start[a] + dx * np.arange(n) for a, n in enumerate(shape)]
+    return np.stack([g.ravel() for g in np.meshgrid(*axes, indexing="ij")], axis=1), shape
+
+
+def inside_sites(boundary, sites, shape, dx, contains=None):
+    """(inside, distance) of lattice sites; distance is inf beyond BAND * dx.
+
+    Near the boundary the side of the nearest sample decides; away from it ``contains`` (exact, e.g.
+    shapely's) or, without one, the connected far regions of the lattice take the side of their site
+    nearest to the boundary.
+    """
+    dist, side = boundary.distance_and_side(sites, BAND * dx)
+    band = np.isfinite(dist)
+    inside = np.zeros(len(sites), bool)
+    inside[band] = side[band] < 0
+    far = ~band
+    if contains is not None:
+        inside[far] = contains(sites[far])
+    elif far.any():
+        labels = ndimage.label(far.reshape(shape))[0].ravel()
+        ids, picks = np.unique(labels, return_index=True)
+        verdict = np.zeros(ids.max() + 1, bool)
+        verdict[ids] = boundary.distance_and_side(sites[picks])[1] < 0
+        inside[far] = verdict[labels[far]]
+    return inside, dist
+
+
+def assemble(boundary, dx, lower, upper, contains=None, relax=False, material=None):
+    """ParticleSet of the boundary particles and the lattice sites inside at >= MARGIN * dx from the boundary.
+
+    With ``relax`` the interior particles are moved to a more uniform distribution first
+    (:func:`sphbc.geometry.relax.relax_interior`), and every volume is then measured.
+    """
+    d = boundary.x.shape[1]
+    sites, shape = lattice(lower, upper, dx)
+    inside, dist = inside_sites(boundary, sites, shape, dx, contains)
+    keep = inside & (dist >= MARGIN * dx)
+    interior = sites[keep]
+    if not len(interior):
+        raise ValueError(f"dx={plain(dx)} leaves no interior particle: the shape is thinner than about dx "
+                         f"everywhere; use a smaller dx")
+    measured = np.isfinite(dist) | (inside if relax else False)
+    sub = inside_subcells(boundary, sites[measured], dx, contains, inside[measured], dist[measured])
+    if relax:
+        interior = relax_interior(boundary, interior, sub, dx, MARGIN)
+    x = np.concatenate([boundary.x, interior])
+    nb = len(boundary.x)
+    volume = np.bincount(cKDTree(x).query(sub)[1], minlength=len(x)) * (dx / SUBCELLS[d]) ** d
+    volume[nb:] += np.where(measured[keep], 0.0, dx**d)
+    # a particle whose clipped cell holds no sub-cell centre (at a sharp corner) keeps half a sub-cell
+    volume = np.maximum(volume, 0.5 * (dx / SUBCELLS[d]) ** d)
+    return ParticleSet(x, volume, np.arange(len(x)) < nb, dx=dx, material=material,
+                       faces=(boundary.face_particle, boundary.face_tag, boundary.face_normal))
+
+
+def inside_subcells(boundary, cells, dx, contains, cell_inside=None, cell_distance=None):
+    """Centres of the sub-cells of the given lattice cells that lie inside the domain.
+
+    A cell whose centre is farther from the boundary than its sub-cell centres are from it
+    (``cell_distance``) takes its centre's side (``cell_inside``) without a search.
+    """
+    d = cells.shape[1]
+    m = SUBCELLS[d]
+    offsets = np.stack([g.ravel() for g in np.meshgrid(*[(np.arange(m) + 0.5) / m - 0.5] * d,
+                                                       indexing="ij")], axis=1) * dx
+    sub = (cells[:, None, :] + offsets[None]).reshape(-1, d)
+    if contains is not None:
+        return sub[contains(sub)]
+    inside = np.zeros(len(sub), bool)
+    sure = np.zeros(len(cells), bool) if cell_distance is None else cell_distance > np.linalg.norm(offsets[0])
+    inside.reshape(len(cells), -1)[sure] = cell_inside[sure, None]
+    unsure = np.repeat(~sure, m**d)
+    inside[unsure] = boundary.distance_and_side(sub[unsure])[1] < 0
+    return sub[inside]

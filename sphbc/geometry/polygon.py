@@ -1,0 +1,203 @@
+"""2D shapes: polygons with holes, and any region bounded by segments and circular arcs.
+
+A region is a shapely polygon (or multipolygon) together with the exact curves its boundary lies on
+(:class:`Segment`, :class:`Circle`). Each boundary ring is cut where the curve it follows changes (at
+corners), every piece gets an integer number of equal arc-length segments close to dx, and corner
+particles lie on both pieces with the normal of each (as ``geometry.box`` does).
+"""
+import math
+
+import numpy as np
+
+from ..messages import plain
+from .extras import shapely
+from .fill import Boundary, assemble, check_spacing
+
+SAMPLES_PER_DX = 8          # dense boundary samples per dx (distance and side of lattice sites)
+
+
+class Segment:
+    """Straight edge from ``a`` to ``b`` with a tag; its normal is the right-hand one of a -> b."""
+
+    def __init__(self, a, b, tag):
+        self.a, self.b, self.tag = np.asarray(a, float), np.asarray(b, float), tag
+        t = self.b - self.a
+        self.unit = t / np.linalg.norm(t)
+
+    def distance(self, p):
+        s = np.clip((p - self.a) @ (self.b - self.a) / np.dot(self.b - self.a, self.b - self.a), 0.0, 1.0)
+        return np.linalg.norm(p - (self.a + s[:, None] * (self.b - self.a)), axis=1)
+
+    def project(self, p):
+        return self.a + np.outer((p - self.a) @ self.unit, self.unit)
+
+    def normal(self, p):
+        return np.broadcast_to([self.unit[1], -self.unit[0]], p.shape)
+
+
+class Circle:
+    """Circle of ``radius`` about ``center`` with a tag; its normal points away from the centre."""
+
+    def __init__(self, center, radius, tag):
+        self.center, self.radius, self.tag = np.asarray(center, float), float(radius), tag
+
+    def distance(self, p):
+        return np.abs(np.linalg.norm(p - self.center, axis=1) - self.radius)
+
+    def project(self, p):
+        return self.center + self.radius * self.normal(p)
+
+    def normal(self, p):
+        rel = p - self.center
+        return rel / np.linalg.norm(rel, axis=1, keepdims=True)
+
+
+def ring_curves(ring, tags, name):
+    """Segments of a closed vertex ring with one tag or one tag per edge (edge k joins vertex k and k + 1)."""
+    ring = np.asarray(ring, dtype=float)
+    if ring.ndim != 2 or ring.shape[1] != 2 or len(ring) < 3 or not np.isfinite(ring).all():
+        raise ValueError(f"{name} must be a list of at least 3 finite (x, y) vertices; got shape {ring.shape}")
+    if np.allclose(ring[0], ring[-1]) and len(ring) > 3:
+        ring = ring[:-1]
+    edge_tags = [tags] * len(ring) if isinstance(tags, str) else list(tags)
+    if len(edge_tags) != len(ring) or not all(isinstance(t, str) and t for t in edge_tags):
+        raise ValueError(f"the tags of {name} must be one string or a list of {len(ring)} non-empty strings "
+                         f"(one per edge); got {tags!r}")
+    nxt = np.roll(ring, -1, axis=0)
+    short = np.linalg.norm(nxt - ring, axis=1)
+    if short.min() <= 1e-12 * np.abs(ring).max():
+        k = int(np.argmin(short))
+        raise ValueError(f"{name} repeats vertex {k} at {plain(tuple(ring[k]))}; remove the duplicate")
+    return ring, [Segment(a, b, t) for a, b, t in zip(ring, nxt, edge_tags)]
+
+
+def polygon_region(outer, holes=(), tags=None):
+    """(shapely polygon, segments) of an outer ring with holes, checked: simple rings, holes inside, apart."""
+    names = ["outer"] + [f"hole{k}" for k in range(len(holes))]
+    if tags is None:
+        tags = names
+    elif isinstance(tags, str) or len(tags) != len(names):
+        raise ValueError(f"tags must be None or a list with one entry per ring ({len(names)}: outer first, "
+                         f"then each hole); got {tags!r}")
+    rings, curves = [], []
+    for ring, tag, name in zip([outer, *holes], tags, names):
+        ring, segments = ring_curves(ring, tag, name)
+        shape = shapely.Polygon(ring)
+        if not shape.is_valid:
+            raise ValueError(f"{name} is not a simple ring ({shapely.is_valid_reason(shape)}); "
+                             f"give its vertices in order around the boundary without crossing edges")
+        rings.append(shape)
+        curves += segments
+    for k, hole in enumerate(rings[1:]):
+        if not rings[0].contains(hole):
+            raise ValueError(f"hole{k} is not inside the outer ring; every hole must lie within it")
+        for j, other in enumerate(rings[1:k + 1]):
+            if hole.intersects(other):
+                raise ValueError(f"hole{j} and hole{k} overlap or touch; join them into one hole")
+    region = shapely.Polygon(rings[0].exterior.coords, [r.exterior.coords for r in rings[1:]])
+    return region, curves
+
+
+def _walk(coords, start, stop, closed):
+    """Vertices from index start to stop along a ring of len(coords) vertices (all of them if closed)."""
+    m = len(coords)
+    count = m if closed else (stop - start) % m or m
+    return coords[(start + np.arange(count + 1)) % m]
+
+
+def _along(points, fractions):
+    """Points at the given fractions of the arc length of a polyline."""
+    length = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
+    s = fractions * length[-1]
+    return np.stack([np.interp(s, length, points[:, a]) for a in range(2)], axis=1), length[-1]
+
+
+def _oriented(curve, p, outward):
+    n = np.array(curve.normal(p), dtype=float)
+    return n if np.sum(n * outward) >= 0 else -n
+
+
+def sample_region(region, curves, dx):
+    """Boundary particles and dense samples of a shapely (multi)polygon whose edges lie on ``curves``."""
+    xs, particle, tag, normal, samples, sample_normal = [], [], [], [], [], []
+    count = 0
+
+    def add(points, faces):
+        nonlocal count
+        for k, p in enumerate(points):
+            for t, n in faces(k):
+                particle.append(count + k), tag.append(t), normal.append(n)
+        xs.append(points)
+        count += len(points)
+
+    for poly in shapely.get_parts(region):
+        poly = shapely.geometry.polygon.orient(poly, 1.0)        # exterior counter-clockwise, holes clockwise
+        for ring in [poly.exterior, *poly.interiors]:
+            coords = np.asarray(ring.coords)[:-1]
+            nxt = np.roll(coords, -1, axis=0)
+            owner = np.argmin([c.distance((coords + nxt) / 2) for c in curves], axis=0)
+            t = (nxt - coords) / np.linalg.norm(nxt - coords, axis=1, keepdims=True)
+            outward = np.stack([t[:, 1], -t[:, 0]], axis=1)
+            corners = np.flatnonzero(owner != np.roll(owner, 1))
+            closed = not len(corners)
+            starts = [0] if closed else corners
+            sign = {}
+            for k, start in enumerate(starts):
+                stop = start if closed else corners[(k + 1) % len(corners)]
+                curve = curves[owner[start]]
+                run = (start + np.arange((stop - start) % len(coords) or len(coords))) % len(coords)
+                sign[start] = 1.0 if np.sum(curve.normal((coords[run] + nxt[run]) / 2) * outward[run]) >= 0 else -1.0
+                vertices = _walk(coords, start, stop, closed)
+                length = np.sum(np.linalg.norm(np.diff(vertices, axis=0), axis=1))
+                n = max(3 if closed else 1, int(round(length / dx)))
+                inner = curve.project(_along(vertices, np.arange(1, n + (1 if closed else 0)) / n)[0])
+                inner = inner[:n if closed else n - 1]
+                add(inner, lambda j, c=curve, s=sign[start], p=inner: [(c.tag, s * c.normal(p[j:j + 1])[0])])
+                nd = max(n, int(math.ceil(length / dx * SAMPLES_PER_DX)))
+                dense = curve.project(_along(vertices, np.arange(nd + 1) / nd)[0])
+                samples.append(dense)
+                sample_normal.append(sign[start] * np.asarray(curve.normal(dense)))
+            if closed:
+                continue
+            for k, c in enumerate(corners):
+                before, after = curves[owner[c - 1]], curves[owner[c]]
+                prev_start = corners[k - 1]
+                p = coords[c:c + 1]
+                for _ in range(50):                      # alternating projections: the exact intersection
+                    p = after.project(before.project(p))
+                faces = [(before.tag, sign[prev_start] * before.normal(p)[0]), (after.tag, sign[c] * after.normal(p)[0])]
+                if faces[0][0] == faces[1][0] and np.abs(faces[0][1] - faces[1][1]).max() < 1e-9:
+                    faces = faces[:1]
+                add(p, lambda j, f=faces: f)
+    boundary = Boundary(np.concatenate(xs), np.asarray(particle), np.asarray(tag, dtype=object),
+                        np.asarray(normal), np.concatenate(samples), np.concatenate(sample_normal), dx / SAMPLES_PER_DX)
+    check_spacing(boundary, dx, lambda p: plain(tuple(np.round(p, 12))))
+    return boundary
+
+
+def particles_of_region(region, curves, dx, relax=False, material=None):
+    """ParticleSet of a 2D region bounded by ``curves`` (see :func:`sample_region`)."""
+    if not (np.isfinite(dx) and dx > 0):
+        raise ValueError(f"dx={plain(dx)} must be a positive finite spacing")
+    if region.is_empty or region.area <= 0:
+        raise ValueError("the shape is empty; check the parts and the operations combining them")
+    boundary = sample_region(region, curves, dx)
+    lower, upper = np.array(region.bounds[:2]), np.array(region.bounds[2:])
+    shapely.prepare(region)
+    return assemble(boundary, dx, lower, upper, relax=relax, material=material,
+                    contains=lambda p: shapely.contains_xy(region, p[:, 0], p[:, 1]))
+
+
+def polygon(outer, dx, holes=(), tags=None, material=None, relax=False):
+    """Particles of a polygon with holes; vertices are particles, each edge has equal segments close to dx.
+
+    Parameters
+    ----------
+    outer, holes : sequences of (x, y) vertices, either orientation
+    dx : float
+    tags : None or list
+        None gives "outer", "hole0", "hole1", ...; otherwise one entry per ring (outer first), each a
+        string or a list with one string per edge (edge k joins vertex k and k + 1 as given).
+    """
+    region, curves = polygon_region(outer, holes, tags)
+    return particles_of_region(region, curves, dx, relax=relax, material=material)
