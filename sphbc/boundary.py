@@ -366,8 +366,9 @@ class LSQ2(Closure):
     normal, as tags ``"a+b"`` give, count once with their mean a and g). It is solved through the QR
     factors of :math:`W^{1/2}\Phi` and the augmented system of the constrained problem (Bjorck, Numerical
     Methods for Least Squares Problems, SIAM 1996, section 5.1), so round-off grows with the condition of
-    the fit, not its square. The rank of the local fit is checked: a rank-deficient particle gets a 1.5x
-    wider support, and if that is not enough a linear fit.
+    the fit, not its square. The rank of the local fit is checked (the condition of the normal equations,
+    below ``max_condition``): a rank-deficient particle gets a 1.5x wider support, and if that is not
+    enough a linear fit.
     """
 
     name = "lsq2"
@@ -395,6 +396,13 @@ class LSQ2(Closure):
         C[:, :, 0] = -faces.a * st.h[:, None]
         C[:, :, 1:1 + faces.normal.shape[2]] = faces.normal
         C *= faces.active[..., None]
+        kkt = np.zeros((nb, m + F, m + F))           # the normal-equation system: its condition decides the rank
+        kkt[:, :m, :m] = np.swapaxes(r, 1, 2) @ r
+        kkt[:, :m, m:] = np.swapaxes(C, 1, 2)
+        kkt[:, m:, :m] = C
+        kkt[:, m:, m:] = np.eye(F) * ~faces.active[:, None, :]
+        cond = np.linalg.cond(kkt) if nb else np.zeros(0)
+        ok = np.isfinite(cond) & (cond < self.max_condition) & (counts >= m - faces.active.sum(axis=1))
         scale = 1.0 / np.maximum(np.linalg.norm(C, axis=2), 1.0)   # unit constraint rows (h -> inf stays posed)
         C *= scale[..., None]
         aug = np.zeros((nb, 2 * m + F, 2 * m + F))
@@ -404,8 +412,6 @@ class LSQ2(Closure):
         aug[:, m:2 * m, 2 * m:] = np.swapaxes(C, 1, 2)
         aug[:, 2 * m:, m:2 * m] = C
         aug[:, 2 * m:, 2 * m:] = np.eye(F) * ~faces.active[:, None, :]
-        cond = np.linalg.cond(aug) if nb else np.zeros(0)
-        ok = np.isfinite(cond) & (cond < self.max_condition) & (counts >= m - faces.active.sum(axis=1))
         e0 = np.zeros((nb, 2 * m + F))
         e0[:, m] = 1.0
         aug[~ok] = np.eye(2 * m + F)
@@ -425,6 +431,7 @@ class LSQ4(LSQ2):
     """
 
     name = "lsq4"
+    max_condition = 1e7         # degree-4 fits accepted up to 1e10 made coarse disordered sets unstable
     attempts = tuple({"factor": 9 / 7 * grow, "degree": degree}
                      for degree, grows in ((4, (1.0, 1.2, 1.44)), (3, (1.44,)), (2, (1.44, 2.0))) for grow in grows)
 

@@ -63,7 +63,7 @@ class ParticleSet:
             self.tag[i] = f"{self.tag[i]}+{name}" if self.tag[i] else name
         material = "body" if material is None else material
         self.material = np.broadcast_to(np.asarray(material, dtype=object), (n,)).copy()
-        if not all(isinstance(m, str) and m for m in self.material):
+        if not all(isinstance(m, str) and m for m in set(self.material.tolist())):
             raise ValueError("material must be a non-empty string or one such string per particle")
         self._check_distinct()
 

@@ -4,6 +4,7 @@ import sys
 import pytest
 
 FAKE = pathlib.Path(__file__).parent / "fake_plugin"
+sys.path.insert(0, str(pathlib.Path(__file__).parent))      # shared helpers (manufactured.py) for the test modules
 
 
 @pytest.fixture

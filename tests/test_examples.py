@@ -52,3 +52,15 @@ def test_fourth_order_example(capsys):
         assert np.log2(fourth[0] / fourth[1]) > 3.6 and np.log2(second[0] / second[1]) > 1.7
         assert all(f < 0.15 * s for f, s in zip(fourth, second))
     assert "nnz/row" in capsys.readouterr().out
+
+
+def test_heat_sink_example_balances_the_heat(capsys):
+    """Nearly isothermal (Biot 0.0025): the sink sits at T_air + Q A_base / (h A_convective) within 6 %."""
+    trimesh = pytest.importorskip("trimesh")
+    module = runpy.run_path(str(EXAMPLES / "heat_sink.py"))
+    t_max = module["main"]()
+    mesh = trimesh.load(EXAMPLES / "data" / "heat_sink.stl")
+    base = 0.040 * 0.020
+    lumped = module["T_AIR"] + module["Q"] * base / (module["H"] * (mesh.area - base))
+    assert abs(t_max - lumped) / (lumped - module["T_AIR"]) < 0.06
+    assert "maximum temperature" in capsys.readouterr().out

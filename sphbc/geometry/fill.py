@@ -18,7 +18,8 @@ from .relax import relax_interior
 
 MARGIN = 0.5        # interior particles keep at least MARGIN * dx from the boundary
 BAND = 2.5          # sites nearer than BAND * dx to the boundary get measured volumes
-SUBCELLS = {2: 4, 3: 2}   # sub-cells per lattice cell and axis for the volume measure (even: faces on the lattice split cells evenly)
+SUBCELLS = {2: 4, 3: 2}
+SHIFT = np.array([1e-3, 2e-3, 3e-3])   # sub-cells per lattice cell and axis for the volume measure (even: faces on the lattice split cells evenly)
 
 
 @dataclass
@@ -78,18 +79,17 @@ def lattice(lower, upper, dx):
 def inside_sites(boundary, sites, shape, dx, contains=None):
     """(inside, distance) of lattice sites; distance is inf beyond BAND * dx.
 
-    Near the boundary the side of the nearest sample decides; away from it ``contains`` (exact, e.g.
-    shapely's) or, without one, the connected far regions of the lattice take the side of their site
-    nearest to the boundary.
+    ``contains`` (exact, e.g. shapely's) decides if given; else, near the boundary, the side of the
+    nearest sample, and the connected far regions of the lattice take the side of one of their sites.
     """
     dist, side = boundary.distance_and_side(sites, BAND * dx)
+    if contains is not None:
+        return contains(sites), dist
     band = np.isfinite(dist)
     inside = np.zeros(len(sites), bool)
     inside[band] = side[band] < 0
     far = ~band
-    if contains is not None:
-        inside[far] = contains(sites[far])
-    elif far.any():
+    if far.any():
         labels = ndimage.label(far.reshape(shape))[0].ravel()
         ids, picks = np.unique(labels, return_index=True)
         verdict = np.zeros(ids.max() + 1, bool)
@@ -107,7 +107,7 @@ def assemble(boundary, dx, lower, upper, contains=None, relax=False, material=No
     d = boundary.x.shape[1]
     sites, shape = lattice(lower, upper, dx)
     inside, dist = inside_sites(boundary, sites, shape, dx, contains)
-    keep = inside & (dist >= MARGIN * dx)
+    keep = inside & (dist >= MARGIN * dx * (1 - 1e-9))      # a site exactly MARGIN dx away stays, at any scale
     interior = sites[keep]
     if not len(interior):
         raise ValueError(f"dx={plain(dx)} leaves no interior particle: the shape is thinner than about dx "
@@ -118,7 +118,7 @@ def assemble(boundary, dx, lower, upper, contains=None, relax=False, material=No
         interior = relax_interior(boundary, interior, sub, dx, MARGIN)
     x = np.concatenate([boundary.x, interior])
     nb = len(boundary.x)
-    volume = np.bincount(cKDTree(x).query(sub)[1], minlength=len(x)) * (dx / SUBCELLS[d]) ** d
+    volume = np.bincount(cKDTree(x).query(sub, workers=-1)[1], minlength=len(x)) * (dx / SUBCELLS[d]) ** d
     volume[nb:] += np.where(measured[keep], 0.0, dx**d)
     # a particle whose clipped cell holds no sub-cell centre (at a sharp corner) keeps half a sub-cell
     volume = np.maximum(volume, 0.5 * (dx / SUBCELLS[d]) ** d)
@@ -136,11 +136,16 @@ def inside_subcells(boundary, cells, dx, contains, cell_inside=None, cell_distan
     m = SUBCELLS[d]
     offsets = np.stack([g.ravel() for g in np.meshgrid(*[(np.arange(m) + 0.5) / m - 0.5] * d,
                                                        indexing="ij")], axis=1) * dx
+    # a shift of 1e-3 sub-cell (other per axis) keeps sub-cell centres off the bisectors of lattice particles,
+    # so that no centre is equally near two particles and the volumes do not hang on round-off
+    offsets += SHIFT[:d] * dx / m
     sub = (cells[:, None, :] + offsets[None]).reshape(-1, d)
     if contains is not None:
         return sub[contains(sub)]
     inside = np.zeros(len(sub), bool)
-    sure = np.zeros(len(cells), bool) if cell_distance is None else cell_distance > np.linalg.norm(offsets[0])
+    sure = np.zeros(len(cells), bool) if cell_distance is None else cell_distance > np.linalg.norm(offsets, axis=1).max()
+    if cell_inside is None:
+        cell_inside = sure
     inside.reshape(len(cells), -1)[sure] = cell_inside[sure, None]
     unsure = np.repeat(~sure, m**d)
     inside[unsure] = boundary.distance_and_side(sub[unsure])[1] < 0

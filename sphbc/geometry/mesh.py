@@ -148,7 +148,7 @@ def sample_surface(mesh, owner, surfaces, dx, lower, feature_angle=30.0):
         sample_normal[rows] = normal(o, dense[rows], tri[rows])
     if edge_samples:        # near a sharp edge only the edge's own samples speak for it
         edges = np.concatenate(edge_samples)
-        keep = cKDTree(edges).query(dense)[0] >= spacing
+        keep = ~np.isfinite(cKDTree(edges).query(dense, distance_upper_bound=spacing, workers=-1)[0])
         edge_normals = np.concatenate(edge_normals)
         dense = np.concatenate([dense[keep], edges])
         sample_normal = np.concatenate([sample_normal[keep],
@@ -253,7 +253,7 @@ def _planar_lattice(mesh, tris, dx, lower, fixed):
     keep = shapely.distance(patch.boundary, shapely.points(u, v)) >= MARGIN * dx
     p = origin + np.outer(u[keep], e1) + np.outer(v[keep], e2)
     if len(fixed) and len(p):
-        p = p[cKDTree(fixed).query(p)[0] >= MARGIN * dx]
+        p = p[~np.isfinite(cKDTree(fixed).query(p, distance_upper_bound=MARGIN * dx)[0])]
     return p, np.full(len(p), tris[0])
 
 

@@ -16,7 +16,7 @@ def relax_interior(boundary, interior, sub, dx, margin, iterations=ITERATIONS):
     nb, d = boundary.x.shape
     for _ in range(iterations):
         x = np.concatenate([boundary.x, interior])
-        owner = cKDTree(x).query(sub)[1]
+        owner = cKDTree(x).query(sub, workers=-1)[1]
         count = np.bincount(owner, minlength=len(x))[nb:]
         centroid = np.stack([np.bincount(owner, sub[:, a], len(x))[nb:] for a in range(d)], axis=1)
         moved = count > 0
