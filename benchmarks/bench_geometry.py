@@ -1,7 +1,8 @@
 """Shapes to particles: set-up time at about 1e6 particles, and what relaxation does to the layout and the error.
 
 Prints two tables. Times are against building the same number of particles with geometry.box in the same
-run (the baseline): a polygon with two holes and an STL part (the 12-triangle cube, written here).
+run (the baseline): a polygon with two holes and two STL parts (the 12-triangle cube, written here, and
+examples/data/heat_sink.stl).
 Relaxation: near-wall spread of the nearest-neighbour distance (std / mean) and the max error of a smooth
 manufactured steady solution (consistent + lsq2, Robin h = 2 outside, Dirichlet on the holes) on
 a plate with two disc holes, with and without relax=True.
@@ -20,7 +21,9 @@ from scipy.spatial import cKDTree
 import sphbc
 from sphbc import geometry as G
 
-sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "tests"))
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+SINK = ROOT / "examples" / "data" / "heat_sink.stl"
+sys.path.insert(0, str(ROOT / "tests"))
 from manufactured import steady_error  # noqa: E402
 
 
@@ -46,13 +49,16 @@ def main():
                                                       [[1.2, 0.5], [1.6, 0.2], [1.5, 0.7]]]
     dx2 = np.sqrt(1.9 / args.particles)
     dx3 = args.particles ** (-1 / 3)
+    sink_dx = (9.28e-6 / args.particles) ** (1 / 3)
     with tempfile.TemporaryDirectory() as folder:
         cube = pathlib.Path(folder) / "cube.stl"
         trimesh.creation.box(bounds=[[0, 0, 0], [1, 1, 1]]).export(cube)
         for name, make, box in [
                 ("polygon with two holes (2D)", lambda: G.polygon(outer, dx2, holes=holes),
                  lambda: G.box([0, 0], [2, 1], dx2)),
-                ("STL cube, 12 triangles (3D)", lambda: G.from_mesh(cube, dx3), lambda: G.box([0] * 3, [1] * 3, dx3))]:
+                ("STL cube, 12 triangles (3D)", lambda: G.from_mesh(cube, dx3), lambda: G.box([0] * 3, [1] * 3, dx3)),
+                ("heat-sink STL, 60 triangles (3D)", lambda: G.from_mesh(SINK, sink_dx),
+                 lambda: G.box([0] * 3, [1] * 3, dx3))]:
             ps, t = timed(make)
             _, t_box = timed(box)
             print(f"{name:<34} {ps.n:>10} {t:>8.2f} {t_box:>10.2f} {t / t_box:>6.1f}")

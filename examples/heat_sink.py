@@ -4,7 +4,7 @@ The part (examples/data/heat_sink.stl, made by examples/data/make_heat_sink.py) 
 four 4 x 14 mm fins, 20 mm deep. Its bottom face (y = 0) is tagged "base" by a callable of the triangle
 centroids and normals; the rest is "fins". Prints the maximum temperature of the steady state and writes
 it as VTU.
-Run: python examples/heat_sink.py [--dx 0.001] [-o sphbc-output]
+Run: python examples/heat_sink.py [--dx 0.001] [-o sphbc-output] [--png docs/heat_sink.png]
 """
 import argparse
 import pathlib
@@ -21,7 +21,23 @@ def base_or_fins(centroids, normals):
     return np.where((normals[:, 1] < -0.99) & (centroids[:, 1] < 1e-6), "base", "fins")
 
 
-def main(dx=0.001, folder=None):
+def picture(ps, T, path):
+    """The boundary particles coloured by temperature (the README's figure)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    b = ps.boundary
+    fig = plt.figure(figsize=(7, 4.2))
+    ax = fig.add_subplot(projection="3d")
+    dots = ax.scatter(*(ps.x[b] * 1e3).T, c=T[b], s=2, cmap="inferno")
+    ax.set(xlabel="x (mm)", ylabel="y (mm)", zlabel="z (mm)", title="heat sink from an STL: steady T (C)")
+    ax.set_box_aspect(np.ptp(ps.x, axis=0))
+    ax.view_init(elev=20, azim=-120, vertical_axis="y")
+    fig.colorbar(dots, shrink=0.6, pad=0.12)
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+
+
+def main(dx=0.001, folder=None, png=None):
     ps = sphbc.geometry.from_mesh(STL, dx, tags=base_or_fins)
     problem = sphbc.HeatProblem(ps, conductivity=K, closure="lsq2",
                                 boundary={"base": sphbc.Neumann(q=-Q), "fins": sphbc.Robin(h=H, T_inf=T_AIR)})
@@ -37,6 +53,8 @@ def main(dx=0.001, folder=None):
         out = pathlib.Path(folder)
         io.prepare_folder(out)
         print("wrote", io.write_vtu_series(out, "heat_sink", steady, {}))
+    if png is not None:
+        picture(ps, T, png)
     return T.max()
 
 
@@ -44,5 +62,6 @@ if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--dx", type=float, default=0.001)
     parser.add_argument("-o", "--output", default="sphbc-output")
+    parser.add_argument("--png", help="also draw the boundary particles coloured by T into this file")
     args = parser.parse_args()
-    main(args.dx, args.output)
+    main(args.dx, args.output, args.png)
