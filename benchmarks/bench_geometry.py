@@ -16,28 +16,19 @@ import time
 
 import numpy as np
 import trimesh
-from scipy.spatial import cKDTree
 
-import sphbc
 from sphbc import geometry as G
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 SINK = ROOT / "examples" / "data" / "heat_sink.stl"
 sys.path.insert(0, str(ROOT / "tests"))
-from manufactured import steady_error  # noqa: E402
+from manufactured import near_wall_spread, steady_error  # noqa: E402
 
 
 def timed(make):
     start = time.perf_counter()
     ps = make()
     return ps, time.perf_counter() - start
-
-
-def spread(ps):
-    d, _ = cKDTree(ps.x).query(ps.x, 2)
-    near = cKDTree(ps.x[ps.boundary]).query(ps.x[ps.interior])[0] < 2 * ps.dx
-    nearest = d[ps.interior, 1][near]
-    return nearest.std() / nearest.mean()
 
 
 def main():
@@ -68,7 +59,7 @@ def main():
     for dx in (0.05, 0.025, 0.0125):
         for relax in (False, True):
             ps, t = timed(lambda: shape.particles(dx, relax=relax))
-            print(f"{'relax' if relax else 'lattice':<26} {dx:>6} {spread(ps):>8.4f} "
+            print(f"{'relax' if relax else 'lattice':<26} {dx:>6} {near_wall_spread(ps):>8.4f} "
                   f"{steady_error(ps, 'smooth', dirichlet=('hole',)):>10.3e} {t:>9.2f}")
 
 

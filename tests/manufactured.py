@@ -1,5 +1,6 @@
 """Manufactured solutions on any particle set: a quadratic (exact for consistent + lsq2) and a smooth field,
-with Dirichlet on some tags and Robin on the others (T_inf matching each face's own normal)."""
+with Dirichlet on some tags and Robin on the others (T_inf matching each face's own normal); and a measure
+of how even a layout is next to its walls."""
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -60,3 +61,12 @@ def steady_error(ps, kind="quadratic", dirichlet=(), **options):
                            closure="lsq2", source=lambda x, t: -field.laplacian(x), **options)
     exact = field.T(ps.x)
     return np.abs(sphbc.solve_steady(pb).T[-1] - exact).max() / np.ptp(exact)
+
+
+def near_wall_spread(ps):
+    """Spread (std / mean) of the distance to the nearest neighbour among interior particles within 2 dx of
+    the boundary particles: how even a layout is next to the walls."""
+    d, _ = cKDTree(ps.x).query(ps.x, 2)
+    near = cKDTree(ps.x[ps.boundary]).query(ps.x[ps.interior])[0] < 2 * ps.dx
+    nearest = d[ps.interior, 1][near]
+    return nearest.std() / nearest.mean()

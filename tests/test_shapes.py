@@ -9,12 +9,11 @@ import pathlib
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose
-from scipy.spatial import cKDTree
 
 import sphbc
 from sphbc import geometry as G
 
-from manufactured import steady_error
+from manufactured import near_wall_spread, steady_error
 
 shapely = pytest.importorskip("shapely")
 trimesh = pytest.importorskip("trimesh")
@@ -200,18 +199,10 @@ def test_no_interior_particle_crowds_the_boundary():
     assert depth.min() >= 0.5 * sink.dx * (1 - 1e-4)                # inside (> 0) and half a spacing deep
 
 
-def near_boundary_spread(ps):
-    """Spread (std / mean) of the distance to the nearest neighbour among interior particles near the wall."""
-    d, _ = cKDTree(ps.x).query(ps.x, 2)
-    near = cKDTree(ps.x[ps.boundary]).query(ps.x[ps.interior])[0] < 2 * ps.dx
-    nearest = d[ps.interior, 1][near]
-    return nearest.std() / nearest.mean()
-
-
 def test_relaxation_makes_the_layout_more_uniform():
     shape = G.Box([0, 0], [2, 1]) - G.Disc([0.7, 0.5], 0.3) - G.Disc([1.4, 0.5], 0.25)
     plain_set, relaxed = shape.particles(0.05), shape.particles(0.05, relax=True)
-    assert near_boundary_spread(relaxed) < 0.9 * near_boundary_spread(plain_set)
+    assert near_wall_spread(relaxed) < 0.9 * near_wall_spread(plain_set)
     assert_allclose(relaxed.volume.sum(), plain_set.volume.sum(), rtol=2e-3)
     assert steady_error(relaxed) < 1e-10                         # still exact for quadratics
 

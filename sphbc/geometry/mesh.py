@@ -299,18 +299,23 @@ def load_mesh(mesh):
 def _from_meshio(mesh):
     if not hasattr(mesh, "cells"):
         raise ValueError(f"mesh must be a path, a trimesh.Trimesh or a meshio.Mesh; got {type(mesh).__name__}")
+    triangles, groups = _cells(mesh, "triangle")
+    if triangles is None:
+        raise ValueError("the meshio mesh has no triangle cells; give a surface mesh of the body's boundary")
+    return trimesh.Trimesh(np.asarray(mesh.points, float)[:, :3], triangles, process=False), groups
+
+
+def _cells(mesh, kind):
+    """(cells, physical-group name of each or None) of the meshio cell blocks of ``kind``; (None, None) if none."""
     names = {int(v[0]): k for k, v in getattr(mesh, "field_data", {}).items()}
-    triangles, groups = [], []
     physical = mesh.cell_data.get("gmsh:physical")
+    cells, groups = [], []
     for k, block in enumerate(mesh.cells):
-        if block.type == "triangle":
-            triangles.append(block.data)
+        if block.type == kind:
+            cells.append(block.data)
             ids = physical[k] if physical is not None else np.full(len(block.data), -1)
             groups += [names.get(int(i)) for i in ids]
-    if not triangles:
-        raise ValueError("the meshio mesh has no triangle cells; give a surface mesh of the body's boundary")
-    tm = trimesh.Trimesh(np.asarray(mesh.points, float)[:, :3], np.concatenate(triangles), process=False)
-    return tm, np.asarray(groups, dtype=object)
+    return (np.concatenate(cells), np.asarray(groups, dtype=object)) if cells else (None, None)
 
 
 def triangle_tags(mesh, groups, tags):
@@ -414,17 +419,8 @@ def _line_mesh(mesh):
     points = np.asarray(mesh.points, float)
     if points.shape[1] == 3 and np.ptp(points[:, 2]) > 0:
         return None
-    names = {int(v[0]): k for k, v in getattr(mesh, "field_data", {}).items()}
-    physical = mesh.cell_data.get("gmsh:physical")
-    lines, groups = [], []
-    for k, block in enumerate(mesh.cells):
-        if block.type == "line":
-            lines.append(block.data)
-            ids = physical[k] if physical is not None else np.full(len(block.data), -1)
-            groups += [names.get(int(i)) for i in ids]
-    if not lines:
-        return None
-    return points[:, :2], np.concatenate(lines), np.asarray(groups, dtype=object)
+    lines, groups = _cells(mesh, "line")
+    return None if lines is None else (points[:, :2], lines, groups)
 
 
 def _line_region(points, lines, groups, tags):
