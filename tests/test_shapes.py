@@ -369,3 +369,14 @@ def test_plate_with_holes_case_runs(tmp_path):
     T = data["T"][-1]
     assert T.min() >= 20 - 1e-9 and T.max() <= 80 + 1e-9          # the maximum principle
     assert (tmp_path / "plate_with_holes.pvd").is_file()
+
+
+@pytest.mark.parametrize("make", [lambda: G.ball([0, 0, 0], 1.0, 0.1).perturbed(0.3, seed=2),
+                                  lambda: G.annulus([0, 0], 0.5, 1.0, 0.05).perturbed(0.3, seed=2)])
+def test_from_points_prefilter_skips_interior_particles_only(make, monkeypatch):
+    """Particles reached far enough in every direction of a covering set skip the hull: the same boundary."""
+    from sphbc.geometry import points
+    x = make().x
+    fast = G.from_points(x)
+    monkeypatch.setattr(points, "_surely_interior", lambda x, i, j, dx: np.zeros(len(x), bool))
+    assert np.array_equal(G.from_points(x).is_boundary, fast.is_boundary)

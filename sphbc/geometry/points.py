@@ -23,10 +23,38 @@ FIT_RADIUS = 1.3        # boundary neighbours of the normal fit, in dx
 SUPPORT = 2.0           # kernel support of the first normal, in dx
 
 
-def _hull_depth(x, tree, dx):
-    """Signed depth of each particle inside the convex hull of its neighbours (< 0: outside it)."""
-    depth = np.empty(len(x))
-    for i, near in enumerate(tree.query_ball_point(x, HULL_RADIUS * dx)):
+def _directions(d):
+    """Unit directions covering the circle (every 7.5 degrees) or the sphere (150 Fibonacci points)."""
+    if d == 2:
+        angle = np.arange(48) * 2 * np.pi / 48
+        return np.stack([np.cos(angle), np.sin(angle)], axis=1)
+    k = np.arange(150) + 0.5
+    z = 1 - 2 * k / 150
+    phi = np.pi * (3 - np.sqrt(5)) * k
+    return np.stack([np.sqrt(1 - z**2) * np.cos(phi), np.sqrt(1 - z**2) * np.sin(phi), z], axis=1)
+
+
+def _surely_interior(x, i, j, dx):
+    """Particles with a neighbour at least 0.3 dx + 2 dx sin(theta) out along every direction of a set whose
+    directions are within theta of any direction: their hull depth is >= 0.3 dx without computing the hull."""
+    u = _directions(x.shape[1])
+    theta = {2: np.pi / 48, 3: 0.24}[x.shape[1]]   # covering radius of the directions (3D: 0.222 sampled)
+    order = np.argsort(i, kind="stable")
+    i, j = i[order], j[order]
+    starts = np.flatnonzero(np.concatenate([[True], np.diff(i) > 0]))
+    reach = np.full((len(x), len(u)), -np.inf)
+    for chunk in np.array_split(np.arange(len(starts)), max(1, len(i) * len(u) // 20_000_000)):
+        lo, hi = starts[chunk[0]], (starts[chunk[-1] + 1] if chunk[-1] + 1 < len(starts) else len(i))
+        projection = (x[j[lo:hi]] - x[i[lo:hi]]) @ u.T
+        reach[i[starts[chunk]]] = np.maximum.reduceat(projection, starts[chunk] - lo, axis=0)
+    return reach.min(axis=1) >= (DEPTH + HULL_RADIUS * 2 * np.sin(theta / 2)) * dx
+
+
+def _hull_depth(x, tree, dx, skip):
+    """Signed depth of each particle inside the convex hull of its neighbours (< 0: outside it); inf where skipped."""
+    depth = np.full(len(x), np.inf)
+    todo = np.flatnonzero(~skip)
+    for i, near in zip(todo, tree.query_ball_point(x[todo], HULL_RADIUS * dx)):
         near = [j for j in near if j != i]
         try:
             planes = ConvexHull(x[near]).equations
@@ -89,14 +117,14 @@ def from_points(x, dx=None, volumes=None, tags=None, material=None):
         raise ValueError(f"dx={plain(dx)} must be a positive finite spacing (coincident particles?)")
     kernel = WendlandC2(dim=d)
     h = SUPPORT * dx / kernel.radius_scale
-    pairs = tree.query_pairs(SUPPORT * dx, output_type="ndarray")
+    pairs = tree.query_pairs(max(SUPPORT, HULL_RADIUS) * dx, output_type="ndarray")
     i, j = np.concatenate([pairs[:, 0], pairs[:, 1]]), np.concatenate([pairs[:, 1], pairs[:, 0]])
     xij = x[i] - x[j]
     grad = kernel.grad_W(xij, np.linalg.norm(xij, axis=1), h)
     rough = -np.stack([np.bincount(i, grad[:, a], n) for a in range(d)], axis=1)
     length = np.linalg.norm(rough, axis=1)
     rough /= np.where(length > 0, length, 1.0)[:, None]
-    boundary = _hull_depth(x, tree, dx) < DEPTH * dx
+    boundary = _hull_depth(x, tree, dx, _surely_interior(x, i, j, dx)) < DEPTH * dx
     if boundary.all():
         raise ValueError("every particle of x looks like a boundary particle; is dx close to the cloud's spacing?")
     normal = _fitted_normals(x, rough, boundary, dx)
