@@ -380,3 +380,16 @@ def test_from_points_prefilter_skips_interior_particles_only(make, monkeypatch):
     fast = G.from_points(x)
     monkeypatch.setattr(points, "_surely_interior", lambda x, i, j, dx: np.zeros(len(x), bool))
     assert np.array_equal(G.from_points(x).is_boundary, fast.is_boundary)
+
+
+def test_a_mesh_part_in_csg_and_flush_faces():
+    block = trimesh.creation.box(bounds=[[0, 0, 0], [1, 0.6, 0.5]])
+    bore = G.Cylinder([0.5, 0.3, -1], [0.5, 0.3, 2], 0.15, tag="bore")
+    shape = G.Mesh(block, tag="block") - bore | G.Box([0.8, 0, 0], [1.2, 0.6, 0.5], tag="block")
+    ps = shape.particles(0.05)
+    assert ps.tag_names == ("block", "bore")
+    assert abs(ps.volume.sum() / (0.36 - math.pi * 0.15**2 * 0.5) - 1) < 0.02
+    assert steady_error(ps, dirichlet=("block",), linear_solver="direct") < 1e-10
+    flush = G.Mesh(block, tag="block") | G.Box([0.8, 0, 0], [1.2, 0.6, 0.5], tag="ext")
+    with pytest.raises(ValueError, match="'block' and 'ext' have flush faces"):
+        flush.particles(0.05)

@@ -5,6 +5,8 @@ trimesh, 3D); its boundary is then matched to the exact curves and surfaces of t
 boundary particles lie on them with analytic normals (a disc hole's normals are exactly radial).
 """
 import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 
 from ..messages import plain
 from .extras import shapely, trimesh
@@ -60,9 +62,35 @@ class Shape:
         for leaf in leaves:
             surfaces += leaf.surfaces()
             distances.append(leaf.distances(mesh.triangles_center))
-        owner = np.argmin(np.concatenate(distances), axis=0)
+        owner = _merge_flush(mesh, np.argmin(np.concatenate(distances), axis=0), surfaces)
         boundary = sample_surface(mesh, owner, surfaces, dx, mesh.bounds[0])
         return assemble(boundary, dx, mesh.bounds[0], mesh.bounds[1], relax=relax, material=material)
+
+
+def _merge_flush(mesh, owner, surfaces):
+    """Owners of neighbouring coplanar triangles (flush faces of two parts) made one; refused if their tags differ.
+
+    Where the faces of two parts are flush, which part a triangle of the result belongs to is not
+    defined by the geometry, so the seam between them would be arbitrary.
+    """
+    pairs = mesh.face_adjacency
+    flush = (owner[pairs[:, 0]] != owner[pairs[:, 1]]) & (mesh.face_adjacency_angles < 1e-9)
+    if not flush.any():
+        return owner
+    a, b = owner[pairs[flush, 0]], owner[pairs[flush, 1]]
+    clash = np.flatnonzero([surfaces[i].tag != surfaces[j].tag for i, j in zip(a, b)])
+    if len(clash):
+        i, j = a[clash[0]], b[clash[0]]
+        where = mesh.triangles_center[pairs[flush][clash[0], 0]]
+        raise ValueError(f"parts tagged {surfaces[i].tag!r} and {surfaces[j].tag!r} have flush faces (coplanar where "
+                         f"they meet, near {plain(np.round(where, 12))}), so where one tag "
+                         f"ends is not defined; give them the same tag or keep their faces apart")
+    graph = coo_matrix((np.ones(len(a)), (a, b)), shape=(len(surfaces),) * 2)
+    label = connected_components(graph, directed=False)[1]
+    first = np.full(label.max() + 1, -1)
+    for k in range(len(surfaces)):
+        first[label[k]] = k if first[label[k]] < 0 else first[label[k]]
+    return first[label[owner]]
 
 
 class _Boolean(Shape):

@@ -53,13 +53,13 @@ class Boundary:
         return dist, side
 
 
-def check_spacing(boundary, dx, describe):
+def check_spacing(boundary, dx):
     """Refuse boundary particles closer than 0.4 dx: dx is larger than the thinnest feature there."""
     pairs = cKDTree(boundary.x).query_pairs(0.4 * dx, output_type="ndarray")
     if len(pairs):
         gap = np.linalg.norm(boundary.x[pairs[:, 0]] - boundary.x[pairs[:, 1]], axis=1)
         i, j = pairs[np.argmin(gap)]
-        raise ValueError(f"dx={plain(dx)} is larger than the thinnest feature near {describe(boundary.x[i])}: "
+        raise ValueError(f"dx={plain(dx)} is larger than the thinnest feature near {plain(np.round(boundary.x[i], 12))}: "
                          f"boundary particles of {_tags_of(boundary, i)} and {_tags_of(boundary, j)} come within "
                          f"{plain(gap.min())} of each other there; use dx <= {plain(2 * gap.min())}")
 

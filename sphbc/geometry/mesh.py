@@ -154,7 +154,7 @@ def sample_surface(mesh, owner, surfaces, dx, lower, feature_angle=30.0):
         sample_normal = np.concatenate([sample_normal[keep],
                                         edge_normals / np.linalg.norm(edge_normals, axis=1, keepdims=True)])
     boundary = out.boundary(dense, sample_normal, spacing)
-    check_spacing(boundary, dx, lambda p: plain(tuple(np.round(p, 12))))
+    check_spacing(boundary, dx)
     return boundary
 
 
@@ -341,7 +341,7 @@ def triangle_tags(mesh, groups, tags):
     bad = [i for i, t in enumerate(out) if not (isinstance(t, str) and t)]
     if bad:
         raise ValueError(f"{len(bad)} triangles get no tag (triangle {bad[0]} at "
-                         f"{plain(tuple(np.round(mesh.triangles_center[bad[0]], 12)))}); give every triangle a tag")
+                         f"{plain(np.round(mesh.triangles_center[bad[0]], 12))}); give every triangle a tag")
     return out
 
 

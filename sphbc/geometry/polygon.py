@@ -67,7 +67,7 @@ def ring_curves(ring, tags, name):
     short = np.linalg.norm(nxt - ring, axis=1)
     if short.min() <= 1e-12 * np.abs(ring).max():
         k = int(np.argmin(short))
-        raise ValueError(f"{name} repeats vertex {k} at {plain(tuple(ring[k]))}; remove the duplicate")
+        raise ValueError(f"{name} repeats vertex {k} at {plain(ring[k])}; remove the duplicate")
     return ring, [Segment(a, b, t) for a, b, t in zip(ring, nxt, edge_tags)]
 
 
@@ -171,7 +171,7 @@ def sample_region(region, curves, dx):
                 add(p, lambda j, f=faces: f)
     boundary = Boundary(np.concatenate(xs), np.asarray(particle), np.asarray(tag, dtype=object),
                         np.asarray(normal), np.concatenate(samples), np.concatenate(sample_normal), dx / SAMPLES_PER_DX)
-    check_spacing(boundary, dx, lambda p: plain(tuple(np.round(p, 12))))
+    check_spacing(boundary, dx)
     return boundary
 
 
