@@ -367,14 +367,14 @@ class LSQ2(Closure):
     factors of :math:`W^{1/2}\Phi` and the augmented system of the constrained problem (Bjorck, Numerical
     Methods for Least Squares Problems, SIAM 1996, section 5.1), so round-off grows with the condition of
     the fit, not its square. The rank of the local fit is checked (the condition of the normal equations,
-    below ``max_condition``): a rank-deficient particle gets a 1.5x wider support, and if that is not
-    enough a linear fit.
+    below ``max_condition``): a rank-deficient particle gets a support 1.5, 2, 2.5, then 3.5 times wider
+    (the corner of a 26-degree wedge needs 3.5), and if that is not enough a linear fit.
     """
 
     name = "lsq2"
     max_condition = 1e10
-    attempts = ({"factor": 1.0, "degree": 2}, {"factor": 1.5, "degree": 2}, {"factor": 1.5, "degree": 1},
-                {"factor": 2.0, "degree": 1})
+    attempts = tuple({"factor": f, "degree": 2} for f in (1.0, 1.5, 2.0, 2.5, 3.5)) + (
+        {"factor": 1.5, "degree": 1}, {"factor": 2.0, "degree": 1})
 
     def fit(self, st, faces, degree):
         """(data, G, ok) of the constrained fits of ``degree`` for every row of the stencil."""

@@ -393,3 +393,35 @@ def test_a_mesh_part_in_csg_and_flush_faces():
     flush = G.Mesh(block, tag="block") | G.Box([0.8, 0, 0], [1.2, 0.6, 0.5], tag="ext")
     with pytest.raises(ValueError, match="'block' and 'ext' have flush faces"):
         flush.particles(0.05)
+
+
+def random_polygons(count, seed=5):
+    """Random star-shaped polygons (3 to 8 vertices, corners down to about 25 degrees) with a random dx."""
+    rng = np.random.default_rng(seed)
+    while count:
+        k = rng.integers(3, 9)
+        angle, radius = np.sort(rng.uniform(0, 2 * np.pi, k)), rng.uniform(0.6, 1.0, k)
+        outer = np.stack([radius * np.cos(angle), radius * np.sin(angle)], axis=1) * rng.uniform(0.5, 3)
+        region = shapely.Polygon(outer)
+        if region.is_valid and region.area > 0.1 * np.ptp(outer, axis=0).prod():
+            count -= 1
+            yield outer, region, math.sqrt(region.area) / rng.uniform(15, 40)
+
+
+def test_random_polygons():
+    """On every polygon that dx resolves: boundary particles on the edges, interior ones about half a spacing
+    inside (the distance is estimated from boundary samples dx/8 apart: >= 0.49 dx), area within 1 %, and
+    quadratics exact (acute corners need lsq2's widest supports); the others are refused as too thin."""
+    made = 0
+    for outer, region, dx in random_polygons(30):
+        try:
+            ps = G.Polygon(outer, tag=[[f"e{i}" for i in range(len(outer))]]).particles(dx)
+        except ValueError as exc:
+            assert "thinnest feature" in str(exc)
+            continue
+        made += 1
+        assert shapely.distance(region.boundary, shapely.points(ps.x[ps.boundary])).max() < 1e-9
+        assert shapely.distance(region.boundary, shapely.points(ps.x[ps.interior])).min() >= 0.49 * dx
+        assert abs(ps.volume.sum() / region.area - 1) < 0.01
+        assert steady_error(ps, dirichlet=("e0",)) < 1e-10
+    assert made >= 20
