@@ -13,8 +13,8 @@ import sys
 import numpy as np
 
 from . import expressions, geometry
+from .geometry import mesh as meshes
 from .geometry.extras import shapely
-from .geometry.mesh import load_mesh
 from .particles import ParticleSet
 from .registry import available, get
 from .problem import HeatProblem
@@ -207,15 +207,22 @@ def _csg(expression_text, parts, base):
     return build(tree)
 
 
-def _measure(kind, table, base):
-    """(area or volume, dimension) a generator fills, for the particle estimate (csg: its bounding box)."""
+def _measure(kind, table, source):
+    """(area or volume, dimension) a polygon, mesh or csg generator fills, for the particle estimate."""
     if kind == "polygon":
         return shapely.Polygon(_ring(table["outer"], "geometry.outer")).area, 2
     if kind == "mesh":
-        return abs(load_mesh(str(base / table["path"]))[0].volume), 3
-    shape = _csg(table["expression"], table["parts"], base)
-    bounds = shape.region().bounds if shape.dim == 2 else shape.mesh().bounds.ravel()
-    return float(np.prod(np.subtract(bounds[shape.dim:], bounds[:shape.dim]))), shape.dim
+        return meshes.measure(source)
+    return (source.region().area, 2) if source.dim == 2 else (abs(source.mesh().volume), 3)
+
+
+def _source(kind, table, base):
+    """What a mesh or csg geometry is made from, read or built once for the estimate and the particles."""
+    if kind == "mesh":
+        return meshes.read_mesh(str(base / table["path"]))
+    if kind == "csg":
+        return _csg(table["expression"], table["parts"], base)
+    return None
 
 
 def load_particles(path, dx=None):
@@ -281,13 +288,13 @@ def load_cloud(path, dx=None):
 MAX_PARTICLES = 2e7
 
 
-def _particle_estimate(kind, table, base):
+def _particle_estimate(kind, table, source):
     """Particles a generator would make, from the extents and dx (0 for particle files)."""
     if kind in ("file", "points"):
         return 0.0
     dx = _number(table["dx"], "geometry.dx", positive=True)
     if kind in ("polygon", "mesh", "csg"):
-        measure, dim = _measure(kind, table, base)
+        measure, dim = _measure(kind, table, source)
         return measure / dx**dim
     if kind == "line":
         return abs(_number(table["x1"], "geometry.x1") - _number(table["x0"], "geometry.x0")) / dx
@@ -301,8 +308,8 @@ def _particle_estimate(kind, table, base):
     return np.pi * r**2 if kind == "disc" else 4 / 3 * np.pi * r**3
 
 
-def _generate(kind, table, base):
-    """The ParticleSet of a checked [geometry] table."""
+def _generate(kind, table, base, source):
+    """The ParticleSet of a checked [geometry] table (``source``: see :func:`_source`)."""
     dx = _number(table["dx"], "geometry.dx", positive=True) if "dx" in table else None
     relax = _flag(table.get("relax", False), "geometry.relax")
     if kind == "file":
@@ -329,9 +336,9 @@ def _generate(kind, table, base):
             raise CaseError("[geometry] takes tags (physical groups of a .msh) or tag_where (expressions), not both")
         tags = _group_tags(table["tags"], "geometry.tags") if "tags" in table else \
             _tag_where(table["tag_where"], "geometry.tag_where") if "tag_where" in table else None
-        return geometry.from_mesh(str(base / table["path"]), dx, tags=tags, relax=relax,
+        return geometry.from_mesh(source, dx, tags=tags, relax=relax,
                                   feature_angle=_number(table.get("feature_angle", 30.0), "geometry.feature_angle"))
-    return _csg(table["expression"], table["parts"], base).particles(dx, relax=relax)
+    return source.particles(dx, relax=relax)
 
 
 def build_particles(table, base=pathlib.Path(".")):
@@ -347,11 +354,12 @@ def build_particles(table, base=pathlib.Path(".")):
         if key not in table:
             raise CaseError(f"[geometry] of type {kind!r} needs the key {key!r}")
     try:
-        estimate = _particle_estimate(kind, table, base)
+        source = _source(kind, table, base)
+        estimate = _particle_estimate(kind, table, source)
         if estimate > MAX_PARTICLES:
             raise CaseError(f"[geometry] would make about {estimate:.3g} particles; more than {MAX_PARTICLES:.0e} "
                             f"will not fit this machine: use a larger dx")
-        ps = _generate(kind, table, base)
+        ps = _generate(kind, table, base, source)
     except CaseError:
         raise
     except ValueError as exc:

@@ -242,7 +242,8 @@ def test_msh_physical_groups_become_tags(tmp_path):
     assert_allclose(ps.x[cold, 2], 0, atol=1e-12)
 
 
-def test_a_2d_line_mesh_becomes_a_polygon(tmp_path):
+def line_mesh():
+    """A unit square with a square hole as Gmsh lines, physical groups "wall" and "pipe"."""
     square = [[0, 0], [1, 0], [1, 1], [0, 1]]
     hole = [[0.4, 0.4], [0.6, 0.4], [0.6, 0.6], [0.4, 0.6]]
     points = np.array(square + hole, float)
@@ -250,7 +251,11 @@ def test_a_2d_line_mesh_becomes_a_polygon(tmp_path):
     mesh = meshio.Mesh(np.column_stack([points, np.zeros(8)]), [("line", lines)],
                        cell_data={"gmsh:physical": [np.array([1] * 4 + [2] * 4)]},
                        field_data={"wall": np.array([1, 1]), "pipe": np.array([2, 1])})
-    ps = G.from_mesh(mesh, 0.05, tags={"wall": "wall", "pipe": "pipe"})
+    return mesh
+
+
+def test_a_2d_line_mesh_becomes_a_polygon(tmp_path):
+    ps = G.from_mesh(line_mesh(), 0.05, tags={"wall": "wall", "pipe": "pipe"})
     assert ps.dim == 2 and ps.tag_names == ("pipe", "wall")
     assert_allclose(ps.volume.sum(), 1 - 0.04, rtol=1e-2)
 
@@ -338,6 +343,9 @@ def test_case_file_shapes(tmp_path):
                 "tag_where": {"base": "y < 1e-6", "fins": "y >= 1e-6"}}, HEAT_SINK.parent)
     assert ps.tag_names == ("base", "fins")
     assert_allclose(ps.x[ps.face_particle[ps.face_tag == "base"], 1], 0, atol=1e-9)
+    meshio.write(tmp_path / "plate.msh", line_mesh(), file_format="gmsh22", binary=False)
+    ps = build({"type": "mesh", "path": "plate.msh", "dx": 0.05, "tags": {"wall": "wall", "pipe": "pipe"}}, tmp_path)
+    assert ps.dim == 2 and ps.tag_names == ("pipe", "wall")
     cloud = G.disc([0, 0], 1, 0.05)
     np.savez(tmp_path / "cloud.npz", x=cloud.x)
     ps = build({"type": "points", "path": "cloud.npz"}, tmp_path)

@@ -100,16 +100,23 @@ class _Boolean(Shape):
         if a.dim != b.dim:
             raise ValueError(f"cannot take the {operation} of a {a.dim}D and a {b.dim}D shape")
         self.operation, self.parts, self.dim = operation, (a, b), a.dim
+        self._result = None
 
     def leaves(self):
         return [leaf for part in self.parts for leaf in part.leaves()]
 
     def region(self):
-        a, b = (p.region() for p in self.parts)
-        return getattr(a, self.operation)(b)
+        """The combined shapely region, computed once (a shape does not change)."""
+        if self._result is None:
+            a, b = (p.region() for p in self.parts)
+            self._result = getattr(a, self.operation)(b)
+        return self._result
 
     def mesh(self):
-        return getattr(trimesh.boolean, self.operation)([p.mesh() for p in self.parts], engine="manifold")
+        """The combined closed surface (manifold's boolean), computed once."""
+        if self._result is None:
+            self._result = getattr(trimesh.boolean, self.operation)([p.mesh() for p in self.parts], engine="manifold")
+        return self._result
 
 
 class _Primitive(Shape):

@@ -275,25 +275,38 @@ def _poisson(mesh, tris, dx, fixed):
     return cand[kept], tris[index[kept]]
 
 
+def read_mesh(mesh):
+    """A mesh file read once (.msh through meshio, the others through trimesh); mesh objects pass through."""
+    if not isinstance(mesh, (str, Path)):
+        return mesh
+    path = Path(mesh)
+    if not path.is_file():
+        raise ValueError(f"mesh file {str(path)!r} does not exist")
+    if path.suffix.lower() == ".msh":
+        return meshio.read(path)
+    try:
+        return trimesh.load(path, force="mesh", process=True)
+    except Exception as exc:
+        raise ValueError(f"cannot read the mesh {path.name}: {exc}") from None
+
+
 def load_mesh(mesh):
     """(trimesh.Trimesh, physical-group name per triangle or None) of a path, trimesh or meshio mesh."""
-    groups = None
-    if isinstance(mesh, (str, Path)):
-        path = Path(mesh)
-        if not path.is_file():
-            raise ValueError(f"mesh file {str(path)!r} does not exist")
-        if path.suffix.lower() == ".msh":
-            mesh = meshio.read(path)
-        else:
-            try:
-                mesh = trimesh.load(path, force="mesh", process=True)
-            except Exception as exc:
-                raise ValueError(f"cannot read the mesh {path.name}: {exc}") from None
+    mesh, groups = read_mesh(mesh), None
     if not isinstance(mesh, trimesh.Trimesh):
         mesh, groups = _from_meshio(mesh)
     if not len(mesh.faces):
         raise ValueError("the mesh has no triangles")
     return mesh, groups
+
+
+def measure(mesh):
+    """(volume, 3) of the body of a closed surface, or (area, 2) of a 2D line mesh: for particle estimates."""
+    mesh = read_mesh(mesh)
+    lines = _line_mesh(mesh)
+    if lines is not None:
+        return _line_region(*lines, None)[0].area, 2
+    return abs(load_mesh(mesh)[0].volume), 3
 
 
 def _from_meshio(mesh):
@@ -389,6 +402,7 @@ def from_mesh(mesh, dx, tags=None, feature_angle=30.0, material=None, relax=Fals
         raise ValueError(f"dx={plain(dx)} must be a positive finite spacing")
     if not (0 < feature_angle < 180):
         raise ValueError(f"feature_angle={plain(feature_angle)} must lie between 0 and 180 degrees")
+    mesh = read_mesh(mesh)
     line_mesh = _line_mesh(mesh)
     if line_mesh is not None:
         region, curves = _line_region(*line_mesh, tags)
@@ -411,9 +425,7 @@ def checked_with_tags(tm, tags):
 
 
 def _line_mesh(mesh):
-    """(points (n, 2), lines (m, 2), groups) of a 2D meshio line mesh, else None."""
-    if isinstance(mesh, (str, Path)) and Path(mesh).suffix.lower() == ".msh" and Path(mesh).is_file():
-        mesh = meshio.read(mesh)
+    """(points (n, 2), lines (m, 2), groups) of a 2D meshio line mesh (as :func:`read_mesh` gives), else None."""
     if not hasattr(mesh, "cells") or any(b.type == "triangle" for b in mesh.cells):
         return None
     points = np.asarray(mesh.points, float)
