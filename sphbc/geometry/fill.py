@@ -118,12 +118,19 @@ def assemble(boundary, dx, lower, upper, contains=None, relax=False, material=No
         interior = relax_interior(boundary, interior, sub, dx, MARGIN)
     x = np.concatenate([boundary.x, interior])
     nb = len(boundary.x)
-    volume = np.bincount(cKDTree(x).query(sub, workers=-1)[1], minlength=len(x)) * (dx / SUBCELLS[d]) ** d
-    volume[nb:] += np.where(measured[keep], 0.0, dx**d)
-    # a particle whose clipped cell holds no sub-cell centre (at a sharp corner) keeps half a sub-cell
-    volume = np.maximum(volume, 0.5 * (dx / SUBCELLS[d]) ** d)
+    unmeasured = np.concatenate([np.zeros(nb), np.where(measured[keep], 0.0, dx**d)])
+    volume = measured_volumes(cKDTree(x), len(x), sub, dx, unmeasured)
     return ParticleSet(x, volume, np.arange(len(x)) < nb, dx=dx, material=material,
                        faces=(boundary.face_particle, boundary.face_tag, boundary.face_normal))
+
+
+def measured_volumes(tree, n, sub, dx, extra=0.0):
+    """Volume of the domain nearest to each of the n particles of ``tree``, counted on the inside sub-cell
+    centres ``sub``, plus ``extra``; a particle whose clipped cell holds no sub-cell centre (at a sharp
+    corner) keeps half a sub-cell."""
+    cell = (dx / SUBCELLS[sub.shape[1]]) ** sub.shape[1]
+    volume = np.bincount(tree.query(sub, workers=-1)[1], minlength=n) * cell + extra
+    return np.maximum(volume, 0.5 * cell)
 
 
 def inside_subcells(boundary, cells, dx, contains, cell_inside=None, cell_distance=None):
@@ -142,11 +149,11 @@ def inside_subcells(boundary, cells, dx, contains, cell_inside=None, cell_distan
     sub = (cells[:, None, :] + offsets[None]).reshape(-1, d)
     if contains is not None:
         return sub[contains(sub)]
-    inside = np.zeros(len(sub), bool)
-    sure = np.zeros(len(cells), bool) if cell_distance is None else cell_distance > np.linalg.norm(offsets, axis=1).max()
-    if cell_inside is None:
-        cell_inside = sure
-    inside.reshape(len(cells), -1)[sure] = cell_inside[sure, None]
-    unsure = np.repeat(~sure, m**d)
-    inside[unsure] = boundary.distance_and_side(sub[unsure])[1] < 0
-    return sub[inside]
+    inside = np.zeros((len(cells), m**d), bool)
+    unsure = np.ones(len(cells), bool)
+    if cell_distance is not None:
+        unsure = cell_distance <= np.linalg.norm(offsets, axis=1).max()
+        inside[~unsure] = cell_inside[~unsure, None]
+    inside[unsure] = (boundary.distance_and_side(sub.reshape(len(cells), m**d, d)[unsure].reshape(-1, d))[1]
+                      < 0).reshape(-1, m**d)
+    return sub[inside.ravel()]

@@ -15,7 +15,7 @@ from ..kernels import WendlandC2
 from ..messages import plain
 from ..neighbours import as_positions
 from ..particles import ParticleSet
-from .fill import SUBCELLS, Boundary, inside_subcells, lattice
+from .fill import Boundary, inside_subcells, lattice, measured_volumes
 
 HULL_RADIUS = 2.0       # neighbours whose convex hull is tested, in dx
 DEPTH = 0.3             # a particle deeper than this inside that hull is interior, in dx
@@ -79,15 +79,12 @@ def _fitted_normals(x, rough, boundary, dx):
     return normal
 
 
-def _clipped_voronoi(x, boundary, normal, dx):
+def _clipped_voronoi(x, tree, boundary, normal, dx):
     """Volumes of the cloud's Voronoi cells inside the tangent planes of the boundary particles."""
-    d = x.shape[1]
     clip = Boundary(x[boundary], None, None, None, x[boundary], normal[boundary], spacing=0.0)
     cells, _ = lattice(x.min(axis=0), x.max(axis=0), dx)
-    cells = cells[cKDTree(x).query(cells, distance_upper_bound=dx)[0] < np.inf]
-    sub = inside_subcells(clip, cells, dx, None)
-    volume = np.bincount(cKDTree(x).query(sub)[1], minlength=len(x)) * (dx / SUBCELLS[d]) ** d
-    return np.maximum(volume, 0.5 * (dx / SUBCELLS[d]) ** d)
+    cells = cells[np.isfinite(tree.query(cells, distance_upper_bound=dx)[0])]
+    return measured_volumes(tree, len(x), inside_subcells(clip, cells, dx, None), dx)
 
 
 def from_points(x, dx=None, volumes=None, tags=None, material=None):
@@ -129,7 +126,7 @@ def from_points(x, dx=None, volumes=None, tags=None, material=None):
         raise ValueError("every particle of x looks like a boundary particle; is dx close to the cloud's spacing?")
     normal = _fitted_normals(x, rough, boundary, dx)
     if volumes is None:
-        volumes = _clipped_voronoi(x, boundary, normal, dx)
+        volumes = _clipped_voronoi(x, tree, boundary, normal, dx)
     names = np.full(n, "", dtype=object)
     if tags is None:
         names[boundary] = "surface"
