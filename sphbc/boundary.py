@@ -383,7 +383,7 @@ class LSQ2(Closure):
         d = faces.normal.shape[2]
         nb, kmax = len(st.boundary), max(int(counts.max(initial=0)), len(exponents(d, degree)))
         slot = np.arange(len(st.indices)) - np.repeat(st.indptr[:-1], counts)
-        s = np.zeros((nb, kmax, faces.normal.shape[2]))
+        s = np.zeros((nb, kmax, d))
         w = np.zeros((nb, kmax))
         s[st.row, slot] = st.offset / np.repeat(st.h, counts)[:, None]
         w[st.row, slot] = st.W
@@ -394,7 +394,7 @@ class LSQ2(Closure):
         q, r = np.linalg.qr(np.sqrt(w)[..., None] * phi)      # sqrt(W) phi = Q R: no normal equations
         C = np.zeros((nb, F, m))
         C[:, :, 0] = -faces.a * st.h[:, None]
-        C[:, :, 1:1 + faces.normal.shape[2]] = faces.normal
+        C[:, :, 1:1 + d] = faces.normal
         C *= faces.active[..., None]
         kkt = np.zeros((nb, m + F, m + F))           # the normal-equation system: its condition decides the rank
         kkt[:, :m, :m] = np.swapaxes(r, 1, 2) @ r

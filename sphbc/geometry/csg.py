@@ -10,7 +10,7 @@ from scipy.sparse.csgraph import connected_components
 
 from ..messages import plain
 from .extras import shapely, trimesh
-from .fill import assemble
+from .fill import assemble, spacing
 from .mesh import checked_with_tags, load_mesh, patches, sample_surface, triangle_tags
 from .polygon import Circle, Segment, particles_of_region, polygon_region
 
@@ -49,12 +49,11 @@ class Shape:
 
     def particles(self, dx, relax=False, material=None):
         """ParticleSet of the shape with spacing close to dx (:mod:`sphbc.geometry.fill`)."""
-        if not (np.isfinite(dx) and dx > 0):
-            raise ValueError(f"dx={plain(dx)} must be a positive finite spacing")
         leaves = self.leaves()
         if self.dim == 2:
             curves = [c for leaf in leaves for c in leaf.curves()]
             return particles_of_region(self.region(), curves, dx, relax=relax, material=material)
+        dx = spacing(dx)
         mesh = self.mesh()
         if mesh.is_empty or not len(mesh.faces):
             raise ValueError("the shape is empty; check the parts and the operations combining them")

@@ -53,6 +53,13 @@ class Boundary:
         return dist, side
 
 
+def spacing(dx):
+    """dx as a float, refused unless a positive finite number."""
+    if isinstance(dx, bool) or not isinstance(dx, (int, float, np.number)) or not (np.isfinite(dx) and dx > 0):
+        raise ValueError(f"dx={plain(dx)} must be a positive finite spacing")
+    return float(dx)
+
+
 def check_spacing(boundary, dx):
     """Refuse boundary particles closer than 0.4 dx: dx is larger than the thinnest feature there."""
     pairs = cKDTree(boundary.x).query_pairs(0.4 * dx, output_type="ndarray")

@@ -17,7 +17,7 @@ from scipy.spatial import cKDTree
 
 from ..messages import plain
 from .extras import meshio, shapely, trimesh
-from .fill import MARGIN, Boundary, assemble, check_spacing
+from .fill import MARGIN, Boundary, assemble, check_spacing, spacing
 from .polygon import Segment, particles_of_region
 
 SAMPLES_PER_DX = 4          # dense surface samples per dx and direction
@@ -398,8 +398,7 @@ def from_mesh(mesh, dx, tags=None, feature_angle=30.0, material=None, relax=Fals
     feature_angle : float
         Degrees; an edge where the normals of its triangles differ by more is sharp.
     """
-    if not (np.isfinite(dx) and dx > 0):
-        raise ValueError(f"dx={plain(dx)} must be a positive finite spacing")
+    dx = spacing(dx)
     if not (0 < feature_angle < 180):
         raise ValueError(f"feature_angle={plain(feature_angle)} must lie between 0 and 180 degrees")
     mesh = read_mesh(mesh)

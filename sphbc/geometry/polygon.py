@@ -11,7 +11,7 @@ import numpy as np
 
 from ..messages import plain
 from .extras import shapely
-from .fill import Boundary, assemble, check_spacing
+from .fill import Boundary, assemble, check_spacing, spacing
 
 SAMPLES_PER_DX = 8          # dense boundary samples per dx (distance and side of lattice sites)
 
@@ -177,8 +177,7 @@ def sample_region(region, curves, dx):
 
 def particles_of_region(region, curves, dx, relax=False, material=None):
     """ParticleSet of a 2D region bounded by ``curves`` (see :func:`sample_region`)."""
-    if not (np.isfinite(dx) and dx > 0):
-        raise ValueError(f"dx={plain(dx)} must be a positive finite spacing")
+    dx = spacing(dx)
     if region.is_empty or region.area <= 0:
         raise ValueError("the shape is empty; check the parts and the operations combining them")
     boundary = sample_region(region, curves, dx)
