@@ -1,7 +1,8 @@
 """From boundary particles to a particle set: lattice interior, clipped Voronoi volumes, checks.
 
-Every shape generator (polygon, CSG, surface mesh) places its boundary particles on the boundary and
-hands them here with dense samples of the boundary (points and outward normals). The interior is the
+Every shape generator (polygon, CSG, surface mesh) places its boundary particles on the boundary (with
+the tools here: equal segments along curves, a collector of particles and faces) and hands them here
+with dense samples of the boundary (points and outward normals). The interior is the
 lattice ``lower + dx * i`` clipped to the sites at least ``dx / 2`` inside (no slivers); a particle's
 volume is the part of the domain nearer to it than to any other particle (its Voronoi cell clipped
 to the domain), measured on sub-cells of the lattice near the boundary and exactly ``dx^d`` away from it.
@@ -51,6 +52,45 @@ class Boundary:
         side = np.full(len(points), np.nan)
         side[found] = np.einsum("nd,nd->n", points[found] - self.samples[near[found]], self.sample_normal[near[found]])
         return dist, side
+
+
+class Collector:
+    """Boundary particles with their faces, appended as a generator makes them."""
+
+    def __init__(self):
+        self.x, self.particle, self.tag, self.normal, self.count = [], [], [], [], 0
+
+    def add(self, points, faces):
+        """``faces`` is a list of (tag, normals (n, d)), each a face of all the n points."""
+        for tag, normal in faces:
+            self.particle.append(self.count + np.arange(len(points)))
+            self.tag += [tag] * len(points)
+            self.normal.append(normal)
+        self.x.append(points)
+        self.count += len(points)
+
+    def boundary(self, samples, sample_normal, spacing):
+        """The :class:`Boundary` of the particles added, with the given dense samples."""
+        return Boundary(np.concatenate(self.x), np.concatenate(self.particle), np.asarray(self.tag, dtype=object),
+                        np.concatenate(self.normal), samples, sample_normal, spacing)
+
+
+def along(poly, fractions):
+    """Points at the given fractions of the arc length of a polyline (n, d), and the segment of each."""
+    seg = np.linalg.norm(np.diff(poly, axis=0), axis=1)
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    s = np.asarray(fractions) * cum[-1]
+    edge = np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(seg) - 1)
+    w = ((s - cum[edge]) / seg[edge])[:, None]
+    return poly[edge] * (1 - w) + poly[edge + 1] * w, edge
+
+
+def equal_segments(poly, step, closed):
+    """The points of an integer number (>= 1, closed: >= 3) of equal arc-length segments close to ``step``
+    along a polyline, without its ends (they are corners; a closed one has none), and the segment of each."""
+    n = max(3 if closed else 1, int(round(np.sum(np.linalg.norm(np.diff(poly, axis=0), axis=1)) / step)))
+    fractions = np.arange(n + 1) / n
+    return along(poly, fractions[:-1] if closed else fractions[1:-1])
 
 
 def spacing(dx):
@@ -111,6 +151,7 @@ def assemble(boundary, dx, lower, upper, contains=None, relax=False, material=No
     With ``relax`` the interior particles are moved to a more uniform distribution first
     (:func:`sphbc.geometry.relax.relax_interior`), and every volume is then measured.
     """
+    check_spacing(boundary, dx)
     d = boundary.x.shape[1]
     sites, shape = lattice(lower, upper, dx)
     inside, dist = inside_sites(boundary, sites, shape, dx, contains)

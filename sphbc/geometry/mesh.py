@@ -17,7 +17,7 @@ from scipy.spatial import cKDTree
 
 from ..messages import plain
 from .extras import meshio, shapely, trimesh
-from .fill import MARGIN, Boundary, assemble, check_spacing, spacing
+from .fill import MARGIN, Collector, assemble, equal_segments, spacing
 from .polygon import Segment, particles_of_region
 
 SAMPLES_PER_DX = 4          # dense surface samples per dx and direction
@@ -69,26 +69,6 @@ def _snap(p, surfaces, iterations=50):
     return p
 
 
-class _Collector:
-    """Boundary particles with their faces, appended as they are made."""
-
-    def __init__(self):
-        self.x, self.particle, self.tag, self.normal, self.count = [], [], [], [], 0
-
-    def add(self, points, faces):
-        """``faces`` is a list of (tag, normals (n, 3)) shared by all the points."""
-        for tag, normal in faces:
-            self.particle.append(self.count + np.arange(len(points)))
-            self.tag += [tag] * len(points)
-            self.normal.append(normal)
-        self.x.append(points)
-        self.count += len(points)
-
-    def boundary(self, samples, sample_normal, spacing):
-        return Boundary(np.concatenate(self.x), np.concatenate(self.particle), np.asarray(self.tag, dtype=object),
-                        np.concatenate(self.normal), samples, sample_normal, spacing)
-
-
 def sample_surface(mesh, owner, surfaces, dx, lower, feature_angle=30.0):
     """Boundary particles and dense samples of a closed trimesh whose triangle t lies on surfaces[owner[t]]."""
     fn = mesh.face_normals
@@ -101,7 +81,7 @@ def sample_surface(mesh, owner, surfaces, dx, lower, feature_angle=30.0):
     def normal(o, p, tri):
         return sign[o] * np.asarray(surfaces[o].normal(p, fn[tri]), dtype=float).reshape(len(p), 3)
 
-    out = _Collector()
+    out = Collector()
     edge_samples, edge_normals = [], []        # sharp edges and corners, with pseudo-normals (sum of the faces')
     spacing = dx / SAMPLES_PER_DX
     chains, corners = _feature_chains(mesh, owner, feature_angle)
@@ -120,7 +100,7 @@ def sample_surface(mesh, owner, surfaces, dx, lower, feature_angle=30.0):
         poly = mesh.vertices[vertices]
         oa, ob = owner[tri_pairs[0, 0]], owner[tri_pairs[0, 1]]
         for step, particles in ((dx, True), (spacing / 2, False)):
-            p, edge = _along_chain(poly, step, closed)
+            p, edge = equal_segments(poly, step, closed)
             if not len(p):
                 continue
             p = _snap(p, [surfaces[oa], surfaces[ob]])
@@ -153,22 +133,7 @@ def sample_surface(mesh, owner, surfaces, dx, lower, feature_angle=30.0):
         dense = np.concatenate([dense[keep], edges])
         sample_normal = np.concatenate([sample_normal[keep],
                                         edge_normals / np.linalg.norm(edge_normals, axis=1, keepdims=True)])
-    boundary = out.boundary(dense, sample_normal, spacing)
-    check_spacing(boundary, dx)
-    return boundary
-
-
-def _along_chain(poly, step, closed):
-    """Points at equal arc length (an integer number of segments close to ``step``) along a polyline, without
-    its ends (they are corners), and the polyline segment of each."""
-    seg = np.linalg.norm(np.diff(poly, axis=0), axis=1)
-    cum = np.concatenate([[0.0], np.cumsum(seg)])
-    n = max(3 if closed else 1, int(round(cum[-1] / step)))
-    s = cum[-1] * np.arange(n + 1) / n
-    s = s[:-1] if closed else s[1:-1]
-    edge = np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(seg) - 1)
-    w = ((s - cum[edge]) / seg[edge])[:, None]
-    return poly[edge] * (1 - w) + poly[edge + 1] * w, edge
+    return out.boundary(dense, sample_normal, spacing)
 
 
 def _feature_chains(mesh, owner, feature_angle):

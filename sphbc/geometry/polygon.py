@@ -11,7 +11,7 @@ import numpy as np
 
 from ..messages import plain
 from .extras import shapely
-from .fill import Boundary, assemble, check_spacing, spacing
+from .fill import Collector, along, assemble, equal_segments, spacing
 
 SAMPLES_PER_DX = 8          # dense boundary samples per dx (distance and side of lattice sites)
 
@@ -105,30 +105,9 @@ def _walk(coords, start, stop, closed):
     return coords[(start + np.arange(count + 1)) % m]
 
 
-def _along(points, fractions):
-    """Points at the given fractions of the arc length of a polyline."""
-    length = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
-    s = fractions * length[-1]
-    return np.stack([np.interp(s, length, points[:, a]) for a in range(2)], axis=1), length[-1]
-
-
-def _oriented(curve, p, outward):
-    n = np.array(curve.normal(p), dtype=float)
-    return n if np.sum(n * outward) >= 0 else -n
-
-
 def sample_region(region, curves, dx):
     """Boundary particles and dense samples of a shapely (multi)polygon whose edges lie on ``curves``."""
-    xs, particle, tag, normal, samples, sample_normal = [], [], [], [], [], []
-    count = 0
-
-    def add(points, faces):
-        nonlocal count
-        for k, p in enumerate(points):
-            for t, n in faces(k):
-                particle.append(count + k), tag.append(t), normal.append(n)
-        xs.append(points)
-        count += len(points)
+    out, samples, sample_normal = Collector(), [], []
 
     for poly in shapely.get_parts(region):
         poly = shapely.geometry.polygon.orient(poly, 1.0)        # exterior counter-clockwise, holes clockwise
@@ -148,13 +127,11 @@ def sample_region(region, curves, dx):
                 run = (start + np.arange((stop - start) % len(coords) or len(coords))) % len(coords)
                 sign[start] = 1.0 if np.sum(curve.normal((coords[run] + nxt[run]) / 2) * outward[run]) >= 0 else -1.0
                 vertices = _walk(coords, start, stop, closed)
+                inner = curve.project(equal_segments(vertices, dx, closed)[0])
+                out.add(inner, [(curve.tag, sign[start] * curve.normal(inner))])
                 length = np.sum(np.linalg.norm(np.diff(vertices, axis=0), axis=1))
-                n = max(3 if closed else 1, int(round(length / dx)))
-                inner = curve.project(_along(vertices, np.arange(1, n + (1 if closed else 0)) / n)[0])
-                inner = inner[:n if closed else n - 1]
-                add(inner, lambda j, c=curve, s=sign[start], p=inner: [(c.tag, s * c.normal(p[j:j + 1])[0])])
-                nd = max(n, int(math.ceil(length / dx * SAMPLES_PER_DX)))
-                dense = curve.project(_along(vertices, np.arange(nd + 1) / nd)[0])
+                nd = max(3, int(math.ceil(length / dx * SAMPLES_PER_DX)))
+                dense = curve.project(along(vertices, np.arange(nd + 1) / nd)[0])
                 samples.append(dense)
                 sample_normal.append(sign[start] * np.asarray(curve.normal(dense)))
             if closed:
@@ -168,11 +145,8 @@ def sample_region(region, curves, dx):
                 faces = [(before.tag, sign[prev_start] * before.normal(p)[0]), (after.tag, sign[c] * after.normal(p)[0])]
                 if faces[0][0] == faces[1][0] and np.abs(faces[0][1] - faces[1][1]).max() < 1e-9:
                     faces = faces[:1]
-                add(p, lambda j, f=faces: f)
-    boundary = Boundary(np.concatenate(xs), np.asarray(particle), np.asarray(tag, dtype=object),
-                        np.asarray(normal), np.concatenate(samples), np.concatenate(sample_normal), dx / SAMPLES_PER_DX)
-    check_spacing(boundary, dx)
-    return boundary
+                out.add(p, [(t, n[None]) for t, n in faces])
+    return out.boundary(np.concatenate(samples), np.concatenate(sample_normal), dx / SAMPLES_PER_DX)
 
 
 def particles_of_region(region, curves, dx, relax=False, material=None):
