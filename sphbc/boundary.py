@@ -63,11 +63,18 @@ class BoundaryCondition(abc.ABC):
     a condition whose coefficients are constant sets them False, which allows the exponential integrator
     and steady solves and lets implicit schemes keep one factorisation. ``closure`` overrides the
     problem's closure.
+
+    A condition whose coefficients depend on the temperature sets ``nonlinear = True``; its
+    ``coefficients`` then take the boundary temperatures as a last argument ``T`` and return the
+    coefficients there (any form whose :math:`\alpha(T) T + \beta(T) n\cdot\nabla T = \gamma(T)`
+    is the condition, e.g. the secant form of :class:`Radiation`). The problem is then solved by
+    Newton's method, which linearises the condition at each iterate.
     """
 
     name = None
     time_dependent = True
     time_dependent_data = True
+    nonlinear = False
 
     def __init__(self, closure=None):
         self.closure = closure
@@ -141,6 +148,49 @@ class Robin(DataCondition):
         if (h < 0).any():
             raise ValueError(f"Robin h must be >= 0; got {plain(h.min())} at t={plain(t)}")
         return h, conductivity, h * field(self.T_inf, x, t, index, "T_inf")
+
+
+STEFAN_BOLTZMANN = 5.670374419e-8     # W m^-2 K^-4 (CODATA 2018, exact in the 2019 SI)
+
+
+@register("boundary_condition")
+class Radiation(DataCondition):
+    r"""Convection and grey-body radiation:
+    :math:`-k\,\partial_n T = h (T - T_\infty) + \varepsilon\sigma (T^4 - T_{env}^4)`.
+
+    Temperatures are absolute (kelvin with the default ``sigma``); ``T_inf`` defaults to ``T_env``. The
+    coefficients at T are the secant form :math:`\alpha = h + \varepsilon\sigma T^3`,
+    :math:`\beta = k`, :math:`\gamma = h T_\infty + \varepsilon\sigma T_{env}^4`; Newton's method
+    linearises it at each iterate. A negative ``T_env`` or a temperature that becomes negative raises
+    ValueError.
+    """
+
+    name = "radiation"
+    nonlinear = True
+
+    def __init__(self, emissivity, T_env, sigma=STEFAN_BOLTZMANN, h=0.0, T_inf=None, closure=None):
+        super().__init__(closure)
+        self.emissivity = _check_data(emissivity, "emissivity", minimum=0.0)
+        if not callable(emissivity) and (np.asarray(emissivity) > 1).any():
+            raise ValueError(f"emissivity must lie in [0, 1]; got max {plain(np.max(emissivity))}")
+        self.T_env = _check_data(T_env, "T_env", minimum=0.0)
+        self.sigma = _check_data(sigma, "sigma", minimum=0.0)
+        self.h = _check_data(h, "h", minimum=0.0)
+        self.T_inf = self.T_env if T_inf is None else _check_data(T_inf, "T_inf")
+        self.time_dependent = any(callable(v) for v in (emissivity, sigma, h))
+
+    def coefficients(self, x, t, conductivity, index, T):
+        T = np.asarray(T, dtype=float)
+        if not (T >= 0).all():
+            i = int(index[np.argmin(T)])
+            raise ValueError(f"radiation needs absolute temperatures (kelvin), but T = {plain(T.min())} at boundary "
+                             f"particle {i} at t = {plain(t)}; give temperatures in K, or take a smaller step")
+        data = {name: field(getattr(self, name), x, t, index, name) for name in ("emissivity", "T_env", "sigma", "h")}
+        if (data["T_env"] < 0).any() or (data["emissivity"] > 1).any() or (data["emissivity"] < 0).any():
+            raise ValueError(f"radiation at t = {plain(t)}: T_env must be >= 0 and emissivity in [0, 1]")
+        radiative = data["emissivity"] * data["sigma"]
+        return (data["h"] + radiative * T**3, conductivity,
+                data["h"] * field(self.T_inf, x, t, index, "T_inf") + radiative * data["T_env"] ** 4)
 
 
 @dataclass

@@ -5,6 +5,7 @@ CSR operator (``assemble``); both run the same row code in ``_core._sums``. Rows
 of the particles (``rows``), so a local particle set plus read-only halo particles works as is.
 """
 import abc
+import dataclasses
 import warnings
 from dataclasses import dataclass
 
@@ -120,10 +121,29 @@ class Laplacian(abc.ABC):
     """
 
     name = None
+    product_rule = False     # the weights are k_i (Laplacian) + grad k . (gradient), neither depending on k
 
     @abc.abstractmethod
     def assemble(self, pairs):
         """Sparse operator of shape (n_rows, N)."""
+
+    def split(self, pairs):
+        r"""(Lap, [Grad_x, Grad_y, ...]) of an operator with the product rule,
+        :math:`\nabla\cdot(k\nabla T)_i = k_i (Lap\,T)_i + (Grad\,k)_i\cdot(Grad\,T)_i`: Lap is the
+        operator with k = 1 and Grad_c follows from k = 1 + (x_c - min x_c)/l, whose gradient is e_c / l."""
+        if not self.product_rule:
+            raise ValueError(f"a conductivity that depends on the temperature needs a Laplacian of the form "
+                             f"k lap T + grad k . grad T (consistent, consistent4, fatehi_manzari); {self.name!r} "
+                             f"is not")
+        lap = self.assemble(dataclasses.replace(pairs, conductivity=np.ones(len(pairs.x))))
+        grads = []
+        for c in range(pairs.x.shape[1]):
+            coordinate = pairs.x[:, c]
+            extent = float(np.ptp(coordinate)) or 1.0
+            k = 1.0 + (coordinate - coordinate.min()) / extent
+            grads.append(extent * (self.assemble(dataclasses.replace(pairs, conductivity=k))
+                                   - sparse.diags_array(k[pairs.rows]) @ lap))
+        return lap, grads
 
     def apply(self, pairs, T):
         """Operator applied to the field T (N,), shape (n_rows,)."""
@@ -192,6 +212,7 @@ class Consistent(CompiledLaplacian):
     """
 
     name = "consistent"
+    product_rule = True
     _c_type = _sums.Consistent
 
 
@@ -212,6 +233,7 @@ class FatehiManzari(CompiledLaplacian):
     """
 
     name = "fatehi_manzari"
+    product_rule = True
     _c_type = _sums.FatehiManzari
 
 
@@ -235,6 +257,7 @@ class Consistent4(Laplacian):
     """
 
     name = "consistent4"
+    product_rule = True
     degree = 4
     rows_per_block = 2048
 
@@ -250,39 +273,84 @@ class Consistent4(Laplacian):
                                 shape=pairs.shape)
 
     def _block(self, pairs, r0, r1):
-        """(row, column, weight) of the rows r0..r1: each row's own particle in slot 0, its neighbours after."""
-        x, d = pairs.x, pairs.x.shape[1]
-        start, stop = pairs.indptr[r0], pairs.indptr[r1]
-        counts = np.diff(pairs.indptr[r0:r1 + 1])
-        nr = r1 - r0
-        J = np.full((nr, int(counts.max(initial=0)) + 1), -1, dtype=np.int64)
-        J[:, 0] = pairs.rows[r0:r1]
-        J[np.repeat(np.arange(nr), counts), np.arange(stop - start) - np.repeat(pairs.indptr[r0:r1] - start, counts)
-          + 1] = pairs.indices[start:stop]
-        valid = J >= 0
-        Jv = np.where(valid, J, 0)
-        R = pairs.radius_scale * pairs.h[J[:, 0]]
-        s = (x[Jv] - x[J[:, 0]][:, None, :]) / R[:, None, None]
-        q = np.linalg.norm(s, axis=-1)
-        phi = np.where(valid & (q < 1), (1 - q) ** 4 * (1 + 4 * q), 0.0)
-        P = monomials(s, self.degree)
-        m = P.shape[-1]
-        rhs = np.zeros((nr, m, d + 1))
-        rhs[:, :, 0] = laplacian_of_monomials(d, self.degree)
-        rhs[:, 1:d + 1, 1:] = np.eye(d)                                  # gradient: the linear monomials
-        M = np.einsum("rk,rki,rkj->rij", phi, P, P)
-        singular = np.linalg.cond(M) > 1e12
-        if singular.any():
-            i = int(J[np.argmax(singular), 0])
-            raise ValueError(f"consistent4 Laplacian: the degree-4 fit of particle {i} at {x[i].tolist()} is "
-                             f"singular ({int(valid[np.argmax(singular)].sum())} particles in its support); "
+        """(row, column, weight) of the rows r0..r1."""
+        J, valid, lap, grad, cond = derivative_weights(pairs, r0, r1, self.degree)
+        if not (cond < 1e12).all():
+            bad = int(np.argmax(~(cond < 1e12)))
+            i = int(J[bad, 0])
+            raise ValueError(f"consistent4 Laplacian: the degree-4 fit of particle {i} at {pairs.x[i].tolist()} is "
+                             f"singular ({int(valid[bad].sum())} particles in its support); "
                              f"increase hdx (order 4 needs about 2x the neighbours of order 2)")
-        W = phi[..., None] * np.einsum("rkm,rmc->rkc", P, np.linalg.solve(M, rhs))
-        lap, grad = W[..., 0] / R[:, None] ** 2, W[..., 1:] / R[:, None, None]
         k = pairs.conductivity
-        grad_k = np.einsum("rkc,rk->rc", grad, np.where(valid, k[Jv], 0.0))
+        grad_k = np.einsum("rkc,rk->rc", grad, np.where(valid, k[np.where(valid, J, 0)], 0.0))
         w = k[J[:, 0]][:, None] * lap + np.einsum("rc,rkc->rk", grad_k, grad)
         return np.nonzero(valid)[0], J[valid], w[valid]
+
+
+def derivative_weights(pairs, r0, r1, degree):
+    r"""Weights of the Laplacian and the gradient at the rows r0..r1 of ``pairs`` from a weighted
+    least-squares polynomial of total ``degree`` through each row's particle and its neighbours.
+
+    With :math:`R` = radius_scale h_i, :math:`s_j = (x_j - x_i)/R`, the monomials :math:`P_j` and the
+    Wendland weight :math:`\phi_j = (1 - |s_j|)^4 (1 + 4|s_j|)`, the derivative weights are
+    :math:`\phi_j P_j\cdot(P^T\Phi P)^{-1} b`, b the derivative of each monomial at 0 (METHOD.md
+    section 9): exact for every polynomial of that degree, on truncated and disordered supports.
+
+    Returns (J (nr, k) particle of each slot, the row's own in slot 0, -1 unused; valid (nr, k);
+    laplacian (nr, k); gradient (nr, k, d); condition of each row's fit (nr,)).
+    """
+    x, d = pairs.x, pairs.x.shape[1]
+    start, stop = pairs.indptr[r0], pairs.indptr[r1]
+    counts = np.diff(pairs.indptr[r0:r1 + 1])
+    nr = r1 - r0
+    J = np.full((nr, int(counts.max(initial=0)) + 1), -1, dtype=np.int64)
+    J[:, 0] = pairs.rows[r0:r1]
+    J[np.repeat(np.arange(nr), counts), np.arange(stop - start) - np.repeat(pairs.indptr[r0:r1] - start, counts)
+      + 1] = pairs.indices[start:stop]
+    valid = J >= 0
+    Jv = np.where(valid, J, 0)
+    R = pairs.radius_scale * pairs.h[J[:, 0]]
+    s = (x[Jv] - x[J[:, 0]][:, None, :]) / R[:, None, None]
+    q = np.linalg.norm(s, axis=-1)
+    phi = np.where(valid & (q < 1), (1 - q) ** 4 * (1 + 4 * q), 0.0)
+    P = monomials(s, degree)
+    m = P.shape[-1]
+    rhs = np.zeros((nr, m, d + 1))
+    rhs[:, :, 0] = laplacian_of_monomials(d, degree)
+    rhs[:, 1:d + 1, 1:] = np.eye(d)                                  # gradient: the linear monomials
+    M = np.einsum("rk,rki,rkj->rij", phi, P, P)
+    cond = np.linalg.cond(M) if nr else np.zeros(0)
+    singular = ~(cond < 1e12)
+    M[singular] = np.eye(m)
+    W = phi[..., None] * np.einsum("rkm,rmc->rkc", P, np.linalg.solve(M, rhs))
+    return J, valid, W[..., 0] / R[:, None] ** 2, W[..., 1:] / R[:, None, None], cond
+
+
+def gradient(x, h, kernel, rows, degree=2, n_threads=None, factors=(1.0, 1.5, 2.0)):
+    r"""Sparse gradient operators :math:`\nabla T_i \approx \sum_j G^c_{ij} T_j` (one (len(rows), N) CSR per
+    axis c) from the least-squares polynomial of ``degree`` of :func:`derivative_weights` over every
+    particle within the kernel support (boundary particles included): exact for polynomials of that
+    degree, at walls and corners too. A row whose fit is rank-deficient gets a support 1.5, then 2
+    times wider; ValueError if that is not enough.
+    """
+    rows = np.asarray(rows, dtype=np.int64)
+    d = x.shape[1]
+    parts, todo = [], np.arange(len(rows))
+    for factor in factors:
+        pr = pairs(x, np.ones(len(x)), factor * np.asarray(h, float), kernel, rows=rows[todo], n_threads=n_threads)
+        J, valid, _, grad, cond = derivative_weights(pr, 0, len(todo), degree)
+        ok = cond < 1e12
+        slot_row = np.nonzero(valid & ok[:, None])
+        parts.append((todo[slot_row[0]], J[slot_row], grad[slot_row]))
+        todo = todo[~ok]
+        if not todo.size:
+            break
+    else:
+        i = int(rows[todo[0]])
+        raise ValueError(f"gradient: the degree-{degree} fit of particle {i} at {x[i].tolist()} is singular even with "
+                         f"a {factors[-1]}x wider support; increase hdx or check the layout")
+    r, c, w = (np.concatenate(part) for part in zip(*parts))
+    return [sparse.csr_array((w[:, a], (r, c)), shape=(len(rows), len(x))) for a in range(d)]
 
 
 def laplacian(ps, T, kind="consistent", kernel="cubic_spline", hdx=1.2, conductivity=None, n_threads=None):

@@ -23,9 +23,12 @@ class ParticleSet:
         two faces that share its normal. Interior rows are ignored.
     dx : float, optional
         Mean particle spacing; default the median volume to the power 1/d.
-    faces : tuple (particle, tag, normal), optional
+    faces : tuple (particle, tag, normal) or (particle, tag, normal, area), optional
         Face table of the boundary particles, one row per (particle, face); generators use it to give
-        corner and edge particles the normal of each face. Overrides ``tags``.
+        corner and edge particles the normal of each face, and the share of the face's area (length in
+        2D, 1 in 1D) each row stands for. Overrides ``tags``. Without areas each row gets
+        :math:`2 V_b / dx` (exact on lattices, where a boundary particle's cell is half as deep as an
+        interior one's; an estimate elsewhere).
     material : str or (N,) array of str, optional
         Material of each particle (default ``"body"``).
     """
@@ -48,7 +51,7 @@ class ParticleSet:
         if not (np.isfinite(dx) and dx > 0):
             raise ValueError(f"dx={plain(dx)} must be a positive finite spacing")
         self.x, self.volume, self.is_boundary, self.dx = x, vol, mask, float(dx)
-        self.face_particle, self.face_tag, self.face_normal = (
+        self.face_particle, self.face_tag, self.face_normal, self.face_area = (
             self._faces_from_arrays(normals, tags) if faces is None else self._check_faces(*faces))
         self.normal = np.zeros((n, d))
         np.add.at(self.normal, self.face_particle, self.face_normal)
@@ -70,7 +73,7 @@ class ParticleSet:
     def _faces_from_arrays(self, normals, tags):
         mask, (n, d) = self.is_boundary, self.x.shape
         if not mask.any():
-            return np.zeros(0, int), np.zeros(0, dtype=object), np.zeros((0, d))
+            return np.zeros(0, int), np.zeros(0, dtype=object), np.zeros((0, d)), np.zeros(0)
         if normals is None or tags is None:
             raise ValueError("boundary particles need `normals` (N, d) and `tags` (N,) strings")
         nrm = np.asarray(normals, dtype=float)
@@ -91,7 +94,7 @@ class ParticleSet:
                 particle.append(i), tag.append(name), normal.append(nrm[i] / length)
         return self._check_faces(particle, tag, normal)
 
-    def _check_faces(self, particle, tag, normal):
+    def _check_faces(self, particle, tag, normal, area=None):
         particle = np.asarray(particle, dtype=int)
         normal = np.asarray(normal, dtype=float).reshape(len(particle), self.dim)
         if len(particle) and not self.is_boundary[particle].all():
@@ -102,7 +105,12 @@ class ParticleSet:
         length = np.linalg.norm(normal, axis=1, keepdims=True)
         if length.size and not (np.isfinite(length).all() and length.min() > 1e-12):
             raise ValueError("face normals must be finite and non-zero")
-        return particle, np.asarray(tag, dtype=object), normal / np.maximum(length, 1e-300)
+        if area is None:
+            area = 2 * self.volume[particle] / self.dx if self.dim > 1 else np.ones(len(particle))
+        area = np.asarray(area, dtype=float)
+        if area.shape != particle.shape or not (np.isfinite(area).all() and (area > 0).all()):
+            raise ValueError(f"face areas must be positive finite numbers, one per face row ({len(particle)})")
+        return particle, np.asarray(tag, dtype=object), normal / np.maximum(length, 1e-300), area
 
     def _check_distinct(self):
         indptr, indices = find_neighbours(self.x, 1e-9 * self.dx)
@@ -135,6 +143,11 @@ class ParticleSet:
         """Sorted boundary tags present in the set."""
         return tuple(sorted(set(self.face_tag)))
 
+    @property
+    def faces(self):
+        """The face table (particle, tag, normal, area), as ``ParticleSet(faces=...)`` takes it."""
+        return self.face_particle, self.face_tag, self.face_normal, self.face_area
+
     def faces_of(self, i):
         """(tags, normals) of the faces boundary particle i lies on."""
         rows = np.flatnonzero(self.face_particle == i)
@@ -149,7 +162,7 @@ class ParticleSet:
         inner = ~self.is_boundary
         x[inner] += rng.uniform(-eps, eps, size=(inner.sum(), self.dim)) * self.dx
         return ParticleSet(x, self.volume, self.is_boundary, dx=self.dx,
-                           faces=(self.face_particle, self.face_tag, self.face_normal), material=self.material)
+                           faces=self.faces, material=self.material)
 
     def __repr__(self):
         return (f"ParticleSet(n={self.n}, dim={self.dim}, boundary={int(self.is_boundary.sum())}, "

@@ -6,11 +6,12 @@ import warnings
 import numpy as np
 
 from .boundary import BoundaryCondition
+from .materials import Property
 from .messages import plain
 from .parallel import resolve_threads
 from .particles import ParticleSet
 from .registry import get
-from .system import LinearSystem
+from .system import LinearSystem, NonlinearSystem
 
 
 def _per_particle(value, n, name, positive=True):
@@ -38,9 +39,14 @@ class HeatProblem:
     Parameters
     ----------
     particles : ParticleSet
-    conductivity, density, heat_capacity : float or (N,) array, > 0
+    conductivity, density, heat_capacity : float, (N,) array or callable of (x), (x, t) or (x, t, T), > 0
+        Told apart by the number of parameters (:class:`sphbc.materials.Property`). Properties of t are
+        honoured at every time (the operator is rebuilt); properties of T make the problem nonlinear:
+        implicit steps and steady solves then use Newton's method. The attributes ``conductivity``,
+        ``density`` and ``heat_capacity`` hold the values at t = 0 and the initial temperature;
+        ``properties`` the :class:`~sphbc.materials.Property` objects.
     initial : float, (N,) array or callable(x) -> (N,)
-    source : None, float or callable(x, t), volumetric heat source Q
+    source : None, float, (N,) array or callable of (x), (x, t) or (x, t, T), volumetric heat source Q
     boundary : dict tag -> BoundaryCondition
         Every boundary tag of the particle set must be covered.
     kernel, laplacian, closure : plug-in names, classes or instances; by default those of ``order``
@@ -61,9 +67,13 @@ class HeatProblem:
             raise ValueError(f"particles must be a sphbc.ParticleSet; got {type(particles).__name__}")
         ps = self.particles = particles
         n = ps.n
-        self.conductivity = _per_particle(conductivity, n, "conductivity")
-        self.density = _per_particle(density, n, "density")
-        self.heat_capacity = _per_particle(heat_capacity, n, "heat_capacity")
+        self.initial = initial(ps.x) if callable(initial) else initial
+        self.initial = _per_particle(self.initial, n, "initial", positive=False)
+        self.properties = {name: Property(value, ps.x, name) for name, value in
+                           (("conductivity", conductivity), ("density", density), ("heat_capacity", heat_capacity))}
+        self.conductivity, self.density, self.heat_capacity = (prop(0.0, self.initial)
+                                                               for prop in self.properties.values())
+        self.source = None if source is None else Property(source, ps.x, "source", positive=False)
         if order not in ORDERS:
             raise ValueError(f"order={plain(order)} is not available; use 2 or 4")
         self.order = order
@@ -79,11 +89,6 @@ class HeatProblem:
         self.linear_solver = get("linear_solver", linear_solver, dim=ps.dim)
         self.closure = closure
         self.n_threads = resolve_threads(n_threads)
-        self.initial = initial(ps.x) if callable(initial) else initial
-        self.initial = _per_particle(self.initial, n, "initial", positive=False)
-        if source is not None and not callable(source):
-            source = float(_per_particle(source, 1, "source", positive=False)[0])
-        self.source = source
         self.boundary = self._check_boundary(boundary or {})
         if not (~ps.is_boundary).any():
             raise ValueError("the particle set has no interior particles")
@@ -109,6 +114,25 @@ class HeatProblem:
         return dict(boundary)
 
     @property
+    def nonlinear(self):
+        """True if a property, the source or a condition depends on the temperature."""
+        return (any(p.temperature_dependent for p in self._varying()) or
+                any(bc.nonlinear for bc in self.boundary.values()))
+
+    @property
+    def time_dependent_properties(self):
+        """True if conductivity, density or heat capacity change in time (the operator is then rebuilt)."""
+        return any(p.time_dependent for p in self.properties.values())
+
+    def _varying(self):
+        return list(self.properties.values()) + ([self.source] if self.source is not None else [])
+
+    def heat_capacity_per_volume(self, t=0.0, T=None):
+        """rho c (N,) at time t and temperatures T (default: the initial ones)."""
+        T = self.initial if T is None else T
+        return self.properties["density"](t, T) * self.properties["heat_capacity"](t, T)
+
+    @property
     def smoothing_length(self):
         """Smoothing length of each particle, hdx * dx (not the heat-transfer coefficient of a Robin face)."""
         return np.full(self.particles.n, self.hdx * self.particles.dx)
@@ -119,9 +143,10 @@ class HeatProblem:
         return self.conductivity / (self.density * self.heat_capacity)
 
     def system(self):
-        """The :class:`LinearSystem` of the interior unknowns (built once)."""
+        """The :class:`LinearSystem` (:class:`NonlinearSystem` if :attr:`nonlinear`) of the interior
+        unknowns, built once."""
         if self._system is None:
-            self._system = LinearSystem(self)
+            self._system = (NonlinearSystem if self.nonlinear else LinearSystem)(self)
         return self._system
 
 

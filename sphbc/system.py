@@ -4,6 +4,7 @@ With the closures :math:`T = P T_{int} + p(t)` the interior temperatures obey th
 :math:`dT_{int}/dt = K T_{int} + f(t)`, :math:`K = D^{-1} L P`, :math:`f = D^{-1} (L p(t) + Q)`,
 :math:`D = \rho c`, L the interior rows of the operator for :math:`\nabla\cdot(k\nabla T)`.
 """
+import dataclasses
 import time
 
 import numpy as np
@@ -15,7 +16,11 @@ from .registry import get
 
 
 class LinearSystem:
-    """dT_int/dt = K(t) T_int + f(t) for a :class:`HeatProblem`, and T = P(t) T_int + p(t)."""
+    """dT_int/dt = K(t) T_int + f(t) for a :class:`HeatProblem`, and T = P(t) T_int + p(t).
+
+    Properties of (x, t) are honoured at every time: L(t), the closures and K(t) are rebuilt there."""
+
+    nonlinear = False
 
     def __init__(self, problem):
         self.problem = pb = problem
@@ -26,24 +31,37 @@ class LinearSystem:
         start = time.perf_counter()
         pairs = operators.pairs(ps.x, ps.volume, pb.smoothing_length, pb.kernel, rows=self.interior,
                                 conductivity=pb.conductivity, n_threads=pb.n_threads)
-        rho_c = (pb.density * pb.heat_capacity)[self.interior]
-        self.L = sparse.diags_array(1.0 / rho_c) @ pb.laplacian.assemble(pairs)
+        self._setup(pairs)
         self._build = StencilBuilder(ps.x, ps.volume, ~ps.is_boundary, pb.smoothing_length, pb.kernel, pb.n_threads)
         self._faces_setup()
-        self.time_dependent_matrix = any(bc.time_dependent for bc in pb.boundary.values())
+        self.time_dependent_matrix = (pb.time_dependent_properties
+                                      or any(bc.time_dependent for bc in pb.boundary.values()))
         self.time_dependent_offsets = (self.time_dependent_matrix
                                        or any(bc.time_dependent_data for bc in pb.boundary.values()))
-        self.time_dependent_forcing = callable(pb.source) or self.time_dependent_offsets
+        self.time_dependent_forcing = (pb.source is not None and pb.source.time_dependent) or self.time_dependent_offsets
         self._cache = {}
         self._constant = {}           # offsets and forcing, where they do not change in time
         self.matrix(0.0)
         self.setup_seconds = time.perf_counter() - start
 
+    def _setup(self, pairs):
+        self._pairs = pairs if self.problem.time_dependent_properties else None     # kept to rebuild L(t)
+        self.L = self._divided(self.problem.laplacian.assemble(pairs), 0.0)
+
+    def _divided(self, operator, t, T=None):
+        """diag(1 / rho c) of the interior rows times ``operator``."""
+        return sparse.diags_array(1.0 / self.problem.heat_capacity_per_volume(t, T)[self.interior]) @ operator
+
+    def conduction(self, t, T=None):
+        """The interior rows of div(k grad .) (not divided by rho c) with k at time t and temperatures T."""
+        k = self.problem.properties["conductivity"](t, self.problem.initial if T is None else T)
+        return self.problem.laplacian.assemble(dataclasses.replace(self._pairs, conductivity=k))
+
     def _faces_setup(self):
         """Group the face table by condition, and the flux particles by the closure that closes them."""
         ps, pb = self.problem.particles, self.problem
         self.tag_faces = {tag: np.flatnonzero(ps.face_tag == tag) for tag in ps.tag_names}
-        dirichlet_face = self.condition_coefficients(0.0)[1] == 0
+        dirichlet_face = self.condition_coefficients(0.0, pb.initial)[1] == 0
         self.dirichlet = np.unique(ps.face_particle[dirichlet_face])
         self.flux_faces = np.flatnonzero(~np.isin(ps.face_particle, self.dirichlet))
         self.flux = np.unique(ps.face_particle[self.flux_faces])
@@ -90,32 +108,56 @@ class LinearSystem:
                 raise ValueError(f"closure {name!r} needs planar walls, but face {tag!r} is curved; "
                                  f"use esmaili, mls1d or lsq2 there")
 
-    def condition_coefficients(self, t):
-        """(alpha, beta, gamma) of every row of the face table at time t: alpha T + beta dT/dn = gamma."""
+    def condition_coefficients(self, t, T=None):
+        """(alpha, beta, gamma) of every row of the face table at time t and temperatures T (N,):
+        alpha T + beta dT/dn = gamma (a nonlinear condition's coefficients at T)."""
         ps, pb = self.problem.particles, self.problem
+        T = pb.initial if T is None else T
+        conductivity = pb.properties["conductivity"](t, T)
         alpha = np.empty(len(ps.face_particle))
         beta, gamma = np.empty_like(alpha), np.empty_like(alpha)
         for tag, faces in self.tag_faces.items():
             idx = ps.face_particle[faces]
-            coefs = pb.boundary[tag].coefficients(ps.x[idx], t, pb.conductivity[idx], idx)
+            bc = pb.boundary[tag]
+            extra = (T[idx],) if bc.nonlinear else ()
+            coefs = bc.coefficients(ps.x[idx], t, conductivity[idx], idx, *extra)
             alpha[faces], beta[faces], gamma[faces] = (np.broadcast_to(np.asarray(c, float), (len(faces),))
                                                        for c in coefs)
         return alpha, beta, gamma
 
-    def _face_coefficients(self, t):
-        """(a, g) of every flux face at time t (n.grad T = a T + g), and the Dirichlet particles' values."""
+    def _face_coefficients(self, t, T=None):
+        """(a, g) of every flux face at time t (n.grad T = a T + g), and the Dirichlet particles' values.
+
+        With temperatures T (N,) the conditions are linearised there (Newton): n.grad T = phi(T_b) with
+        phi = (gamma - alpha T_b) / beta, a = phi'(T_b) by central differences, g = phi(T_b) - a T_b.
+        """
         ps = self.problem.particles
-        alpha, beta, gamma = self.condition_coefficients(t)
+        alpha, beta, gamma = self.condition_coefficients(t, T)
         flux = self.flux_faces
         if (beta[flux] == 0).any():
             raise ValueError("a boundary condition switched between Dirichlet and flux form in time")
+        if T is not None:
+            Tb = T[ps.face_particle[flux]]
+            step = 1e-6 * (np.abs(Tb) + 1.0)
+            phi = {}
+            for sign in (1.0, -1.0):
+                shifted = T.copy()
+                shifted[ps.face_particle[flux]] += sign * step          # a particle's faces share its step
+                al, be, ga = self.condition_coefficients(t, shifted)
+                phi[sign] = (ga[flux] - al[flux] * (Tb + sign * step)) / be[flux]
+            a = (phi[1.0] - phi[-1.0]) / (2 * step)
+            return a, (gamma[flux] - alpha[flux] * Tb) / beta[flux] - a * Tb, self._dirichlet_values(alpha, beta, gamma)
+        return -alpha[flux] / beta[flux], gamma[flux] / beta[flux], self._dirichlet_values(alpha, beta, gamma)
+
+    def _dirichlet_values(self, alpha, beta, gamma):
+        """The Dirichlet particles' values: the mean over their Dirichlet faces."""
+        ps = self.problem.particles
         dirichlet_value = np.zeros(ps.n)
         count = np.zeros(ps.n)
         dface = np.flatnonzero(np.isin(ps.face_particle, self.dirichlet) & (beta == 0))
         np.add.at(dirichlet_value, ps.face_particle[dface], gamma[dface] / alpha[dface])
         np.add.at(count, ps.face_particle[dface], 1)
-        return -alpha[flux] / beta[flux], gamma[flux] / beta[flux], dirichlet_value[self.dirichlet] / \
-            count[self.dirichlet]
+        return dirichlet_value[self.dirichlet] / count[self.dirichlet]
 
     def _slots(self, values, rows):
         out = np.zeros((len(rows), max(self.n_slots, 1)))
@@ -124,10 +166,11 @@ class LinearSystem:
         out[local[keep], self.flux_col[keep]] = values[keep]
         return out
 
-    def closure_rows(self, t):
-        """(P (N, n_int) sparse, G (n_flux, F)) at time t: T = P T_int + p(t), p_flux = sum_f G_f g_f."""
+    def closure_rows(self, t, a=None):
+        """(P (N, n_int) sparse, G (n_flux, F)) at time t: T = P T_int + p(t), p_flux = sum_f G_f g_f; ``a``
+        the flux faces' a, by default the conditions' at t."""
         ps = self.problem.particles
-        a, _, _ = self._face_coefficients(t)
+        a = self._face_coefficients(t)[0] if a is None else a
         d = ps.dim
         normal_all = ps.face_normal[self.flux_faces]
         column = np.full(ps.n, -1)
@@ -151,12 +194,14 @@ class LinearSystem:
         return P, G
 
     def _at(self, t):
+        """(P, G, K, L) at time t, rebuilt where they change in time."""
         key = t if self.time_dependent_matrix else None
         if key not in self._cache:
             if self.time_dependent_matrix:
                 self._cache.clear()
             P, G = self.closure_rows(t)
-            self._cache[key] = (P, G, (self.L @ P).tocsr())
+            L = self._divided(self.conduction(t), t) if self.problem.time_dependent_properties else self.L
+            self._cache[key] = (P, G, (L @ P).tocsr(), L)
         return self._cache[key]
 
     def _once(self, name, varies, compute, t):
@@ -173,11 +218,14 @@ class LinearSystem:
         return self._once("offsets", self.time_dependent_offsets, self._offsets, t)
 
     def _offsets(self, t):
-        G = self._at(t)[1]
         _, g, dvalue = self._face_coefficients(t)
+        return self.boundary_offsets(self._at(t)[1], g, dvalue)
+
+    def boundary_offsets(self, G, g, dirichlet_value):
+        """p (N,): G g on the flux particles, the values on the Dirichlet ones, 0 inside."""
         p = np.zeros(self.n)
         p[self.flux] = (G * self._slots(g, np.arange(len(self.flux)))).sum(axis=1)
-        p[self.dirichlet] = dvalue
+        p[self.dirichlet] = dirichlet_value
         return p
 
     def matrix(self, t):
@@ -190,12 +238,9 @@ class LinearSystem:
 
     def _forcing(self, t):
         pb = self.problem
-        f = self.L @ self.offsets(t)
+        f = self._at(t)[3] @ self.offsets(t)
         if pb.source is not None:
-            x = pb.particles.x[self.interior]
-            Q = pb.source(x, t) if callable(pb.source) else pb.source
-            rho_c = (pb.density * pb.heat_capacity)[self.interior]
-            f = f + np.broadcast_to(np.asarray(Q, float), f.shape) / rho_c
+            f = f + (pb.source(t) / pb.heat_capacity_per_volume(t))[self.interior]
         return f
 
     def rhs(self, t, y):
@@ -213,3 +258,124 @@ def _closure_name(spec):
     return spec if isinstance(spec, str) else getattr(spec, "name", repr(spec))
 
 
+
+
+class NonlinearSystem(LinearSystem):
+    r"""The system of a problem whose properties, source or conditions depend on T (METHOD.md section 10).
+
+    The interior temperatures obey :math:`dy/dt = F(t, y) = N(T) / (\rho c)(T)` with
+    :math:`N(T) = \nabla\cdot(k(T)\nabla T) + Q(T)` on the interior rows and T = T(y) the closed field:
+    the conditions, linearised at the boundary temperatures (:meth:`LinearSystem._face_coefficients`),
+    close the boundary particles, and the boundary temperatures are iterated to convergence
+    (:meth:`close`; a Newton iteration of the boundary equations). With k of T the operator is taken in
+    its product-rule form :math:`N = k\,\Delta_h T + \nabla_h k\cdot\nabla_h T` (Laplacian and gradient
+    weights that do not depend on k, :meth:`sphbc.operators.Laplacian.split`), which gives F and its
+    Jacobian :math:`A = \partial F/\partial T` as sparse products; dT/dy = P at a closed field, so
+    :meth:`newton` takes exact Newton steps.
+    """
+
+    nonlinear = True
+    tolerance = 1e-10        # Newton stops when the update is below this fraction of max |T|
+    max_iterations = 50
+
+    def _setup(self, pairs):
+        pb = self.problem
+        self._pairs = pairs
+        self.temperature_dependent_conductivity = pb.properties["conductivity"].temperature_dependent
+        if self.temperature_dependent_conductivity:
+            self._lap, self._grad = pb.laplacian.split(pairs)
+        self.closed_boundary = (self.temperature_dependent_conductivity or
+                                any(bc.nonlinear for bc in pb.boundary.values()))
+        self._select = sparse.csr_array((np.ones(len(self.interior)), (np.arange(len(self.interior)), self.interior)),
+                                        shape=(len(self.interior), self.n))
+        self._guess = pb.initial.copy()
+
+    def state(self):
+        """The boundary temperatures the next :meth:`close` starts from (a restart repeats the run)."""
+        return {"guess": self._guess}
+
+    def restore(self, state):
+        self._guess = np.array(state["guess"], dtype=float)
+
+    def close(self, y, t):
+        """(T, P, p): the field of the interior temperatures y at time t, and its closure rows there."""
+        T = self._guess.copy()
+        T[self.interior] = y
+        for _ in range(self.max_iterations if self.closed_boundary else 1):
+            if self.closed_boundary:
+                a, g, dvalue = self._face_coefficients(t, T)
+                P, G = self.closure_rows(t, a)
+                p = self.boundary_offsets(G, g, dvalue)
+            else:
+                P, p = self._at(t)[0], self.offsets(t)
+            new = P @ y + p
+            change = np.abs(new - T).max(initial=0.0)
+            T = new
+            if change <= self.tolerance * np.abs(T).max(initial=1e-300):
+                break
+        else:
+            raise ValueError(f"the boundary temperatures did not converge at t = {t:.6g} (last change {change:.3g}); "
+                             f"check that the boundary data are physical")
+        self._guess = T
+        return T, P, p
+
+    def function(self, t, T):
+        r"""(F (n_int,), A (n_int, N) sparse): :math:`F = N(T)/(\rho c)(T)` and :math:`\partial F/\partial T`."""
+        pb = self.problem
+        rho_c = pb.heat_capacity_per_volume(t, T)
+        d_rho_c = (pb.properties["density"].derivative(t, T) * pb.properties["heat_capacity"](t, T)
+                   + pb.properties["density"](t, T) * pb.properties["heat_capacity"].derivative(t, T))
+        if self.temperature_dependent_conductivity:
+            k, dk = pb.properties["conductivity"](t, T), pb.properties["conductivity"].derivative(t, T)
+            lap_T = self._lap @ T
+            N = k[self.interior] * lap_T
+            dN = sparse.diags_array(k[self.interior]) @ self._lap + sparse.diags_array(lap_T) @ self._select * dk
+            for grad in self._grad:
+                grad_T, grad_k = grad @ T, grad @ k
+                N = N + grad_k * grad_T
+                dN = dN + sparse.diags_array(grad_T) @ (grad * dk) + sparse.diags_array(grad_k) @ grad
+        else:
+            key = ("conduction", t if pb.time_dependent_properties else None)
+            if key not in self._constant:
+                self._constant.clear() if pb.time_dependent_properties else None
+                self._constant[key] = self.conduction(t) if pb.time_dependent_properties else \
+                    pb.laplacian.assemble(self._pairs)
+            dN = self._constant[key]
+            N = dN @ T
+        if pb.source is not None:
+            N = N + pb.source(t, T)[self.interior]
+            dN = dN + sparse.diags_array(pb.source.derivative(t, T)[self.interior]) @ self._select
+        D, dD = rho_c[self.interior], d_rho_c[self.interior]
+        F = N / D
+        return F, sparse.diags_array(1.0 / D) @ dN - sparse.diags_array(F * dD / D) @ self._select
+
+    def rhs(self, t, y):
+        """F(t, y), the properties and conditions at the current temperatures (explicit schemes)."""
+        return self.function(t, self.close(y, t)[0])[0]
+
+    def matrix(self, t):
+        """The Jacobian dF/dy = A P at the last closed field (the explicit schemes' stability limit)."""
+        T, P, _ = self.close(self._guess[self.interior], t)
+        return (self.function(t, T)[1] @ P).tocsr()
+
+    def expand(self, y, t, rows=None):
+        T = self.close(y, t)[0]
+        return T if rows is None else T[rows]
+
+    def newton(self, t, c, rhs, y, linear_solver, mass=1.0):
+        """Solve mass (y - rhs) - c F(t, y) = 0 by Newton's method from y: an implicit step (mass = 1) or,
+        with mass = 0 and c = -1, the steady state F = 0."""
+        y = np.array(y, dtype=float)
+        identity = sparse.identity(len(y), format="csr")
+        for iteration in range(self.max_iterations):
+            T, P, _ = self.close(y, t)
+            F, A = self.function(t, T)
+            jacobian = (mass * identity - c * (A @ P)).tocsr()
+            step = linear_solver.prepare(jacobian)(-(mass * (y - rhs) - c * F))
+            y = y + step
+            if not np.isfinite(y).all():
+                break
+            if np.abs(step).max(initial=0.0) <= self.tolerance * np.abs(T).max(initial=1e-300):
+                return y
+        raise ValueError(f"Newton's method did not converge at t = {t:.6g} in {iteration + 1} iterations; take a "
+                         f"smaller dt, or start a steady solve from a closer initial temperature")

@@ -41,6 +41,7 @@ class Boundary:
     samples: np.ndarray
     sample_normal: np.ndarray
     spacing: float
+    face_area: np.ndarray
 
     def __post_init__(self):
         self.tree = cKDTree(self.samples)
@@ -69,10 +70,28 @@ class Collector:
         self.x.append(points)
         self.count += len(points)
 
-    def boundary(self, samples, sample_normal, spacing):
-        """The :class:`Boundary` of the particles added, with the given dense samples."""
-        return Boundary(np.concatenate(self.x), np.concatenate(self.particle), np.asarray(self.tag, dtype=object),
-                        np.concatenate(self.normal), samples, sample_normal, spacing)
+    def boundary(self, samples, sample_normal, spacing, pieces):
+        """The :class:`Boundary` of the particles added, with the given dense samples; ``pieces`` (centres,
+        measures, tags) tile the boundary in small pieces that give the face areas (:func:`face_areas`)."""
+        x, particle, tag = np.concatenate(self.x), np.concatenate(self.particle), np.asarray(self.tag, dtype=object)
+        return Boundary(x, particle, tag, np.concatenate(self.normal), samples, sample_normal, spacing,
+                        face_areas(x, particle, tag, *pieces))
+
+
+def face_areas(x, face_particle, face_tag, centres, measures, tags):
+    """The area (length in 2D) of the face table's rows: each small piece of the boundary (its centre,
+    area and tag) goes to the nearest particle with a face of that tag, so each particle gets the part of
+    the face nearer to it than to the others (a Voronoi cell on the face; split evenly between its rows of
+    that tag at a corner of one tag) and a face's rows sum to its area."""
+    area = np.zeros(len(face_particle))
+    tags = np.asarray(tags, dtype=object)
+    for tag in set(face_tag.tolist()):
+        rows = np.flatnonzero(face_tag == tag)
+        owners, row_owner = np.unique(face_particle[rows], return_inverse=True)   # a corner may have 2 rows of a tag
+        nearest = cKDTree(x[owners]).query(centres[tags == tag], workers=-1)[1]
+        share = np.bincount(nearest, weights=measures[tags == tag], minlength=len(owners))
+        area[rows] = (share / np.bincount(row_owner, minlength=len(owners)))[row_owner]
+    return area
 
 
 def along(poly, fractions):
@@ -169,7 +188,7 @@ def assemble(boundary, dx, lower, upper, contains=None, relax=False, material=No
     unmeasured = np.concatenate([np.zeros(nb), np.where(measured[keep], 0.0, dx**d)])
     volume = measured_volumes(cKDTree(x), len(x), sub, dx, unmeasured)
     return ParticleSet(x, volume, np.arange(len(x)) < nb, dx=dx, material=material,
-                       faces=(boundary.face_particle, boundary.face_tag, boundary.face_normal))
+                       faces=(boundary.face_particle, boundary.face_tag, boundary.face_normal, boundary.face_area))
 
 
 def measured_volumes(tree, n, sub, dx, extra=0.0):

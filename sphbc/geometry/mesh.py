@@ -61,6 +61,29 @@ def _points_on(triangles, spacing):
     return np.concatenate(points), np.concatenate(owner)
 
 
+def _pieces(triangles, spacing):
+    """Each triangle (ntri, 3, 3) cut into k^2 equal triangles of edges at most ``spacing`` (k per
+    triangle): their centroids, areas and the triangle each lies in."""
+    edge = np.linalg.norm(triangles - np.roll(triangles, -1, axis=1), axis=2).max(axis=1)
+    ks = np.maximum(1, np.ceil(edge / spacing)).astype(int)
+    area = 0.5 * np.linalg.norm(np.cross(triangles[:, 1] - triangles[:, 0], triangles[:, 2] - triangles[:, 0]), axis=1)
+    centres, measures, owner = [], [], []
+    for k in np.unique(ks):
+        rows = np.flatnonzero(ks == k)
+        i, j = (g.ravel() for g in np.meshgrid(np.arange(k), np.arange(k), indexing="ij"))
+        up = i + j <= k - 1
+        down = i + j <= k - 2
+        bary = np.concatenate([np.stack([i[up] + 1 / 3, j[up] + 1 / 3], axis=1),
+                               np.stack([i[down] + 2 / 3, j[down] + 2 / 3], axis=1)]) / k    # k^2 centroids
+        tri = triangles[rows]
+        p = (tri[:, None, 0] + bary[None, :, :1] * (tri[:, None, 1] - tri[:, None, 0])
+             + bary[None, :, 1:] * (tri[:, None, 2] - tri[:, None, 0]))
+        centres.append(p.reshape(-1, 3))
+        measures.append(np.repeat(area[rows] / k**2, len(bary)))
+        owner.append(np.repeat(rows, len(bary)))
+    return np.concatenate(centres), np.concatenate(measures), np.concatenate(owner)
+
+
 def _snap(p, surfaces, iterations=50):
     """Alternating projections onto every surface of the list: a point on all of them."""
     for _ in range(iterations if len(surfaces) > 1 else 1):
@@ -133,7 +156,9 @@ def sample_surface(mesh, owner, surfaces, dx, lower, feature_angle=30.0):
         dense = np.concatenate([dense[keep], edges])
         sample_normal = np.concatenate([sample_normal[keep],
                                         edge_normals / np.linalg.norm(edge_normals, axis=1, keepdims=True)])
-    return out.boundary(dense, sample_normal, spacing)
+    centres, measures, tri = _pieces(mesh.triangles, dx / 2)
+    tags = np.array([s.tag for s in surfaces], dtype=object)[owner[tri]]
+    return out.boundary(dense, sample_normal, spacing, (centres, measures, tags))
 
 
 def _feature_chains(mesh, owner, feature_angle):

@@ -81,7 +81,7 @@ def _fitted_normals(x, rough, boundary, dx):
 
 def _clipped_voronoi(x, tree, boundary, normal, dx):
     """Volumes of the cloud's Voronoi cells inside the tangent planes of the boundary particles."""
-    clip = Boundary(x[boundary], None, None, None, x[boundary], normal[boundary], spacing=0.0)
+    clip = Boundary(x[boundary], None, None, None, x[boundary], normal[boundary], spacing=0.0, face_area=None)
     cells, _ = lattice(x.min(axis=0), x.max(axis=0), dx)
     cells = cells[np.isfinite(tree.query(cells, distance_upper_bound=dx)[0])]
     return measured_volumes(tree, len(x), inside_subcells(clip, cells, dx, None), dx)

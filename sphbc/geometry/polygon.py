@@ -107,7 +107,7 @@ def _walk(coords, start, stop, closed):
 
 def sample_region(region, curves, dx):
     """Boundary particles and dense samples of a shapely (multi)polygon whose edges lie on ``curves``."""
-    out, samples, sample_normal = Collector(), [], []
+    out, samples, sample_normal, pieces = Collector(), [], [], []
 
     for poly in shapely.get_parts(region):
         poly = shapely.geometry.polygon.orient(poly, 1.0)        # exterior counter-clockwise, holes clockwise
@@ -134,6 +134,8 @@ def sample_region(region, curves, dx):
                 dense = curve.project(along(vertices, np.arange(nd + 1) / nd)[0])
                 samples.append(dense)
                 sample_normal.append(sign[start] * np.asarray(curve.normal(dense)))
+                pieces.append((0.5 * (dense[1:] + dense[:-1]), np.linalg.norm(np.diff(dense, axis=0), axis=1),
+                               [curve.tag] * nd))
             if closed:
                 continue
             for k, c in enumerate(corners):
@@ -146,7 +148,9 @@ def sample_region(region, curves, dx):
                 if faces[0][0] == faces[1][0] and np.abs(faces[0][1] - faces[1][1]).max() < 1e-9:
                     faces = faces[:1]
                 out.add(p, [(t, n[None]) for t, n in faces])
-    return out.boundary(np.concatenate(samples), np.concatenate(sample_normal), dx / SAMPLES_PER_DX)
+    centres, lengths, tags = zip(*pieces)
+    return out.boundary(np.concatenate(samples), np.concatenate(sample_normal), dx / SAMPLES_PER_DX,
+                        (np.concatenate(centres), np.concatenate(lengths), sum(tags, [])))
 
 
 def particles_of_region(region, curves, dx, relax=False, material=None):

@@ -45,7 +45,9 @@ def box(lower, upper, dx):
     x = np.stack([axes[a][index[:, a]] for a in range(len(counts))], axis=1)
     spacing = (upper - lower) / counts
     volume = np.full(len(x), np.prod(spacing))
-    particle, tag, normal = [], [], []
+    end = (index == 0) | (index == np.array(counts))
+    share = np.where(end, 0.5, 1.0) * spacing               # the length along each axis a particle stands for
+    particle, tag, normal, area = [], [], [], []
     for a, n in enumerate(counts):
         for side, at in ((-1.0, 0), (1.0, n)):
             on = np.flatnonzero(index[:, a] == at)
@@ -53,13 +55,14 @@ def box(lower, upper, dx):
             e = np.zeros(len(counts))
             e[a] = side
             particle.append(on)
+            area.append(np.prod(np.delete(share[on], a, axis=1), axis=1))
             tag += [_AXES[a] + ("min" if side < 0 else "max")] * len(on)
             normal.append(np.broadcast_to(e, (len(on), len(counts))))
     particle = np.concatenate(particle)
     boundary = np.zeros(len(x), bool)
     boundary[particle] = True
     return ParticleSet(x, volume, boundary, dx=float(spacing.max()),
-                       faces=(particle, tag, np.concatenate(normal)))
+                       faces=(particle, tag, np.concatenate(normal), np.concatenate(area)))
 
 
 def _ring(center, radius, count, shift):
@@ -69,8 +72,10 @@ def _ring(center, radius, count, shift):
 
 
 def _curved(center, radii, widths, boundary_sides, points, tags, centre_volume):
-    """Assemble rings/shells: radii[k] with cell widths (inner, outer); boundary_sides[k] = +1 outer, -1 inner, 0."""
-    xs, vols, particle, tag, normal = [], [], [], [], []
+    """Assemble rings/shells: radii[k] with cell widths (inner, outer); boundary_sides[k] = +1 outer, -1 inner, 0.
+
+    The particles of a boundary ring (shell) share its length 2 pi r (area 4 pi r^2) equally."""
+    xs, vols, particle, tag, normal, area = [], [], [], [], [], []
     offset = 0
     for k, (r, (w_in, w_out), side, name) in enumerate(zip(radii, widths, boundary_sides, tags)):
         x, unit, cell_volume = points(r, w_in, w_out, k)
@@ -80,6 +85,7 @@ def _curved(center, radii, widths, boundary_sides, points, tags, centre_volume):
             particle.append(np.arange(offset, offset + len(x)))
             tag += [name] * len(x)
             normal.append(side * unit)
+            area.append(np.full(len(x), (2 * math.pi * r if x.shape[1] == 2 else 4 * math.pi * r**2) / len(x)))
         offset += len(x)
     if centre_volume:
         xs.append(center[None, :])
@@ -88,7 +94,7 @@ def _curved(center, radii, widths, boundary_sides, points, tags, centre_volume):
     particle = np.concatenate(particle)
     boundary = np.zeros(len(x), bool)
     boundary[particle] = True
-    return x, np.concatenate(vols), boundary, (particle, tag, np.concatenate(normal))
+    return x, np.concatenate(vols), boundary, (particle, tag, np.concatenate(normal), np.concatenate(area))
 
 
 def _disc_rings(center, r_in, r_out, dx, inner_boundary):
