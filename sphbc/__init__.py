@@ -3,8 +3,8 @@
 Boundary particles lie on the boundary; Neumann and Robin conditions are closed with the method of
 Esmaili Sikarudi & Nikseresht, Comput. Phys. Commun. 198 (2016) 1-11, or its comparators.
 """
-from . import analytic, geometry
-from .boundary import BoundaryCondition, Closure, Dirichlet, Neumann, Robin
+from . import analytic, geometry, materials
+from .boundary import BoundaryCondition, Closure, Dirichlet, Neumann, Radiation, Robin
 from .integrators import Integrator, StabilityError
 from .kernels import Kernel
 from .linear_solvers import LinearSolver, LinearSolverError
@@ -17,6 +17,6 @@ from .simulation import Result, solve, solve_steady
 
 __version__ = "0.1.0"
 __all__ = ["BoundaryCondition", "Closure", "Dirichlet", "HeatProblem", "Integrator", "Kernel", "Laplacian",
-           "LinearSolver", "LinearSolverError", "Neumann", "ParticleSet", "Result", "Robin", "StabilityError",
-           "analytic", "available", "find_neighbours", "geometry", "get", "laplacian", "register", "solve",
+           "LinearSolver", "LinearSolverError", "Neumann", "ParticleSet", "Radiation", "Result", "Robin", "StabilityError",
+           "analytic", "available", "materials", "find_neighbours", "geometry", "get", "laplacian", "register", "solve",
            "solve_steady", "__version__"]

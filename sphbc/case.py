@@ -30,10 +30,10 @@ class CaseError(ValueError):
     """A case file that cannot be used; the message names the key and how to fix it."""
 
 
-def expression(text, dim, key):
+def expression(text, dim, key, temperature=False):
     """:func:`sphbc.expressions.expression`, its ValueError turned into a CaseError (it names ``key``)."""
     try:
-        return expressions.expression(text, dim, key)
+        return expressions.expression(text, dim, key, temperature)
     except ValueError as exc:
         raise CaseError(str(exc)) from None
 
@@ -79,13 +79,13 @@ def _vector(value, key, dim=None):
     return [float(v) for v in value]
 
 
-def _value(value, dim, key):
-    """A number stays a number; a string becomes an expression f(x, t), or a number if it is constant
-    (so that, for example, a constant Robin h keeps the operator time-independent)."""
+def _value(value, dim, key, temperature=False):
+    """A number stays a number; a string becomes an expression f(x, t) (f(x, t, T) where ``temperature``
+    allows T), or a number if it is constant (so that, for example, a constant Robin h keeps the operator
+    time-independent)."""
     if isinstance(value, str):
-        f = expression(value, dim, key)
-        names = {n.id for n in ast.walk(ast.parse(value.strip(), mode="eval")) if isinstance(n, ast.Name)}
-        return float(f(np.zeros((1, dim)), 0.0)[0]) if not names & {"x", "y", "z", "t"} else f
+        f = expression(value, dim, key, temperature)
+        return f if f.variables else float(f(np.zeros((1, dim)), 0.0)[0])
     return _number(value, key)
 
 
@@ -227,7 +227,7 @@ def _source(kind, table, base):
 
 def load_particles(path, dx=None):
     """A ParticleSet from .npz (arrays x, volume[, boundary, normal, tag, dx, face_particle, face_tag,
-    face_normal]: what sphbc writes) or .csv (header x[,y[,z]],volume,boundary,nx[,ny[,nz]],tag); see the
+    face_normal[, face_area]]: what sphbc writes) or .csv (header x[,y[,z]],volume,boundary,nx[,ny[,nz]],tag); see the
     README for both formats."""
     path = pathlib.Path(path)
     if not path.is_file():
@@ -243,7 +243,8 @@ def load_particles(path, dx=None):
         if present and len(present) < 3:
             raise CaseError(f"geometry.path: {path.name} has {', '.join(present)} but not "
                             f"{', '.join(sorted(set(face_keys) - set(present)))}; a face table needs all three")
-        faces = tuple(arrays[k] for k in face_keys) if present else None
+        faces = tuple(arrays[k] for k in face_keys) + ((arrays["face_area"],) if "face_area" in arrays else ()) \
+            if present else None
         return ParticleSet(arrays["x"], arrays["volume"], boundary=arrays.get("boundary"),
                            normals=arrays.get("normal"), tags=arrays.get("tag"),
                            dx=float(arrays["dx"]) if "dx" in arrays else dx, faces=faces)
@@ -374,7 +375,8 @@ def build_particles(table, base=pathlib.Path(".")):
     return ps
 
 
-BUILT_IN_CONDITIONS = {"dirichlet": ("value",), "neumann": ("q",), "robin": ("h", "T_inf")}
+BUILT_IN_CONDITIONS = {"dirichlet": (("value",), ()), "neumann": (("q",), ()), "robin": (("h", "T_inf"), ()),
+                       "radiation": (("emissivity", "T_env"), ("sigma", "h", "T_inf"))}   # (required, optional)
 
 
 def build_condition(name, table, dim):
@@ -384,8 +386,8 @@ def build_condition(name, table, dim):
     kind = _choice(table["type"], available("boundary_condition"), f"{where}.type")
     params = {k: v for k, v in table.items() if k != "type"}
     if kind in BUILT_IN_CONDITIONS:
-        _check_keys(params, set(BUILT_IN_CONDITIONS[kind]) | {"closure"}, where,
-                    required=BUILT_IN_CONDITIONS[kind])
+        required, optional = BUILT_IN_CONDITIONS[kind]
+        _check_keys(params, set(required) | set(optional) | {"closure"}, where, required=required)
     if "closure" in params:
         _choice(params["closure"], available("closure"), f"{where}.closure")
     kwargs = {k: (v if k == "closure" else _value(v, dim, f"{where}.{k}")) for k, v in params.items()}
@@ -452,7 +454,7 @@ class Case:
             raise CaseError(f"[boundary] has no condition for the tags {missing}; add [boundary.{missing[0]}]")
         conditions = {tag: build_condition(tag, table, dim) for tag, table in boundary.items()}
         source = case.get("source")
-        source = None if source is None else _value(source, dim, "source")
+        source = None if source is None else _value(source, dim, "source", temperature=True)
         try:
             self.problem = HeatProblem(
                 ps, initial=self._at_particles(case.get("initial", 0.0), "initial"), source=source,
@@ -502,10 +504,11 @@ class Case:
         return value(self.particles.x, 0.0) if callable(value) else value
 
     def _material(self, value, key):
-        values = self._at_particles(value, key)
-        if np.any(np.asarray(values) <= 0):
+        """A number, or an expression of x, y, z, t and T (checked where it is evaluated)."""
+        value = _value(value, self.particles.dim, key, temperature=True)
+        if not callable(value) and value <= 0:
             raise CaseError(f"{key} must be positive everywhere")
-        return values
+        return value
 
     def _reference(self, table):
         """The analytical solution T(x, t) to compare with, or None."""

@@ -13,6 +13,7 @@ import numpy as np
 
 from . import __version__, io
 from .case import Case, CaseError, read
+from .heat_flow import balance
 from .registry import GROUPS, available
 from .integrators import StabilityError
 from .simulation import Simulation
@@ -21,7 +22,10 @@ log = logging.getLogger("sphbc")
 
 
 class Run:
-    """A case running to completion: progress, probes, periodic and final checkpoints, outputs."""
+    """A case running to completion: progress, probes and heat rates at every step, periodic and final
+    checkpoints, outputs and the heat balance."""
+
+    HISTORY = ("t", "probe_T", "heat_rate", "energy", "source_rate")     # one row a step, from t = 0
 
     def __init__(self, case, folder, quiet=False, checkpoint_every=None):
         self.case, self.folder, self.quiet = case, pathlib.Path(folder), quiet
@@ -30,28 +34,43 @@ class Run:
         self.sim = Simulation(case.problem, case.t_end, case.integrator, case.dt, case.output_times)
         x = case.particles.x
         self.probe_index = np.array([int(np.argmin(((x - p) ** 2).sum(axis=1))) for p in case.probes], dtype=int)
-        self.probe_t, self.probe_T = [], []
+        self.meter = case.problem.heat_meter()
+        self.history = {key: [] for key in self.HISTORY}
+        self._record(self.sim)
         self.checkpoint_path = self.folder / f"{case.name}.checkpoint.npz"
         self.last_checkpoint = time.monotonic()
 
+    def _record(self, sim):
+        """Probe temperatures, heat rates, stored heat and source of the current state."""
+        t = sim.integrator.t
+        T = sim.system.expand(sim.integrator.y, t)
+        rates = self.meter.heat_rates(T, t)
+        row = (t, T[self.probe_index], [rates[tag] for tag in self.meter.tags], self.meter.energy(T, t),
+               self.meter.source_rate(T, t))
+        for key, value in zip(self.HISTORY, row):
+            self.history[key].append(value)
+
     def restore(self, path):
         state = io.read_checkpoint(path, self.fingerprint)
-        self.probe_t, self.probe_T = list(state.pop("probe_t")), list(state.pop("probe_T"))
+        self.history = {key: list(state.pop(f"history_{key}")) for key in self.HISTORY}
         self.sim.restore(state)
         log.info("restarted from %s at t = %.6g (step %d)", path, self.sim.integrator.t, self.sim.integrator.n_steps)
 
     def checkpoint(self):
         state = self.sim.state()
-        state.update(probe_t=np.array(self.probe_t),
-                     probe_T=np.array(self.probe_T).reshape(len(self.probe_t), len(self.probe_index)))
+        state.update({f"history_{key}": np.array(values) for key, values in self.history.items()})
         io.write_checkpoint(self.checkpoint_path, state, self.fingerprint)
         self.last_checkpoint = time.monotonic()
         log.info("checkpoint %s at t = %.6g", self.checkpoint_path, self.sim.integrator.t)
 
+    def heat_balance(self):
+        """The run's heat balance (:func:`sphbc.heat_flow.balance`) from its step history."""
+        h = self.history
+        return balance(h["t"], h["energy"], [dict(zip(self.meter.tags, r)) for r in h["heat_rate"]],
+                       h["source_rate"])
+
     def _on_step(self, sim, bar, interrupted):
-        if len(self.probe_index):
-            self.probe_t.append(sim.integrator.t)
-            self.probe_T.append(sim.system.expand(sim.integrator.y, sim.integrator.t, rows=self.probe_index))
+        self._record(sim)
         if bar is not None:
             bar.update(1)
         if interrupted:
@@ -95,10 +114,10 @@ class Run:
         """Write what the case asks for; returns the result and its (max, L2) errors or None."""
         case, res = self.case, self.sim.result()
         ps = res.particles
-        fields, errors = {}, None
+        fields, errors = {"heat_flux": res.heat_flux()}, None
         if case.reference is not None:
             exact = np.array([case.reference(ps.x, t) for t in res.times])
-            fields = {"T_exact": exact, "error": res.T - exact}
+            fields.update(T_exact=exact, error=res.T - exact)
             e = fields["error"][-1]
             errors = (float(np.abs(e).max()), float(np.sqrt(e**2 @ ps.volume / ps.volume.sum())))
         name, out = case.name, self.folder
@@ -106,11 +125,14 @@ class Run:
             log.info("wrote %s", io.write_vtu_series(out, name, res, fields))
         if case.output["npz"]:
             metadata = {"case": case.text, "sphbc_version": __version__, "stats": res.stats,
-                        "errors": errors, "probes": case.probes.tolist()}
-            log.info("wrote %s", io.write_npz(out / f"{name}.npz", res, metadata, fields))
-        if len(self.probe_index):
-            log.info("wrote %s", io.write_probes(out / f"{name}_probes.csv", ps.x[self.probe_index],
-                                                 self.probe_t, self.probe_T))
+                        "errors": errors, "probes": case.probes.tolist(), "heat_balance": self.heat_balance()}
+            rates = {f"heat_rate_{tag}": res.heat_rate(tag) for tag in self.meter.tags}
+            log.info("wrote %s", io.write_npz(out / f"{name}.npz", res, metadata,
+                                              dict(fields, energy=res.energy(), **rates)))
+        h = self.history
+        log.info("wrote %s", io.write_probes(out / f"{name}_probes.csv", ps.x[self.probe_index], h["t"],
+                                             np.reshape(h["probe_T"], (len(h["t"]), -1)), self.meter.tags,
+                                             h["heat_rate"]))
         if case.output["png"]:
             title = f"{name}: T at t = {res.times[-1]:g}"
             log.info("wrote %s", io.plot_field(out / f"{name}_T.png", ps, res.T[-1], title, "T"))
@@ -157,8 +179,18 @@ def command_run(args):
         err = ("%10.3e %10.3e" % errors) if errors else f"{'-':>10} {'-':>10}"
         print(f"{case.name:<24} {case.particles.n:>8} {case.particles.dx:>9.4g} {closure:<18} {err} "
               f"{res.stats['setup_seconds'] + res.stats['run_seconds']:>7.2f}")
+        print(balance_table(run.heat_balance(), case.t_end))
         print(f"outputs in {folder}/")
     return 0
+
+
+def balance_table(b, t_end):
+    """The heat balance as printed lines (heat in the units of rho c T V)."""
+    lines = [f"heat balance from t = 0 to {t_end:g} (trapezoidal rule over the steps):",
+             f"  {'stored heat change':<30} {b['stored']:>13.6g}", f"  {'released by the source':<30} {b['source']:>13.6g}"]
+    lines += [f"  {'out through ' + tag:<30} {value:>13.6g}" for tag, value in b["out"].items()]
+    lines.append(f"  {'imbalance':<30} {b['imbalance']:>13.6g}  ({b['imbalance_percent']:.3g} % of the largest term)")
+    return "\n".join(lines)
 
 
 def continue_command(argv, checkpoint):

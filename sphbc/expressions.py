@@ -1,4 +1,5 @@
-"""Expressions of x, y, z and t in case files (``"1 + 0.5*sin(pi*x)"``), compiled to ``f(x, t)``.
+"""Expressions of x, y, z and t (and T, for properties) in case files (``"1 + 0.5*sin(pi*x)"``), compiled to
+``f(x, t)`` or, where T is allowed, ``f(x, t, T)``.
 
 The text is parsed into a syntax tree and checked against a whitelist (numbers, those names,
 arithmetic, comparisons and a few numpy functions) before it is compiled: never evaluated as raw text.
@@ -18,15 +19,16 @@ _NODES = (ast.Expression, ast.BinOp, ast.UnaryOp, ast.Constant, ast.Name, ast.Lo
           ast.GtE)
 
 
-def expression(text, dim, key):
-    """Compile the expression ``text`` into ``f(x, t) -> (n,) array``; ValueError names ``key`` if it is bad."""
+def expression(text, dim, key, temperature=False):
+    """Compile the expression ``text`` into ``f(x, t=0, T=None) -> (n,) array``; ValueError names ``key`` if it
+    is bad. ``temperature`` allows the name T (the temperature); ``f.variables`` are the names it uses."""
     if len(text) > 2000:
         raise ValueError(f"{key}: the expression is longer than 2000 characters")
     try:
         tree = ast.parse(text.strip(), mode="eval")
     except SyntaxError as exc:
         raise ValueError(f"{key}: {text!r} is not a valid expression ({exc.msg})") from None
-    variables = ["x", "y", "z"][:dim] + ["t"]
+    variables = ["x", "y", "z"][:dim] + ["t"] + (["T"] if temperature else [])
     for node in ast.walk(tree):
         if not isinstance(node, _NODES):
             raise ValueError(f"{key}: {type(node).__name__} is not allowed in {text!r}; use numbers, "
@@ -50,10 +52,14 @@ def expression(text, dim, key):
             node.value = float(node.value)
     code = compile(tree, f"<{key}>", "eval")
 
-    def evaluate(x, t=0.0):
+    used = {node.id for node in ast.walk(tree) if isinstance(node, ast.Name)} & set(variables)
+
+    def evaluate(x, t=0.0, T=None):
         x = np.atleast_2d(np.asarray(x, dtype=float))
         names = dict(CONSTANTS, **FUNCTIONS, t=np.float64(t))
         names.update({v: x[:, a] for a, v in enumerate(["x", "y", "z"][:dim])})
+        if "T" in used:
+            names["T"] = np.asarray(T, dtype=float)
         try:
             with np.errstate(all="ignore"):
                 out = np.broadcast_to(np.asarray(eval(code, {"__builtins__": {}}, names), dtype=float), (len(x),))
@@ -64,4 +70,5 @@ def expression(text, dim, key):
         return out.copy()
 
     evaluate.text = text
+    evaluate.variables = used
     return evaluate

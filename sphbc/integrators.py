@@ -29,7 +29,9 @@ class Integrator(abc.ABC):
 
     1. set the class attributes ``name``, ``order`` (nominal order) and ``explicit``;
     2. implement ``_step_impl(t, y, dt) -> y_new`` using ``self.system`` (``matrix(t)``,
-       ``forcing(t)``, ``rhs(t, y)``); ``step`` rejects a non-finite result with :class:`StabilityError`;
+       ``forcing(t)``, ``rhs(t, y)``; implicit schemes ``ImplicitScheme.solve``, which also serves
+       nonlinear systems, whose ``rhs`` is F(t, y)); ``step`` rejects a non-finite result with
+       :class:`StabilityError`;
     3. explicit schemes may override ``stability_limit()`` (the largest stable dt);
     4. a scheme that keeps a history overrides ``_side_step_impl``: :meth:`peek` uses it to reach a time
        between two steps without changing the state (the base calls ``_step_impl``);
@@ -211,7 +213,11 @@ class ImplicitScheme(Integrator):
         self._cached = True
 
     def solve(self, t, c, rhs):
-        """Solve (I - c K(t)) x = rhs; what the solver prepares is kept unless this is a side step."""
+        """Solve x - c F(t, x) = rhs: (I - c K(t)) x = rhs + c f(t) for a linear system (what the solver
+        prepares is kept unless this is a side step), Newton's method from the current state for a
+        nonlinear one."""
+        if getattr(self.system, "nonlinear", False):
+            return self.system.newton(t, c, rhs, self.y, self.linear_solver)
         key = (c, t if self.system.time_dependent_matrix else None)
         solve = self._prepared.get(key)
         if solve is None:
@@ -221,7 +227,7 @@ class ImplicitScheme(Integrator):
                 while len(self._prepared) >= self.cache_size:
                     del self._prepared[next(iter(self._prepared))]      # the oldest goes first
                 self._prepared[key] = solve
-        return solve(rhs)
+        return solve(rhs + c * self.system.forcing(t))
 
     def peek(self, dt):
         self._cached = False
@@ -231,8 +237,8 @@ class ImplicitScheme(Integrator):
             self._cached = True
 
     def backward_euler(self, t, y, dt):
-        """One backward-Euler step: (I - dt K(t + dt)) y1 = y + dt f(t + dt)."""
-        return self.solve(t + dt, dt, y + dt * self.system.forcing(t + dt))
+        """One backward-Euler step: y1 - dt F(t + dt, y1) = y."""
+        return self.solve(t + dt, dt, y)
 
 
 @register("integrator")
@@ -271,8 +277,7 @@ class CrankNicolson(ImplicitScheme):
     def _step_impl(self, t, y, dt):
         if self._starting():
             return self.backward_euler(t + 0.5 * dt, self.backward_euler(t, y, 0.5 * dt), 0.5 * dt)
-        explicit_half = y + 0.5 * dt * self.system.rhs(t, y)
-        return self.solve(t + dt, 0.5 * dt, explicit_half + 0.5 * dt * self.system.forcing(t + dt))
+        return self.solve(t + dt, 0.5 * dt, y + 0.5 * dt * self.system.rhs(t, y))
 
     def keeps_bounds(self, dt):
         if self._starting():
@@ -295,8 +300,7 @@ class BDF2(ImplicitScheme):
         if prev is None or not np.isclose(prev[1], dt, rtol=1e-12):
             new = self.backward_euler(t, y, dt)
         else:
-            rhs = (4.0 * y - prev[0]) / 3.0 + (2.0 / 3.0) * dt * self.system.forcing(t + dt)
-            new = self.solve(t + dt, (2.0 / 3.0) * dt, rhs)
+            new = self.solve(t + dt, (2.0 / 3.0) * dt, (4.0 * y - prev[0]) / 3.0)
         self._previous = (y, dt)
         return new
 
@@ -328,9 +332,9 @@ class Exponential(Integrator):
     name, order, explicit = "exponential", np.inf, False
 
     def __init__(self, system, y0, t0=0.0, dt=None):
-        if system.time_dependent_matrix or system.time_dependent_forcing:
-            raise ValueError("the exponential integrator needs time-independent boundary data and sources; "
-                             "use backward_euler or bdf2")
+        if getattr(system, "nonlinear", False) or system.time_dependent_matrix or system.time_dependent_forcing:
+            raise ValueError("the exponential integrator needs a linear problem with time-independent properties, "
+                             "boundary data and sources; use backward_euler or bdf2")
         super().__init__(system, y0, t0, dt)
         K, f = system.matrix(t0), system.forcing(t0)
         n = K.shape[0]

@@ -56,7 +56,8 @@ def _points3(x):
 
 
 def write_vtu_series(folder, name, result, fields):
-    """One VTU per output time (vertex cells, the given point fields) and ``name.pvd`` indexing them."""
+    """One VTU per output time (vertex cells, the given point fields: (n_out, N) scalars or (n_out, N, d)
+    vectors, written with 3 components) and ``name.pvd`` indexing them."""
     import meshio
     folder = pathlib.Path(folder)
     ps = result.particles
@@ -65,7 +66,7 @@ def write_vtu_series(folder, name, result, fields):
     for k, t in enumerate(result.times):
         file = f"{name}_{k:04d}.vtu"
         data = {"T": result.T[k], "volume": ps.volume, "boundary": ps.is_boundary.astype(np.int8)}
-        data.update({key: value[k] for key, value in fields.items()})
+        data.update({key: value[k] if value[k].ndim == 1 else _points3(value[k]) for key, value in fields.items()})
         with atomic(folder / file) as tmp:
             meshio.write_points_cells(tmp, _points3(ps.x), cells, point_data=data, file_format="vtu")
         entries.append(f'    <DataSet timestep="{float(t)!r}" group="" part="0" '
@@ -78,25 +79,27 @@ def write_vtu_series(folder, name, result, fields):
 
 def write_npz(path, result, metadata, fields):
     """Compressed npz: the particles (x, volume, boundary, normal, tag, dx and the face table face_particle,
-    face_tag, face_normal), times, T, extra fields, and ``metadata`` as JSON. It reads back as particles."""
+    face_tag, face_normal, face_area), times, T, extra fields, and ``metadata`` as JSON. It reads back as particles."""
     ps = result.particles
     with atomic(path) as tmp:
         with open(tmp, "wb") as f:
             np.savez_compressed(f, x=ps.x, volume=ps.volume, boundary=ps.is_boundary, normal=ps.normal,
                                 tag=ps.tag.astype(str), dx=ps.dx, face_particle=ps.face_particle,
-                                face_tag=ps.face_tag.astype(str), face_normal=ps.face_normal, times=result.times,
+                                face_tag=ps.face_tag.astype(str), face_normal=ps.face_normal, face_area=ps.face_area, times=result.times,
                                 T=result.T, metadata=json.dumps(metadata), **fields)
     return path
 
 
-def write_probes(path, probes, times, values):
-    """CSV with a column t and one column a probe (temperature of the nearest particle)."""
+def write_probes(path, probes, times, values, tags, rates):
+    """CSV with a column t, one column a probe (temperature of the nearest particle) and one column a
+    boundary tag (heat rate out through it)."""
     with atomic(path) as tmp:
         with open(tmp, "w", newline="") as f:
             out = csv.writer(f)
-            out.writerow(["t"] + [f"T({', '.join(f'{c:g}' for c in p)})" for p in probes])
-            for t, row in zip(times, values):
-                out.writerow([repr(float(t))] + [repr(float(v)) for v in row])
+            out.writerow(["t"] + [f"T({', '.join(f'{c:g}' for c in p)})" for p in probes]
+                         + [f"heat_rate({tag})" for tag in tags])
+            for t, row, rate in zip(times, values, rates):
+                out.writerow([repr(float(t))] + [repr(float(v)) for v in (*row, *rate)])
     return path
 
 

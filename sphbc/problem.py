@@ -6,6 +6,7 @@ import warnings
 import numpy as np
 
 from .boundary import BoundaryCondition
+from .heat_flow import HeatMeter
 from .materials import Property
 from .messages import plain
 from .parallel import resolve_threads
@@ -97,6 +98,7 @@ class HeatProblem:
                           "ghosts (errors of 2-23 % that do not shrink with dx); use laplacian='consistent'",
                           stacklevel=2)
         self._system = None
+        self._meter = None
 
     def _check_boundary(self, boundary):
         ps = self.particles
@@ -150,3 +152,9 @@ class HeatProblem:
         return self._system
 
 
+
+    def heat_meter(self):
+        """The :class:`~sphbc.heat_flow.HeatMeter` of heat flux, heat rates and stored heat (built once)."""
+        if self._meter is None:
+            self._meter = HeatMeter(self)
+        return self._meter

@@ -17,12 +17,30 @@ from .registry import get
 
 @dataclass
 class Result:
-    """Temperatures ``T`` (n_out, N) of all particles at ``times``."""
+    """Temperatures ``T`` (n_out, N) of all particles at ``times``, and the heat flows they carry
+    (:mod:`sphbc.heat_flow`)."""
     times: np.ndarray
     T: np.ndarray
     particles: ParticleSet
     problem: HeatProblem
     stats: dict = field(default_factory=dict)
+
+    def heat_flux(self):
+        """-k grad T (n_out, N, d) at every particle and output time."""
+        meter = self.problem.heat_meter()
+        return np.array([meter.heat_flux(T, t) for t, T in zip(self.times, self.T)]).reshape(
+            len(self.times), self.particles.n, self.particles.dim)
+
+    def heat_rate(self, tag):
+        """Heat leaving through the faces of ``tag`` (n_out,), positive outward: W in 3D, W/m in 2D."""
+        meter = self.problem.heat_meter()
+        meter.check_tag(tag)
+        return np.array([meter.heat_rates(T, t)[tag] for t, T in zip(self.times, self.T)])
+
+    def energy(self):
+        """Stored heat sum V rho c T (n_out,)."""
+        meter = self.problem.heat_meter()
+        return np.array([meter.energy(T, t) for t, T in zip(self.times, self.T)])
 
 
 def _output_times(t_end, output_times):
@@ -151,6 +169,7 @@ class Simulation:
     def state(self):
         """The run's state as a dict of numpy arrays (for checkpoints)."""
         out = {f"integrator_{k}": np.asarray(v) for k, v in self.integrator.state().items()}
+        out.update({f"system_{k}": np.asarray(v) for k, v in self.system.state().items()})
         out.update(outputs=np.array(self.outputs).reshape(-1, self.system.n), times=self.times,
                    n_particles=np.asarray(self.system.n), integrator=np.asarray(self.integrator.name),
                    run_seconds=np.asarray(self.run_seconds))
@@ -164,6 +183,7 @@ class Simulation:
             raise ValueError("the checkpoint belongs to another run (integrator, particles, step or output times "
                              "differ)")
         self.integrator.restore({k[len("integrator_"):]: v for k, v in state.items() if k.startswith("integrator_")})
+        self.system.restore({k[len("system_"):]: v for k, v in state.items() if k.startswith("system_")})
         self.outputs = list(state["outputs"])
         self.run_seconds = float(state["run_seconds"])
 
@@ -177,7 +197,8 @@ def temperature_bounds(problem, margin=0.05):
     monotone and may overshoot slightly, a blow-up grows far beyond it.
     """
     pb = problem
-    if pb.source is not None or any(bc.time_dependent or bc.time_dependent_data for bc in pb.boundary.values()):
+    if pb.source is not None or pb.nonlinear or pb.time_dependent_properties or \
+            any(bc.time_dependent or bc.time_dependent_data for bc in pb.boundary.values()):
         return None
     alpha, _, gamma = pb.system().condition_coefficients(0.0)
     fixed = alpha != 0
@@ -198,12 +219,16 @@ def solve(problem, t_end, integrator="backward_euler", dt=None, output_times=Non
 
 
 def solve_steady(problem, t=0.0):
-    """Steady state K T = -f with the data frozen at time ``t``; a :class:`Result` with one time."""
+    """Steady state K T = -f with the data frozen at time ``t`` (F(t, T) = 0 by Newton's method from the
+    initial temperatures for a nonlinear problem); a :class:`Result` with one time."""
     system = problem.system()
     singular = ("the steady problem is singular (e.g. insulated everywhere with no fixed temperature); add a "
                 "Dirichlet or Robin condition")
     try:
-        y = system.linear_solver.prepare(system.matrix(t))(-system.forcing(t))
+        if system.nonlinear:
+            y = system.newton(t, -1.0, 0.0, problem.initial[system.interior], system.linear_solver, mass=0.0)
+        else:
+            y = system.linear_solver.prepare(system.matrix(t))(-system.forcing(t))
     except LinearSolverError as exc:
         raise LinearSolverError(f"{singular} ({exc})") from None
     if not np.isfinite(y).all():

@@ -243,6 +243,13 @@ class LinearSystem:
             f = f + (pb.source(t) / pb.heat_capacity_per_volume(t))[self.interior]
         return f
 
+    def state(self):
+        """What a restart needs besides the integrator's state (nothing for a linear system)."""
+        return {}
+
+    def restore(self, state):
+        """Continue from a :meth:`state`."""
+
     def rhs(self, t, y):
         """K(t) y + f(t)."""
         return self.matrix(t) @ y + self.forcing(t)

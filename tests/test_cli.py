@@ -86,9 +86,14 @@ def test_default_run_writes_outputs_that_read_back(tmp_path, capsys):
     assert meta["stats"]["integrator"] == "bdf2" and meta["errors"][0] < 1e-3
     with open(tmp_path / "plate_robin_probes.csv") as f:
         rows = list(csv.reader(f))
-    assert rows[0][0] == "t" and len(rows) - 1 == 200     # one row a step (dt = 0.0005 to 0.1)
+    assert rows[0][0] == "t" and len(rows) - 1 == 201     # the initial state, then one row a step (dt = 0.0005)
     centre = int(np.argmin(((ps.x - 0.5) ** 2).sum(axis=1)))
     assert float(rows[-1][1]) == data["T"][-1][centre]
+    assert rows[0][3:] == [f"heat_rate({tag})" for tag in ps.tag_names]
+    for k in (1, -1):                                    # the rates at t = 0 and t_end, as the npz has them
+        assert [float(v) for v in rows[k][3:]] == pytest.approx(
+            [data[f"heat_rate_{tag}"][k if k < 0 else 0] for tag in ps.tag_names], rel=1e-12)
+    assert data["heat_flux"].shape == (11, ps.n, 2) and mesh.point_data["heat_flux"].shape == (ps.n, 3)
     for png in ("plate_robin_T.png", "plate_robin_error.png"):
         assert (tmp_path / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert not list(tmp_path.glob(".*tmp*"))

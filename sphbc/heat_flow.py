@@ -1,0 +1,101 @@
+r"""Heat flux, the heat that leaves through each boundary tag, and the stored heat (METHOD.md section 11).
+
+* heat flux :math:`q = -k\nabla T` at every particle, boundary particles included, with the gradient
+  of the least-squares polynomial of the problem's order (:func:`sphbc.operators.gradient`: exact for
+  quadratics with order 2);
+* heat rate out through a tag, :math:`\sum_f A_f\, q_f`, the face areas :math:`A_f` of the face
+  table, :math:`q_f` from the condition's own data where it has them,
+  :math:`q_f = -k\,\partial_n T = -k (\gamma - \alpha T_b)/\beta` (Neumann q, Robin
+  :math:`h (T - T_\infty)`, radiation), and from the consistent flux :math:`-k\nabla T_b\cdot n_f` on
+  Dirichlet faces; W in 3D, W/m in 2D (per unit depth), W/m^2 in 1D;
+* stored heat :math:`E = \sum_i V_i \rho_i c_i T_i` and heat released by the source
+  :math:`\sum_i V_i Q_i`.
+"""
+import numpy as np
+
+from . import operators
+
+
+class HeatMeter:
+    """Heat flux, heat rates and stored heat of the fields of a :class:`HeatProblem`."""
+
+    def __init__(self, problem):
+        self.problem = pb = problem
+        self.system = pb.system()
+        ps = pb.particles
+        self.tags = ps.tag_names
+        beta = self.system.condition_coefficients(0.0)[1]
+        self.dirichlet_faces = np.flatnonzero(beta == 0)
+        self._dirichlet_rows = np.unique(ps.face_particle[self.dirichlet_faces])
+        self._gradients = {}
+
+    def _gradient(self, rows):
+        """The gradient operators of the particles ``rows`` (built once per set of rows)."""
+        key = rows.tobytes()
+        if key not in self._gradients:
+            pb = self.problem
+            self._gradients[key] = operators.gradient(pb.particles.x, pb.smoothing_length, pb.kernel, rows,
+                                                      degree=pb.order, n_threads=pb.n_threads)
+        return self._gradients[key]
+
+    def heat_flux(self, T, t):
+        """-k grad T (N, d) of the field T (N,) at time t."""
+        rows = np.arange(self.problem.particles.n)
+        k = self.problem.properties["conductivity"](t, T)
+        return -k[:, None] * np.stack([G @ T for G in self._gradient(rows)], axis=1)
+
+    def face_flux(self, T, t):
+        """Outward heat flux q_f (W/m^2) of every row of the face table."""
+        ps, pb = self.problem.particles, self.problem
+        alpha, beta, gamma = self.system.condition_coefficients(t, T)
+        k = pb.properties["conductivity"](t, T)[ps.face_particle]
+        Tb = T[ps.face_particle]
+        flux = np.empty(len(Tb))
+        condition = beta != 0
+        flux[condition] = -k[condition] * (gamma[condition] - alpha[condition] * Tb[condition]) / beta[condition]
+        if len(self.dirichlet_faces):
+            grad = np.stack([G @ T for G in self._gradient(self._dirichlet_rows)], axis=1)
+            at = np.searchsorted(self._dirichlet_rows, ps.face_particle[self.dirichlet_faces])
+            faces = self.dirichlet_faces
+            flux[faces] = -k[faces] * np.einsum("fd,fd->f", grad[at], ps.face_normal[faces])
+        return flux
+
+    def heat_rates(self, T, t):
+        """{tag: heat leaving through the faces of the tag} of the field T (N,) at time t."""
+        ps = self.problem.particles
+        rates = np.bincount(np.searchsorted(self.tags, ps.face_tag.astype(str)),
+                            weights=ps.face_area * self.face_flux(T, t), minlength=len(self.tags))
+        return dict(zip(self.tags, rates.tolist()))
+
+    def energy(self, T, t):
+        """Stored heat sum_i V_i rho_i c_i T_i."""
+        pb = self.problem
+        return float(np.sum(pb.particles.volume * pb.heat_capacity_per_volume(t, T) * T))
+
+    def source_rate(self, T, t):
+        """Heat released per unit time by the source, sum_i V_i Q_i (0 without a source)."""
+        pb = self.problem
+        return 0.0 if pb.source is None else float(pb.particles.volume @ pb.source(t, T))
+
+    def check_tag(self, tag):
+        if tag not in self.tags:
+            raise ValueError(f"no boundary tag {tag!r}; the tags are {list(self.tags)}")
+        return tag
+
+
+def balance(times, energy, rates, source):
+    """The heat balance of a run from the stored heat and the rates at the given times (trapezoidal rule):
+    {"stored": E(end) - E(0), "source": int Q, "out": {tag: int rate}, "imbalance": stored - (source - out),
+    "imbalance_percent": of the largest term}."""
+    times = np.asarray(times, dtype=float)
+
+    def integral(values):
+        values = np.asarray(values, dtype=float)
+        return float(np.sum(0.5 * (values[1:] + values[:-1]) * np.diff(times)))
+
+    out = {tag: integral([r[tag] for r in rates]) for tag in rates[0]}
+    stored, released = float(energy[-1] - energy[0]), integral(source)
+    imbalance = stored - (released - sum(out.values()))
+    largest = max([abs(stored), abs(released)] + [abs(v) for v in out.values()])
+    return {"stored": stored, "source": released, "out": out, "imbalance": imbalance,
+            "imbalance_percent": 100.0 * abs(imbalance) / largest if largest > 0 else 0.0}
