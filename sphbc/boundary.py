@@ -222,14 +222,24 @@ class Stencil:
 
 
 class StencilBuilder:
-    """Makes :class:`Stencil` s for boundary particles among the interior particles of a set."""
+    """Makes :class:`Stencil` s for boundary particles among the interior particles of a set; the last
+    ones made are kept, for closures rebuilt in time or at each Newton iterate (the particles do not move)."""
 
     def __init__(self, x, volume, interior, h, kernel, n_threads):
         self.x, self.volume, self.h, self.kernel, self.n_threads = x, volume, h, kernel, n_threads
         self.interior = np.flatnonzero(interior)
         self.x_int = np.ascontiguousarray(x[self.interior])
+        self._kept = {}
 
     def __call__(self, boundary, factor=1.0):
+        key = (boundary.tobytes(), factor)
+        if key not in self._kept:
+            if len(self._kept) >= 16:
+                del self._kept[next(iter(self._kept))]
+            self._kept[key] = self._stencil(boundary, factor)
+        return self._kept[key]
+
+    def _stencil(self, boundary, factor):
         radius = factor * self.kernel.radius_scale * self.h[boundary]
         indptr, local = query_neighbours(np.ascontiguousarray(self.x[boundary]), np.ascontiguousarray(radius),
                                          self.x_int, np.zeros(len(self.interior)), n_threads=self.n_threads)

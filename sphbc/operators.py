@@ -132,9 +132,7 @@ class Laplacian(abc.ABC):
         :math:`\nabla\cdot(k\nabla T)_i = k_i (Lap\,T)_i + (Grad\,k)_i\cdot(Grad\,T)_i`: Lap is the
         operator with k = 1 and Grad_c follows from k = 1 + (x_c - min x_c)/l, whose gradient is e_c / l."""
         if not self.product_rule:
-            raise ValueError(f"a conductivity that depends on the temperature needs a Laplacian of the form "
-                             f"k lap T + grad k . grad T (consistent, consistent4, fatehi_manzari); {self.name!r} "
-                             f"is not")
+            raise ValueError(f"the {self.name!r} Laplacian does not split into k lap T + grad k . grad T")
         lap = self.assemble(dataclasses.replace(pairs, conductivity=np.ones(len(pairs.x))))
         grads = []
         for c in range(pairs.x.shape[1]):

@@ -88,6 +88,10 @@ class HeatProblem:
         self.kernel = get("kernel", kernel, dim=ps.dim)
         self.laplacian = get("laplacian", laplacian)
         self.linear_solver = get("linear_solver", linear_solver, dim=ps.dim)
+        if self.properties["conductivity"].temperature_dependent and not self.laplacian.product_rule:
+            raise ValueError(f"a conductivity that depends on the temperature needs a Laplacian of the form "
+                             f"k lap T + grad k . grad T (consistent, consistent4, fatehi_manzari); "
+                             f"{self.laplacian.name!r} is not")
         self.closure = closure
         self.n_threads = resolve_threads(n_threads)
         self.boundary = self._check_boundary(boundary or {})

@@ -1,0 +1,222 @@
+"""Properties of (x, t) and (x, t, T), and radiation, against closed forms and an independent reference."""
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+from scipy.optimize import brentq
+
+import sphbc
+from sphbc import case as casefile
+from sphbc.boundary import STEFAN_BOLTZMANN
+
+CLOSURES = ["esmaili", "esmaili_corrected", "mls1d", "ghost", "lsq2"]
+
+
+def kirchhoff_slab(x, k0, beta, Ta, Tb):
+    """Steady k = k0 (1 + beta T) between T(0) = Ta and T(1) = Tb: U = k0 (T + beta T^2 / 2) is linear in x."""
+    U = lambda T: k0 * (T + beta * T**2 / 2)
+    u = U(Ta) + (U(Tb) - U(Ta)) * x
+    return (np.sqrt(1 + 2 * beta * u / k0) - 1) / beta
+
+
+def observed_order(errors, spacings):
+    return np.polyfit(np.log(spacings), np.log(errors), 1)[0]
+
+
+@pytest.mark.parametrize("closure", ["esmaili", "lsq2"])
+def test_steady_slab_with_k_of_T_converges_at_second_order(closure):
+    """The Kirchhoff closed form; the insulated-free slab has a Robin end solved to the same transform."""
+    errors, spacings = [], [0.1, 0.05, 0.025]
+    for dx in spacings:
+        ps = sphbc.geometry.line(0.0, 1.0, dx)
+        pb = sphbc.HeatProblem(ps, conductivity=lambda x, t, T: 1.0 * (1 + 0.8 * T), initial=0.5, closure=closure,
+                               boundary={"xmin": sphbc.Dirichlet(0.0), "xmax": sphbc.Dirichlet(1.0)})
+        steady = sphbc.solve_steady(pb)
+        errors.append(np.abs(steady.T[-1] - kirchhoff_slab(ps.x[:, 0], 1.0, 0.8, 0.0, 1.0)).max())
+    assert observed_order(errors, spacings) >= 1.8 and errors[-1] < 1e-4
+
+
+@pytest.mark.parametrize("closure", CLOSURES)
+def test_radiating_slab_end_is_exact(closure):
+    """Steady slab, T0 at x = 0, convection and radiation at x = 1: a linear profile whose end temperature
+    solves the quartic k (T0 - T1) = h (T1 - T_inf) + eps sigma (T1^4 - T_env^4); exact to round-off."""
+    k, T0, eps, T_env, h = 2.0, 1000.0, 0.8, 300.0, 5.0
+    ps = sphbc.geometry.line(0.0, 1.0, 0.05)
+    pb = sphbc.HeatProblem(ps, conductivity=k, initial=T0, closure=closure,
+                           boundary={"xmin": sphbc.Dirichlet(T0), "xmax": sphbc.Radiation(eps, T_env, h=h)})
+    steady = sphbc.solve_steady(pb)
+    T1 = brentq(lambda T: k * (T0 - T) - h * (T - T_env) - eps * STEFAN_BOLTZMANN * (T**4 - T_env**4), T_env, T0)
+    assert np.abs(steady.T[-1] - (T0 + (T1 - T0) * ps.x[:, 0])).max() < 1e-12 * T0
+    assert steady.heat_rate("xmax")[0] == pytest.approx(k * (T0 - T1), rel=1e-12)
+    assert steady.heat_rate("xmin")[0] == pytest.approx(-k * (T0 - T1), rel=1e-10)
+
+
+def test_radiation_in_2d_square_balances_its_steady_heat():
+    """A square radiating on every face with a source: the heat radiated equals the heat released."""
+    ps = sphbc.geometry.box([0, 0], [0.1, 0.1], 0.005)
+    pb = sphbc.HeatProblem(ps, conductivity=1.0, source=2e5, initial=500.0, closure="lsq2",
+                           boundary={t: sphbc.Radiation(0.9, 300.0) for t in ps.tag_names})
+    steady = sphbc.solve_steady(pb)
+    out = sum(steady.heat_rate(t)[0] for t in ps.tag_names)
+    assert out == pytest.approx(2e5 * 0.01, rel=5e-3)
+    assert steady.T[-1].min() > 300
+
+
+def reference_1d(k, rho_c, t_end, T_left, n=400):
+    """Independent reference: finite volumes on n cells of [0, 1] (k at the mean face temperature), T_left
+    at x = 0, insulated at x = 1, T = 0 at t = 0, integrated by scipy's BDF at tight tolerances; returns
+    T at the cell centres and the centres."""
+    dx = 1.0 / n
+    xc = (np.arange(n) + 0.5) * dx
+
+    def rhs(t, T):
+        full = np.concatenate([[2 * T_left - T[0]], T, [T[-1]]])
+        kf = k(0.5 * (full[1:] + full[:-1]))
+        kf[0] = k(T_left)
+        flux = kf * np.diff(full) / dx
+        flux[0] = 2 * kf[0] * (T[0] - T_left) / dx
+        flux[-1] = 0.0
+        return np.diff(flux) / dx / rho_c(T)
+
+    sol = solve_ivp(rhs, (0, t_end), np.zeros(n), method="BDF", rtol=1e-10, atol=1e-12)
+    return sol.y[:, -1], xc
+
+
+def test_transient_k_and_rho_c_of_T_against_a_fine_reference():
+    k = lambda T: 1 + T
+    rho_c = lambda T: 1 + 0.5 * T
+    ref, xc = reference_1d(k, rho_c, 0.1, 1.0)
+    errors = []
+    for dx in (0.05, 0.025):
+        ps = sphbc.geometry.line(0.0, 1.0, dx)
+        pb = sphbc.HeatProblem(ps, conductivity=lambda x, t, T: k(T), heat_capacity=lambda x, t, T: rho_c(T),
+                               initial=0.0, closure="lsq2",
+                               boundary={"xmin": sphbc.Dirichlet(1.0), "xmax": sphbc.Neumann(0.0)})
+        res = sphbc.solve(pb, 0.1, "bdf2", dt=dx / 20)
+        errors.append(np.abs(np.interp(ps.x[:, 0], xc, ref) - res.T[-1])[ps.x[:, 0] > 0.05].max())
+    assert errors[1] < 2e-3 and errors[1] < 0.4 * errors[0]
+
+
+@pytest.mark.parametrize("integrator, order", [("backward_euler", 1), ("crank_nicolson", 2), ("bdf2", 2),
+                                               ("rk2", 2), ("ssp_rk3", 3)])
+def test_integrators_keep_their_order_on_a_nonlinear_problem(integrator, order):
+    """k(T), a T-dependent source and radiation: the time error against a finer step (16x implicit, 8x
+    explicit) shrinks at the nominal order."""
+    ps = sphbc.geometry.line(0.0, 1.0, 0.1)
+    pb = sphbc.HeatProblem(ps, conductivity=lambda x, t, T: 0.02 * T, initial=300.0,
+                           source=lambda x, t, T: 50 * np.exp(-T / 300), closure="lsq2",
+                           boundary={"xmin": sphbc.Dirichlet(600.0), "xmax": sphbc.Radiation(1.0, 300.0, sigma=1e-8)})
+    explicit = sphbc.get("integrator", integrator, system=pb.system(), y0=np.zeros(1)).explicit
+    t_end, base, finer = (0.02, 5e-4, 8) if explicit else (0.5, 0.05, 16)
+    options = {"rannacher_steps": 0} if integrator == "crank_nicolson" else {}
+    run = lambda dt: sphbc.solve(pb, t_end, integrator, dt=dt, **options).T[-1]
+    fine = run(base / finer)
+    errors = [np.abs(run(dt) - fine).max() for dt in (base, base / 2)]
+    assert np.log2(errors[0] / errors[1]) > order - 0.25
+
+
+def test_time_dependent_conductivity_is_honoured_not_frozen():
+    """k = 1 + t: T = exp(-pi^2 tau) sin(pi x), tau = t + t^2 / 2, with T = 0 at both ends. The discrete
+    solution is that of k = 1 at tau (the operator scales with a uniform k), so against the exponential
+    integrator at tau only the time error of Crank-Nicolson remains, at its order."""
+    ps = sphbc.geometry.line(0.0, 1.0, 0.02)
+    bc = {"xmin": sphbc.Dirichlet(0.0), "xmax": sphbc.Dirichlet(0.0)}
+    start = lambda x: np.sin(np.pi * x[:, 0])
+    pb = sphbc.HeatProblem(ps, conductivity=lambda x, t: 1 + t + 0 * x[:, 0], initial=start, closure="lsq2",
+                           boundary=bc)
+    t = 0.2
+    tau = t + t**2 / 2
+    at_tau = sphbc.solve(sphbc.HeatProblem(ps, initial=start, closure="lsq2", boundary=bc), tau, "exponential").T[-1]
+    errors = [np.abs(sphbc.solve(pb, t, "crank_nicolson", dt=dt).T[-1] - at_tau).max() for dt in (2e-3, 1e-3)]
+    assert errors[1] < 1e-5 and np.log2(errors[0] / errors[1]) > 1.9
+    exact = np.exp(-np.pi**2 * tau) * np.sin(np.pi * ps.x[:, 0])
+    frozen = np.exp(-np.pi**2 * t) * np.sin(np.pi * ps.x[:, 0])
+    assert np.abs(at_tau - exact).max() < 3e-4 and np.abs(frozen - exact).max() > 0.01
+    assert pb.system().time_dependent_matrix and not pb.nonlinear
+
+
+def test_case_file_properties_of_t_and_T_are_not_frozen(tmp_path):
+    text = """
+name = "kT"
+initial = 0.5
+[geometry]
+type = "line"
+x0 = 0.0
+x1 = 1.0
+dx = 0.05
+[material]
+conductivity = "1 + 0.8 * T"
+heat_capacity = "1 + t"
+[boundary.xmin]
+type = "dirichlet"
+value = 0.0
+[boundary.xmax]
+type = "radiation"
+emissivity = 0.5
+T_env = 1.0
+sigma = 1.0
+h = 1.0
+[time]
+t_end = 0.1
+"""
+    case = casefile.Case(casefile.read(text=text))
+    pb = case.problem
+    assert pb.properties["conductivity"].temperature_dependent and pb.properties["heat_capacity"].time_dependent
+    assert isinstance(pb.boundary["xmax"], sphbc.Radiation) and pb.nonlinear
+    T = np.full(pb.particles.n, 2.0)
+    assert np.allclose(pb.properties["conductivity"](0.0, T), 2.6)
+    assert np.allclose(pb.properties["heat_capacity"](0.5, T), 1.5)
+    with pytest.raises(casefile.CaseError, match="unknown name 'T'"):
+        casefile.Case(casefile.read(text=text.replace('value = 0.0', 'value = "T"')))
+
+
+@pytest.mark.parametrize("arguments, message", [
+    (dict(emissivity=1.5, T_env=300.0), "emissivity must lie in"),
+    (dict(emissivity=0.5, T_env=-3.0), "T_env must be >= 0"),
+    (dict(emissivity=0.5, T_env=300.0, h=-1.0), "h must be >= 0"),
+])
+def test_radiation_refuses_bad_data(arguments, message):
+    with pytest.raises(ValueError, match=message):
+        sphbc.Radiation(**arguments)
+
+
+def test_a_temperature_below_absolute_zero_is_an_error():
+    ps = sphbc.geometry.line(0.0, 1.0, 0.1)
+    pb = sphbc.HeatProblem(ps, initial=-10.0, boundary={"xmin": sphbc.Neumann(0.0),
+                                                        "xmax": sphbc.Radiation(0.5, 300.0)})
+    with pytest.raises(ValueError, match="radiation needs absolute temperatures"):
+        sphbc.solve(pb, 0.1)
+
+
+def test_properties_are_told_apart_by_their_parameters():
+    ps = sphbc.geometry.line(0.0, 1.0, 0.1)
+    bc = {"xmin": sphbc.Dirichlet(0.0), "xmax": sphbc.Dirichlet(1.0)}
+    of_x = sphbc.HeatProblem(ps, conductivity=lambda x: 1 + x[:, 0], boundary=bc)
+    assert not of_x.nonlinear and not of_x.time_dependent_properties
+    assert np.allclose(of_x.conductivity, 1 + ps.x[:, 0])
+    with pytest.raises(ValueError, match=r"function of \(x\), \(x, t\) or \(x, t, T\)"):
+        sphbc.HeatProblem(ps, conductivity=lambda x, t, T, extra: 1.0, boundary=bc)
+    with pytest.raises(ValueError, match=r"conductivity must be finite and positive; got -1.0 at particle 0 at t = 0.0, T = 1.0"):
+        sphbc.HeatProblem(ps, conductivity=lambda x, t, T: 1 - 2 * T, initial=1.0, boundary=bc)
+    with pytest.raises(ValueError, match="needs a Laplacian of the form k lap T"):
+        sphbc.HeatProblem(ps, conductivity=lambda x, t, T: 1 + T, laplacian="brookshaw", boundary=bc)
+    with pytest.raises(ValueError, match="exponential integrator needs a linear problem"):
+        sphbc.solve(sphbc.HeatProblem(ps, conductivity=lambda x, t, T: 1 + T, boundary=bc), 0.1, "exponential")
+
+
+def test_a_nonlinear_run_restarts_bit_for_bit():
+    ps = sphbc.geometry.line(0.0, 1.0, 0.1)
+    pb = sphbc.HeatProblem(ps, conductivity=lambda x, t, T: 1 + T / 300, initial=300.0,
+                           boundary={"xmin": sphbc.Dirichlet(600.0), "xmax": sphbc.Radiation(1.0, 300.0, sigma=1e-8)})
+    full = sphbc.simulation.Simulation(pb, 0.1, "bdf2", dt=0.01)
+    full.advance()
+    pb2 = sphbc.HeatProblem(ps, conductivity=lambda x, t, T: 1 + T / 300, initial=300.0,
+                            boundary={"xmin": sphbc.Dirichlet(600.0), "xmax": sphbc.Radiation(1.0, 300.0, sigma=1e-8)})
+    part = sphbc.simulation.Simulation(pb2, 0.1, "bdf2", dt=0.01)
+    part.advance(max_steps=4)
+    state = part.state()
+    pb3 = sphbc.HeatProblem(ps, conductivity=lambda x, t, T: 1 + T / 300, initial=300.0,
+                            boundary={"xmin": sphbc.Dirichlet(600.0), "xmax": sphbc.Radiation(1.0, 300.0, sigma=1e-8)})
+    again = sphbc.simulation.Simulation(pb3, 0.1, "bdf2", dt=0.01)
+    again.restore(state)
+    again.advance()
+    assert np.array_equal(full.result().T, again.result().T)
