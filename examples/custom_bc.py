@@ -4,7 +4,8 @@ A condition is alpha T + beta dT/dn = gamma; ``coefficients`` returns (alpha, be
 boundary particles. Two examples:
 
 * a linearised radiation condition -k dT/dn = eps sigma (T^4 - T_env^4) ~ h_r (T - T_env),
-  h_r = 4 eps sigma T_ref^3, checked against the analytical Robin slab solution;
+  h_r = 4 eps sigma T_ref^3, checked against the analytical Robin slab solution (the full nonlinear
+  condition is built in: sphbc.Radiation; see examples/radiating_fin.py);
 * a flux switched on for a while, checked with the heat balance (heat removed = q t_on).
 
 Run: python examples/custom_bc.py
@@ -12,8 +13,7 @@ Run: python examples/custom_bc.py
 import numpy as np
 
 import sphbc
-
-STEFAN_BOLTZMANN = 5.670374419e-8
+from sphbc.boundary import STEFAN_BOLTZMANN
 
 
 @sphbc.register("boundary_condition")

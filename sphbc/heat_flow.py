@@ -1,4 +1,4 @@
-r"""Heat flux, the heat that leaves through each boundary tag, and the stored heat (METHOD.md section 11).
+r"""Heat flux, the heat that leaves through each boundary tag, and the stored heat.
 
 * heat flux :math:`q = -k\nabla T` at every particle, boundary particles included, with the gradient
   of the least-squares polynomial of the problem's order (:func:`sphbc.operators.gradient`: exact for
@@ -84,14 +84,20 @@ class HeatMeter:
 
 
 def balance(times, energy, rates, source):
-    """The heat balance of a run from the stored heat and the rates at the given times (trapezoidal rule):
+    """The heat balance of a run from the stored heat and the rates at the given times:
     {"stored": E(end) - E(0), "source": int Q, "out": {tag: int rate}, "imbalance": stored - (source - out),
-    "imbalance_percent": of the largest term}."""
+    "imbalance_percent": of the largest term}.
+
+    The rates are integrated by the trapezoidal rule, the first interval by its end value: a start
+    that does not meet the boundary conditions (a wall suddenly heated) has an unbounded flux at t = 0,
+    and the rule stays second order for smooth starts (one interval of local error O(dt^2)).
+    """
     times = np.asarray(times, dtype=float)
 
     def integral(values):
         values = np.asarray(values, dtype=float)
-        return float(np.sum(0.5 * (values[1:] + values[:-1]) * np.diff(times)))
+        ends = np.concatenate([values[1:2], values[1:-1]])
+        return float(np.sum(0.5 * (values[1:] + ends) * np.diff(times)))
 
     out = {tag: integral([r[tag] for r in rates]) for tag in rates[0]}
     stored, released = float(energy[-1] - energy[0]), integral(source)

@@ -268,7 +268,7 @@ def _closure_name(spec):
 
 
 class NonlinearSystem(LinearSystem):
-    r"""The system of a problem whose properties, source or conditions depend on T (METHOD.md section 10).
+    r"""The system of a problem whose properties, source or conditions depend on T.
 
     The interior temperatures obey :math:`dy/dt = F(t, y) = N(T) / (\rho c)(T)` with
     :math:`N(T) = \nabla\cdot(k(T)\nabla T) + Q(T)` on the interior rows and T = T(y) the closed field:

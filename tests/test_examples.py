@@ -64,3 +64,28 @@ def test_heat_sink_example_balances_the_heat(capsys):
     lumped = module["T_AIR"] + module["Q"] * base / (module["H"] * (mesh.area - base))
     assert abs(t_max - lumped) / (lumped - module["T_AIR"]) < 0.06
     assert "maximum temperature" in capsys.readouterr().out
+
+
+def test_radiating_fin_example_balances_its_heat(capsys):
+    """Steady: the heat through the base (consistent gradient) is the heat the faces dissipate (their
+    conditions' data) within 1 %, and the efficiency lies near the classical fin's."""
+    out = runpy.run_path(str(EXAMPLES / "radiating_fin.py"))["main"](quick=True)
+    assert out["base"] == pytest.approx(out["out"], rel=1e-2)
+    assert 0 < out["efficiency"] < 1 and out["efficiency"] == pytest.approx(out["classical"], rel=0.03)
+    assert 300 < out["tip"] < 500 and "fin efficiency" in capsys.readouterr().out
+
+
+def test_radiating_fin_case_prints_a_closing_heat_balance(tmp_path, capsys):
+    from sphbc import cli
+    text = (EXAMPLES / "radiating_fin.toml").read_text().replace("t_end = 60.0", "t_end = 5.0")
+    case = tmp_path / "fin.toml"
+    case.write_text(text)
+    assert cli.main(["run", str(case), "-o", str(tmp_path)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    stored = float(next(line for line in lines if "stored heat change" in line).split()[-1])
+    through = {line.split()[2]: float(line.split()[-1]) for line in lines if "out through" in line}
+    percent = float(next(line for line in lines if "imbalance" in line).split("(")[1].split()[0])
+    assert stored > 0 and through["xmin"] < 0 and min(through[t] for t in ("xmax", "ymin", "ymax")) > 0
+    assert percent < 2.0
+    data = np.load(tmp_path / "radiating_fin.npz")
+    assert data["heat_rate_xmin"][-1] < 0 and data["energy"][-1] > data["energy"][0]
