@@ -94,8 +94,8 @@ class Integrator(abc.ABC):
         """Whether a step of ``dt`` keeps the maximum principle (up to the operator's own overshoot)."""
         return True
 
-    def stability_limit(self):
-        """Largest stable dt (inf for unconditionally stable schemes)."""
+    def stability_limit(self, t=None):
+        """Largest stable dt at time t (inf for unconditionally stable schemes)."""
         return np.inf
 
     def state(self):
@@ -145,13 +145,15 @@ class ExplicitRungeKutta(Integrator):
         eye = np.eye(len(b))
         return np.array([1 + zi * b @ np.linalg.solve(eye - zi * A, np.ones(len(b))) for zi in z])
 
-    def stability_limit(self):
-        """``safety`` times the largest dt with |R(dt lambda)| <= 1 for the leading eigenvalues of K(t0).
+    def stability_limit(self, t=None):
+        """``safety`` times the largest dt with |R(dt lambda)| <= 1 for the leading eigenvalues of K(t)
+        (default: at the current time).
 
-        Estimated once, at the start time: where the operator changes in time (a time-dependent Robin h)
-        prefer an implicit integrator, or pass a dt with margin.
+        A run whose operator changes in time takes the smallest over a few times of the run
+        (:class:`sphbc.simulation.Simulation`); a nonlinear problem's is that of its Jacobian at the start,
+        so where the temperature changes the properties much prefer an implicit integrator.
         """
-        lam = leading_eigenvalues(self.system.matrix(self.t))
+        lam = leading_eigenvalues(self.system.matrix(self.t if t is None else t))
         lam = lam[np.abs(lam) > 1e-12 * np.abs(lam).max(initial=0.0)]
         if not lam.size:
             return np.inf

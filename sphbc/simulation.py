@@ -67,7 +67,8 @@ class Simulation:
     falls between two steps is reached by one side step from the step before it
     (:meth:`Integrator.peek`), which leaves the state as it was. The state (the integrator's and the
     outputs so far) round-trips through :meth:`state` / :meth:`restore`, so a restarted run performs the
-    same floating-point operations. ``dt=None``: the stability limit for explicit schemes,
+    same floating-point operations. ``dt=None``: the stability limit for explicit schemes (the
+    smallest of five times of the run where the operator changes in time),
     :func:`default_dt` for implicit ones, a single step for ``exponential`` (every output is then a side
     step from t = 0, exact in time). An explicit dt above the stability limit raises ValueError.
     ``options`` go to the integrator (e.g. ``rannacher_steps`` of crank_nicolson).
@@ -84,7 +85,8 @@ class Simulation:
                               y0=problem.initial[self.system.interior], dt=dt, **options)
         integ = self.integrator
         if integ.explicit:
-            limit = integ.stability_limit()
+            at = np.linspace(0.0, t_end, 5) if self.system.time_dependent_matrix else [0.0]
+            limit = min(integ.stability_limit(t) for t in at)
             if dt is None:
                 dt = limit
             elif dt > limit:

@@ -142,3 +142,13 @@ def test_the_energy_balance_closes_as_dx_shrinks():
         assert b["out"]["outer"] > 0 and b["source"] > 0
         imbalance.append(b["imbalance_percent"])
     assert imbalance[2] < imbalance[1] < imbalance[0] and imbalance[2] < 0.5
+
+
+def test_order_four_heat_flux_is_exact_for_quartics():
+    """With order=4 the gradient is the degree-4 least-squares fit's: a quartic's flux at every particle."""
+    ps = sphbc.geometry.box([0, 0], [1, 1], 0.05).perturbed(0.2, seed=2)
+    T = lambda x, t=0.0: x[:, 0] ** 4 + x[:, 0] * x[:, 1] ** 3 + x[:, 1] ** 2
+    grad = np.stack([4 * ps.x[:, 0] ** 3 + ps.x[:, 1] ** 3, 3 * ps.x[:, 0] * ps.x[:, 1] ** 2 + 2 * ps.x[:, 1]], axis=1)
+    pb = sphbc.HeatProblem(ps, order=4, boundary={t: sphbc.Dirichlet(T) for t in ps.tag_names})
+    flux = pb.heat_meter().heat_flux(T(ps.x), 0.0)
+    assert np.abs(flux + grad).max() < 1e-7 * np.abs(grad).max()

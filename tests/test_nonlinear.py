@@ -8,7 +8,7 @@ import sphbc
 from sphbc import case as casefile
 from sphbc.boundary import STEFAN_BOLTZMANN
 
-CLOSURES = ["esmaili", "esmaili_corrected", "mls1d", "ghost", "lsq2"]
+CLOSURES = ["esmaili", "esmaili_corrected", "mls1d", "ghost", "lsq2", "lsq4"]
 
 
 def kirchhoff_slab(x, k0, beta, Ta, Tb):
@@ -132,6 +132,9 @@ def test_time_dependent_conductivity_is_honoured_not_frozen():
     frozen = np.exp(-np.pi**2 * t) * np.sin(np.pi * ps.x[:, 0])
     assert np.abs(at_tau - exact).max() < 3e-4 and np.abs(frozen - exact).max() > 0.01
     assert pb.system().time_dependent_matrix and not pb.nonlinear
+    k_end = sphbc.HeatProblem(ps, conductivity=1 + 4 * t, initial=start, closure="lsq2", boundary=bc)
+    explicit = sphbc.simulation.Simulation(pb, 4 * t, "rk2")          # k doubles: the step of k at the end
+    assert explicit.integrator.dt <= sphbc.get("integrator", "rk2", system=k_end.system(), y0=np.zeros(1)).stability_limit()
 
 
 def test_case_file_properties_of_t_and_T_are_not_frozen(tmp_path):
