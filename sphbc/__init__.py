@@ -17,6 +17,6 @@ from .simulation import Result, solve, solve_steady
 
 __version__ = "0.1.0"
 __all__ = ["BoundaryCondition", "Closure", "Dirichlet", "HeatProblem", "Integrator", "Kernel", "Laplacian",
-           "LinearSolver", "LinearSolverError", "Neumann", "ParticleSet", "Radiation", "Result", "Robin", "StabilityError",
-           "analytic", "available", "materials", "find_neighbours", "geometry", "get", "laplacian", "register", "solve",
-           "solve_steady", "__version__"]
+           "LinearSolver", "LinearSolverError", "Neumann", "ParticleSet", "Radiation", "Result", "Robin",
+           "StabilityError", "analytic", "available", "find_neighbours", "geometry", "get", "laplacian", "materials",
+           "register", "solve", "solve_steady", "__version__"]

@@ -187,7 +187,8 @@ def command_run(args):
 def balance_table(b, t_end):
     """The heat balance as printed lines (heat in the units of rho c T V)."""
     lines = [f"heat balance from t = 0 to {t_end:g} (the rates integrated over the steps):",
-             f"  {'stored heat change':<30} {b['stored']:>13.6g}", f"  {'released by the source':<30} {b['source']:>13.6g}"]
+             f"  {'stored heat change':<30} {b['stored']:>13.6g}",
+             f"  {'released by the source':<30} {b['source']:>13.6g}"]
     lines += [f"  {'out through ' + tag:<30} {value:>13.6g}" for tag, value in b["out"].items()]
     lines.append(f"  {'imbalance':<30} {b['imbalance']:>13.6g}  ({b['imbalance_percent']:.3g} % of the largest term)")
     return "\n".join(lines)

@@ -85,7 +85,8 @@ def write_npz(path, result, metadata, fields):
         with open(tmp, "wb") as f:
             np.savez_compressed(f, x=ps.x, volume=ps.volume, boundary=ps.is_boundary, normal=ps.normal,
                                 tag=ps.tag.astype(str), dx=ps.dx, face_particle=ps.face_particle,
-                                face_tag=ps.face_tag.astype(str), face_normal=ps.face_normal, face_area=ps.face_area, times=result.times,
+                                face_tag=ps.face_tag.astype(str), face_normal=ps.face_normal, face_area=ps.face_area,
+                                times=result.times,
                                 T=result.T, metadata=json.dumps(metadata), **fields)
     return path
 

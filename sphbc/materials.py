@@ -90,4 +90,5 @@ class Property:
         if not self.temperature_dependent:
             return np.zeros(len(self.x))
         step = 1e-6 * (np.abs(T) + 1.0)
-        return (self._array(self.value(self.x, t, T + step)) - self._array(self.value(self.x, t, T - step))) / (2 * step)
+        above, below = (self._array(self.value(self.x, t, T + sign * step)) for sign in (1.0, -1.0))
+        return (above - below) / (2 * step)

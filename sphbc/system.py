@@ -38,7 +38,8 @@ class LinearSystem:
                                       or any(bc.time_dependent for bc in pb.boundary.values()))
         self.time_dependent_offsets = (self.time_dependent_matrix
                                        or any(bc.time_dependent_data for bc in pb.boundary.values()))
-        self.time_dependent_forcing = (pb.source is not None and pb.source.time_dependent) or self.time_dependent_offsets
+        self.time_dependent_forcing = ((pb.source is not None and pb.source.time_dependent)
+                                       or self.time_dependent_offsets)
         self._cache = {}
         self._constant = {}           # offsets and forcing, where they do not change in time
         self.matrix(0.0)

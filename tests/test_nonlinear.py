@@ -208,18 +208,16 @@ def test_properties_are_told_apart_by_their_parameters():
 
 def test_a_nonlinear_run_restarts_bit_for_bit():
     ps = sphbc.geometry.line(0.0, 1.0, 0.1)
-    pb = sphbc.HeatProblem(ps, conductivity=lambda x, t, T: 1 + T / 300, initial=300.0,
-                           boundary={"xmin": sphbc.Dirichlet(600.0), "xmax": sphbc.Radiation(1.0, 300.0, sigma=1e-8)})
-    full = sphbc.simulation.Simulation(pb, 0.1, "bdf2", dt=0.01)
+
+    def run():
+        pb = sphbc.HeatProblem(ps, conductivity=lambda x, t, T: 1 + T / 300, initial=300.0,
+                               boundary={"xmin": sphbc.Dirichlet(600.0),
+                                         "xmax": sphbc.Radiation(1.0, 300.0, sigma=1e-8)})
+        return sphbc.simulation.Simulation(pb, 0.1, "bdf2", dt=0.01)
+
+    full, part, again = run(), run(), run()
     full.advance()
-    pb2 = sphbc.HeatProblem(ps, conductivity=lambda x, t, T: 1 + T / 300, initial=300.0,
-                            boundary={"xmin": sphbc.Dirichlet(600.0), "xmax": sphbc.Radiation(1.0, 300.0, sigma=1e-8)})
-    part = sphbc.simulation.Simulation(pb2, 0.1, "bdf2", dt=0.01)
     part.advance(max_steps=4)
-    state = part.state()
-    pb3 = sphbc.HeatProblem(ps, conductivity=lambda x, t, T: 1 + T / 300, initial=300.0,
-                            boundary={"xmin": sphbc.Dirichlet(600.0), "xmax": sphbc.Radiation(1.0, 300.0, sigma=1e-8)})
-    again = sphbc.simulation.Simulation(pb3, 0.1, "bdf2", dt=0.01)
-    again.restore(state)
+    again.restore(part.state())
     again.advance()
     assert np.array_equal(full.result().T, again.result().T)
