@@ -12,6 +12,7 @@ from scipy import sparse
 
 from . import operators
 from .boundary import Faces, StencilBuilder
+from .integrators import StabilityError
 from .registry import get
 
 
@@ -385,5 +386,5 @@ class NonlinearSystem(LinearSystem):
                 break
             if np.abs(step).max(initial=0.0) <= self.tolerance * np.abs(T).max(initial=1e-300):
                 return y
-        raise ValueError(f"Newton's method did not converge at t = {t:.6g} in {iteration + 1} iterations; take a "
-                         f"smaller dt, or start a steady solve from a closer initial temperature")
+        raise StabilityError(f"Newton's method did not converge at t = {t:.6g} in {iteration + 1} iterations; take "
+                             f"a smaller dt, or start a steady solve from a closer initial temperature")
