@@ -286,6 +286,7 @@ class Closure(abc.ABC):
 
     name = None
     planar_only = False
+    exact_for_linear_fields = False    # whatever the direction of the condition (a co-normal K n too)
     attempts = ({"factor": 1.0}, {"factor": 1.5}, {"factor": 2.0})
 
     @abc.abstractmethod
@@ -362,6 +363,7 @@ class EsmailiCorrected(Esmaili):
     :math:`M_b = \sum_j V_j \nabla_b W_{bj}\otimes(x_j - x_b)`: exact for every linear field."""
 
     name = "esmaili_corrected"
+    exact_for_linear_fields = True
     max_condition = 1e10
 
     def coefficients(self, st, n):
@@ -432,6 +434,7 @@ class LSQ2(Closure):
     """
 
     name = "lsq2"
+    exact_for_linear_fields = True
     max_condition = 1e10
     attempts = tuple({"factor": f, "degree": 2} for f in (1.0, 1.5, 2.0, 2.5, 3.5)) + (
         {"factor": 1.5, "degree": 1}, {"factor": 2.0, "degree": 1})

@@ -504,7 +504,16 @@ class Case:
         return value(self.particles.x, 0.0) if callable(value) else value
 
     def _material(self, value, key):
-        """A number, or an expression of x, y, z, t and T (checked where it is evaluated)."""
+        """A number, an expression of x, y, z, t and T (checked where it is evaluated), or for the conductivity
+        a tensor as a nested list of numbers."""
+        if isinstance(value, list) and key == "material.conductivity":
+            d = self.particles.dim
+            if not (len(value) == d and all(isinstance(row, list) and len(row) == d and
+                                             all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in row)
+                                             for row in value)):
+                raise CaseError(f"{key}: a conductivity tensor is a list of {d} rows of {d} numbers, e.g. "
+                                f"{[[1.0 if i == j else 0.0 for j in range(d)] for i in range(d)]}")
+            return np.array(value, dtype=float)
         value = _value(value, self.particles.dim, key, temperature=True)
         if not callable(value) and value <= 0:
             raise CaseError(f"{key} must be positive everywhere")

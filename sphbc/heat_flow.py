@@ -14,6 +14,7 @@ r"""Heat flux, the heat that leaves through each boundary tag, and the stored he
 import numpy as np
 
 from . import operators
+from .materials import times
 
 
 class HeatMeter:
@@ -42,13 +43,13 @@ class HeatMeter:
         """-k grad T (N, d) of the field T (N,) at time t."""
         rows = np.arange(self.problem.particles.n)
         k = self.problem.properties["conductivity"](t, T)
-        return -k[:, None] * np.stack([G @ T for G in self._gradient(rows)], axis=1)
+        return -times(k, np.stack([G @ T for G in self._gradient(rows)], axis=1))
 
     def face_flux(self, T, t):
         """Outward heat flux q_f (W/m^2) of every row of the face table."""
         ps, pb = self.problem.particles, self.problem
         alpha, beta, gamma = self.system.condition_coefficients(t, T)
-        k = pb.properties["conductivity"](t, T)[ps.face_particle]
+        k = self.system.face_conductivity(t, T)[0]
         Tb = T[ps.face_particle]
         flux = np.empty(len(Tb))
         condition = beta != 0
@@ -57,7 +58,8 @@ class HeatMeter:
             grad = np.stack([G @ T for G in self._gradient(self._dirichlet_rows)], axis=1)
             at = np.searchsorted(self._dirichlet_rows, ps.face_particle[self.dirichlet_faces])
             faces = self.dirichlet_faces
-            flux[faces] = -k[faces] * np.einsum("fd,fd->f", grad[at], ps.face_normal[faces])
+            K = pb.properties["conductivity"](t, T)[ps.face_particle[faces]]
+            flux[faces] = -np.einsum("fd,fd->f", times(K, grad[at]), ps.face_normal[faces])
         return flux
 
     def heat_rates(self, T, t):

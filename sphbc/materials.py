@@ -2,7 +2,8 @@ r"""Material properties and sources that vary in space, time and temperature.
 
 A property is a number, one number per particle, or a callable told apart by its number of
 parameters: f(x), f(x, t) or f(x, t, T) (compiled case-file expressions say which of x, t and T they
-use). Properties of t make the operator change in time (it is rebuilt at every time it is needed);
+use). A conductivity may also be a symmetric positive definite tensor: one (d, d) for all particles,
+(N, d, d), or a callable returning those. Properties of t make the operator change in time (it is rebuilt at every time it is needed);
 properties of T make the problem nonlinear (solved by Newton's method, :mod:`sphbc.system`).
 """
 import inspect
@@ -38,10 +39,11 @@ class Property:
     x : (N, d) particle positions
     name : str, for messages
     positive : bool, whether values must be > 0 (conductivity, density, heat capacity; not the source)
+    tensor : bool, whether (d, d) and (N, d, d) symmetric positive definite tensors are allowed
     """
 
-    def __init__(self, value, x, name, positive=True):
-        self.name, self.positive, self.x = name, positive, x
+    def __init__(self, value, x, name, positive=True, tensor=False):
+        self.name, self.positive, self.x, self.tensor = name, positive, x, tensor
         self.arity = _arity(value, name) if callable(value) else 0
         self.value = value if callable(value) else self._checked(self._array(value), None, None)
         if self.arity == 1:
@@ -63,13 +65,20 @@ class Property:
         except (TypeError, ValueError):
             raise ValueError(f"{self.name} must be a number or an array of numbers, one per particle, or a "
                              f"function of (x), (x, t) or (x, t, T); got {plain(value)[:80]}") from None
-        n = len(self.x)
+        n, d = self.x.shape
+        if self.tensor and d > 1 and arr.ndim in (2, 3) and arr.shape[-2:] == (d, d):
+            if arr.ndim == 3 and len(arr) != n:
+                raise ValueError(f"{self.name} as tensors must have shape ({d}, {d}) or ({n}, {d}, {d}); got {arr.shape}")
+            return np.broadcast_to(arr, (n, d, d)).copy()
         arr = np.full(n, float(arr)) if arr.ndim == 0 else arr
         if arr.shape != (n,):
-            raise ValueError(f"{self.name} must be a scalar or an array of shape ({n},); got shape {arr.shape}")
+            tensors = f", ({d}, {d}) or ({n}, {d}, {d})" if self.tensor and d > 1 else ""
+            raise ValueError(f"{self.name} must be a scalar or an array of shape ({n},){tensors}; got shape {arr.shape}")
         return arr
 
     def _checked(self, arr, t, T):
+        if arr.ndim == 3:
+            return self._checked_tensors(arr, t)
         bad = ~np.isfinite(arr) | ((arr <= 0) if self.positive else False)
         if bad.any():
             i = int(np.argmax(bad))
@@ -77,6 +86,22 @@ class Property:
             raise ValueError(f"{self.name} must be finite{' and positive' if self.positive else ''}; got "
                              f"{plain(arr[i])} at particle {i}{where}")
         return arr
+
+    def _checked_tensors(self, K, t):
+        """Finite, symmetric and positive definite, each (d, d) of K; ValueError naming the first that is not."""
+        where = "" if t is None else f" at t = {plain(t)}"
+        scale = np.abs(K).max(axis=(1, 2))
+        bad = ~np.isfinite(K).all(axis=(1, 2)) | (np.abs(K - np.swapaxes(K, 1, 2)).max(axis=(1, 2)) > 1e-12 * scale)
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise ValueError(f"{self.name} must be a finite symmetric tensor; particle {i}{where} has "
+                             f"{plain(K[i].tolist())}")
+        lowest = np.linalg.eigvalsh(K)[:, 0]
+        if not (lowest > 0).all():
+            i = int(np.argmin(lowest))
+            raise ValueError(f"{self.name} must be positive definite (all eigenvalues > 0); particle {i}{where} has "
+                             f"{plain(K[i].tolist())} with eigenvalue {plain(lowest[i])}")
+        return K
 
     def __call__(self, t=0.0, T=None):
         """Values (N,) at time t and temperatures T (N,)."""
@@ -92,3 +117,18 @@ class Property:
         step = 1e-6 * (np.abs(T) + 1.0)
         above, below = (self._array(self.value(self.x, t, T + sign * step)) for sign in (1.0, -1.0))
         return (above - below) / (2 * step)
+
+
+def conormal(k, normal):
+    """(|K n|, K n / |K n|) of unit normals n (F, d) for conductivities k: (F,) scalars give (k, n),
+    (F, d, d) tensors the co-normal, along which a flux condition -K grad T . n acts."""
+    if k.ndim == 1:
+        return k, normal
+    Kn = np.einsum("fcd,fd->fc", k, normal)
+    size = np.linalg.norm(Kn, axis=1)
+    return size, Kn / size[:, None]
+
+
+def times(k, vectors):
+    """K v for each particle: (N,) scalars or (N, d, d) tensors times vectors (N, d)."""
+    return k[:, None] * vectors if k.ndim == 1 else np.einsum("ncd,nd->nc", k, vectors)

@@ -17,7 +17,7 @@ from .kernels import Kernel
 from .messages import plain
 from .neighbours import as_positions, as_radius, find_neighbours, query_neighbours
 from .parallel import resolve_threads
-from .polynomials import laplacian_of_monomials, monomials
+from .polynomials import hessian_of_monomials, monomials
 from .registry import get, register
 
 
@@ -127,6 +127,11 @@ class Laplacian(abc.ABC):
     def assemble(self, pairs):
         """Sparse operator of shape (n_rows, N)."""
 
+    def assemble_tensor(self, pairs, K):
+        """Sparse operator (n_rows, N) of div(K grad T) for a conductivity tensor K (N, d, d) per particle."""
+        raise ValueError(f"the {self.name!r} Laplacian takes a scalar conductivity; use consistent or consistent4 "
+                         f"for an anisotropic one")
+
     def split(self, pairs):
         r"""(Lap, [Grad_x, Grad_y, ...]) of an operator with the product rule,
         :math:`\nabla\cdot(k\nabla T)_i = k_i (Lap\,T)_i + (Grad\,k)_i\cdot(Grad\,T)_i`: Lap is the
@@ -211,6 +216,10 @@ class Consistent(CompiledLaplacian):
 
     name = "consistent"
     product_rule = True
+
+    def assemble_tensor(self, pairs, K):
+        """A tensor conductivity: the degree-2 least-squares form of :func:`least_squares_conduction`."""
+        return least_squares_conduction(pairs, K, 2, self.name)
     _c_type = _sums.Consistent
 
 
@@ -257,36 +266,45 @@ class Consistent4(Laplacian):
     name = "consistent4"
     product_rule = True
     degree = 4
-    rows_per_block = 2048
 
     def assemble(self, pairs):
-        rows, cols, data = [], [], []
-        for r0 in range(0, len(pairs.rows), self.rows_per_block):
-            r1 = min(len(pairs.rows), r0 + self.rows_per_block)
-            block = self._block(pairs, r0, r1)
-            rows.append(block[0] + r0), cols.append(block[1]), data.append(block[2])
-        if not rows:
-            return sparse.csr_array(pairs.shape)
-        return sparse.csr_array((np.concatenate(data), (np.concatenate(rows), np.concatenate(cols))),
-                                shape=pairs.shape)
+        return least_squares_conduction(pairs, pairs.conductivity, self.degree, self.name)
 
-    def _block(self, pairs, r0, r1):
-        """(row, column, weight) of the rows r0..r1."""
-        J, valid, lap, grad, cond = derivative_weights(pairs, r0, r1, self.degree)
+    def assemble_tensor(self, pairs, K):
+        return least_squares_conduction(pairs, K, self.degree, self.name)
+
+
+ROWS_PER_FIT_BLOCK = 2048
+
+
+def least_squares_conduction(pairs, conductivity, degree, name):
+    r"""The rows of :math:`\nabla\cdot(K\nabla T) = K:\nabla\nabla T + (\nabla\cdot K)\cdot\nabla T` from
+    the derivative weights of :func:`derivative_weights` (the gradient of K from the same fit), for a
+    scalar conductivity (N,) or a tensor (N, d, d); exact for polynomials T of ``degree`` with K of
+    degree 1. Evaluated in blocks of rows."""
+    d = pairs.x.shape[1]
+    K = conductivity[:, None, None] * np.eye(d) if conductivity.ndim == 1 else conductivity
+    rows, cols, data = [], [], []
+    for r0 in range(0, len(pairs.rows), ROWS_PER_FIT_BLOCK):
+        r1 = min(len(pairs.rows), r0 + ROWS_PER_FIT_BLOCK)
+        J, valid, grad, hessian, cond = derivative_weights(pairs, r0, r1, degree)
         if not (cond < 1e12).all():
             bad = int(np.argmax(~(cond < 1e12)))
             i = int(J[bad, 0])
-            raise ValueError(f"consistent4 Laplacian: the degree-4 fit of particle {i} at {pairs.x[i].tolist()} is "
-                             f"singular ({int(valid[bad].sum())} particles in its support); "
-                             f"increase hdx (order 4 needs about 2x the neighbours of order 2)")
-        k = pairs.conductivity
-        grad_k = np.einsum("rkc,rk->rc", grad, np.where(valid, k[np.where(valid, J, 0)], 0.0))
-        w = k[J[:, 0]][:, None] * lap + np.einsum("rc,rkc->rk", grad_k, grad)
-        return np.nonzero(valid)[0], J[valid], w[valid]
+            raise ValueError(f"{name} Laplacian: the degree-{degree} fit of particle {i} at {pairs.x[i].tolist()} is "
+                             f"singular ({int(valid[bad].sum())} particles in its support); increase hdx"
+                             + (" (order 4 needs about 2x the neighbours of order 2)" if degree == 4 else ""))
+        around = K[np.where(valid, J, 0)] * valid[..., None, None]
+        div_K = np.einsum("rkc,rkcd->rd", grad, around)                  # (div K)_d = sum_c d_c K_cd
+        w = np.einsum("rcd,rkcd->rk", K[J[:, 0]], hessian) + np.einsum("rd,rkd->rk", div_K, grad)
+        rows.append(np.nonzero(valid)[0] + r0), cols.append(J[valid]), data.append(w[valid])
+    if not rows:
+        return sparse.csr_array(pairs.shape)
+    return sparse.csr_array((np.concatenate(data), (np.concatenate(rows), np.concatenate(cols))), shape=pairs.shape)
 
 
 def derivative_weights(pairs, r0, r1, degree):
-    r"""Weights of the Laplacian and the gradient at the rows r0..r1 of ``pairs`` from a weighted
+    r"""Weights of the gradient and the second derivatives at the rows r0..r1 of ``pairs`` from a weighted
     least-squares polynomial of total ``degree`` through each row's particle and its neighbours.
 
     With :math:`R` = radius_scale h_i, :math:`s_j = (x_j - x_i)/R`, the monomials :math:`P_j` and the
@@ -295,7 +313,7 @@ def derivative_weights(pairs, r0, r1, degree):
     section 9): exact for every polynomial of that degree, on truncated and disordered supports.
 
     Returns (J (nr, k) particle of each slot, the row's own in slot 0, -1 unused; valid (nr, k);
-    laplacian (nr, k); gradient (nr, k, d); condition of each row's fit (nr,)).
+    gradient (nr, k, d); second derivatives (nr, k, d, d); condition of each row's fit (nr,)).
     """
     x, d = pairs.x, pairs.x.shape[1]
     start, stop = pairs.indptr[r0], pairs.indptr[r1]
@@ -313,15 +331,16 @@ def derivative_weights(pairs, r0, r1, degree):
     phi = np.where(valid & (q < 1), (1 - q) ** 4 * (1 + 4 * q), 0.0)
     P = monomials(s, degree)
     m = P.shape[-1]
-    rhs = np.zeros((nr, m, d + 1))
-    rhs[:, :, 0] = laplacian_of_monomials(d, degree)
-    rhs[:, 1:d + 1, 1:] = np.eye(d)                                  # gradient: the linear monomials
+    rhs = np.zeros((nr, m, d + d * d))
+    rhs[:, 1:d + 1, :d] = np.eye(d)                                  # gradient: the linear monomials
+    rhs[:, :, d:] = hessian_of_monomials(d, degree).reshape(m, d * d)
     M = np.einsum("rk,rki,rkj->rij", phi, P, P)
     cond = np.linalg.cond(M) if nr else np.zeros(0)
     singular = ~(cond < 1e12)
     M[singular] = np.eye(m)
     W = phi[..., None] * np.einsum("rkm,rmc->rkc", P, np.linalg.solve(M, rhs))
-    return J, valid, W[..., 0] / R[:, None] ** 2, W[..., 1:] / R[:, None, None], cond
+    return (J, valid, W[..., :d] / R[:, None, None], W[..., d:].reshape(nr, -1, d, d) / R[:, None, None, None] ** 2,
+            cond)
 
 
 def gradient(x, h, kernel, rows, degree=2, n_threads=None, factors=(1.0, 1.5, 2.0)):
@@ -336,7 +355,7 @@ def gradient(x, h, kernel, rows, degree=2, n_threads=None, factors=(1.0, 1.5, 2.
     parts, todo = [], np.arange(len(rows))
     for factor in factors:
         pr = pairs(x, np.ones(len(x)), factor * np.asarray(h, float), kernel, rows=rows[todo], n_threads=n_threads)
-        J, valid, _, grad, cond = derivative_weights(pr, 0, len(todo), degree)
+        J, valid, grad, _, cond = derivative_weights(pr, 0, len(todo), degree)
         ok = cond < 1e12
         slot_row = np.nonzero(valid & ok[:, None])
         parts.append((todo[slot_row[0]], J[slot_row], grad[slot_row]))

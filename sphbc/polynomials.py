@@ -18,6 +18,12 @@ def monomials(s, degree):
                      for e in exponents(s.shape[-1], degree)], axis=-1)
 
 
-def laplacian_of_monomials(dim, degree):
-    """Laplacian at 0 of each monomial of :func:`exponents`: 2 for s_a^2, else 0."""
-    return np.array([2.0 if sum(e) == 2 and max(e) == 2 else 0.0 for e in exponents(dim, degree)])
+def hessian_of_monomials(dim, degree):
+    """Second derivatives at 0 of each monomial of :func:`exponents` (m, dim, dim): 2 on (a, a) for
+    s_a^2, 1 on (a, b) and (b, a) for s_a s_b, else 0."""
+    out = np.zeros((len(exponents(dim, degree)), dim, dim))
+    for k, e in enumerate(exponents(dim, degree)):
+        if sum(e) == 2:
+            a, b = [axis for axis in range(dim) for _ in range(e[axis])]
+            out[k, a, b] = out[k, b, a] = 2.0 if a == b else 1.0
+    return out

@@ -41,7 +41,10 @@ class HeatProblem:
     ----------
     particles : ParticleSet
     conductivity, density, heat_capacity : float, (N,) array or callable of (x), (x, t) or (x, t, T), > 0
-        Told apart by the number of parameters (:class:`sphbc.materials.Property`). Properties of t are
+        Told apart by the number of parameters (:class:`sphbc.materials.Property`). The conductivity
+        may be a symmetric positive definite tensor, (d, d) or (N, d, d), or a callable of (x) or (x, t)
+        returning those (the ``consistent`` and ``consistent4`` Laplacians; flux conditions act along
+        the co-normal K n). Properties of t are
         honoured at every time (the operator is rebuilt); properties of T make the problem nonlinear:
         implicit steps and steady solves then use Newton's method. The attributes ``conductivity``,
         ``density`` and ``heat_capacity`` hold the values at t = 0 and the initial temperature;
@@ -70,8 +73,9 @@ class HeatProblem:
         n = ps.n
         self.initial = initial(ps.x) if callable(initial) else initial
         self.initial = _per_particle(self.initial, n, "initial", positive=False)
-        self.properties = {name: Property(value, ps.x, name) for name, value in
-                           (("conductivity", conductivity), ("density", density), ("heat_capacity", heat_capacity))}
+        self.properties = {"conductivity": Property(conductivity, ps.x, "conductivity", tensor=True),
+                           "density": Property(density, ps.x, "density"),
+                           "heat_capacity": Property(heat_capacity, ps.x, "heat_capacity")}
         self.conductivity, self.density, self.heat_capacity = (prop(0.0, self.initial)
                                                                for prop in self.properties.values())
         self.source = None if source is None else Property(source, ps.x, "source", positive=False)
@@ -88,6 +92,10 @@ class HeatProblem:
         self.kernel = get("kernel", kernel, dim=ps.dim)
         self.laplacian = get("laplacian", laplacian)
         self.linear_solver = get("linear_solver", linear_solver, dim=ps.dim)
+        self.anisotropic = self.conductivity.ndim == 3
+        if self.anisotropic and self.properties["conductivity"].temperature_dependent:
+            raise ValueError("a conductivity tensor that depends on the temperature is not supported; give a tensor "
+                             "of (x) or (x, t), or a scalar conductivity of T")
         if self.properties["conductivity"].temperature_dependent and not self.laplacian.product_rule:
             raise ValueError(f"a conductivity that depends on the temperature needs a Laplacian of the form "
                              f"k lap T + grad k . grad T (consistent, consistent4, fatehi_manzari); "
@@ -145,8 +153,9 @@ class HeatProblem:
 
     @property
     def diffusivity(self):
-        """alpha = k / (rho c) per particle."""
-        return self.conductivity / (self.density * self.heat_capacity)
+        """alpha = k / (rho c) per particle (the largest eigenvalue of a conductivity tensor)."""
+        k = np.linalg.eigvalsh(self.conductivity)[:, -1] if self.anisotropic else self.conductivity
+        return k / (self.density * self.heat_capacity)
 
     def system(self):
         """The :class:`LinearSystem` (:class:`NonlinearSystem` if :attr:`nonlinear`) of the interior

@@ -6,6 +6,7 @@ With the closures :math:`T = P T_{int} + p(t)` the interior temperatures obey th
 """
 import dataclasses
 import time
+import warnings
 
 import numpy as np
 from scipy import sparse
@@ -13,6 +14,7 @@ from scipy import sparse
 from . import operators
 from .boundary import Faces, StencilBuilder
 from .integrators import StabilityError
+from .materials import conormal
 from .registry import get
 
 
@@ -31,7 +33,7 @@ class LinearSystem:
         self.n = ps.n
         start = time.perf_counter()
         pairs = operators.pairs(ps.x, ps.volume, pb.smoothing_length, pb.kernel, rows=self.interior,
-                                conductivity=pb.conductivity, n_threads=pb.n_threads)
+                                conductivity=None if pb.anisotropic else pb.conductivity, n_threads=pb.n_threads)
         self._setup(pairs)
         self._build = StencilBuilder(ps.x, ps.volume, ~ps.is_boundary, pb.smoothing_length, pb.kernel, pb.n_threads)
         self._faces_setup()
@@ -47,8 +49,10 @@ class LinearSystem:
         self.setup_seconds = time.perf_counter() - start
 
     def _setup(self, pairs):
-        self._pairs = pairs if self.problem.time_dependent_properties else None     # kept to rebuild L(t)
-        self.L = self._divided(self.problem.laplacian.assemble(pairs), 0.0)
+        self._pairs = pairs
+        self.L = self._divided(self.conduction(0.0), 0.0)
+        if not self.problem.time_dependent_properties:
+            self._pairs = None                                   # kept only to rebuild L(t)
 
     def _divided(self, operator, t, T=None):
         """diag(1 / rho c) of the interior rows times ``operator``."""
@@ -56,8 +60,11 @@ class LinearSystem:
 
     def conduction(self, t, T=None):
         """The interior rows of div(k grad .) (not divided by rho c) with k at time t and temperatures T."""
-        k = self.problem.properties["conductivity"](t, self.problem.initial if T is None else T)
-        return self.problem.laplacian.assemble(dataclasses.replace(self._pairs, conductivity=k))
+        pb = self.problem
+        k = pb.properties["conductivity"](t, pb.initial if T is None else T)
+        if k.ndim == 3:
+            return pb.laplacian.assemble_tensor(self._pairs, k)
+        return pb.laplacian.assemble(dataclasses.replace(self._pairs, conductivity=k))
 
     def _faces_setup(self):
         """Group the face table by condition, and the flux particles by the closure that closes them."""
@@ -79,7 +86,14 @@ class LinearSystem:
         self.closures = {name: get("closure", specs[name]) for name in self.groups}
         for name, closure in self.closures.items():
             if closure.planar_only:
+                if pb.anisotropic:
+                    raise ValueError(f"closure {name!r} mirrors across the wall, but with a conductivity tensor the "
+                                     f"flux conditions act along the co-normal K n; use lsq2, esmaili or mls1d")
                 self._check_planar(name, self.groups[name])
+            elif pb.anisotropic and not closure.exact_for_linear_fields:
+                warnings.warn(f"closure {name!r} takes the derivative along the co-normal K n from a stencil made for "
+                              f"the normal: with this conductivity tensor it converges slowly (below first order); "
+                              f"use lsq2 (second order) or esmaili_corrected (first order)", stacklevel=2)
 
     def _closure_per_particle(self, face_tags):
         """Closure name of every flux particle: a closure named on a condition wins over the problem's
@@ -115,17 +129,25 @@ class LinearSystem:
         alpha T + beta dT/dn = gamma (a nonlinear condition's coefficients at T)."""
         ps, pb = self.problem.particles, self.problem
         T = pb.initial if T is None else T
-        conductivity = pb.properties["conductivity"](t, T)
+        conductivity = self.face_conductivity(t, T)[0]
         alpha = np.empty(len(ps.face_particle))
         beta, gamma = np.empty_like(alpha), np.empty_like(alpha)
         for tag, faces in self.tag_faces.items():
             idx = ps.face_particle[faces]
             bc = pb.boundary[tag]
             extra = (T[idx],) if bc.nonlinear else ()
-            coefs = bc.coefficients(ps.x[idx], t, conductivity[idx], idx, *extra)
+            coefs = bc.coefficients(ps.x[idx], t, conductivity[faces], idx, *extra)
             alpha[faces], beta[faces], gamma[faces] = (np.broadcast_to(np.asarray(c, float), (len(faces),))
                                                        for c in coefs)
         return alpha, beta, gamma
+
+    def face_conductivity(self, t, T=None):
+        """(k_f, m_f) of every row of the face table: the conductivity and direction of the flux conditions,
+        k and the normal n, or for a tensor |K n| and the co-normal K n / |K n|
+        (:func:`sphbc.materials.conormal`)."""
+        ps, pb = self.problem.particles, self.problem
+        k = pb.properties["conductivity"](t, pb.initial if T is None else T)
+        return conormal(k[ps.face_particle], ps.face_normal)
 
     def _face_coefficients(self, t, T=None):
         """(a, g) of every flux face at time t (n.grad T = a T + g), and the Dirichlet particles' values.
@@ -174,7 +196,7 @@ class LinearSystem:
         ps = self.problem.particles
         a = self._face_coefficients(t)[0] if a is None else a
         d = ps.dim
-        normal_all = ps.face_normal[self.flux_faces]
+        normal_all = self.face_conductivity(t)[1][self.flux_faces]
         column = np.full(ps.n, -1)
         column[self.interior] = np.arange(len(self.interior))
         rows_i, cols_i, vals = [self.interior], [np.arange(len(self.interior))], [np.ones(len(self.interior))]
@@ -347,8 +369,7 @@ class NonlinearSystem(LinearSystem):
             key = ("conduction", t if pb.time_dependent_properties else None)
             if key not in self._constant:
                 self._constant.clear() if pb.time_dependent_properties else None
-                self._constant[key] = self.conduction(t) if pb.time_dependent_properties else \
-                    pb.laplacian.assemble(self._pairs)
+                self._constant[key] = self.conduction(t)
             dN = self._constant[key]
             N = dN @ T
         if pb.source is not None:
