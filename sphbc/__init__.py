@@ -4,7 +4,7 @@ Boundary particles lie on the boundary; Neumann and Robin conditions are closed 
 Esmaili Sikarudi & Nikseresht, Comput. Phys. Commun. 198 (2016) 1-11, or its comparators.
 """
 from . import analytic, geometry, materials
-from .boundary import BoundaryCondition, Closure, Dirichlet, Neumann, Radiation, Robin
+from .boundary import BoundaryCondition, Closure, ContactResistance, Dirichlet, Neumann, Radiation, Robin
 from .integrators import Integrator, StabilityError
 from .kernels import Kernel
 from .linear_solvers import LinearSolver, LinearSolverError
@@ -16,7 +16,7 @@ from .problem import HeatProblem
 from .simulation import Result, solve, solve_steady
 
 __version__ = "0.1.0"
-__all__ = ["BoundaryCondition", "Closure", "Dirichlet", "HeatProblem", "Integrator", "Kernel", "Laplacian",
+__all__ = ["BoundaryCondition", "Closure", "ContactResistance", "Dirichlet", "HeatProblem", "Integrator", "Kernel", "Laplacian",
            "LinearSolver", "LinearSolverError", "Neumann", "ParticleSet", "Radiation", "Result", "Robin",
            "StabilityError", "analytic", "available", "find_neighbours", "geometry", "get", "laplacian", "materials",
            "register", "solve", "solve_steady", "__version__"]

@@ -150,6 +150,27 @@ class Robin(DataCondition):
         return h, conductivity, h * field(self.T_inf, x, t, index, "T_inf")
 
 
+class ContactResistance:
+    r"""The condition of an interface between two materials: the heat flux from a to b is
+    :math:`q = (T_a - T_b) / R` (R in m^2 K / W, >= 0: a number, one per particle or callable(x, t)),
+    two temperatures at the interface, one on each side; :math:`R = 0` is perfect contact (one
+    temperature, continuous normal flux), the default of every interface."""
+
+    def __init__(self, R=0.0):
+        self.R = _check_data(R, "R", minimum=0.0)
+        self.time_dependent = callable(R)
+
+    def resistance(self, x, t, index):
+        """R at the interface points x (n, d) of the particles ``index`` at time t."""
+        R = field(self.R, x, t, index, "R")
+        if (R < 0).any():
+            raise ValueError(f"contact resistance R must be >= 0; got {plain(R.min())} at t={plain(t)}")
+        return R
+
+    def __repr__(self):
+        return f"ContactResistance(R={self.R!r})"
+
+
 STEFAN_BOLTZMANN = 5.670374419e-8     # W m^-2 K^-4 (CODATA 2018, exact in the 2019 SI)
 
 
@@ -225,8 +246,9 @@ class StencilBuilder:
     """Makes :class:`Stencil` s for boundary particles among the interior particles of a set; the last
     ones made are kept, for closures rebuilt in time or at each Newton iterate (the particles do not move)."""
 
-    def __init__(self, x, volume, interior, h, kernel, n_threads):
+    def __init__(self, x, volume, interior, h, kernel, n_threads, group=None):
         self.x, self.volume, self.h, self.kernel, self.n_threads = x, volume, h, kernel, n_threads
+        self.group = group           # (N,) ints: only neighbours of a particle's own group (its material)
         self.interior = np.flatnonzero(interior)
         self.x_int = np.ascontiguousarray(x[self.interior])
         self._kept = {}
@@ -244,6 +266,11 @@ class StencilBuilder:
         indptr, local = query_neighbours(np.ascontiguousarray(self.x[boundary]), np.ascontiguousarray(radius),
                                          self.x_int, np.zeros(len(self.interior)), n_threads=self.n_threads)
         indices = self.interior[local]
+        if self.group is not None:
+            row = np.repeat(np.arange(len(boundary)), np.diff(indptr))
+            keep = self.group[boundary[row]] == self.group[indices]
+            indptr = np.concatenate([[0], np.cumsum(np.bincount(row[keep], minlength=len(boundary)))]).astype(np.int64)
+            indices = indices[keep]
         hb = np.repeat(factor * self.h[boundary], np.diff(indptr))
         offset = self.x[indices] - np.repeat(self.x[boundary], np.diff(indptr), axis=0)
         r = np.linalg.norm(offset, axis=1)

@@ -7,7 +7,8 @@ r"""Heat flux, the heat that leaves through each boundary tag, and the stored he
   table, :math:`q_f` from the condition's own data where it has them,
   :math:`q_f = -k\,\partial_n T = -k (\gamma - \alpha T_b)/\beta` (Neumann q, Robin
   :math:`h (T - T_\infty)`, radiation), and from the consistent flux :math:`-k\nabla T_b\cdot n_f` on
-  Dirichlet faces; W in 3D, W/m in 2D (per unit depth), W/m^2 in 1D;
+  Dirichlet faces; W in 3D, W/m in 2D (per unit depth), W/m^2 in 1D; across an interface "a|b" the
+  heat from a to b, from the consistent flux of the a side (gradients use one material's particles);
 * stored heat :math:`E = \sum_i V_i \rho_i c_i T_i` and heat released by the source
   :math:`\sum_i V_i Q_i`.
 """
@@ -24,10 +25,12 @@ class HeatMeter:
         self.problem = pb = problem
         self.system = pb.system()
         ps = pb.particles
-        self.tags = ps.tag_names
+        self.tags, self.interfaces = ps.tag_names, tuple(pb.interfaces)
         beta = self.system.condition_coefficients(0.0)[1]
-        self.dirichlet_faces = np.flatnonzero(beta == 0)
-        self._dirichlet_rows = np.unique(ps.face_particle[self.dirichlet_faces])
+        self.gradient_faces = np.flatnonzero((beta == 0) | np.isin(ps.face_tag, self.interfaces))
+        self._gradient_rows = np.unique(ps.face_particle[self.gradient_faces])
+        index = {name: k for k, name in enumerate(self.tags + self.interfaces)}
+        self._tag_of_row = np.array([index[tag] for tag in ps.face_tag], dtype=int)
         self._gradients = {}
 
     def _gradient(self, rows):
@@ -36,7 +39,7 @@ class HeatMeter:
         if key not in self._gradients:
             pb = self.problem
             self._gradients[key] = operators.gradient(pb.particles.x, pb.smoothing_length, pb.kernel, rows,
-                                                      degree=pb.order, n_threads=pb.n_threads)
+                                                      degree=pb.order, n_threads=pb.n_threads, group=pb.material_group)
         return self._gradients[key]
 
     def heat_flux(self, T, t):
@@ -54,20 +57,26 @@ class HeatMeter:
         flux = np.empty(len(Tb))
         condition = beta != 0
         flux[condition] = -k[condition] * (gamma[condition] - alpha[condition] * Tb[condition]) / beta[condition]
-        if len(self.dirichlet_faces):
-            grad = np.stack([G @ T for G in self._gradient(self._dirichlet_rows)], axis=1)
-            at = np.searchsorted(self._dirichlet_rows, ps.face_particle[self.dirichlet_faces])
-            faces = self.dirichlet_faces
+        if len(self.gradient_faces):
+            grad = np.stack([G @ T for G in self._gradient(self._gradient_rows)], axis=1)
+            at = np.searchsorted(self._gradient_rows, ps.face_particle[self.gradient_faces])
+            faces = self.gradient_faces
             K = pb.properties["conductivity"](t, T)[ps.face_particle[faces]]
             flux[faces] = -np.einsum("fd,fd->f", times(K, grad[at]), ps.face_normal[faces])
         return flux
 
-    def heat_rates(self, T, t):
-        """{tag: heat leaving through the faces of the tag} of the field T (N,) at time t."""
+    def heat_rates(self, T, t, interfaces=False):
+        """{tag: heat leaving through the faces of the tag} of the field T (N,) at time t; with
+        ``interfaces`` also {"a|b": heat from a to b}."""
         ps = self.problem.particles
-        rates = np.bincount(np.searchsorted(self.tags, ps.face_tag.astype(str)),
-                            weights=ps.face_area * self.face_flux(T, t), minlength=len(self.tags))
-        return dict(zip(self.tags, rates.tolist()))
+        names = self.tags + self.interfaces
+        weight = ps.face_area * self.face_flux(T, t)
+        if self.interfaces:       # an interface counts on its first material's side
+            first = np.array([m + ps.INTERFACE for m in ps.material[ps.face_particle]], dtype=object)
+            weight[np.isin(ps.face_tag, self.interfaces) & ~np.char.startswith(ps.face_tag.astype(str),
+                                                                             first.astype(str))] = 0.0
+        rates = dict(zip(names, np.bincount(self._tag_of_row, weights=weight, minlength=len(names)).tolist()))
+        return rates if interfaces else {tag: rates[tag] for tag in self.tags}
 
     def energy(self, T, t):
         """Stored heat sum_i V_i rho_i c_i T_i."""
@@ -80,8 +89,9 @@ class HeatMeter:
         return 0.0 if pb.source is None else float(pb.particles.volume @ pb.source(t, T))
 
     def check_tag(self, tag):
-        if tag not in self.tags:
-            raise ValueError(f"no boundary tag {tag!r}; the tags are {list(self.tags)}")
+        if tag not in self.tags + self.interfaces:
+            raise ValueError(f"no boundary tag or interface {tag!r}; the tags are {list(self.tags)}"
+                             + (f", the interfaces {list(self.interfaces)}" if self.interfaces else ""))
         return tag
 
 

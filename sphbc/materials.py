@@ -119,6 +119,47 @@ class Property:
         return (above - below) / (2 * step)
 
 
+class PerMaterial:
+    """A property given per material, {material: value}, each value as :class:`Property` takes it."""
+
+    def __init__(self, values, x, material, name, positive=True, tensor=False):
+        present = set(np.asarray(material).tolist())
+        missing, unknown = sorted(present - set(values)), sorted(set(values) - present)
+        if missing or unknown:
+            raise ValueError(f"{name} per material needs one value for each of the materials "
+                             f"{sorted(present)}" + (f"; missing {missing}" if missing else "")
+                             + (f"; no particle is of {unknown}" if unknown else ""))
+        self.x, self.tensor = x, tensor
+        self.parts = [(np.flatnonzero(material == m), m) for m in sorted(present)]
+        self.parts = [(rows, Property(values[m], x[rows], f"{name}[{m!r}]", positive, tensor)) for rows, m in self.parts]
+        self.arity = max(part.arity for _, part in self.parts)
+
+    time_dependent = Property.time_dependent
+    temperature_dependent = Property.temperature_dependent
+
+    def _joined(self, pieces):
+        """One array of the parts' values; scalars become k I where another part is a tensor."""
+        d = self.x.shape[1]
+        tensor = any(p.ndim == 3 for p in pieces)
+        out = np.zeros((len(self.x), d, d) if tensor else len(self.x))
+        for (rows, _), piece in zip(self.parts, pieces):
+            out[rows] = piece[:, None, None] * np.eye(d) if tensor and piece.ndim == 1 else piece
+        return out
+
+    def __call__(self, t=0.0, T=None):
+        return self._joined([part(t, None if T is None else np.asarray(T)[rows]) for rows, part in self.parts])
+
+    def derivative(self, t, T):
+        return self._joined([part.derivative(t, np.asarray(T)[rows]) for rows, part in self.parts])
+
+
+def property_of(value, x, material, name, positive=True, tensor=False):
+    """A :class:`PerMaterial` for a dict {material: value}, else a :class:`Property`."""
+    if isinstance(value, dict):
+        return PerMaterial(value, x, material, name, positive, tensor)
+    return Property(value, x, name, positive, tensor)
+
+
 def conormal(k, normal):
     """(|K n|, K n / |K n|) of unit normals n (F, d) for conductivities k: (F,) scalars give (k, n),
     (F, d, d) tensors the co-normal, along which a flux condition -K grad T . n acts."""

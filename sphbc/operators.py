@@ -67,6 +67,19 @@ def pairs(x, volume, h, kernel, rows=None, conductivity=None, n_threads=None):
     return _pairs_of_rows(x, volume, k, h, kernel, rows, indptr, indices, n_threads)
 
 
+def within(pairs, group):
+    """The :class:`Pairs` whose two particles are in one group (``group`` (N,) ints, e.g. the material of
+    each particle): a body of several materials is discretised material by material."""
+    row = np.repeat(np.arange(len(pairs.rows)), np.diff(pairs.indptr))
+    keep = group[pairs.rows[row]] == group[pairs.indices]
+    if keep.all():
+        return pairs
+    counts = np.bincount(row[keep], minlength=len(pairs.rows))
+    indptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    return dataclasses.replace(pairs, indptr=indptr, indices=np.ascontiguousarray(pairs.indices[keep]),
+                               dwdr=np.ascontiguousarray(pairs.dwdr[keep]))
+
+
 def _pair_inputs(x, h, kernel, conductivity, n_threads):
     """Validated (h, conductivity, support radius, threads) for ``pairs`` and ``apply_in_blocks``."""
     n = len(x)
@@ -343,18 +356,20 @@ def derivative_weights(pairs, r0, r1, degree):
             cond)
 
 
-def gradient(x, h, kernel, rows, degree=2, n_threads=None, factors=(1.0, 1.5, 2.0)):
+def gradient(x, h, kernel, rows, degree=2, n_threads=None, factors=(1.0, 1.5, 2.0), group=None):
     r"""Sparse gradient operators :math:`\nabla T_i \approx \sum_j G^c_{ij} T_j` (one (len(rows), N) CSR per
     axis c) from the least-squares polynomial of ``degree`` of :func:`derivative_weights` over every
     particle within the kernel support (boundary particles included): exact for polynomials of that
     degree, at walls and corners too. A row whose fit is rank-deficient gets a support 1.5, then 2
-    times wider; ValueError if that is not enough.
+    times wider; ValueError if that is not enough. With ``group`` (N,) only particles of a row's own
+    group are used (:func:`within`).
     """
     rows = np.asarray(rows, dtype=np.int64)
     d = x.shape[1]
     parts, todo = [], np.arange(len(rows))
     for factor in factors:
         pr = pairs(x, np.ones(len(x)), factor * np.asarray(h, float), kernel, rows=rows[todo], n_threads=n_threads)
+        pr = pr if group is None else within(pr, group)
         J, valid, grad, _, cond = derivative_weights(pr, 0, len(todo), degree)
         ok = cond < 1e12
         slot_row = np.nonzero(valid & ok[:, None])

@@ -31,10 +31,16 @@ class ParticleSet:
         interior one's; an estimate elsewhere).
     material : str or (N,) array of str, optional
         Material of each particle (default ``"body"``).
+    interface_pairs : (M, 2) int array, optional
+        Interfaces between materials: pairs (i, j) of boundary particles at one point, one of each
+        material, each with a face row tagged ``"a|b"`` (the two materials, sorted; its outward normal
+        and area); :func:`sphbc.geometry.bodies` makes them. Interface tags are not boundary tags.
     """
 
+    INTERFACE = "|"          # interface tags are "a|b"
+
     def __init__(self, positions, volumes, boundary=None, normals=None, tags=None, dx=None, faces=None,
-                 material=None):
+                 material=None, interface_pairs=None):
         x = as_positions(positions, "positions")
         n, d = x.shape
         if n == 0:
@@ -66,8 +72,9 @@ class ParticleSet:
             self.tag[i] = f"{self.tag[i]}+{name}" if self.tag[i] else name
         material = "body" if material is None else material
         self.material = np.broadcast_to(np.asarray(material, dtype=object), (n,)).copy()
-        if not all(isinstance(m, str) and m for m in set(self.material.tolist())):
-            raise ValueError("material must be a non-empty string or one such string per particle")
+        if not all(isinstance(m, str) and m and self.INTERFACE not in m for m in set(self.material.tolist())):
+            raise ValueError("material must be a non-empty string without '|' or one such string per particle")
+        self.interface_pairs = self._check_interfaces(interface_pairs)
         self._check_distinct()
 
     def _faces_from_arrays(self, normals, tags):
@@ -115,8 +122,37 @@ class ParticleSet:
     def _check_distinct(self):
         indptr, indices = find_neighbours(self.x, 1e-9 * self.dx)
         if len(indices):
-            i = int(np.argmax(np.diff(indptr) > 0))
-            raise ValueError(f"particles {i} and {int(indices[indptr[i]])} coincide; remove duplicated particles")
+            i = np.repeat(np.arange(self.n), np.diff(indptr))
+            pair = np.sort(np.stack([i, indices], axis=1), axis=1)
+            known = {tuple(p) for p in np.sort(self.interface_pairs, axis=1).tolist()}
+            extra = [tuple(p) for p in pair.tolist() if tuple(p) not in known]
+            if extra:
+                raise ValueError(f"particles {extra[0][0]} and {extra[0][1]} coincide; remove duplicated particles")
+
+    def _check_interfaces(self, pairs):
+        """The (M, 2) interface pairs, checked: boundary particles of two materials at one point, each with
+        a face row of the interface's tag."""
+        if pairs is None:
+            return np.zeros((0, 2), int)
+        pairs = np.asarray(pairs, dtype=int).reshape(-1, 2)
+        if pairs.size and (pairs.min() < 0 or pairs.max() >= self.n):
+            raise ValueError(f"interface_pairs name particles outside 0..{self.n - 1}")
+        rows = set(zip(self.face_particle.tolist(), self.face_tag.tolist()))
+        for i, j in pairs.tolist():
+            name = self.interface_name(self.material[i], self.material[j])
+            if self.material[i] == self.material[j] or not (self.is_boundary[i] and self.is_boundary[j]):
+                raise ValueError(f"interface pair ({i}, {j}) must join boundary particles of two materials")
+            if np.linalg.norm(self.x[i] - self.x[j]) > 1e-9 * self.dx:
+                raise ValueError(f"interface pair ({i}, {j}) must be at one point")
+            for k in (i, j):
+                if (k, name) not in rows:
+                    raise ValueError(f"interface particle {k} needs a face row tagged {name!r}")
+        return pairs
+
+    @classmethod
+    def interface_name(cls, a, b):
+        """The tag of the interface between materials a and b: ``"a|b"``, sorted."""
+        return cls.INTERFACE.join(sorted((str(a), str(b))))
 
     @property
     def n(self):
@@ -140,8 +176,14 @@ class ParticleSet:
 
     @property
     def tag_names(self):
-        """Sorted boundary tags present in the set."""
-        return tuple(sorted(set(self.face_tag)))
+        """Sorted boundary tags present in the set (external faces; not the interfaces)."""
+        return tuple(sorted(t for t in set(self.face_tag) if self.INTERFACE not in t))
+
+    @property
+    def interfaces(self):
+        """The pairs of materials that touch, sorted: (("a", "b"), ...)."""
+        return tuple(sorted({tuple(sorted((self.material[i], self.material[j])))
+                             for i, j in self.interface_pairs.tolist()}))
 
     @property
     def faces(self):
@@ -162,7 +204,7 @@ class ParticleSet:
         inner = ~self.is_boundary
         x[inner] += rng.uniform(-eps, eps, size=(inner.sum(), self.dim)) * self.dx
         return ParticleSet(x, self.volume, self.is_boundary, dx=self.dx,
-                           faces=self.faces, material=self.material)
+                           faces=self.faces, material=self.material, interface_pairs=self.interface_pairs)
 
     def __repr__(self):
         return (f"ParticleSet(n={self.n}, dim={self.dim}, boundary={int(self.is_boundary.sum())}, "

@@ -5,9 +5,9 @@ import warnings
 
 import numpy as np
 
-from .boundary import BoundaryCondition
+from .boundary import BoundaryCondition, ContactResistance
 from .heat_flow import HeatMeter
-from .materials import Property
+from .materials import property_of
 from .messages import plain
 from .parallel import resolve_threads
 from .particles import ParticleSet
@@ -49,6 +49,7 @@ class HeatProblem:
         implicit steps and steady solves then use Newton's method. The attributes ``conductivity``,
         ``density`` and ``heat_capacity`` hold the values at t = 0 and the initial temperature;
         ``properties`` the :class:`~sphbc.materials.Property` objects.
+        Each may also be a dict {material: value} (``ps.material``).
     initial : float, (N,) array or callable(x) -> (N,)
     source : None, float, (N,) array or callable of (x), (x, t) or (x, t, T), volumetric heat source Q
     boundary : dict tag -> BoundaryCondition
@@ -59,6 +60,9 @@ class HeatProblem:
         The consistency order of the defaults: 2 (``consistent``, ``esmaili``, hdx = 1.2) or 4
         (``consistent4``, ``lsq4``, hdx = 1.75: a support of 3.5 dx for kernels of support 2h, 5.25 dx
         for the quintic spline). Arguments given explicitly win.
+    interfaces : dict (material a, material b) -> :class:`~sphbc.boundary.ContactResistance`, optional
+        The conditions of the interfaces ``ps.interfaces`` (:func:`sphbc.geometry.bodies`); perfect
+        contact where none is given.
     linear_solver : plug-in name, class or instance (kind ``linear_solver``) for implicit steps and
         steady solves; ``auto`` picks direct or amg by dimension and size
     n_threads : int, optional
@@ -66,19 +70,19 @@ class HeatProblem:
 
     def __init__(self, particles, conductivity=1.0, density=1.0, heat_capacity=1.0, initial=0.0, source=None,
                  boundary=None, kernel="cubic_spline", hdx=None, laplacian=None, closure=None,
-                 n_threads=None, linear_solver="auto", order=2):
+                 n_threads=None, linear_solver="auto", order=2, interfaces=None):
         if not isinstance(particles, ParticleSet):
             raise ValueError(f"particles must be a sphbc.ParticleSet; got {type(particles).__name__}")
         ps = self.particles = particles
         n = ps.n
         self.initial = initial(ps.x) if callable(initial) else initial
         self.initial = _per_particle(self.initial, n, "initial", positive=False)
-        self.properties = {"conductivity": Property(conductivity, ps.x, "conductivity", tensor=True),
-                           "density": Property(density, ps.x, "density"),
-                           "heat_capacity": Property(heat_capacity, ps.x, "heat_capacity")}
+        self.properties = {name: property_of(value, ps.x, ps.material, name, tensor=name == "conductivity")
+                           for name, value in (("conductivity", conductivity), ("density", density),
+                                               ("heat_capacity", heat_capacity))}
         self.conductivity, self.density, self.heat_capacity = (prop(0.0, self.initial)
                                                                for prop in self.properties.values())
-        self.source = None if source is None else Property(source, ps.x, "source", positive=False)
+        self.source = None if source is None else property_of(source, ps.x, ps.material, "source", positive=False)
         if order not in ORDERS:
             raise ValueError(f"order={plain(order)} is not available; use 2 or 4")
         self.order = order
@@ -103,6 +107,9 @@ class HeatProblem:
         self.closure = closure
         self.n_threads = resolve_threads(n_threads)
         self.boundary = self._check_boundary(boundary or {})
+        self.interfaces = self._check_interfaces(interfaces or {})
+        materials, group = np.unique(ps.material, return_inverse=True)
+        self.material_group = group if len(materials) > 1 else None
         if not (~ps.is_boundary).any():
             raise ValueError("the particle set has no interior particles")
         if self.laplacian.name == "brookshaw" and ps.is_boundary.any():
@@ -126,6 +133,21 @@ class HeatProblem:
             if not isinstance(bc, BoundaryCondition):
                 raise ValueError(f"boundary[{tag!r}] must be a sphbc.BoundaryCondition; got {bc!r}")
         return dict(boundary)
+
+    def _check_interfaces(self, interfaces):
+        """{"a|b": ContactResistance} for every interface of the particle set (perfect contact by default)."""
+        ps = self.particles
+        out = {ps.interface_name(a, b): ContactResistance(0.0) for a, b in ps.interfaces}
+        for key, contact in interfaces.items():
+            if not (isinstance(key, tuple) and len(key) == 2):
+                raise ValueError(f"interfaces are keyed by material pairs, e.g. ('copper', 'steel'); got {key!r}")
+            name = ps.interface_name(*key)
+            if name not in out:
+                raise ValueError(f"no interface between {key[0]!r} and {key[1]!r}; the interfaces are {list(ps.interfaces)}")
+            if not isinstance(contact, ContactResistance):
+                raise ValueError(f"interfaces[{key!r}] must be a sphbc.ContactResistance; got {contact!r}")
+            out[name] = contact
+        return out
 
     @property
     def nonlinear(self):

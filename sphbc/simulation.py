@@ -32,10 +32,11 @@ class Result:
             len(self.times), self.particles.n, self.particles.dim)
 
     def heat_rate(self, tag):
-        """Heat leaving through the faces of ``tag`` (n_out,), positive outward: W in 3D, W/m in 2D."""
+        """Heat leaving through the faces of ``tag`` (n_out,), positive outward: W in 3D, W/m in 2D; for an
+        interface "a|b" the heat from a to b."""
         meter = self.problem.heat_meter()
         meter.check_tag(tag)
-        return np.array([meter.heat_rates(T, t)[tag] for t, T in zip(self.times, self.T)])
+        return np.array([meter.heat_rates(T, t, interfaces=True)[tag] for t, T in zip(self.times, self.T)])
 
     def energy(self):
         """Stored heat sum V rho c T (n_out,)."""

@@ -34,11 +34,14 @@ class LinearSystem:
         start = time.perf_counter()
         pairs = operators.pairs(ps.x, ps.volume, pb.smoothing_length, pb.kernel, rows=self.interior,
                                 conductivity=None if pb.anisotropic else pb.conductivity, n_threads=pb.n_threads)
-        self._setup(pairs)
-        self._build = StencilBuilder(ps.x, ps.volume, ~ps.is_boundary, pb.smoothing_length, pb.kernel, pb.n_threads)
+        self.group = pb.material_group
+        self._setup(pairs if self.group is None else operators.within(pairs, self.group))
+        self._build = StencilBuilder(ps.x, ps.volume, ~ps.is_boundary, pb.smoothing_length, pb.kernel, pb.n_threads,
+                                     self.group)
         self._faces_setup()
         self.time_dependent_matrix = (pb.time_dependent_properties
-                                      or any(bc.time_dependent for bc in pb.boundary.values()))
+                                      or any(bc.time_dependent for bc in pb.boundary.values())
+                                      or any(c.time_dependent for c in pb.interfaces.values()))
         self.time_dependent_offsets = (self.time_dependent_matrix
                                        or any(bc.time_dependent_data for bc in pb.boundary.values()))
         self.time_dependent_forcing = ((pb.source is not None and pb.source.time_dependent)
@@ -70,8 +73,12 @@ class LinearSystem:
         """Group the face table by condition, and the flux particles by the closure that closes them."""
         ps, pb = self.problem.particles, self.problem
         self.tag_faces = {tag: np.flatnonzero(ps.face_tag == tag) for tag in ps.tag_names}
+        self.interface_faces = np.flatnonzero(np.isin(ps.face_tag, list(pb.interfaces)))
         dirichlet_face = self.condition_coefficients(0.0, pb.initial)[1] == 0
         self.dirichlet = np.unique(ps.face_particle[dirichlet_face])
+        if np.isin(ps.face_particle[self.interface_faces], self.dirichlet).any():
+            raise ValueError("an interface particle lies on a Dirichlet face: give the faces that meet an interface "
+                             "flux conditions, or end the interface before the Dirichlet face")
         self.flux_faces = np.flatnonzero(~np.isin(ps.face_particle, self.dirichlet))
         self.flux = np.unique(ps.face_particle[self.flux_faces])
         self.flux_row = np.searchsorted(self.flux, ps.face_particle[self.flux_faces])
@@ -79,6 +86,7 @@ class LinearSystem:
         self.flux_col = np.empty(len(order), int)
         self.flux_col[order] = np.arange(len(order)) - np.searchsorted(self.flux_row[order], self.flux_row[order])
         self.n_slots = int(self.flux_col.max(initial=-1)) + 1
+        self._interface_setup()
         chosen = self._closure_per_particle(ps.face_tag[self.flux_faces])
         self.groups = {name: np.flatnonzero(chosen == name) for name in sorted(set(chosen))}
         specs = {_closure_name(pb.closure): pb.closure}
@@ -95,13 +103,54 @@ class LinearSystem:
                               f"the normal: with this conductivity tensor it converges slowly (below first order); "
                               f"use lsq2 (second order) or esmaili_corrected (first order)", stacklevel=2)
 
+    def _interface_setup(self):
+        """For every interface pair (a, b): the flux slot (row, column) of each side's interface face."""
+        ps = self.problem.particles
+        position = np.full(len(ps.face_particle), -1)
+        position[self.flux_faces] = np.arange(len(self.flux_faces))
+        at = position[self.interface_faces]
+        owner = ps.face_particle[self.interface_faces]
+        if len(np.unique(owner)) != len(owner):
+            raise ValueError("a particle lies on two interfaces (three materials meet there); not supported")
+        side = {int(i): k for i, k in zip(owner, at)}
+        self.interface_slots = np.array([[side[int(i)], side[int(j)]] for i, j in ps.interface_pairs], int).reshape(-1, 2)
+
+    def interface_coupling(self, t, G):
+        r"""C (N, N) sparse with T = C (P y + p) on the interface particles (identity elsewhere), or None.
+
+        Each side's closure takes its interface face as a flux face, :math:`T_a = r_a - (G_a/eta_a) q`,
+        :math:`T_b = r_b + (G_b/eta_b) q`, q the heat flux from a to b (r the rest of the closure
+        row, :math:`eta = |K n|`); with :math:`q = (T_a - T_b)/R` (R = 0: perfect contact)
+        :math:`q = (r_a - r_b)/D`, :math:`D = R + G_a/eta_a + G_b/eta_b`.
+        """
+        ps, pb = self.problem.particles, self.problem
+        if not len(ps.interface_pairs):
+            return None
+        k = self.face_conductivity(t)[0][self.flux_faces]
+        slot = self.interface_slots
+        g = G[self.flux_row[slot], self.flux_col[slot]] / k[slot]           # (M, 2): G / beta of each side
+        a, b = ps.interface_pairs[:, 0], ps.interface_pairs[:, 1]
+        R = np.zeros(len(a))
+        for name, contact in pb.interfaces.items():
+            mine = np.flatnonzero(ps.face_tag[self.flux_faces[slot[:, 0]]] == name)
+            R[mine] = contact.resistance(ps.x[a[mine]], t, a[mine])
+        D = R + g.sum(axis=1)
+        if not (D > 0).all():
+            raise ValueError("an interface closure is degenerate (its sides' closures do not depend on the flux); "
+                             "check the interface normals")
+        w = g / D[:, None]
+        rows = np.concatenate([a, a, b, b])
+        cols = np.concatenate([a, b, a, b])
+        vals = np.concatenate([-w[:, 0], w[:, 0], w[:, 1], -w[:, 1]])
+        return sparse.identity(self.n, format="csr") + sparse.csr_array((vals, (rows, cols)), shape=(self.n, self.n))
+
     def _closure_per_particle(self, face_tags):
         """Closure name of every flux particle: a closure named on a condition wins over the problem's
         default, also at the corners and edges that face shares; two different named closures meeting
         at one particle are an error."""
         pb = self.problem
         chosen = np.full(len(self.flux), _closure_name(pb.closure), dtype=object)
-        named = np.array([pb.boundary[tag].closure is not None for tag in face_tags], dtype=bool)
+        named = np.array([tag in pb.boundary and pb.boundary[tag].closure is not None for tag in face_tags], dtype=bool)
         if named.any():
             names = np.array([_closure_name(pb.boundary[tag].closure) for tag in face_tags[named]], dtype=object)
             labels, code = np.unique(names, return_inverse=True)
@@ -130,8 +179,8 @@ class LinearSystem:
         ps, pb = self.problem.particles, self.problem
         T = pb.initial if T is None else T
         conductivity = self.face_conductivity(t, T)[0]
-        alpha = np.empty(len(ps.face_particle))
-        beta, gamma = np.empty_like(alpha), np.empty_like(alpha)
+        alpha, gamma = np.zeros(len(ps.face_particle)), np.zeros(len(ps.face_particle))
+        beta = conductivity.copy()                          # interface faces: flux faces with g from the coupling
         for tag, faces in self.tag_faces.items():
             idx = ps.face_particle[faces]
             bc = pb.boundary[tag]
@@ -191,8 +240,9 @@ class LinearSystem:
         return out
 
     def closure_rows(self, t, a=None):
-        """(P (N, n_int) sparse, G (n_flux, F)) at time t: T = P T_int + p(t), p_flux = sum_f G_f g_f; ``a``
-        the flux faces' a, by default the conditions' at t."""
+        """(P (N, n_int) sparse, G (n_flux, F), C) at time t: T = P T_int + p(t), p = C p_0 with p_0 on the flux
+        particles sum_f G_f g_f (C: :meth:`interface_coupling`, None without interfaces); ``a`` the flux
+        faces' a, by default the conditions' at t."""
         ps = self.problem.particles
         a = self._face_coefficients(t)[0] if a is None else a
         d = ps.dim
@@ -215,7 +265,8 @@ class LinearSystem:
             G[rows] = G_rows
         P = sparse.csr_array((np.concatenate(vals), (np.concatenate(rows_i), np.concatenate(cols_i))),
                              shape=(ps.n, len(self.interior)))
-        return P, G
+        C = self.interface_coupling(t, G)
+        return (P if C is None else (C @ P).tocsr()), G, C
 
     def _at(self, t):
         """(P, G, K, L) at time t, rebuilt where they change in time."""
@@ -223,9 +274,9 @@ class LinearSystem:
         if key not in self._cache:
             if self.time_dependent_matrix:
                 self._cache.clear()
-            P, G = self.closure_rows(t)
+            P, G, C = self.closure_rows(t)
             L = self._divided(self.conduction(t), t) if self.problem.time_dependent_properties else self.L
-            self._cache[key] = (P, G, (L @ P).tocsr(), L)
+            self._cache[key] = (P, G, (L @ P).tocsr(), L, C)
         return self._cache[key]
 
     def _once(self, name, varies, compute, t):
@@ -243,14 +294,16 @@ class LinearSystem:
 
     def _offsets(self, t):
         _, g, dvalue = self._face_coefficients(t)
-        return self.boundary_offsets(self._at(t)[1], g, dvalue)
+        _, G, _, _, C = self._at(t)
+        return self.boundary_offsets(G, g, dvalue, C)
 
-    def boundary_offsets(self, G, g, dirichlet_value):
-        """p (N,): G g on the flux particles, the values on the Dirichlet ones, 0 inside."""
+    def boundary_offsets(self, G, g, dirichlet_value, coupling=None):
+        """p (N,): G g on the flux particles (coupled across interfaces), the values on the Dirichlet ones,
+        0 inside."""
         p = np.zeros(self.n)
         p[self.flux] = (G * self._slots(g, np.arange(len(self.flux)))).sum(axis=1)
         p[self.dirichlet] = dirichlet_value
-        return p
+        return p if coupling is None else coupling @ p
 
     def matrix(self, t):
         """K(t) (n_int, n_int) CSR."""
@@ -335,8 +388,8 @@ class NonlinearSystem(LinearSystem):
         for _ in range(self.max_iterations if self.closed_boundary else 1):
             if self.closed_boundary:
                 a, g, dvalue = self._face_coefficients(t, T)
-                P, G = self.closure_rows(t, a)
-                p = self.boundary_offsets(G, g, dvalue)
+                P, G, C = self.closure_rows(t, a)
+                p = self.boundary_offsets(G, g, dvalue, C)
             else:
                 P, p = self._at(t)[0], self.offsets(t)
             new = P @ y + p

@@ -123,7 +123,7 @@ def test_robin_square_heat_rate_matches_the_analytic_energy_loss():
     total = sum(res.heat_rate(tag) for tag in ps.tag_names)
     exact = np.array([robin_square_loss(t) for t in times])
     assert np.abs(total / exact - 1).max() < 0.01
-    with pytest.raises(ValueError, match="no boundary tag 'left'"):
+    with pytest.raises(ValueError, match="no boundary tag or interface .left."):
         res.heat_rate("left")
 
 

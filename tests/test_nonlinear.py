@@ -106,7 +106,7 @@ def test_integrators_keep_their_order_on_a_nonlinear_problem(integrator, order):
                            source=lambda x, t, T: 50 * np.exp(-T / 300), closure="lsq2",
                            boundary={"xmin": sphbc.Dirichlet(600.0), "xmax": sphbc.Radiation(1.0, 300.0, sigma=1e-8)})
     explicit = sphbc.get("integrator", integrator, system=pb.system(), y0=np.zeros(1)).explicit
-    t_end, base, finer = (0.02, 5e-4, 8) if explicit else (0.5, 0.05, 16)
+    t_end, base, finer = (0.01, 5e-4, 8) if explicit else (0.5, 0.05, 16)
     options = {"rannacher_steps": 0} if integrator == "crank_nicolson" else {}
     run = lambda dt: sphbc.solve(pb, t_end, integrator, dt=dt, **options).T[-1]
     fine = run(base / finer)

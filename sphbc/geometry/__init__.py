@@ -1,4 +1,5 @@
 """Particle sets of shapes: primitives, polygons, constructive solid geometry, surface meshes, point clouds."""
+from .bodies import bodies
 from .csg import Box, Cylinder, Disc, Mesh, Polygon, Shape, Sphere
 from .mesh import from_mesh
 from .points import from_points
@@ -6,4 +7,4 @@ from .polygon import polygon
 from .primitives import annulus, ball, box, disc, line
 
 __all__ = ["Box", "Cylinder", "Disc", "Mesh", "Polygon", "Shape", "Sphere",
-           "annulus", "ball", "box", "disc", "from_mesh", "from_points", "line", "polygon"]
+           "annulus", "ball", "bodies", "box", "disc", "from_mesh", "from_points", "line", "polygon"]

@@ -25,12 +25,12 @@ def _count(length, dx, name):
     return n
 
 
-def line(x0, x1, dx):
+def line(x0, x1, dx, material=None):
     """Particles on [x0, x1] with spacing close to dx; boundary particles tagged "xmin" and "xmax"."""
-    return box([x0], [x1], dx)
+    return box([x0], [x1], dx, material)
 
 
-def box(lower, upper, dx):
+def box(lower, upper, dx, material=None):
     """Lattice on the box [lower, upper] (1D, 2D or 3D) with particles on every face.
 
     Tags "xmin", "xmax", "ymin", ... ; edge and corner particles lie on all their faces, with the
@@ -61,7 +61,7 @@ def box(lower, upper, dx):
     particle = np.concatenate(particle)
     boundary = np.zeros(len(x), bool)
     boundary[particle] = True
-    return ParticleSet(x, volume, boundary, dx=float(spacing.max()),
+    return ParticleSet(x, volume, boundary, dx=float(spacing.max()), material=material,
                        faces=(particle, tag, np.concatenate(normal), np.concatenate(area)))
 
 
@@ -121,18 +121,18 @@ def _disc_rings(center, r_in, r_out, dx, inner_boundary):
     return _curved(center, radii, widths, sides, points, tags, centre), dr
 
 
-def disc(center, radius, dx):
+def disc(center, radius, dx, material=None):
     """Disc of concentric rings spaced ~dx (odd rings rotated by half a spacing); boundary tag "outer"."""
     (x, vol, boundary, faces), dr = _disc_rings(center, 0.0, radius, dx, inner_boundary=False)
-    return ParticleSet(x, vol, boundary, dx=dr, faces=faces)
+    return ParticleSet(x, vol, boundary, dx=dr, faces=faces, material=material)
 
 
-def annulus(center, r_inner, r_outer, dx):
+def annulus(center, r_inner, r_outer, dx, material=None):
     """Annulus r_inner <= |x - center| <= r_outer of rings; boundary tags "inner" and "outer"."""
     if not (0 < r_inner < r_outer):
         raise ValueError(f"need 0 < r_inner < r_outer; got r_inner={plain(r_inner)}, r_outer={plain(r_outer)}")
     (x, vol, boundary, faces), dr = _disc_rings(center, r_inner, r_outer, dx, inner_boundary=True)
-    return ParticleSet(x, vol, boundary, dx=dr, faces=faces)
+    return ParticleSet(x, vol, boundary, dx=dr, faces=faces, material=material)
 
 
 def _sphere(count, turn):
@@ -144,7 +144,7 @@ def _sphere(count, turn):
     return np.stack([rho * np.cos(phi), rho * np.sin(phi), z], axis=1)
 
 
-def ball(center, radius, dx):
+def ball(center, radius, dx, material=None):
     """Ball of concentric Fibonacci shells spaced ~dx with exact shell-cell volumes; boundary tag "outer"."""
     center = np.asarray(center, float)
     if center.shape != (3,):
@@ -161,4 +161,4 @@ def ball(center, radius, dx):
 
     x, vol, boundary, faces = _curved(center, radii, widths, [1] + [0] * (m - 1), points,
                                       ["outer"] + [""] * (m - 1), 4 / 3 * math.pi * (dr / 2) ** 3)
-    return ParticleSet(x, vol, boundary, dx=dr, faces=faces)
+    return ParticleSet(x, vol, boundary, dx=dr, faces=faces, material=material)

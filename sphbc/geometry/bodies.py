@@ -1,0 +1,56 @@
+"""Bodies of several materials: particle sets joined where their boundaries touch."""
+import numpy as np
+from scipy.spatial import cKDTree
+
+from ..particles import ParticleSet
+
+
+def bodies(*sets, tolerance=0.1):
+    """One particle set of the given sets (each of its own material); where boundary particles of two
+    materials coincide (within ``tolerance`` dx) on faces of opposite normals, those faces become an
+    interface ``"a|b"``: both particles stay, one for each side (at their mean position), with the
+    face's normal and area of their own side. Their other faces stay boundary faces with their tags.
+
+    The sets must share a spacing (within 10 %); tags of different sets that are equal name one boundary.
+    """
+    if len(sets) < 2 or not all(isinstance(s, ParticleSet) for s in sets):
+        raise ValueError("bodies takes two or more sphbc.ParticleSet, e.g. bodies(box(..., material='copper'), "
+                         "box(..., material='steel'))")
+    if len({s.dim for s in sets}) > 1:
+        raise ValueError("the sets of bodies must have one dimension")
+    spacing = np.array([s.dx for s in sets])
+    if spacing.max() > 1.1 * spacing.min():
+        raise ValueError(f"the sets of bodies must share a spacing dx (within 10 %); got {spacing.tolist()}")
+    dx = float(spacing.max())
+    offsets = np.cumsum([0] + [s.n for s in sets])
+    x = np.concatenate([s.x for s in sets])
+    material = np.concatenate([s.material for s in sets])
+    particle = np.concatenate([s.face_particle + o for s, o in zip(sets, offsets)])
+    tag = np.concatenate([s.face_tag for s in sets]).astype(object)
+    normal = np.concatenate([s.face_normal for s in sets])
+    area = np.concatenate([s.face_area for s in sets])
+    pairs = [p + o for s, o in zip(sets, offsets) for p in s.interface_pairs]
+    boundary = np.flatnonzero(np.concatenate([s.is_boundary for s in sets]))
+    owner = np.searchsorted(offsets, boundary, side="right") - 1
+    rows_of = {}
+    for row, i in enumerate(particle.tolist()):
+        rows_of.setdefault(i, []).append(row)
+    for a in range(len(sets)):
+        mine, others = boundary[owner == a], boundary[owner > a]
+        if not len(mine) or not len(others):
+            continue
+        for i, near in zip(mine, cKDTree(x[others]).query_ball_point(x[mine], tolerance * dx)):
+            for j in others[near]:
+                if material[i] == material[j]:
+                    continue
+                opposite = [(f, g) for f in rows_of[i] for g in rows_of[int(j)] if normal[f] @ normal[g] < -0.99]
+                if not opposite:
+                    continue
+                name = ParticleSet.interface_name(material[i], material[j])
+                for f, g in opposite:
+                    tag[f] = tag[g] = name
+                x[i] = x[j] = 0.5 * (x[i] + x[j])
+                pairs.append((int(i), int(j)))
+    volume = np.concatenate([s.volume for s in sets])
+    return ParticleSet(x, volume, np.isin(np.arange(len(x)), boundary), dx=dx, material=material,
+                       faces=(particle, tag, normal, area), interface_pairs=np.array(pairs, int).reshape(-1, 2))
