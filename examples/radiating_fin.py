@@ -5,8 +5,8 @@ surroundings at 300 K through its other faces: -k dT/dn = h (T - T_inf) + eps si
 with k(T) = 200 (1 - 2e-4 (T - 300)) W/(m K). The steady state is solved by Newton's method. Prints
 the heat through the base (W/m, from the consistent gradient at the Dirichlet face), the heat leaving
 each face (from the conditions' data; at steady state their sum is the base's) and the fin
-efficiency: the heat the fin dissipates over that of an ideal fin at the base temperature everywhere. For comparison, the efficiency of the
-classical straight fin, tanh(m L_c) / (m L_c) with m = sqrt(2 h_eff / (k t)) and L_c = L + t/2, where
+efficiency: the heat the fin dissipates over that of an ideal fin at the base temperature
+everywhere. For comparison, the efficiency of the classical straight fin, tanh(m L_c) / (m L_c) with m = sqrt(2 h_eff / (k t)) and L_c = L + t/2, where
 h_eff linearises the radiation at the base temperature (Incropera, Fundamentals of Heat and Mass
 Transfer, section 3.6).
 Run: python examples/radiating_fin.py [--dx 0.00025]

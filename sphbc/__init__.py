@@ -16,7 +16,8 @@ from .problem import HeatProblem
 from .simulation import Result, solve, solve_steady
 
 __version__ = "0.1.0"
-__all__ = ["BoundaryCondition", "Closure", "ContactResistance", "Dirichlet", "HeatProblem", "Integrator", "Kernel", "Laplacian",
+__all__ = ["BoundaryCondition", "Closure", "ContactResistance", "Dirichlet", "HeatProblem", "Integrator", "Kernel",
+           "Laplacian",
            "LinearSolver", "LinearSolverError", "Neumann", "ParticleSet", "Radiation", "Result", "Robin",
            "StabilityError", "analytic", "available", "find_neighbours", "geometry", "get", "laplacian", "materials",
            "register", "solve", "solve_steady", "__version__"]

@@ -13,6 +13,7 @@ import sys
 import numpy as np
 
 from . import expressions, geometry
+from .boundary import ContactResistance
 from .geometry import mesh as meshes
 from .geometry.extras import shapely
 from .particles import ParticleSet
@@ -342,10 +343,35 @@ def _generate(kind, table, base, source):
     return source.particles(dx, relax=relax)
 
 
+def build_bodies(table, base):
+    """The particles of [geometry] type = "bodies": one geometry table per material in [geometry.bodies.NAME],
+    joined where they touch (:func:`sphbc.geometry.bodies`)."""
+    _check_keys(table, {"type", "bodies", "perturb", "seed"}, "geometry", required=("bodies",))
+    parts = table["bodies"]
+    if not (isinstance(parts, dict) and len(parts) >= 2 and all(isinstance(p, dict) for p in parts.values())):
+        raise CaseError("[geometry] of type 'bodies' needs two or more tables [geometry.bodies.MATERIAL], each a "
+                        "geometry (e.g. type = \"box\")")
+    sets = []
+    for name, part in parts.items():
+        if part.get("type") == "bodies":
+            raise CaseError(f"[geometry.bodies.{name}] cannot itself be of type 'bodies'")
+        try:
+            ps = build_particles(part, base)
+            sets.append(ParticleSet(ps.x, ps.volume, ps.is_boundary, dx=ps.dx, faces=ps.faces, material=name))
+        except ValueError as exc:
+            raise CaseError(f"[geometry.bodies.{name}]: {exc}") from None
+    try:
+        return geometry.bodies(*sets)
+    except ValueError as exc:
+        raise CaseError(f"[geometry] of type 'bodies': {exc}") from None
+
+
 def build_particles(table, base=pathlib.Path(".")):
+    if isinstance(table, dict) and table.get("type") == "bodies":
+        return _perturbed(build_bodies(table, base), table)
     keys = {k for v in GEOMETRY_KEYS.values() for k in v} | {k for v in GEOMETRY_OPTIONS.values() for k in v}
     _check_keys(table, keys | {"type", "perturb", "seed"}, "geometry", required=("type",))
-    kind = _choice(table["type"], list(GEOMETRY_KEYS), "geometry.type")
+    kind = _choice(table["type"], list(GEOMETRY_KEYS) + ["bodies"], "geometry.type")
     needed, optional = GEOMETRY_KEYS[kind], GEOMETRY_OPTIONS.get(kind, ())
     extra = set(table) - set(needed) - set(optional) - {"type", "perturb", "seed"}
     if extra:
@@ -365,6 +391,11 @@ def build_particles(table, base=pathlib.Path(".")):
         raise
     except ValueError as exc:
         raise CaseError(f"[geometry]: {exc}") from None
+    return _perturbed(ps, table)
+
+
+def _perturbed(ps, table):
+    """The particles disordered as [geometry] perturb and seed ask (unchanged without them)."""
     if "perturb" in table:
         eps = _number(table["perturb"], "geometry.perturb")
         seed = _number(table.get("seed", 0), "geometry.seed", integer=True)
@@ -399,8 +430,8 @@ def build_condition(name, table, dim):
         raise CaseError(f"[{where}]: {exc}") from None
 
 
-SECTIONS = {"name", "geometry", "material", "initial", "source", "boundary", "numerics", "time", "output",
-            "reference"}
+SECTIONS = {"name", "geometry", "material", "initial", "source", "boundary", "interfaces", "numerics", "time",
+            "output", "reference"}
 
 
 def read(path=None, text=None):
@@ -454,14 +485,18 @@ class Case:
             raise CaseError(f"[boundary] has no condition for the tags {missing}; add [boundary.{missing[0]}]")
         conditions = {tag: build_condition(tag, table, dim) for tag, table in boundary.items()}
         source = case.get("source")
-        source = None if source is None else _value(source, dim, "source", temperature=True)
+        if isinstance(source, dict):
+            source = {m: _value(v, dim, f"source.{m}", temperature=True) for m, v in source.items()}
+        elif source is not None:
+            source = _value(source, dim, "source", temperature=True)
+        interfaces = self._interfaces(case.get("interfaces", {}))
         try:
             self.problem = HeatProblem(
                 ps, initial=self._at_particles(case.get("initial", 0.0), "initial"), source=source,
                 boundary=conditions, kernel=numerics.get("kernel", "cubic_spline"),
                 hdx=_number(numerics["hdx"], "numerics.hdx", positive=True) if "hdx" in numerics else None,
                 laplacian=numerics.get("laplacian"), closure=numerics.get("closure"), order=order,
-                linear_solver=numerics.get("linear_solver", "auto"),
+                linear_solver=numerics.get("linear_solver", "auto"), interfaces=interfaces,
                 n_threads=n_threads, **props)
         except CaseError:
             raise
@@ -503,10 +538,29 @@ class Case:
         value = _value(value, self.particles.dim, key)
         return value(self.particles.x, 0.0) if callable(value) else value
 
+    def _interfaces(self, table):
+        """{(a, b): ContactResistance} from [interfaces."a|b"] tables with R."""
+        if not isinstance(table, dict):
+            raise CaseError('[interfaces] holds one table per interface, e.g. [interfaces."copper|steel"] with R')
+        out = {}
+        for name, entry in table.items():
+            where = f'interfaces."{name}"'
+            if name.count(ParticleSet.INTERFACE) != 1 or not isinstance(entry, dict):
+                raise CaseError(f'[{where}] must name two materials as "a|b" and be a table with R')
+            _check_keys(entry, {"R"}, where, required=("R",))
+            try:
+                out[tuple(name.split(ParticleSet.INTERFACE))] = ContactResistance(_value(entry["R"], self.particles.dim,
+                                                                                        f"{where}.R"))
+            except ValueError as exc:
+                raise CaseError(f"[{where}]: {exc}") from None
+        return out
+
     def _material(self, value, key):
         """A number, an expression of x, y, z, t and T (checked where it is evaluated), or for the conductivity
-        a tensor as a nested list of numbers."""
-        if isinstance(value, list) and key == "material.conductivity":
+        a tensor as a nested list of numbers; a table {material: value} gives each material its own."""
+        if isinstance(value, dict):
+            return {m: self._material(v, f"{key}.{m}") for m, v in value.items()}
+        if isinstance(value, list) and key.startswith("material.conductivity"):
             d = self.particles.dim
             if not (len(value) == d and all(isinstance(row, list) and len(row) == d and
                                              all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in row)

@@ -3,8 +3,9 @@ r"""Material properties and sources that vary in space, time and temperature.
 A property is a number, one number per particle, or a callable told apart by its number of
 parameters: f(x), f(x, t) or f(x, t, T) (compiled case-file expressions say which of x, t and T they
 use). A conductivity may also be a symmetric positive definite tensor: one (d, d) for all particles,
-(N, d, d), or a callable returning those. Properties of t make the operator change in time (it is rebuilt at every time it is needed);
-properties of T make the problem nonlinear (solved by Newton's method, :mod:`sphbc.system`).
+(N, d, d), or a callable returning those; and any property a dict {material: value}. Properties of
+t make the operator change in time (it is rebuilt at every time it is needed); properties of T make
+the problem nonlinear (solved by Newton's method, :mod:`sphbc.system`).
 """
 import inspect
 
@@ -68,12 +69,14 @@ class Property:
         n, d = self.x.shape
         if self.tensor and d > 1 and arr.ndim in (2, 3) and arr.shape[-2:] == (d, d):
             if arr.ndim == 3 and len(arr) != n:
-                raise ValueError(f"{self.name} as tensors must have shape ({d}, {d}) or ({n}, {d}, {d}); got {arr.shape}")
+                raise ValueError(f"{self.name} as tensors must have shape ({d}, {d}) or ({n}, {d}, {d}); "
+                                 f"got {arr.shape}")
             return np.broadcast_to(arr, (n, d, d)).copy()
         arr = np.full(n, float(arr)) if arr.ndim == 0 else arr
         if arr.shape != (n,):
             tensors = f", ({d}, {d}) or ({n}, {d}, {d})" if self.tensor and d > 1 else ""
-            raise ValueError(f"{self.name} must be a scalar or an array of shape ({n},){tensors}; got shape {arr.shape}")
+            raise ValueError(f"{self.name} must be a scalar or an array of shape ({n},){tensors}; "
+                             f"got shape {arr.shape}")
         return arr
 
     def _checked(self, arr, t, T):
@@ -130,8 +133,8 @@ class PerMaterial:
                              f"{sorted(present)}" + (f"; missing {missing}" if missing else "")
                              + (f"; no particle is of {unknown}" if unknown else ""))
         self.x, self.tensor = x, tensor
-        self.parts = [(np.flatnonzero(material == m), m) for m in sorted(present)]
-        self.parts = [(rows, Property(values[m], x[rows], f"{name}[{m!r}]", positive, tensor)) for rows, m in self.parts]
+        self.parts = [(np.flatnonzero(material == m), Property(values[m], x[material == m], f"{name}[{m!r}]",
+                                                               positive, tensor)) for m in sorted(present)]
         self.arity = max(part.arity for _, part in self.parts)
 
     time_dependent = Property.time_dependent

@@ -223,8 +223,10 @@ class Consistent(CompiledLaplacian):
     :math:`A_i = \sum_j \psi_{ij}\phi(\delta x)^T`. Variable conductivity:
     :math:`\nabla\cdot(k\nabla T) = k_i \Delta T + \nabla k\cdot\nabla T` with both from the same solve
     (exact for quadratic T and linear k). Exact for quadratics on truncated and disordered supports;
-    not conservative. For conductivity that jumps at material interfaces use ``brookshaw``, whose
-    harmonic mean keeps the flux continuous (this non-conservative form is off by ~10 % there).
+    not conservative. For conductivity that jumps at material interfaces make a body of several
+    materials (:func:`sphbc.geometry.bodies`, interfaces closed like boundaries); on one particle set
+    with a jumping k this form is off by ~10 % there. A conductivity tensor takes the least-squares
+    form of :func:`least_squares_conduction` (degree 2).
     """
 
     name = "consistent"

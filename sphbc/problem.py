@@ -143,7 +143,8 @@ class HeatProblem:
                 raise ValueError(f"interfaces are keyed by material pairs, e.g. ('copper', 'steel'); got {key!r}")
             name = ps.interface_name(*key)
             if name not in out:
-                raise ValueError(f"no interface between {key[0]!r} and {key[1]!r}; the interfaces are {list(ps.interfaces)}")
+                raise ValueError(f"no interface between {key[0]!r} and {key[1]!r}; the interfaces are "
+                                 f"{list(ps.interfaces)}")
             if not isinstance(contact, ContactResistance):
                 raise ValueError(f"interfaces[{key!r}] must be a sphbc.ContactResistance; got {contact!r}")
             out[name] = contact

@@ -113,7 +113,8 @@ class LinearSystem:
         if len(np.unique(owner)) != len(owner):
             raise ValueError("a particle lies on two interfaces (three materials meet there); not supported")
         side = {int(i): k for i, k in zip(owner, at)}
-        self.interface_slots = np.array([[side[int(i)], side[int(j)]] for i, j in ps.interface_pairs], int).reshape(-1, 2)
+        self.interface_slots = np.array([[side[int(i)], side[int(j)]] for i, j in ps.interface_pairs],
+                                        dtype=int).reshape(-1, 2)
 
     def interface_coupling(self, t, G):
         r"""C (N, N) sparse with T = C (P y + p) on the interface particles (identity elsewhere), or None.

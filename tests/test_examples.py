@@ -89,3 +89,32 @@ def test_radiating_fin_case_prints_a_closing_heat_balance(tmp_path, capsys):
     assert percent < 2.0
     data = np.load(tmp_path / "radiating_fin.npz")
     assert data["heat_rate_xmin"][-1] < 0 and data["energy"][-1] > data["energy"][0]
+
+
+def test_composite_wall_example_is_exact_with_and_without_contact_resistance(capsys):
+    out = runpy.run_path(str(EXAMPLES / "composite_wall.py"))["main"](quick=True)
+    for R, row in out.items():
+        assert row["flux"] == pytest.approx(row["exact_flux"], rel=1e-10) and row["error"] < 1e-9
+        assert row["jump"] == pytest.approx(R * row["exact_flux"], abs=1e-9)
+    assert "contact" in capsys.readouterr().out
+
+
+def test_composite_wall_case_runs_with_bodies_and_interfaces(tmp_path, capsys):
+    from sphbc import case as casefile, cli
+    case = casefile.Case(casefile.read(EXAMPLES / "composite_wall.toml"))
+    ps, pb = case.particles, case.problem
+    assert ps.interfaces == (("brick", "insulation"),) and pb.interfaces["brick|insulation"].R == 0.05
+    assert set(pb.conductivity) == {0.7, 0.04}
+    assert cli.main(["run", str(EXAMPLES / "composite_wall.toml"), "-o", str(tmp_path)]) == 0
+    percent = float(next(line for line in capsys.readouterr().out.splitlines() if "imbalance" in line)
+                    .split("(")[1].split()[0])
+    assert percent < 0.1
+
+
+def test_chip_on_board_example_balances_its_heat(capsys):
+    """Copper on anisotropic FR4: at steady state the faces carry away the chip's heat (within the
+    discretisation error of the re-entrant corners at the chip's edges)."""
+    out = runpy.run_path(str(EXAMPLES / "chip_on_board.py"))["main"](quick=True)
+    assert out["out"] == pytest.approx(out["released"], rel=0.08)
+    assert 0 < out["into_board"] < out["released"] and 25 < out["hottest"] < 100
+    assert "interfaces" in capsys.readouterr().out

@@ -16,7 +16,8 @@ def face_sums(ps):
 @pytest.mark.parametrize("ps, exact", [
     (sphbc.geometry.line(0.0, 1.0, 0.1), {"xmin": 1.0, "xmax": 1.0}),
     (sphbc.geometry.box([0, 0], [1, 2], 0.1), {"xmin": 2, "xmax": 2, "ymin": 1, "ymax": 1}),
-    (sphbc.geometry.box([0, 0, 0], [1, 2, 3], 0.25), {"xmin": 6, "xmax": 6, "ymin": 3, "ymax": 3, "zmin": 2, "zmax": 2}),
+    (sphbc.geometry.box([0, 0, 0], [1, 2, 3], 0.25),
+     {"xmin": 6, "xmax": 6, "ymin": 3, "ymax": 3, "zmin": 2, "zmax": 2}),
     (sphbc.geometry.disc([0, 0], 1.0, 0.1), {"outer": 2 * np.pi}),
     (sphbc.geometry.annulus([0, 0], 0.5, 1.0, 0.1), {"inner": np.pi, "outer": 2 * np.pi}),
     (sphbc.geometry.ball([0, 0, 0], 1.0, 0.25), {"outer": 4 * np.pi}),

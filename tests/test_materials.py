@@ -127,6 +127,9 @@ def test_bad_bodies_and_interfaces_are_refused():
         sphbc.geometry.bodies(a)
     with pytest.raises(ValueError, match="share a spacing"):
         sphbc.geometry.bodies(a, sphbc.geometry.line(0.5, 1, 0.1, material="b"))
+    with pytest.raises(ValueError, match="their particles do not coincide"):
+        sphbc.geometry.bodies(sphbc.geometry.box([0, 0], [0.5, 1], 0.1, material="a"),
+                              sphbc.geometry.box([0.5, 0.05], [1, 0.95], 0.1, material="b"))
     ps = sphbc.geometry.bodies(a, sphbc.geometry.line(0.5, 1, 0.05, material="b"))
     bc = {"xmin": sphbc.Dirichlet(0.0), "xmax": sphbc.Dirichlet(1.0)}
     with pytest.raises(ValueError, match="no interface between 'a' and 'c'"):

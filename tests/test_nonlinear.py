@@ -134,7 +134,8 @@ def test_time_dependent_conductivity_is_honoured_not_frozen():
     assert pb.system().time_dependent_matrix and not pb.nonlinear
     k_end = sphbc.HeatProblem(ps, conductivity=1 + 4 * t, initial=start, closure="lsq2", boundary=bc)
     explicit = sphbc.simulation.Simulation(pb, 4 * t, "rk2")          # k doubles: the step of k at the end
-    assert explicit.integrator.dt <= sphbc.get("integrator", "rk2", system=k_end.system(), y0=np.zeros(1)).stability_limit()
+    limit = sphbc.get("integrator", "rk2", system=k_end.system(), y0=np.zeros(1)).stability_limit()
+    assert explicit.integrator.dt <= limit
 
 
 def test_case_file_properties_of_t_and_T_are_not_frozen(tmp_path):
@@ -198,7 +199,7 @@ def test_properties_are_told_apart_by_their_parameters():
     assert np.allclose(of_x.conductivity, 1 + ps.x[:, 0])
     with pytest.raises(ValueError, match=r"function of \(x\), \(x, t\) or \(x, t, T\)"):
         sphbc.HeatProblem(ps, conductivity=lambda x, t, T, extra: 1.0, boundary=bc)
-    with pytest.raises(ValueError, match=r"conductivity must be finite and positive; got -1.0 at particle 0 at t = 0.0, T = 1.0"):
+    with pytest.raises(ValueError, match=r"finite and positive; got -1.0 at particle 0 at t = 0.0, T = 1.0"):
         sphbc.HeatProblem(ps, conductivity=lambda x, t, T: 1 - 2 * T, initial=1.0, boundary=bc)
     with pytest.raises(ValueError, match="needs a Laplacian of the form k lap T"):
         sphbc.HeatProblem(ps, conductivity=lambda x, t, T: 1 + T, laplacian="brookshaw", boundary=bc)

@@ -39,7 +39,14 @@ def bodies(*sets, tolerance=0.1):
         mine, others = boundary[owner == a], boundary[owner > a]
         if not len(mine) or not len(others):
             continue
-        for i, near in zip(mine, cKDTree(x[others]).query_ball_point(x[mine], tolerance * dx)):
+        tree = cKDTree(x[others])
+        close, _ = tree.query(x[mine], distance_upper_bound=0.75 * dx)
+        if np.any((close > tolerance * dx) & np.isfinite(close)) and not np.any(close <= tolerance * dx):
+            k = int(np.argmax(np.isfinite(close)))
+            raise ValueError(f"the boundaries of two sets touch near {np.round(x[mine[k]], 12).tolist()} but their "
+                             f"particles do not coincide there; choose dx and the shapes so that the particles of the "
+                             f"contact faces meet (a lattice spacing that divides the offsets between the shapes)")
+        for i, near in zip(mine, tree.query_ball_point(x[mine], tolerance * dx)):
             for j in others[near]:
                 if material[i] == material[j]:
                     continue
