@@ -140,3 +140,30 @@ def test_bad_bodies_and_interfaces_are_refused():
         sphbc.HeatProblem(ps, conductivity={"a": 1.0}, boundary=bc)
     with pytest.raises(ValueError, match="without '|'"):
         sphbc.geometry.line(0, 1, 0.1, material="a|b")
+
+
+def test_csg_parts_of_several_materials_meet_at_interfaces():
+    """Shape.of(material): the 2D disc in an annulus and a 3D two-layer box, exact for their closed forms;
+    a curved interface in 3D (sampled apart on each side) is refused."""
+    pytest.importorskip("shapely")
+    from sphbc.geometry import csg
+    R1, R2, Q, h, k1, k2 = 0.5, 1.0, 4.0, 2.0, 10.0, 1.0
+    ps = (csg.Disc([0, 0], R2, tag="outer").of("shell") | csg.Disc([0, 0], R1).of("core")).particles(0.05)
+    assert ps.interfaces == (("core", "shell"),) and ps.tag_names == ("outer",)
+    pb = sphbc.HeatProblem(ps, conductivity={"core": k1, "shell": k2}, source=Q, closure="lsq2",
+                           boundary={"outer": sphbc.Robin(h, 0.0)})
+    r = np.linalg.norm(ps.x, axis=1)
+    B = Q * R2 / (2 * h) + Q * R2**2 / (4 * k2)
+    A = B - Q * R1**2 / (4 * k2) + Q * R1**2 / (4 * k1)
+    exact = np.where(ps.material == "core", A - Q * r**2 / (4 * k1), B - Q * r**2 / (4 * k2))
+    assert np.abs(sphbc.solve_steady(pb).T[-1] - exact).max() < 1e-11
+    pytest.importorskip("trimesh")
+    pytest.importorskip("manifold3d")
+    ps = (csg.Box([0, 0, 0], [0.4, 0.3, 0.3]).of("a") | csg.Box([0.4, 0, 0], [1, 0.3, 0.3]).of("b")).particles(0.1)
+    assert ps.interfaces == (("a", "b"),)
+    bc = {t: sphbc.Neumann(0.0) for t in ps.tag_names}
+    bc.update(xmin=sphbc.Dirichlet(0.0), xmax=sphbc.Dirichlet(1.0))
+    steady = sphbc.solve_steady(sphbc.HeatProblem(ps, conductivity={"a": 1.0, "b": 10.0}, closure="lsq2", boundary=bc))
+    assert np.abs(steady.T[-1] - two_layer_exact(ps.x[:, 0], ps.material, 1.0, 10.0, 0.0)[0]).max() < 1e-12
+    with pytest.raises(ValueError, match="their particles do not coincide"):
+        (csg.Box([-1, -1, -1], [1, 1, 1]).of("a") | csg.Sphere([0, 0, 0], 0.5).of("b")).particles(0.2)

@@ -8,7 +8,8 @@ from ..particles import ParticleSet
 def bodies(*sets, tolerance=0.1):
     """One particle set of the given sets (each of its own material); where boundary particles of two
     materials coincide (within ``tolerance`` dx) on faces of opposite normals, those faces become an
-    interface ``"a|b"``: both particles stay, one for each side (at their mean position), with the
+    interface ``"a|b"`` (boundary particles of two sets nearer than dx / 2 that do not coincide are an
+    error: the sets touch there but their particles miss each other): both particles stay, one for each side (at their mean position), with the
     face's normal and area of their own side. Their other faces stay boundary faces with their tags.
 
     The sets must share a spacing (within 10 %); tags of different sets that are equal name one boundary.
@@ -40,9 +41,10 @@ def bodies(*sets, tolerance=0.1):
         if not len(mine) or not len(others):
             continue
         tree = cKDTree(x[others])
-        close, _ = tree.query(x[mine], distance_upper_bound=0.75 * dx)
-        if np.any((close > tolerance * dx) & np.isfinite(close)) and not np.any(close <= tolerance * dx):
-            k = int(np.argmax(np.isfinite(close)))
+        close, _ = tree.query(x[mine], distance_upper_bound=0.5 * dx)
+        missed = (close > tolerance * dx) & np.isfinite(close)
+        if missed.any():
+            k = int(np.argmax(missed))
             raise ValueError(f"the boundaries of two sets touch near {np.round(x[mine[k]], 12).tolist()} but their "
                              f"particles do not coincide there; choose dx and the shapes so that the particles of the "
                              f"contact faces meet (a lattice spacing that divides the offsets between the shapes)")

@@ -12,6 +12,7 @@ from ..messages import plain
 from .extras import shapely, trimesh
 from .fill import assemble, spacing
 from .mesh import checked_with_tags, load_mesh, patches, sample_surface, triangle_tags
+from .bodies import bodies
 from .polygon import Circle, Segment, particles_of_region, polygon_region
 
 ARC_SEGMENTS = 64           # polygon segments per quarter circle of discs (matched back to the circle)
@@ -47,23 +48,71 @@ class Shape:
     def __sub__(self, other):
         return _Boolean("difference", self, other)
 
+    def of(self, material):
+        """This shape made of ``material``: in a combination of parts of several materials, a part named
+        later wins where parts overlap, and ``particles`` joins the materials at their interfaces
+        (:func:`sphbc.geometry.bodies`)."""
+        return _Material(self, material)
+
+    def materials(self):
+        """The parts marked with :meth:`of`, in the order they appear."""
+        return [m for part in getattr(self, "parts", ()) for m in part.materials()]
+
     def particles(self, dx, relax=False, material=None):
-        """ParticleSet of the shape with spacing close to dx (:mod:`sphbc.geometry.fill`)."""
+        """ParticleSet of the shape with spacing close to dx (:mod:`sphbc.geometry.fill`); ``material``
+        for the parts not marked with :meth:`of`."""
+        marked = self.materials()
+        if marked:
+            return self._bodies(marked, dx, relax, material or "body")
+        return self._particles(self.region() if self.dim == 2 else self.mesh(), dx, relax, material)
+
+    def _bodies(self, marked, dx, relax, rest):
+        """The particles of each material's part of the shape (the later part winning overlaps), joined."""
+        whole = self.region() if self.dim == 2 else self.mesh()
+        pieces, claimed = {}, None
+        for part in reversed(marked):
+            own = part.region() if self.dim == 2 else part.mesh()
+            mine = own if claimed is None else _combine("difference", own, claimed)
+            pieces[part.material] = mine if part.material not in pieces else _combine("union", pieces[part.material],
+                                                                                      mine)
+            claimed = own if claimed is None else _combine("union", claimed, own)
+        pieces[rest] = _combine("difference", whole, claimed)
+        sets = []
+        for name, piece in pieces.items():
+            piece = piece if _empty(piece) else _combine("intersection", piece, whole)
+            if not _empty(piece):
+                sets.append(self._particles(piece, dx, relax, name))
+        return sets[0] if len(sets) == 1 else bodies(*sets)
+
+    def _particles(self, geometry, dx, relax, material):
+        """ParticleSet of a shapely region (2D) or closed trimesh (3D) whose boundary lies on this shape's parts."""
         leaves = self.leaves()
         if self.dim == 2:
             curves = [c for leaf in leaves for c in leaf.curves()]
-            return particles_of_region(self.region(), curves, dx, relax=relax, material=material)
+            return particles_of_region(geometry, curves, dx, relax=relax, material=material)
         dx = spacing(dx)
-        mesh = self.mesh()
-        if mesh.is_empty or not len(mesh.faces):
+        mesh = geometry
+        if _empty(mesh):
             raise ValueError("the shape is empty; check the parts and the operations combining them")
         surfaces, distances = [], []
         for leaf in leaves:
             surfaces += leaf.surfaces()
             distances.append(leaf.distances(mesh.triangles_center))
         owner = _merge_flush(mesh, np.argmin(np.concatenate(distances), axis=0), surfaces)
-        boundary = sample_surface(mesh, owner, surfaces, dx, mesh.bounds[0])
-        return assemble(boundary, dx, mesh.bounds[0], mesh.bounds[1], relax=relax, material=material)
+        lower = self.mesh().bounds[0]          # one lattice for every material's part: their faces meet
+        boundary = sample_surface(mesh, owner, surfaces, dx, lower)
+        return assemble(boundary, dx, lower, mesh.bounds[1], relax=relax, material=material)
+
+
+def _combine(operation, a, b):
+    """A boolean of two shapely regions or two trimeshes."""
+    if hasattr(a, "geom_type"):
+        return getattr(a, operation)(b)
+    return getattr(trimesh.boolean, operation)([a, b], engine="manifold")
+
+
+def _empty(geometry):
+    return geometry.is_empty if hasattr(geometry, "geom_type") else (geometry.is_empty or not len(geometry.faces))
 
 
 def _merge_flush(mesh, owner, surfaces):
@@ -116,6 +165,29 @@ class _Boolean(Shape):
         if self._result is None:
             self._result = getattr(trimesh.boolean, self.operation)([p.mesh() for p in self.parts], engine="manifold")
         return self._result
+
+
+class _Material(Shape):
+    """A shape made of a material (:meth:`Shape.of`)."""
+
+    def __init__(self, shape, material):
+        if not isinstance(shape, Shape):
+            raise TypeError(f"of() marks a shape of sphbc.geometry; got {type(shape).__name__}")
+        if not (isinstance(material, str) and material):
+            raise ValueError(f"material must be a non-empty string; got {material!r}")
+        self.shape, self.material, self.dim = shape, material, shape.dim
+
+    def materials(self):
+        return [self] + self.shape.materials()
+
+    def leaves(self):
+        return self.shape.leaves()
+
+    def region(self):
+        return self.shape.region()
+
+    def mesh(self):
+        return self.shape.mesh()
 
 
 class _Primitive(Shape):

@@ -113,6 +113,8 @@ def sample_region(region, curves, dx):
         poly = shapely.geometry.polygon.orient(poly, 1.0)        # exterior counter-clockwise, holes clockwise
         for ring in [poly.exterior, *poly.interiors]:
             coords = np.asarray(ring.coords)[:-1]
+            coords = np.roll(coords, -np.lexsort(coords.T[::-1])[0], axis=0)   # a ring starts where it starts in
+            #                                                  any region that shares it (materials meet there)
             nxt = np.roll(coords, -1, axis=0)
             owner = np.argmin([c.distance((coords + nxt) / 2) for c in curves], axis=0)
             t = (nxt - coords) / np.linalg.norm(nxt - coords, axis=1, keepdims=True)
