@@ -297,8 +297,6 @@ def least_squares_conduction(pairs, conductivity, degree, name):
     the derivative weights of :func:`derivative_weights` (the gradient of K from the same fit), for a
     scalar conductivity (N,) or a tensor (N, d, d); exact for polynomials T of ``degree`` with K of
     degree 1. Evaluated in blocks of rows."""
-    d = pairs.x.shape[1]
-    K = conductivity[:, None, None] * np.eye(d) if conductivity.ndim == 1 else conductivity
     rows, cols, data = [], [], []
     for r0 in range(0, len(pairs.rows), ROWS_PER_FIT_BLOCK):
         r1 = min(len(pairs.rows), r0 + ROWS_PER_FIT_BLOCK)
@@ -309,9 +307,13 @@ def least_squares_conduction(pairs, conductivity, degree, name):
             raise ValueError(f"{name} Laplacian: the degree-{degree} fit of particle {i} at {pairs.x[i].tolist()} is "
                              f"singular ({int(valid[bad].sum())} particles in its support); increase hdx"
                              + (" (order 4 needs about 2x the neighbours of order 2)" if degree == 4 else ""))
-        around = K[np.where(valid, J, 0)] * valid[..., None, None]
-        div_K = np.einsum("rkc,rkcd->rd", grad, around)                  # (div K)_d = sum_c d_c K_cd
-        w = np.einsum("rcd,rkcd->rk", K[J[:, 0]], hessian) + np.einsum("rd,rkd->rk", div_K, grad)
+        around = conductivity[np.where(valid, J, 0)] * (valid if conductivity.ndim == 1 else valid[..., None, None])
+        if conductivity.ndim == 1:                                        # k lap T + grad k . grad T
+            w = (conductivity[J[:, 0]][:, None] * np.einsum("rkcc->rk", hessian)
+                 + np.einsum("rc,rkc->rk", np.einsum("rkc,rk->rc", grad, around), grad))
+        else:                                                             # (div K)_d = sum_c d_c K_cd
+            div_K = np.einsum("rkc,rkcd->rd", grad, around)
+            w = np.einsum("rcd,rkcd->rk", conductivity[J[:, 0]], hessian) + np.einsum("rd,rkd->rk", div_K, grad)
         rows.append(np.nonzero(valid)[0] + r0), cols.append(J[valid]), data.append(w[valid])
     if not rows:
         return sparse.csr_array(pairs.shape)
