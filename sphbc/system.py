@@ -116,8 +116,9 @@ class LinearSystem:
         self.interface_slots = np.array([[side[int(i)], side[int(j)]] for i, j in ps.interface_pairs],
                                         dtype=int).reshape(-1, 2)
 
-    def interface_coupling(self, t, G):
-        r"""C (N, N) sparse with T = C (P y + p) on the interface particles (identity elsewhere), or None.
+    def interface_coupling(self, t, G, face_k):
+        r"""C (N, N) sparse with T = C (P y + p) on the interface particles (identity elsewhere), or None;
+        ``face_k`` the conductivities of the face table's rows (:meth:`face_conductivity`).
 
         Each side's closure takes its interface face as a flux face, :math:`T_a = r_a - (G_a/eta_a) q`,
         :math:`T_b = r_b + (G_b/eta_b) q`, q the heat flux from a to b (r the rest of the closure
@@ -127,7 +128,7 @@ class LinearSystem:
         ps, pb = self.problem.particles, self.problem
         if not len(ps.interface_pairs):
             return None
-        k = self.face_conductivity(t)[0][self.flux_faces]
+        k = face_k[self.flux_faces]
         slot = self.interface_slots
         g = G[self.flux_row[slot], self.flux_col[slot]] / k[slot]           # (M, 2): G / beta of each side
         a, b = ps.interface_pairs[:, 0], ps.interface_pairs[:, 1]
@@ -240,14 +241,16 @@ class LinearSystem:
         out[local[keep], self.flux_col[keep]] = values[keep]
         return out
 
-    def closure_rows(self, t, a=None):
+    def closure_rows(self, t, a=None, T=None):
         """(P (N, n_int) sparse, G (n_flux, F), C) at time t: T = P T_int + p(t), p = C p_0 with p_0 on the flux
         particles sum_f G_f g_f (C: :meth:`interface_coupling`, None without interfaces); ``a`` the flux
-        faces' a, by default the conditions' at t."""
+        faces' a, by default the conditions' at t; ``T`` the temperatures the conductivity is taken at
+        (default the initial ones)."""
         ps = self.problem.particles
         a = self._face_coefficients(t)[0] if a is None else a
         d = ps.dim
-        normal_all = self.face_conductivity(t)[1][self.flux_faces]
+        face_k, direction = self.face_conductivity(t, T)
+        normal_all = direction[self.flux_faces]
         column = np.full(ps.n, -1)
         column[self.interior] = np.arange(len(self.interior))
         rows_i, cols_i, vals = [self.interior], [np.arange(len(self.interior))], [np.ones(len(self.interior))]
@@ -266,11 +269,11 @@ class LinearSystem:
             G[rows] = G_rows
         P = sparse.csr_array((np.concatenate(vals), (np.concatenate(rows_i), np.concatenate(cols_i))),
                              shape=(ps.n, len(self.interior)))
-        C = self.interface_coupling(t, G)
+        C = self.interface_coupling(t, G, face_k)
         return (P if C is None else (C @ P).tocsr()), G, C
 
     def _at(self, t):
-        """(P, G, K, L) at time t, rebuilt where they change in time."""
+        """(P, G, K, L, C) at time t (:meth:`closure_rows`), rebuilt where they change in time."""
         key = t if self.time_dependent_matrix else None
         if key not in self._cache:
             if self.time_dependent_matrix:
@@ -389,7 +392,7 @@ class NonlinearSystem(LinearSystem):
         for _ in range(self.max_iterations if self.closed_boundary else 1):
             if self.closed_boundary:
                 a, g, dvalue = self._face_coefficients(t, T)
-                P, G, C = self.closure_rows(t, a)
+                P, G, C = self.closure_rows(t, a, T)
                 p = self.boundary_offsets(G, g, dvalue, C)
             else:
                 P, p = self._at(t)[0], self.offsets(t)

@@ -167,3 +167,20 @@ def test_csg_parts_of_several_materials_meet_at_interfaces():
     assert np.abs(steady.T[-1] - two_layer_exact(ps.x[:, 0], ps.material, 1.0, 10.0, 0.0)[0]).max() < 1e-12
     with pytest.raises(ValueError, match="their particles do not coincide"):
         (csg.Box([-1, -1, -1], [1, 1, 1]).of("a") | csg.Sphere([0, 0, 0], 0.5).of("b")).particles(0.2)
+
+
+def test_an_interface_with_a_conductivity_of_T_takes_it_at_the_current_temperature():
+    """k = 1 + T in layer a, 10 in b, T(0) = 0, T(1) = 1: the Kirchhoff transform of each layer is linear
+    and the flux is continuous; the interface temperature T_i solves (T_i + T_i^2 / 2) / 0.4 = 10 (1 - T_i) / 0.6."""
+    from scipy.optimize import brentq
+    T_i = brentq(lambda T: (T + T**2 / 2) / 0.4 - 10 * (1 - T) / 0.6, 0, 1)
+    q = 10 * (1 - T_i) / 0.6
+    errors = []
+    for dx in (0.05, 0.025):
+        ps = layers(1, dx=dx)
+        pb = sphbc.HeatProblem(ps, conductivity={"a": lambda x, t, T: 1 + T, "b": 10.0}, initial=0.5, closure="lsq2",
+                               boundary={"xmin": sphbc.Dirichlet(0.0), "xmax": sphbc.Dirichlet(1.0)})
+        x = ps.x[:, 0]
+        exact = np.where(ps.material == "a", np.sqrt(1 + 2 * q * x) - 1, T_i + q * (x - 0.4) / 10)
+        errors.append(np.abs(sphbc.solve_steady(pb).T[-1] - exact).max())
+    assert errors[1] < 1e-4 and np.log2(errors[0] / errors[1]) > 1.8
