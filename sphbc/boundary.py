@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .messages import plain
-from .neighbours import query_neighbours
+from .neighbours import query_neighbours, within_group
 from .polynomials import exponents, monomials
 from .registry import register
 
@@ -267,9 +267,7 @@ class StencilBuilder:
                                          self.x_int, np.zeros(len(self.interior)), n_threads=self.n_threads)
         indices = self.interior[local]
         if self.group is not None:
-            row = np.repeat(np.arange(len(boundary)), np.diff(indptr))
-            keep = self.group[boundary[row]] == self.group[indices]
-            indptr = np.concatenate([[0], np.cumsum(np.bincount(row[keep], minlength=len(boundary)))]).astype(np.int64)
+            indptr, keep = within_group(indptr, boundary, indices, self.group)
             indices = indices[keep]
         hb = np.repeat(factor * self.h[boundary], np.diff(indptr))
         offset = self.x[indices] - np.repeat(self.x[boundary], np.diff(indptr), axis=0)

@@ -14,6 +14,11 @@ import numpy as np
 from .messages import plain
 
 
+def difference_step(T):
+    """The step of the central differences in T (derivatives of properties and conditions)."""
+    return 1e-6 * (np.abs(T) + 1.0)
+
+
 def _arity(value, name):
     """How many of (x, t, T) the callable ``value`` takes."""
     used = getattr(value, "variables", None)
@@ -117,7 +122,7 @@ class Property:
         """d value / dT (N,) by central differences (0 unless the property depends on T)."""
         if not self.temperature_dependent:
             return np.zeros(len(self.x))
-        step = 1e-6 * (np.abs(T) + 1.0)
+        step = difference_step(T)
         above, below = (self._array(self.value(self.x, t, T + sign * step)) for sign in (1.0, -1.0))
         return (above - below) / (2 * step)
 

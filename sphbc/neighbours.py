@@ -77,3 +77,12 @@ def check_size(x):
     """The 4-byte neighbour indices hold at most 2**31 - 1 particles."""
     if len(x) >= 2**31:
         raise ValueError(f"at most 2**31 - 1 particles are supported; got {len(x)}")
+
+
+def within_group(indptr, owner, indices, group):
+    """Neighbour rows cut to the neighbours j of their owner's group, group[j] == group[owner[row]] (a body of
+    several materials is discretised material by material): (the new indptr, the mask of kept entries)."""
+    row = np.repeat(np.arange(len(indptr) - 1), np.diff(indptr))
+    keep = group[owner[row]] == group[indices]
+    counts = np.bincount(row[keep], minlength=len(indptr) - 1)
+    return np.concatenate([[0], np.cumsum(counts)]).astype(np.int64), keep

@@ -15,7 +15,7 @@ from scipy import sparse
 from ._core import _cells, _sums
 from .kernels import Kernel
 from .messages import plain
-from .neighbours import as_positions, as_radius, find_neighbours, query_neighbours
+from .neighbours import as_positions, as_radius, find_neighbours, query_neighbours, within_group
 from .parallel import resolve_threads
 from .polynomials import hessian_of_monomials, monomials
 from .registry import get, register
@@ -70,12 +70,9 @@ def pairs(x, volume, h, kernel, rows=None, conductivity=None, n_threads=None):
 def within(pairs, group):
     """The :class:`Pairs` whose two particles are in one group (``group`` (N,) ints, e.g. the material of
     each particle): a body of several materials is discretised material by material."""
-    row = np.repeat(np.arange(len(pairs.rows)), np.diff(pairs.indptr))
-    keep = group[pairs.rows[row]] == group[pairs.indices]
+    indptr, keep = within_group(pairs.indptr, pairs.rows, pairs.indices, group)
     if keep.all():
         return pairs
-    counts = np.bincount(row[keep], minlength=len(pairs.rows))
-    indptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
     return dataclasses.replace(pairs, indptr=indptr, indices=np.ascontiguousarray(pairs.indices[keep]),
                                dwdr=np.ascontiguousarray(pairs.dwdr[keep]))
 

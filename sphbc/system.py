@@ -14,7 +14,7 @@ from scipy import sparse
 from . import operators
 from .boundary import Faces, StencilBuilder
 from .integrators import StabilityError
-from .materials import conormal
+from .materials import conormal, difference_step
 from .registry import get
 
 
@@ -213,7 +213,7 @@ class LinearSystem:
             raise ValueError("a boundary condition switched between Dirichlet and flux form in time")
         if T is not None:
             Tb = T[ps.face_particle[flux]]
-            step = 1e-6 * (np.abs(Tb) + 1.0)
+            step = difference_step(Tb)
             phi = {}
             for sign in (1.0, -1.0):
                 shifted = T.copy()
