@@ -549,8 +549,8 @@ class Case:
                 raise CaseError(f'[{where}] must name two materials as "a|b" and be a table with R')
             _check_keys(entry, {"R"}, where, required=("R",))
             try:
-                out[tuple(name.split(ParticleSet.INTERFACE))] = ContactResistance(_value(entry["R"], self.particles.dim,
-                                                                                        f"{where}.R"))
+                R = _value(entry["R"], self.particles.dim, f"{where}.R")
+                out[tuple(name.split(ParticleSet.INTERFACE))] = ContactResistance(R)
             except ValueError as exc:
                 raise CaseError(f"[{where}]: {exc}") from None
         return out

@@ -126,7 +126,7 @@ class Run:
         if case.output["npz"]:
             metadata = {"case": case.text, "sphbc_version": __version__, "stats": res.stats,
                         "errors": errors, "probes": case.probes.tolist(), "heat_balance": self.heat_balance()}
-            rates = {f"heat_rate_{tag}": res.heat_rate(tag) for tag in self.meter.tags}
+            rates = {f"heat_rate_{tag}": rate for tag, rate in res.heat_rates().items() if tag in self.meter.tags}
             log.info("wrote %s", io.write_npz(out / f"{name}.npz", res, metadata,
                                               dict(fields, energy=res.energy(), **rates)))
         h = self.history

@@ -31,6 +31,9 @@ class HeatMeter:
         self._gradient_rows = np.unique(ps.face_particle[self.gradient_faces])
         index = {name: k for k, name in enumerate(self.tags + self.interfaces)}
         self._tag_of_row = np.array([index[tag] for tag in ps.face_tag], dtype=int)
+        # an interface counts on the side of its first material only
+        self._counted = np.array([not (tag in self.interfaces and not tag.startswith(m + ps.INTERFACE))
+                                  for tag, m in zip(ps.face_tag, ps.material[ps.face_particle])], dtype=bool)
         self._gradients = {}
 
     def _gradient(self, rows):
@@ -68,13 +71,8 @@ class HeatMeter:
     def heat_rates(self, T, t, interfaces=False):
         """{tag: heat leaving through the faces of the tag} of the field T (N,) at time t; with
         ``interfaces`` also {"a|b": heat from a to b}."""
-        ps = self.problem.particles
         names = self.tags + self.interfaces
-        weight = ps.face_area * self.face_flux(T, t)
-        if self.interfaces:       # an interface counts on its first material's side
-            first = np.array([m + ps.INTERFACE for m in ps.material[ps.face_particle]], dtype=object)
-            weight[np.isin(ps.face_tag, self.interfaces) & ~np.char.startswith(ps.face_tag.astype(str),
-                                                                             first.astype(str))] = 0.0
+        weight = np.where(self._counted, self.problem.particles.face_area * self.face_flux(T, t), 0.0)
         rates = dict(zip(names, np.bincount(self._tag_of_row, weights=weight, minlength=len(names)).tolist()))
         return rates if interfaces else {tag: rates[tag] for tag in self.tags}
 

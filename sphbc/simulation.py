@@ -34,9 +34,14 @@ class Result:
     def heat_rate(self, tag):
         """Heat leaving through the faces of ``tag`` (n_out,), positive outward: W in 3D, W/m in 2D; for an
         interface "a|b" the heat from a to b."""
+        self.problem.heat_meter().check_tag(tag)
+        return self.heat_rates()[tag]
+
+    def heat_rates(self):
+        """{tag or interface: :meth:`heat_rate`} of every boundary tag and interface, in one pass."""
         meter = self.problem.heat_meter()
-        meter.check_tag(tag)
-        return np.array([meter.heat_rates(T, t, interfaces=True)[tag] for t, T in zip(self.times, self.T)])
+        rows = [meter.heat_rates(T, t, interfaces=True) for t, T in zip(self.times, self.T)]
+        return {name: np.array([row[name] for row in rows]) for name in meter.tags + meter.interfaces}
 
     def energy(self):
         """Stored heat sum V rho c T (n_out,)."""

@@ -33,7 +33,7 @@ class LinearSystem:
         self.n = ps.n
         start = time.perf_counter()
         pairs = operators.pairs(ps.x, ps.volume, pb.smoothing_length, pb.kernel, rows=self.interior,
-                                conductivity=None if pb.anisotropic else pb.conductivity, n_threads=pb.n_threads)
+                                n_threads=pb.n_threads)          # each use sets its conductivity (conduction)
         self.group = pb.material_group
         self._setup(pairs if self.group is None else operators.within(pairs, self.group))
         self._build = StencilBuilder(ps.x, ps.volume, ~ps.is_boundary, pb.smoothing_length, pb.kernel, pb.n_threads,
@@ -344,8 +344,6 @@ class LinearSystem:
 
 def _closure_name(spec):
     return spec if isinstance(spec, str) else getattr(spec, "name", repr(spec))
-
-
 
 
 class NonlinearSystem(LinearSystem):

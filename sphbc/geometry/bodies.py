@@ -8,9 +8,10 @@ from ..particles import ParticleSet
 def bodies(*sets, tolerance=0.1):
     """One particle set of the given sets (each of its own material); where boundary particles of two
     materials coincide (within ``tolerance`` dx) on faces of opposite normals, those faces become an
-    interface ``"a|b"`` (boundary particles of two sets nearer than dx / 2 that do not coincide are an
-    error: the sets touch there but their particles miss each other): both particles stay, one for each side (at their mean position), with the
-    face's normal and area of their own side. Their other faces stay boundary faces with their tags.
+    interface ``"a|b"``: both particles stay, one for each side (at their mean position), with the face's
+    normal and area of their own side. Their other faces stay boundary faces with their tags. Boundary
+    particles of two sets nearer than dx / 2 that do not coincide are an error: the sets touch there but
+    their particles miss each other.
 
     The sets must share a spacing (within 10 %); tags of different sets that are equal name one boundary.
     """
