@@ -159,7 +159,7 @@ def _part(name, table, base):
         raise CaseError(f"[{where}] must be a table with a 'type' ({', '.join(PARTS)})")
     kind = _choice(table["type"], list(PARTS), f"{where}.type")
     cls, needed, optional = PARTS[kind]
-    _check_keys(table, {"type", *needed, *optional}, where, required=needed)
+    _check_keys(table, {"type", "material", *needed, *optional}, where, required=needed)
     args = {}
     for key in (*needed, *optional):
         if key not in table:
@@ -179,7 +179,12 @@ def _part(name, table, base):
             args["mesh"] = str(base / value)
         else:
             args[key] = _vector(value, k)
-    return getattr(geometry, cls)(**args)
+    shape = getattr(geometry, cls)(**args)
+    if "material" not in table:
+        return shape
+    if not isinstance(table["material"], str) or not table["material"] or "|" in table["material"]:
+        raise CaseError(f"{where}.material must be a material name without '|'; got {table['material']!r}")
+    return shape.of(table["material"])
 
 
 def _csg(expression_text, parts, base):

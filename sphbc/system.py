@@ -15,6 +15,7 @@ from . import operators
 from .boundary import Faces, StencilBuilder
 from .integrators import StabilityError
 from .materials import conormal, difference_step
+from .messages import plain
 from .registry import get
 
 
@@ -73,12 +74,17 @@ class LinearSystem:
         """Group the face table by condition, and the flux particles by the closure that closes them."""
         ps, pb = self.problem.particles, self.problem
         self.tag_faces = {tag: np.flatnonzero(ps.face_tag == tag) for tag in ps.tag_names}
-        self.interface_faces = np.flatnonzero(np.isin(ps.face_tag, list(pb.interfaces)))
         dirichlet_face = self.condition_coefficients(0.0, pb.initial)[1] == 0
         self.dirichlet = np.unique(ps.face_particle[dirichlet_face])
-        if np.isin(ps.face_particle[self.interface_faces], self.dirichlet).any():
-            raise ValueError("an interface particle lies on a Dirichlet face: give the faces that meet an interface "
-                             "flux conditions, or end the interface before the Dirichlet face")
+        # where an interface meets a Dirichlet face both sides take the wall's value, and the interface is not coupled
+        fixed = np.isin(ps.interface_pairs, self.dirichlet)
+        if (fixed.any(axis=1) & ~fixed.all(axis=1)).any():
+            i = ps.interface_pairs[np.flatnonzero(fixed.any(axis=1) & ~fixed.all(axis=1))[0]]
+            raise ValueError(f"an interface particle at {plain(np.round(ps.x[i[0]], 12))} lies on a Dirichlet face of "
+                             f"one side only: give both sides' faces there the same kind of condition")
+        self.coupled_pairs = ps.interface_pairs[~fixed.any(axis=1)]
+        self.interface_faces = np.flatnonzero(np.isin(ps.face_tag, list(pb.interfaces))
+                                              & ~np.isin(ps.face_particle, self.dirichlet))
         self.flux_faces = np.flatnonzero(~np.isin(ps.face_particle, self.dirichlet))
         self.flux = np.unique(ps.face_particle[self.flux_faces])
         self.flux_row = np.searchsorted(self.flux, ps.face_particle[self.flux_faces])
@@ -113,7 +119,7 @@ class LinearSystem:
         if len(np.unique(owner)) != len(owner):
             raise ValueError("a particle lies on two interfaces (three materials meet there); not supported")
         side = {int(i): k for i, k in zip(owner, at)}
-        self.interface_slots = np.array([[side[int(i)], side[int(j)]] for i, j in ps.interface_pairs],
+        self.interface_slots = np.array([[side[int(i)], side[int(j)]] for i, j in self.coupled_pairs],
                                         dtype=int).reshape(-1, 2)
 
     def interface_coupling(self, t, G, face_k):
@@ -126,20 +132,22 @@ class LinearSystem:
         :math:`q = (r_a - r_b)/D`, :math:`D = R + G_a/eta_a + G_b/eta_b`.
         """
         ps, pb = self.problem.particles, self.problem
-        if not len(ps.interface_pairs):
+        if not len(self.coupled_pairs):
             return None
         k = face_k[self.flux_faces]
         slot = self.interface_slots
         g = G[self.flux_row[slot], self.flux_col[slot]] / k[slot]           # (M, 2): G / beta of each side
-        a, b = ps.interface_pairs[:, 0], ps.interface_pairs[:, 1]
+        a, b = self.coupled_pairs[:, 0], self.coupled_pairs[:, 1]
         R = np.zeros(len(a))
         for name, contact in pb.interfaces.items():
             mine = np.flatnonzero(ps.face_tag[self.flux_faces[slot[:, 0]]] == name)
             R[mine] = contact.resistance(ps.x[a[mine]], t, a[mine])
         D = R + g.sum(axis=1)
         if not (D > 0).all():
-            raise ValueError("an interface closure is degenerate (its sides' closures do not depend on the flux); "
-                             "check the interface normals")
+            at = ps.x[a[np.argmin(D)]]
+            raise ValueError(f"the interface closure at {plain(np.round(at, 12))} is degenerate (a side's closure "
+                             f"takes the flux with the wrong sign or not at all): a body is too thin there for dx "
+                             f"(use a smaller dx), or the interface normals are wrong")
         w = g / D[:, None]
         rows = np.concatenate([a, a, b, b])
         cols = np.concatenate([a, b, a, b])

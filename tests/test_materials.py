@@ -143,8 +143,7 @@ def test_bad_bodies_and_interfaces_are_refused():
 
 
 def test_csg_parts_of_several_materials_meet_at_interfaces():
-    """Shape.of(material): the 2D disc in an annulus and a 3D two-layer box, exact for their closed forms;
-    a curved interface in 3D (sampled apart on each side) is refused."""
+    """Shape.of(material): the 2D disc in an annulus and a 3D two-layer box, exact for their closed forms."""
     pytest.importorskip("shapely")
     from sphbc.geometry import csg
     R1, R2, Q, h, k1, k2 = 0.5, 1.0, 4.0, 2.0, 10.0, 1.0
@@ -165,8 +164,57 @@ def test_csg_parts_of_several_materials_meet_at_interfaces():
     bc.update(xmin=sphbc.Dirichlet(0.0), xmax=sphbc.Dirichlet(1.0))
     steady = sphbc.solve_steady(sphbc.HeatProblem(ps, conductivity={"a": 1.0, "b": 10.0}, closure="lsq2", boundary=bc))
     assert np.abs(steady.T[-1] - two_layer_exact(ps.x[:, 0], ps.material, 1.0, 10.0, 0.0)[0]).max() < 1e-12
-    with pytest.raises(ValueError, match="their particles do not coincide"):
-        (csg.Box([-1, -1, -1], [1, 1, 1]).of("a") | csg.Sphere([0, 0, 0], 0.5).of("b")).particles(0.2)
+
+
+def test_curved_3d_interfaces_of_three_nested_balls_are_exact():
+    """Balls of radius 0.4 | 0.7 | 1 (k = 10 | 1 | 4), uniform source Q, Robin h outside: T = c_m - Q r^2 / (6 k_m)
+    with c_m from the continuity of T at each sphere (the flux Q r / 3 is continuous by itself)."""
+    pytest.importorskip("manifold3d")
+    from sphbc.geometry import csg
+    radii, k, Q, h = (0.4, 0.7, 1.0), {"c": 10.0, "s": 1.0, "t": 4.0}, 6.0, 2.0
+    ps = (csg.Sphere([0, 0, 0], 1.0, tag="outer").of("t") | csg.Sphere([0, 0, 0], 0.7).of("s")
+          | csg.Sphere([0, 0, 0], 0.4).of("c")).particles(0.1)
+    assert ps.interfaces == (("c", "s"), ("s", "t")) and ps.tag_names == ("outer",)
+    c = {"t": Q * radii[2] / (3 * h) + Q * radii[2]**2 / (6 * k["t"])}
+    c["s"] = c["t"] + Q * radii[1]**2 * (1 / k["s"] - 1 / k["t"]) / 6
+    c["c"] = c["s"] + Q * radii[0]**2 * (1 / k["c"] - 1 / k["s"]) / 6
+    r2 = np.sum(ps.x**2, axis=1)
+    exact = np.array([c[m] - Q * r / (6 * k[m]) for m, r in zip(ps.material, r2)])
+    pb = sphbc.HeatProblem(ps, conductivity=k, source=Q, closure="lsq2", boundary={"outer": sphbc.Robin(h, 0.0)})
+    result = sphbc.solve_steady(pb)
+    assert np.abs(result.T[-1] - exact).max() < 1e-10
+    core = Q * 4 / 3 * np.pi * radii[0]**3          # the core's source crosses its sphere
+    assert abs(result.heat_rate("c|s")[-1] - core) < 2e-3 * core
+
+
+def test_curved_3d_interfaces_that_meet_the_outer_boundary():
+    """A fibre (k 20) through a box (k 1), T = z: exact, and the heat through zmin is sum k_m A_m; a fibre ending
+    inside (interface edges at its caps) and a ball poking out of the box (the interface ends on the ball's
+    surface): exact for a linear field (equal k, Neumann data of T = x on the ball outside)."""
+    pytest.importorskip("manifold3d")
+    from sphbc.geometry import csg
+    box = csg.Box([0, 0, 0], [1, 1, 1]).of("m")
+    cases = [(box | csg.Cylinder([0.5, 0.5, 0], [0.5, 0.5, 1], 0.25).of("f"), {"m": 1.0, "f": 20.0}, 2),
+             (box | csg.Cylinder([0.5, 0.5, 0.2], [0.5, 0.5, 0.8], 0.25).of("f"), 1.0, 2),
+             (box | csg.Sphere([0.5, 0.5, 1.0], 0.3).of("s"), 1.0, 0)]
+    for shape, k, axis in cases:
+        ps = shape.particles(0.1)
+        assert len(ps.interfaces) == 1
+        bc = {t: sphbc.Neumann(0.0) for t in ps.tag_names}
+        low, high = "xyz"[axis] + "min", "xyz"[axis] + "max"
+        bc.update({low: sphbc.Dirichlet(0.0), high: sphbc.Dirichlet(1.0)})
+        if "sphere" in bc:
+            bc["sphere"] = sphbc.Neumann(lambda x, t: -(x[:, 0] - 0.5) / 0.3)
+        result = sphbc.solve_steady(sphbc.HeatProblem(ps, conductivity=k, closure="lsq2", boundary=bc))
+        assert np.abs(result.T[-1] - ps.x[:, axis]).max() < 1e-9
+        if isinstance(k, dict):
+            fibre = np.pi * 0.25**2
+            assert abs(result.heat_rate("zmin")[-1] - (k["m"] * (1 - fibre) + k["f"] * fibre)) < 1e-3
+    alone = box.particles(0.2)               # one marked part only: one body, no interface
+    assert set(alone.material) == {"m"} and alone.interfaces == () and alone.n == 216
+    bc["zmax"] = sphbc.Dirichlet(1.0)       # the ball's particles where it leaves the box have no zmax face
+    with pytest.raises(ValueError, match="Dirichlet face of one side only"):
+        sphbc.HeatProblem(ps, boundary=bc).system()
 
 
 def test_an_interface_with_a_conductivity_of_T_takes_it_at_the_current_temperature():
@@ -184,3 +232,39 @@ def test_an_interface_with_a_conductivity_of_T_takes_it_at_the_current_temperatu
         exact = np.where(ps.material == "a", np.sqrt(1 + 2 * q * x) - 1, T_i + q * (x - 0.4) / 10)
         errors.append(np.abs(sphbc.solve_steady(pb).T[-1] - exact).max())
     assert errors[1] < 1e-4 and np.log2(errors[0] / errors[1]) > 1.8
+
+
+def test_case_file_csg_parts_take_a_material():
+    """[geometry.parts.NAME] material = "..." marks the part as Shape.of does: the disc in an annulus again."""
+    pytest.importorskip("shapely")
+    from sphbc import case as casefile
+    text = """
+source = 4.0
+[geometry]
+type = "csg"
+dx = 0.05
+expression = "shell | core"
+[geometry.parts]
+shell = { type = "disc", center = [0.0, 0.0], radius = 1.0, tag = "outer", material = "shell" }
+core = { type = "disc", center = [0.0, 0.0], radius = 0.5, material = "core" }
+[material]
+conductivity = { core = 10.0, shell = 1.0 }
+[boundary.outer]
+type = "robin"
+h = 2.0
+T_inf = 0.0
+[numerics]
+closure = "lsq2"
+[time]
+t_end = 1.0
+"""
+    case = casefile.Case(casefile.read(text=text))
+    ps = case.particles
+    assert ps.interfaces == (("core", "shell"),)
+    r2 = np.sum(ps.x**2, axis=1)
+    B = 4.0 / (2 * 2.0) + 4.0 / 4
+    exact = np.where(ps.material == "core", B - 0.25 + 0.025 - 0.1 * r2, B - r2)
+    assert np.abs(sphbc.solve_steady(case.problem).T[-1] - exact).max() < 1e-10
+    bad = text.replace('material = "core"', 'material = "a|b"')
+    with pytest.raises(casefile.CaseError, match="material must be a material name"):
+        casefile.Case(casefile.read(text=bad))

@@ -62,5 +62,26 @@ def bodies(*sets, tolerance=0.1):
                 x[i] = x[j] = 0.5 * (x[i] + x[j])
                 pairs.append((int(i), int(j)))
     volume = np.concatenate([s.volume for s in sets])
+    faces = _one_interface_face(particle, tag, normal, area)
     return ParticleSet(x, volume, np.isin(np.arange(len(x)), boundary), dx=dx, material=material,
-                       faces=(particle, tag, normal, area), interface_pairs=np.array(pairs, int).reshape(-1, 2))
+                       faces=faces, interface_pairs=np.array(pairs, int).reshape(-1, 2))
+
+
+def _one_interface_face(particle, tag, normal, area):
+    """The face table with the faces of one interface at a particle (on a sharp edge of the interface) made
+    one, along their mean normal (the sum of the normals, normalised) and with their summed area."""
+    interface = np.flatnonzero(np.char.find(tag.astype(str), ParticleSet.INTERFACE) >= 0)
+    names, code = np.unique(tag[interface].astype(str), return_inverse=True)
+    keys, first, group, count = np.unique(particle[interface] * len(names) + code, return_index=True,
+                                          return_inverse=True, return_counts=True)
+    if (count == 1).all():
+        return particle, tag, normal, area
+    keep = np.ones(len(particle), bool)
+    keep[interface] = False
+    keep[interface[first]] = True
+    normal, area = normal.copy(), area.copy()
+    summed = np.zeros((len(keys), normal.shape[1]))
+    np.add.at(summed, group, normal[interface])
+    normal[interface[first]] = summed / np.linalg.norm(summed, axis=1, keepdims=True)
+    area[interface[first]] = np.bincount(group, weights=area[interface], minlength=len(keys))
+    return particle[keep], tag[keep], normal[keep], area[keep]

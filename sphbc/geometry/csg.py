@@ -11,7 +11,7 @@ from scipy.sparse.csgraph import connected_components
 from ..messages import plain
 from .extras import shapely, trimesh
 from .fill import assemble, spacing
-from .mesh import checked_with_tags, load_mesh, patches, sample_surface, triangle_tags
+from .mesh import checked_with_tags, edge_points, load_mesh, patches, sample_surface, triangle_tags
 from .bodies import bodies
 from .polygon import Circle, Segment, particles_of_region, polygon_region
 
@@ -67,7 +67,12 @@ class Shape:
         return self._particles(self.region() if self.dim == 2 else self.mesh(), dx, relax, material)
 
     def _bodies(self, marked, dx, relax, rest):
-        """The particles of each material's part of the shape (the later part winning overlaps), joined."""
+        """The particles of each material's part of the shape (the later part winning overlaps), joined.
+
+        In 3D the parts are sampled in turn, each taking the particles of the others that lie on its
+        curved faces (the corners and sharp edges of all, the whole boundaries of those sampled before;
+        :func:`~sphbc.geometry.mesh.sample_surface`), so that they coincide on curved interfaces too.
+        """
         whole = self.region() if self.dim == 2 else self.mesh()
         pieces, claimed = {}, None
         for part in reversed(marked):
@@ -77,31 +82,59 @@ class Shape:
                                                                                       mine)
             claimed = own if claimed is None else _combine("union", claimed, own)
         pieces[rest] = _combine("difference", whole, claimed)
-        sets = []
-        for name, piece in pieces.items():
-            piece = piece if _empty(piece) else _combine("intersection", piece, whole)
-            if not _empty(piece):
-                sets.append(self._particles(piece, dx, relax, name))
+        pieces = {name: _combine("intersection", piece, whole) for name, piece in pieces.items() if not _empty(piece)}
+        pieces = {name: piece for name, piece in pieces.items() if not _empty(piece)}
+        if self.dim == 2:
+            sets = [particles_of_region(piece, self._leaf_curves(), dx, relax=relax, material=name)
+                    for name, piece in pieces.items()]
+        else:
+            dx = spacing(dx)
+            owned = {name: self._owned(piece) for name, piece in pieces.items()}
+            edges = {name: edge_points(piece, *owned[name], dx) for name, piece in pieces.items()}
+            names, sets, boundaries = list(pieces), [], []
+            for k, (name, piece) in enumerate(pieces.items()):
+                points = np.concatenate([np.zeros((0, 3))] + [b.x for b in boundaries]
+                                        + [edges[later] for later in names[k + 1:]])
+                samples = np.concatenate([b.samples for b in boundaries]) if boundaries else None
+                boundaries.append(self._boundary(piece, owned[name], dx, (points, samples)))
+                sets.append(assemble(boundaries[-1], dx, self.mesh().bounds[0], piece.bounds[1], relax=relax,
+                                     material=name))
         return sets[0] if len(sets) == 1 else bodies(*sets)
 
-    def _particles(self, geometry, dx, relax, material):
-        """ParticleSet of a shapely region (2D) or closed trimesh (3D) whose boundary lies on this shape's parts."""
-        leaves = self.leaves()
-        if self.dim == 2:
-            curves = [c for leaf in leaves for c in leaf.curves()]
-            return particles_of_region(geometry, curves, dx, relax=relax, material=material)
-        dx = spacing(dx)
-        mesh = geometry
+    def _leaf_curves(self):
+        return [c for leaf in self.leaves() for c in leaf.curves()]
+
+    def _owned(self, mesh):
+        """(owner, surfaces): each triangle of a closed trimesh goes to the nearest surface of this shape's parts
+        whose normal there is within 45 degrees of its own (so that a triangle of a sphere whose centroid lies on
+        a box's face stays the sphere's), flush faces of one tag made one (:func:`_merge_flush`)."""
         if _empty(mesh):
             raise ValueError("the shape is empty; check the parts and the operations combining them")
         surfaces, distances = [], []
-        for leaf in leaves:
+        for leaf in self.leaves():
             surfaces += leaf.surfaces()
             distances.append(leaf.distances(mesh.triangles_center))
-        owner = _merge_flush(mesh, np.argmin(np.concatenate(distances), axis=0), surfaces)
-        lower = self.mesh().bounds[0]          # one lattice for every material's part: their faces meet
-        boundary = sample_surface(mesh, owner, surfaces, dx, lower)
-        return assemble(boundary, dx, lower, mesh.bounds[1], relax=relax, material=material)
+        distances = np.concatenate(distances)
+        c, fn = mesh.triangles_center, mesh.face_normals
+        with np.errstate(invalid="ignore", divide="ignore"):          # points on a cylinder's axis have no normal
+            aligned = np.stack([np.abs(np.einsum("nd,nd->n", np.broadcast_to(s.normal(c, fn), c.shape), fn)) >= 0.7
+                                for s in surfaces])
+        aligned[:, ~aligned.any(axis=0)] = True
+        owner = np.argmin(np.where(aligned, distances, np.inf), axis=0)
+        return _merge_flush(mesh, owner, surfaces), surfaces
+
+    def _boundary(self, mesh, owned, dx, given=None):
+        """The :class:`~sphbc.geometry.fill.Boundary` of a closed trimesh whose faces lie on this shape's parts,
+        on the lattice of the whole shape (so that every material's part has it)."""
+        return sample_surface(mesh, *owned, dx, self.mesh().bounds[0], given=given)
+
+    def _particles(self, geometry, dx, relax, material):
+        """ParticleSet of a shapely region (2D) or closed trimesh (3D) whose boundary lies on this shape's parts."""
+        if self.dim == 2:
+            return particles_of_region(geometry, self._leaf_curves(), dx, relax=relax, material=material)
+        dx = spacing(dx)
+        boundary = self._boundary(geometry, self._owned(geometry), dx)
+        return assemble(boundary, dx, self.mesh().bounds[0], geometry.bounds[1], relax=relax, material=material)
 
 
 def _combine(operation, a, b):

@@ -92,21 +92,25 @@ def _snap(p, surfaces, iterations=50):
     return p
 
 
-def sample_surface(mesh, owner, surfaces, dx, lower, feature_angle=30.0):
-    """Boundary particles and dense samples of a closed trimesh whose triangle t lies on surfaces[owner[t]]."""
+def _oriented(mesh, owner, surfaces):
+    """normal(o, p, tri): the outward normals of surfaces[o] at points p of triangles tri (a surface's own
+    normal turned to agree with the triangles it owns)."""
     fn = mesh.face_normals
-    centroid = mesh.triangles_center
     sign = np.ones(len(surfaces))
     for o in np.unique(owner):
         rows = owner == o
-        sign[o] = 1.0 if np.sum(surfaces[o].normal(centroid[rows], fn[rows]) * fn[rows]) >= 0 else -1.0
+        sign[o] = 1.0 if np.sum(surfaces[o].normal(mesh.triangles_center[rows], fn[rows]) * fn[rows]) >= 0 else -1.0
 
     def normal(o, p, tri):
         return sign[o] * np.asarray(surfaces[o].normal(p, fn[tri]), dtype=float).reshape(len(p), 3)
+    return normal
 
+
+def _edge_particles(mesh, owner, surfaces, dx, feature_angle, normal):
+    """Particles of the corners and sharp edges (equal segments close to dx) in a :class:`Collector`, and the
+    edges' dense samples with their pseudo-normals (the sum of the faces' normals)."""
     out = Collector()
-    edge_samples, edge_normals = [], []        # sharp edges and corners, with pseudo-normals (sum of the faces')
-    spacing = dx / SAMPLES_PER_DX
+    samples, normals = [], []
     chains, corners = _feature_chains(mesh, owner, feature_angle)
     for vertex in corners:
         tris = mesh.vertex_faces[vertex]
@@ -118,11 +122,11 @@ def sample_surface(mesh, owner, surfaces, dx, lower, feature_angle=30.0):
             n = normal(o, np.repeat(p, np.sum(owner[tris] == o), axis=0), tris[owner[tris] == o]).sum(axis=0)
             faces.append((surfaces[o].tag, (n / np.linalg.norm(n))[None]))
         out.add(p, faces)
-        edge_samples.append(p), edge_normals.append(sum(f[1] for f in faces))
+        samples.append(p), normals.append(sum(f[1] for f in faces))
     for vertices, tri_pairs, closed in chains:
         poly = mesh.vertices[vertices]
         oa, ob = owner[tri_pairs[0, 0]], owner[tri_pairs[0, 1]]
-        for step, particles in ((dx, True), (spacing / 2, False)):
+        for step, particles in ((dx, True), (dx / SAMPLES_PER_DX / 2, False)):
             p, edge = equal_segments(poly, step, closed)
             if not len(p):
                 continue
@@ -131,23 +135,50 @@ def sample_surface(mesh, owner, surfaces, dx, lower, feature_angle=30.0):
             if particles:
                 out.add(p, [(surfaces[oa].tag, na), (surfaces[ob].tag, nb)])
             else:
-                edge_samples.append(p), edge_normals.append(na + nb)
-    fixed = np.concatenate(out.x) if out.x else np.zeros((0, 3))
-    for o in np.unique(owner):
-        tris = np.flatnonzero(owner == o)
-        if np.abs(fn[tris] - fn[tris[0]]).max() < 1e-9:
-            p, tri = _planar_lattice(mesh, tris, dx, lower, fixed)
-        else:
-            p, tri = _poisson(mesh, tris, dx, fixed)
-        if len(p):
-            p = surfaces[o].project(p)
-            out.add(p, [(surfaces[o].tag, normal(o, p, tri))])
-            fixed = np.concatenate([fixed, p])
+                samples.append(p), normals.append(na + nb)
+    return out, samples, normals
+
+
+def edge_points(mesh, owner, surfaces, dx, feature_angle=30.0):
+    """The particles :func:`sample_surface` puts on the corners and sharp edges of the mesh."""
+    out = _edge_particles(mesh, owner, surfaces, dx, feature_angle, _oriented(mesh, owner, surfaces))[0]
+    return np.concatenate(out.x) if out.x else np.zeros((0, 3))
+
+
+def sample_surface(mesh, owner, surfaces, dx, lower, feature_angle=30.0, given=None):
+    """Boundary particles and dense samples of a closed trimesh whose triangle t lies on surfaces[owner[t]].
+
+    ``given`` (points, samples) of the bodies this one touches (their boundary particles, and dense
+    samples of the surfaces of those sampled before): a curved patch takes the points that lie on it
+    as its particles and samples only what is not on those surfaces, so that the bodies' particles
+    coincide on a curved interface (sharp edges and planar patches are sampled alike on both sides anyway).
+    """
+    normal = _oriented(mesh, owner, surfaces)
+    spacing = dx / SAMPLES_PER_DX
+    out, edge_samples, edge_normals = _edge_particles(mesh, owner, surfaces, dx, feature_angle, normal)
     dense, tri = _points_on(mesh.triangles, spacing)
-    sample_normal = np.empty_like(dense)
     for o in np.unique(owner):
         rows = owner[tri] == o
         dense[rows] = surfaces[o].project(dense[rows])
+    fixed = np.concatenate(out.x) if out.x else np.zeros((0, 3))
+    for o in np.unique(owner):
+        tris = np.flatnonzero(owner == o)
+        if np.abs(mesh.face_normals[tris] - mesh.face_normals[tris[0]]).max() < 1e-9:
+            p, on = _planar_lattice(mesh, tris, dx, lower, fixed)
+        else:
+            mine = owner[tri] == o
+            p, on = _given_on(given, surfaces[o], dense[mine], tri[mine], dx, fixed)
+            if len(p):
+                fixed = np.concatenate([fixed, p])
+            q, on_q = _poisson(mesh, tris, dx, fixed, None if given is None else given[1])
+            p, on = np.concatenate([p, q]), np.concatenate([on, on_q])
+        if len(p):
+            p = surfaces[o].project(p)
+            out.add(p, [(surfaces[o].tag, normal(o, p, on))])
+            fixed = np.concatenate([fixed, p])
+    sample_normal = np.empty_like(dense)
+    for o in np.unique(owner):
+        rows = owner[tri] == o
         sample_normal[rows] = normal(o, dense[rows], tri[rows])
     if edge_samples:        # near a sharp edge only the edge's own samples speak for it
         edges = np.concatenate(edge_samples)
@@ -214,7 +245,10 @@ def _feature_chains(mesh, owner, feature_angle):
     for k in range(len(edges)):
         if not used[k]:
             vertices, t = walk(edges[k][0], k)
-            chains.append((vertices, t, True))
+            # a loop starts at its lowest vertex, so that two bodies sharing it sample it alike
+            start = np.lexsort(np.round(mesh.vertices[vertices[:-1]] / mesh.scale, 9).T[::-1])[0]
+            chains.append((np.concatenate([vertices[start:-1], vertices[:start + 1]]), np.roll(t, -start, axis=0),
+                           True))
     return chains, corners
 
 
@@ -247,12 +281,31 @@ def _planar_lattice(mesh, tris, dx, lower, fixed):
     return p, np.full(len(p), tris[0])
 
 
-def _poisson(mesh, tris, dx, fixed):
+def _given_on(given, surface, dense, dense_tri, dx, fixed):
+    """The given points that lie on a patch (on its exact surface, within a dense sample's spacing of the
+    patch) and keep MARGIN dx from the fixed particles, with the triangle of each; none without ``given``."""
+    points = np.zeros((0, 3)) if given is None else given[0]
+    if not len(points) or not len(dense):
+        return np.zeros((0, 3)), np.zeros(0, int)
+    with np.errstate(invalid="ignore", divide="ignore"):      # points on a cylinder's axis have no projection
+        on_surface = np.linalg.norm(surface.project(points) - points, axis=1) <= 1e-9 * dx
+    near, sample = cKDTree(dense).query(points, distance_upper_bound=dx / SAMPLES_PER_DX)
+    keep = on_surface & np.isfinite(near)
+    if len(fixed):
+        keep &= ~np.isfinite(cKDTree(fixed).query(points, distance_upper_bound=MARGIN * dx)[0])
+    return points[keep], dense_tri[sample[keep]]
+
+
+def _poisson(mesh, tris, dx, fixed, taken=None):
     """Poisson-disk sample of a curved patch: seeded uniform candidates (CANDIDATES_PER_DX^2 per dx^2 of area),
-    each kept if no kept point (or fixed particle) lies within POISSON_RADIUS * dx."""
+    each kept if no kept point (or fixed particle) lies within POISSON_RADIUS * dx; none within a dense
+    sample's spacing of the samples ``taken`` (surfaces that other particles cover)."""
     patch = mesh.submesh([tris], append=True)
     count = int(np.ceil(patch.area / dx**2 * CANDIDATES_PER_DX**2))
     cand, index = trimesh.sample.sample_surface(patch, count, seed=0)
+    if taken is not None and len(taken):
+        free = ~np.isfinite(cKDTree(taken).query(cand, distance_upper_bound=dx / SAMPLES_PER_DX)[0])
+        cand, index = cand[free], index[free]
     r = POISSON_RADIUS * dx
     blocked = cKDTree(fixed).query(cand)[0] < r if len(fixed) else np.zeros(len(cand), bool)
     tree = cKDTree(cand)
