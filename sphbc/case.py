@@ -182,9 +182,10 @@ def _part(name, table, base):
     shape = getattr(geometry, cls)(**args)
     if "material" not in table:
         return shape
-    if not isinstance(table["material"], str) or not table["material"] or "|" in table["material"]:
-        raise CaseError(f"{where}.material must be a material name without '|'; got {table['material']!r}")
-    return shape.of(table["material"])
+    try:
+        return shape.of(table["material"])
+    except ValueError as exc:
+        raise CaseError(f"{where}.{exc}") from None
 
 
 def _csg(expression_text, parts, base):

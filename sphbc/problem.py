@@ -187,8 +187,6 @@ class HeatProblem:
             self._system = (NonlinearSystem if self.nonlinear else LinearSystem)(self)
         return self._system
 
-
-
     def heat_meter(self):
         """The :class:`~sphbc.heat_flow.HeatMeter` of heat flux, heat rates and stored heat (built once)."""
         if self._meter is None:

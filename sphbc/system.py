@@ -78,8 +78,9 @@ class LinearSystem:
         self.dirichlet = np.unique(ps.face_particle[dirichlet_face])
         # where an interface meets a Dirichlet face both sides take the wall's value, and the interface is not coupled
         fixed = np.isin(ps.interface_pairs, self.dirichlet)
-        if (fixed.any(axis=1) & ~fixed.all(axis=1)).any():
-            i = ps.interface_pairs[np.flatnonzero(fixed.any(axis=1) & ~fixed.all(axis=1))[0]]
+        one_sided = np.flatnonzero(fixed.any(axis=1) & ~fixed.all(axis=1))
+        if len(one_sided):
+            i = ps.interface_pairs[one_sided[0]]
             raise ValueError(f"an interface particle at {plain(np.round(ps.x[i[0]], 12))} lies on a Dirichlet face of "
                              f"one side only: give both sides' faces there the same kind of condition")
         self.coupled_pairs = ps.interface_pairs[~fixed.any(axis=1)]

@@ -140,6 +140,8 @@ def test_bad_bodies_and_interfaces_are_refused():
         sphbc.HeatProblem(ps, conductivity={"a": 1.0}, boundary=bc)
     with pytest.raises(ValueError, match="without '|'"):
         sphbc.geometry.line(0, 1, 0.1, material="a|b")
+    with pytest.raises(ValueError, match="material name"):            # refused before any sampling
+        sphbc.geometry.Disc([0, 0], 1.0).of("a|b")
 
 
 def test_csg_parts_of_several_materials_meet_at_interfaces():

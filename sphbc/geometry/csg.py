@@ -9,9 +9,10 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from ..messages import plain
+from ..particles import ParticleSet
 from .extras import shapely, trimesh
 from .fill import assemble, spacing
-from .mesh import checked_with_tags, edge_points, load_mesh, patches, sample_surface, triangle_tags
+from .mesh import checked_with_tags, edge_particles, load_mesh, patches, sample_surface, triangle_tags
 from .bodies import bodies
 from .polygon import Circle, Segment, particles_of_region, polygon_region
 
@@ -90,15 +91,14 @@ class Shape:
         else:
             dx = spacing(dx)
             owned = {name: self._owned(piece) for name, piece in pieces.items()}
-            edges = {name: edge_points(piece, *owned[name], dx) for name, piece in pieces.items()}
-            names, sets, boundaries = list(pieces), [], []
+            edges = {name: edge_particles(piece, *owned[name], dx) for name, piece in pieces.items()}
+            on_edges = [edge[0].points(3) for edge in edges.values()]     # before sampling adds to the collectors
+            sets, boundaries = [], []
             for k, (name, piece) in enumerate(pieces.items()):
-                points = np.concatenate([np.zeros((0, 3))] + [b.x for b in boundaries]
-                                        + [edges[later] for later in names[k + 1:]])
+                points = np.concatenate([np.zeros((0, 3))] + [b.x for b in boundaries] + on_edges[k + 1:])
                 samples = np.concatenate([b.samples for b in boundaries]) if boundaries else None
-                boundaries.append(self._boundary(piece, owned[name], dx, (points, samples)))
-                sets.append(assemble(boundaries[-1], dx, self.mesh().bounds[0], piece.bounds[1], relax=relax,
-                                     material=name))
+                particles, boundary = self._filled(piece, dx, relax, name, owned[name], (points, samples), edges[name])
+                sets.append(particles), boundaries.append(boundary)
         return sets[0] if len(sets) == 1 else bodies(*sets)
 
     def _leaf_curves(self):
@@ -123,18 +123,19 @@ class Shape:
         owner = np.argmin(np.where(aligned, distances, np.inf), axis=0)
         return _merge_flush(mesh, owner, surfaces), surfaces
 
-    def _boundary(self, mesh, owned, dx, given=None):
-        """The :class:`~sphbc.geometry.fill.Boundary` of a closed trimesh whose faces lie on this shape's parts,
-        on the lattice of the whole shape (so that every material's part has it)."""
-        return sample_surface(mesh, *owned, dx, self.mesh().bounds[0], given=given)
+    def _filled(self, mesh, dx, relax, material, owned=None, given=None, edges=None):
+        """(ParticleSet, its :class:`~sphbc.geometry.fill.Boundary`) of a closed trimesh whose faces lie on this
+        shape's parts (:func:`~sphbc.geometry.mesh.sample_surface` with ``given`` and ``edges``), on the lattice
+        of the whole shape: one lattice for every material's part, so that their faces meet."""
+        lower = self.mesh().bounds[0]
+        boundary = sample_surface(mesh, *(owned or self._owned(mesh)), dx, lower, given=given, edges=edges)
+        return assemble(boundary, dx, lower, mesh.bounds[1], relax=relax, material=material), boundary
 
     def _particles(self, geometry, dx, relax, material):
         """ParticleSet of a shapely region (2D) or closed trimesh (3D) whose boundary lies on this shape's parts."""
         if self.dim == 2:
             return particles_of_region(geometry, self._leaf_curves(), dx, relax=relax, material=material)
-        dx = spacing(dx)
-        boundary = self._boundary(geometry, self._owned(geometry), dx)
-        return assemble(boundary, dx, self.mesh().bounds[0], geometry.bounds[1], relax=relax, material=material)
+        return self._filled(geometry, spacing(dx), relax, material)[0]
 
 
 def _combine(operation, a, b):
@@ -206,8 +207,9 @@ class _Material(Shape):
     def __init__(self, shape, material):
         if not isinstance(shape, Shape):
             raise TypeError(f"of() marks a shape of sphbc.geometry; got {type(shape).__name__}")
-        if not (isinstance(material, str) and material):
-            raise ValueError(f"material must be a non-empty string; got {material!r}")
+        if not (isinstance(material, str) and material and ParticleSet.INTERFACE not in material):
+            raise ValueError(f"material must be a material name (a non-empty string without "
+                             f"{ParticleSet.INTERFACE!r}); got {material!r}")
         self.shape, self.material, self.dim = shape, material, shape.dim
 
     def materials(self):

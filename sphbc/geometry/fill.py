@@ -70,6 +70,10 @@ class Collector:
         self.x.append(points)
         self.count += len(points)
 
+    def points(self, dim):
+        """The particles added so far (n, dim)."""
+        return np.concatenate(self.x) if self.x else np.zeros((0, dim))
+
     def boundary(self, samples, sample_normal, spacing, pieces):
         """The :class:`Boundary` of the particles added, with the given dense samples; ``pieces`` (centres,
         measures, tags) tile the boundary in small pieces that give the face areas (:func:`face_areas`)."""

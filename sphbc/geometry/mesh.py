@@ -106,9 +106,11 @@ def _oriented(mesh, owner, surfaces):
     return normal
 
 
-def _edge_particles(mesh, owner, surfaces, dx, feature_angle, normal):
-    """Particles of the corners and sharp edges (equal segments close to dx) in a :class:`Collector`, and the
-    edges' dense samples with their pseudo-normals (the sum of the faces' normals)."""
+def edge_particles(mesh, owner, surfaces, dx, feature_angle=30.0):
+    """The particles of the corners and sharp edges (equal segments close to dx) in a :class:`Collector`, and
+    the edges' dense samples with their pseudo-normals (the sum of the faces' normals): the start of
+    :func:`sample_surface`, which takes them as ``edges``."""
+    normal = _oriented(mesh, owner, surfaces)
     out = Collector()
     samples, normals = [], []
     chains, corners = _feature_chains(mesh, owner, feature_angle)
@@ -139,28 +141,23 @@ def _edge_particles(mesh, owner, surfaces, dx, feature_angle, normal):
     return out, samples, normals
 
 
-def edge_points(mesh, owner, surfaces, dx, feature_angle=30.0):
-    """The particles :func:`sample_surface` puts on the corners and sharp edges of the mesh."""
-    out = _edge_particles(mesh, owner, surfaces, dx, feature_angle, _oriented(mesh, owner, surfaces))[0]
-    return np.concatenate(out.x) if out.x else np.zeros((0, 3))
-
-
-def sample_surface(mesh, owner, surfaces, dx, lower, feature_angle=30.0, given=None):
+def sample_surface(mesh, owner, surfaces, dx, lower, feature_angle=30.0, given=None, edges=None):
     """Boundary particles and dense samples of a closed trimesh whose triangle t lies on surfaces[owner[t]].
 
     ``given`` (points, samples) of the bodies this one touches (their boundary particles, and dense
     samples of the surfaces of those sampled before): a curved patch takes the points that lie on it
     as its particles and samples only what is not on those surfaces, so that the bodies' particles
     coincide on a curved interface (sharp edges and planar patches are sampled alike on both sides anyway).
+    ``edges``: what :func:`edge_particles` gave for this mesh, if it was called already.
     """
     normal = _oriented(mesh, owner, surfaces)
     spacing = dx / SAMPLES_PER_DX
-    out, edge_samples, edge_normals = _edge_particles(mesh, owner, surfaces, dx, feature_angle, normal)
+    out, edge_samples, edge_normals = edges or edge_particles(mesh, owner, surfaces, dx, feature_angle)
     dense, tri = _points_on(mesh.triangles, spacing)
     for o in np.unique(owner):
         rows = owner[tri] == o
         dense[rows] = surfaces[o].project(dense[rows])
-    fixed = np.concatenate(out.x) if out.x else np.zeros((0, 3))
+    fixed = out.points(3)
     for o in np.unique(owner):
         tris = np.flatnonzero(owner == o)
         if np.abs(mesh.face_normals[tris] - mesh.face_normals[tris[0]]).max() < 1e-9:
@@ -168,9 +165,7 @@ def sample_surface(mesh, owner, surfaces, dx, lower, feature_angle=30.0, given=N
         else:
             mine = owner[tri] == o
             p, on = _given_on(given, surfaces[o], dense[mine], tri[mine], dx, fixed)
-            if len(p):
-                fixed = np.concatenate([fixed, p])
-            q, on_q = _poisson(mesh, tris, dx, fixed, None if given is None else given[1])
+            q, on_q = _poisson(mesh, tris, dx, np.concatenate([fixed, p]), None if given is None else given[1])
             p, on = np.concatenate([p, q]), np.concatenate([on, on_q])
         if len(p):
             p = surfaces[o].project(p)
