@@ -112,16 +112,22 @@ class Krylov(Iterative):
 class AMG(Iterative):
     """GMRES preconditioned by one V-cycle of pyamg's algebraic multigrid, built once per matrix.
 
-    ``aggregation="smoothed"`` (default) or ``"rootnode"``, both in their non-symmetric form.
+    ``aggregation="smoothed"`` (default) or ``"rootnode"``, both in their non-symmetric form. The hierarchy
+    is built from :func:`lumped` ``(A, drop)``, the matrix without its weak off-diagonal entries (the outer
+    shell of an SPH support); GMRES iterates with the whole A, so only the number of iterations depends on
+    ``drop`` (0 keeps every entry). ``python benchmarks/bench_linear_solvers.py`` measures what it saves.
     Needs the optional package pyamg (``pip install "sphbc[amg]"``).
     """
 
     name = "amg"
 
-    def __init__(self, dim=None, rtol=1e-11, maxiter=1000, aggregation="smoothed"):
+    def __init__(self, dim=None, rtol=1e-11, maxiter=1000, aggregation="smoothed", drop=0.05):
         super().__init__(dim, rtol, maxiter)
         if aggregation not in ("smoothed", "rootnode"):
             raise ValueError(f"aggregation={plain(aggregation)} is unknown; use 'smoothed' or 'rootnode'")
+        if not (isinstance(drop, (int, float)) and 0 <= drop < 1):
+            raise ValueError(f"drop={plain(drop)} must be a number in [0, 1) (0 keeps every entry)")
+        self.drop = float(drop)
         if not amg_available():
             raise ValueError("linear_solver='amg' needs pyamg: pip install pyamg (or \"sphbc[amg]\"); or use "
                              "linear_solver='krylov' or 'direct'")
@@ -130,10 +136,27 @@ class AMG(Iterative):
     def preconditioner(self, A):
         import pyamg
         build = pyamg.smoothed_aggregation_solver if self.aggregation == "smoothed" else pyamg.rootnode_solver
-        A = A.copy()
+        A = lumped(A, self.drop)
         if A.nnz < 2**31:          # pyamg's kernels want the int32 indices its own products have
             A.indices, A.indptr = A.indices.astype(np.int32), A.indptr.astype(np.int32)
         return build(A, symmetry="nonsymmetric").aspreconditioner(cycle="V")
+
+
+def lumped(A, drop):
+    """A copy of the CSR matrix A whose off-diagonal entries below ``drop`` times the largest off-diagonal
+    magnitude of their row are added to the diagonal instead (row sums kept), for a cheaper
+    preconditioner."""
+    counts = np.diff(A.indptr)
+    rows = np.repeat(np.arange(A.shape[0], dtype=A.indices.dtype), counts)
+    off = np.abs(np.where(A.indices != rows, A.data, 0.0))
+    largest = np.zeros(A.shape[0])
+    filled = counts > 0
+    largest[filled] = np.maximum.reduceat(off, A.indptr[:-1][filled])
+    weak = (off > 0) & (off < drop * largest[rows])
+    kept = sparse.csr_matrix((np.where(weak, 0.0, A.data), A.indices.copy(), A.indptr.copy()), shape=A.shape)
+    kept.eliminate_zeros()
+    lump = np.bincount(rows[weak], A.data[weak], minlength=A.shape[0]).astype(float)
+    return (kept + sparse.diags(lump)).tocsr()
 
 
 def amg_available():

@@ -1,12 +1,15 @@
 """Linear solver plug-ins: every solver gives the direct answer, preconditioners are built once per matrix."""
+import numpy as np
 import pytest
 from numpy.testing import assert_allclose
+from scipy import sparse
 
 import sphbc
 from sphbc import linear_solvers
 
 SOLVERS = [("direct", {}), ("krylov", {"preconditioner": "ilu"}), ("krylov", {"preconditioner": "jacobi"}),
-           ("amg", {"aggregation": "smoothed"}), ("amg", {"aggregation": "rootnode"}), ("auto", {})]
+           ("amg", {"aggregation": "smoothed"}), ("amg", {"aggregation": "rootnode"}), ("amg", {"drop": 0.0}),
+           ("amg", {"drop": 0.3}), ("auto", {})]
 
 
 def robin_box(dim, n, linear_solver="direct", source=None):
@@ -27,6 +30,24 @@ def test_every_solver_gives_the_direct_answer(dim, n, name, options):
         assert_allclose(ours, direct, rtol=1e-8, atol=0, err_msg=integrator)
     steady = sphbc.solve_steady(robin_box(dim, n, source=1.0)).T
     assert_allclose(sphbc.solve_steady(robin_box(dim, n, solver, source=1.0)).T, steady, rtol=1e-8, atol=0)
+
+
+def test_lumped_against_a_loop():
+    """Weak off-diagonal entries (below drop times the row's largest) move onto the diagonal: a row loop."""
+    A = (sparse.random(40, 40, density=0.3, random_state=3) - sparse.identity(40)).tolil()
+    A[5] = 0.0                                                        # an empty row
+    A = A.tocsr()
+    expected, before = A.toarray(), A.copy()
+    for i, row in enumerate(expected):
+        off = np.abs(row) * (np.arange(40) != i)
+        weak = (off > 0) & (off < 0.4 * off.max(initial=0.0))
+        row[i] += row[weak].sum()
+        row[weak] = 0.0
+    got = linear_solvers.lumped(A, 0.4)
+    assert_allclose(got.toarray(), expected, rtol=0, atol=1e-15)
+    assert_allclose(got.sum(axis=1), A.sum(axis=1), atol=1e-14)
+    assert got.nnz < A.nnz
+    assert (A != before).nnz == 0 and A.indices.size == A.nnz                # the input is left as it was
 
 
 class Counting(linear_solvers.Krylov):
@@ -73,6 +94,7 @@ def test_a_solve_that_does_not_converge_says_so():
     (lambda: sphbc.get("linear_solver", "krylov", maxiter=0), "maxiter=0 must be a positive whole number"),
     (lambda: sphbc.get("linear_solver", "krylov", preconditioner="multigrid"), "use 'ilu' or 'jacobi'"),
     (lambda: sphbc.get("linear_solver", "amg", aggregation="classical"), "use 'smoothed' or 'rootnode'"),
+    (lambda: sphbc.get("linear_solver", "amg", drop=1.5), r"drop=1.5 must be a number in \[0, 1\)"),
     (lambda: robin_box(2, 10, "lu"), "unknown linear_solver 'lu'; available: amg, auto, direct, krylov"),
 ])
 def test_bad_solver_options(make, match):
