@@ -472,8 +472,8 @@ class Case:
         props = {k: self._material(material.get(k, 1.0), f"material.{k}") for k in
                  ("conductivity", "density", "heat_capacity")}
         numerics = case.get("numerics", {})
-        _check_keys(numerics, {"kernel", "hdx", "laplacian", "closure", "integrator", "dt", "linear_solver", "order"},
-                    "numerics")
+        _check_keys(numerics, {"kernel", "hdx", "laplacian", "closure", "integrator", "dt", "rtol", "atol",
+                               "linear_solver", "order"}, "numerics")
         order = _number(numerics.get("order", 2), "numerics.order", integer=True)
         for kind in ("kernel", "laplacian", "closure", "integrator", "linear_solver"):
             if kind in numerics:
@@ -510,6 +510,10 @@ class Case:
             raise CaseError(str(exc)) from None
         self.integrator = numerics.get("integrator", "backward_euler")
         self.dt = None if "dt" not in numerics else _number(numerics["dt"], "numerics.dt", positive=True)
+        self.tolerances = {k: _number(numerics[k], f"numerics.{k}") for k in ("rtol", "atol") if k in numerics}
+        if self.tolerances and self.dt is not None:
+            raise CaseError("[numerics] takes dt (uniform steps) or rtol/atol (adaptive steps of an implicit "
+                            "integrator), not both")
         timing = case["time"]
         _check_keys(timing, {"t_end", "output_times", "n_outputs"}, "time", required=("t_end",))
         self.t_end = _number(timing["t_end"], "time.t_end", positive=True)

@@ -31,7 +31,8 @@ class Run:
         self.case, self.folder, self.quiet = case, pathlib.Path(folder), quiet
         self.every = case.output["checkpoint_every"] if checkpoint_every is None else checkpoint_every
         self.fingerprint = hashlib.sha256(case.text.encode()).hexdigest()
-        self.sim = Simulation(case.problem, case.t_end, case.integrator, case.dt, case.output_times)
+        self.sim = Simulation(case.problem, case.t_end, case.integrator, case.dt, case.output_times,
+                              **case.tolerances)
         x = case.particles.x
         self.probe_index = np.array([int(np.argmin(((x - p) ** 2).sum(axis=1))) for p in case.probes], dtype=int)
         self.meter = case.problem.heat_meter()

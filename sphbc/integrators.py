@@ -207,12 +207,14 @@ class ImplicitScheme(Integrator):
 
     explicit = False
     cache_size = 2
+    error_constant = None     # C of the local error C dt^(p+1) y^(p+1), for adaptive steps
 
     def __init__(self, system, y0, t0=0.0, dt=None, linear_solver=None):
         super().__init__(system, y0, t0, dt)
         self.linear_solver = get("linear_solver", linear_solver or getattr(system, "linear_solver", "direct"))
         self._prepared = {}
         self._cached = True
+        self.n_prepared = 0      # matrices prepared (factorised) so far
 
     def solve(self, t, c, rhs):
         """Solve x - c F(t, x) = rhs: (I - c K(t)) x = rhs + c f(t) for a linear system (what the solver
@@ -225,6 +227,7 @@ class ImplicitScheme(Integrator):
         if solve is None:
             K = self.system.matrix(t)
             solve = self.linear_solver.prepare(sparse.identity(K.shape[0], format="csr") - c * K)
+            self.n_prepared += 1
             if self._cached:
                 while len(self._prepared) >= self.cache_size:
                     del self._prepared[next(iter(self._prepared))]      # the oldest goes first
@@ -246,7 +249,7 @@ class ImplicitScheme(Integrator):
 @register("integrator")
 class BackwardEuler(ImplicitScheme):
     """Backward Euler, order 1, L-stable: the default."""
-    name, order = "backward_euler", 1
+    name, order, error_constant = "backward_euler", 1, 0.5
 
     def _step_impl(self, t, y, dt):
         return self.backward_euler(t, y, dt)
@@ -264,7 +267,7 @@ class CrankNicolson(ImplicitScheme):
     :math:`\tfrac{dt}{2} \max_i |K_{ii}| \le 1` (the explicit half is then a non-negative combination).
     """
 
-    name, order = "crank_nicolson", 2
+    name, order, error_constant = "crank_nicolson", 2, 1.0 / 12.0
 
     def __init__(self, system, y0, t0=0.0, dt=None, linear_solver=None, rannacher_steps=2):
         super().__init__(system, y0, t0, dt, linear_solver)
@@ -289,9 +292,14 @@ class CrankNicolson(ImplicitScheme):
 
 @register("integrator")
 class BDF2(ImplicitScheme):
-    """Second-order backward differentiation, L-stable; started (and restarted when dt changes) by backward
-    Euler. Its two factorisations (I - dt K for the start, I - 2/3 dt K) fill the cache of two."""
-    name, order = "bdf2", 2
+    r"""Second-order backward differentiation, L-stable, started by backward Euler. Its two factorisations
+    (I - dt K for the start, I - 2/3 dt K) fill the cache of two.
+
+    A step of dt after one of dt / w is the variable-step formula (Hairer, Norsett & Wanner, Solving ODEs I,
+    III.5): :math:`y_{n+1} - \frac{1 + w}{1 + 2w} dt F_{n+1} = \frac{(1 + w)^2 y_n - w^2 y_{n-1}}{1 + 2w}`,
+    zero-stable for :math:`w < 1 + \sqrt 2`; a larger ratio restarts with backward Euler.
+    """
+    name, order, error_constant = "bdf2", 2, 2.0 / 9.0
 
     def __init__(self, system, y0, t0=0.0, dt=None, linear_solver=None):
         super().__init__(system, y0, t0, dt, linear_solver)
@@ -299,10 +307,12 @@ class BDF2(ImplicitScheme):
 
     def _step_impl(self, t, y, dt):
         prev = self._previous
-        if prev is None or not np.isclose(prev[1], dt, rtol=1e-12):
+        w = np.inf if prev is None else dt / prev[1]
+        if w >= 1.0 + np.sqrt(2.0):
             new = self.backward_euler(t, y, dt)
         else:
-            new = self.solve(t + dt, (2.0 / 3.0) * dt, (4.0 * y - prev[0]) / 3.0)
+            new = self.solve(t + dt, dt * (1.0 + w) / (1.0 + 2.0 * w),
+                             ((1.0 + w) ** 2 * y - w ** 2 * prev[0]) / (1.0 + 2.0 * w))
         self._previous = (y, dt)
         return new
 

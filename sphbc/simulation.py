@@ -66,21 +66,23 @@ def default_dt(problem, t_end):
 
 
 class Simulation:
-    """A run of ``problem`` from t = 0 on a uniform grid of steps, restartable bit for bit.
+    """A run of ``problem`` from t = 0, restartable bit for bit.
 
-    The step is ``t_end / ceil(t_end / dt)``, the same for the whole run, so output times do not change
-    the sequence of steps (nor add factorisations to an implicit scheme's cache). An output time that
-    falls between two steps is reached by one side step from the step before it
-    (:meth:`Integrator.peek`), which leaves the state as it was. The state (the integrator's and the
-    outputs so far) round-trips through :meth:`state` / :meth:`restore`, so a restarted run performs the
-    same floating-point operations. ``dt=None``: the stability limit for explicit schemes (the
-    smallest of five times of the run where the operator changes in time),
-    :func:`default_dt` for implicit ones, a single step for ``exponential`` (every output is then a side
-    step from t = 0, exact in time). An explicit dt above the stability limit raises ValueError.
+    With a ``dt`` (and for explicit schemes) the steps are uniform, ``t_end / ceil(t_end / dt)``, the same for
+    the whole run, so output times do not change the sequence of steps (nor add factorisations to an implicit
+    scheme's cache). An output time that falls between two steps is reached by one side step from the step
+    before it (:meth:`Integrator.peek`), which leaves the state as it was. ``dt=None``: the stability limit for
+    explicit schemes (the smallest of five times of the run where the operator changes in time), a single step
+    for ``exponential`` (every output is then a side step from t = 0, exact in time), and adaptive steps for the
+    implicit schemes, chosen by :class:`StepControl` for the local error tolerances ``rtol`` and ``atol``
+    (default 1e-4 and 1e-6, in the units of T). An explicit dt above the stability limit raises ValueError.
+    The state (the integrator's, the step control's and the outputs so far) round-trips through
+    :meth:`state` / :meth:`restore`, so a restarted run performs the same floating-point operations.
     ``options`` go to the integrator (e.g. ``rannacher_steps`` of crank_nicolson).
     """
 
-    def __init__(self, problem, t_end, integrator="backward_euler", dt=None, output_times=None, **options):
+    def __init__(self, problem, t_end, integrator="backward_euler", dt=None, output_times=None, rtol=None,
+                 atol=None, **options):
         self.problem = problem
         self.t_end = t_end
         self.times = _output_times(t_end, output_times)
@@ -90,6 +92,11 @@ class Simulation:
         self.integrator = get("integrator", integrator, system=self.system,
                               y0=problem.initial[self.system.interior], dt=dt, **options)
         integ = self.integrator
+        adaptive = dt is None and getattr(integ, "error_constant", None) is not None
+        if not adaptive and (rtol, atol) != (None, None):
+            raise ValueError(f"rtol and atol choose the step of an implicit integrator with dt=None; drop them, or "
+                             f"drop dt (integrator {integ.name!r}, dt={plain(dt)})")
+        self.control = StepControl(integ, t_end, default_dt(problem, t_end), rtol, atol) if adaptive else None
         if integ.explicit:
             at = np.linspace(0.0, t_end, 5) if self.system.time_dependent_matrix else [0.0]
             limit = min(integ.stability_limit(t) for t in at)
@@ -99,9 +106,9 @@ class Simulation:
                 raise ValueError(f"dt={dt:.4g} exceeds the stability limit {limit:.4g} of {integ.name} for this "
                                  f"operator; use dt <= {limit:.4g} or an implicit integrator (backward_euler, bdf2)")
         elif dt is None:
-            dt = np.inf if integ.name == "exponential" else default_dt(problem, t_end)
+            dt = np.inf if integ.name == "exponential" else self.control.dt
         self.grid_steps = max(1, math.ceil(t_end / dt - 1e-9))
-        integ.dt = t_end / self.grid_steps
+        integ.dt = t_end / self.grid_steps if self.control is None else dt
         self.outputs = []
         self.run_seconds = 0.0
         self.bounds = temperature_bounds(problem)
@@ -128,7 +135,9 @@ class Simulation:
 
     @property
     def total_steps(self):
-        """Steps to the last output time."""
+        """Steps to the last output time (None with adaptive steps)."""
+        if self.control is not None:
+            return None
         return min(self.grid_steps, math.floor(self.times[-1] / self.integrator.dt + 1e-9))
 
     @property
@@ -136,8 +145,15 @@ class Simulation:
         return len(self.outputs) == len(self.times)
 
     def _record_outputs(self):
-        """Record every output time before the next step (by a side step where it is not on the grid)."""
+        """Record every output time before the next step (by a side step where it is not on the grid; by
+        interpolation up to the current time with adaptive steps)."""
         integ = self.integrator
+        if self.control is not None:
+            reached = integ.t if self.control.checked else 0.0      # the first steps may be taken again
+            while not self.done and self.times[len(self.outputs)] <= reached:
+                t = float(self.times[len(self.outputs)])
+                self.outputs.append(self.system.expand(self.control.interpolate(t), t))
+            return
         tol = 1e-9 * integ.dt
         next_step = self.grid_time(integ.n_steps + 1)
         while not self.done and self.times[len(self.outputs)] < next_step - tol:
@@ -159,8 +175,11 @@ class Simulation:
                     return True
                 if max_steps is not None and taken >= max_steps:
                     return False
-                integ.step()
-                integ.t = self.grid_time(integ.n_steps)      # no drift from summing the steps
+                if self.control is not None:
+                    self.control.step()
+                else:
+                    integ.step()
+                    integ.t = self.grid_time(integ.n_steps)      # no drift from summing the steps
                 taken += 1
                 if on_step is not None:
                     on_step(self)
@@ -169,8 +188,12 @@ class Simulation:
 
     def result(self):
         """The :class:`Result` of the outputs reached so far."""
+        integ = self.integrator
         stats = dict(setup_seconds=self.system.setup_seconds, run_seconds=self.run_seconds,
-                     steps=self.integrator.n_steps, dt=self.integrator.dt, integrator=self.integrator.name)
+                     steps=integ.n_steps, dt=integ.dt, integrator=integ.name,
+                     prepared=getattr(integ, "n_prepared", None))
+        if self.control is not None:
+            stats.update(self.control.stats())
         return Result(self.times[:len(self.outputs)], np.array(self.outputs).reshape(-1, self.system.n),
                       self.problem.particles, self.problem, stats)
 
@@ -178,6 +201,8 @@ class Simulation:
         """The run's state as a dict of numpy arrays (for checkpoints)."""
         out = {f"integrator_{k}": np.asarray(v) for k, v in self.integrator.state().items()}
         out.update({f"system_{k}": np.asarray(v) for k, v in self.system.state().items()})
+        if self.control is not None:
+            out.update({f"control_{k}": np.asarray(v) for k, v in self.control.state().items()})
         out.update(outputs=np.array(self.outputs).reshape(-1, self.system.n), times=self.times,
                    n_particles=np.asarray(self.system.n), integrator=np.asarray(self.integrator.name),
                    run_seconds=np.asarray(self.run_seconds))
@@ -185,15 +210,150 @@ class Simulation:
 
     def restore(self, state):
         """Continue from a :meth:`state` of the same problem and schedule."""
+        control = {k[len("control_"):]: v for k, v in state.items() if k.startswith("control_")}
         if (str(state["integrator"]) != self.integrator.name or int(state["n_particles"]) != self.system.n
-                or not np.array_equal(state["times"], self.times)
-                or float(state["integrator_dt"]) != self.integrator.dt):
-            raise ValueError("the checkpoint belongs to another run (integrator, particles, step or output times "
-                             "differ)")
+                or not np.array_equal(state["times"], self.times) or bool(control) != (self.control is not None)
+                or (self.control is None and float(state["integrator_dt"]) != self.integrator.dt)
+                or (control and not self.control.same_tolerances(control))):
+            raise ValueError("the checkpoint belongs to another run (integrator, particles, step, tolerances or "
+                             "output times differ)")
         self.integrator.restore({k[len("integrator_"):]: v for k, v in state.items() if k.startswith("integrator_")})
         self.system.restore({k[len("system_"):]: v for k, v in state.items() if k.startswith("system_")})
+        if control:
+            self.control.restore(control)
         self.outputs = list(state["outputs"])
         self.run_seconds = float(state["run_seconds"])
+
+
+class StepControl:
+    r"""Adaptive steps of an implicit integrator for the local error tolerances ``rtol`` and ``atol``.
+
+    The local error of a step of an order-p scheme is estimated from the last p + 2 solutions by their
+    (p+1)-th divided difference (Milne's device; Hairer & Wanner, Solving ODEs II, III.7):
+    :math:`e = C\, dt^{p+1} (p+1)!\, y[t_{n-p}, \dots, t_{n+1}]`, C the scheme's ``error_constant`` (1/2
+    backward Euler, 2/9 BDF2, 1/12 Crank-Nicolson). A step is accepted when
+    :math:`\max_i |e_i| / (atol + rtol \max(|y_{n,i}|, |y_{n+1,i}|)) \le 1`. The steps are t_end / 2^k: a
+    rejected step is retried with dt / 2^m for the m the estimate asks for (the first steps, which have no
+    estimate of their own, are taken again from t = 0), and dt doubles when the estimate allows twice the
+    step and the time is a multiple of the doubled step. So the run ends on t_end exactly, each step size is
+    one set of factorisations, and times are exact binary fractions of t_end (restarts bit for bit). A step
+    that leaves the maximum-principle bounds is retried with half the step. Output times are interpolated by
+    the polynomial through the last p + 1 solutions, of the order of the local error: no extra solve.
+    """
+
+    SAFETY = 0.9
+    LEVELS = 52          # the smallest step is t_end / 2^52
+
+    def __init__(self, integrator, t_end, dt_start, rtol=None, atol=None):
+        self.rtol = 1e-4 if rtol is None else rtol
+        self.atol = 1e-6 if atol is None else atol
+        for name, value in (("rtol", self.rtol), ("atol", self.atol)):
+            if not (isinstance(value, numbers.Real) and 0 <= value < 1 and math.isfinite(value)):
+                raise ValueError(f"{name}={plain(value)} must be a number in [0, 1) (e.g. rtol=1e-4, atol=1e-6)")
+        if self.rtol == 0 and self.atol == 0:
+            raise ValueError("rtol and atol cannot both be 0; e.g. rtol=1e-4, atol=1e-6")
+        self.integrator, self.t_end = integrator, t_end
+        self.order, self.constant = integrator.order, integrator.error_constant
+        self.level = min(self.LEVELS, max(0, math.ceil(math.log2(t_end / dt_start) - 1e-9)))
+        self.start = None                            # the integrator's state at t = 0
+        self.position = 0                            # time in units of t_end / 2^LEVELS
+        self.history = [(0.0, integrator.y)]         # (t, y) of the last p + 2 solutions
+        self.checked = False                         # whether a step has passed an estimate yet
+        self.rejected = 0
+        self.dt_range = [np.inf, 0.0]
+
+    @property
+    def dt(self):
+        return self.t_end * 2.0 ** -self.level
+
+    def _time(self, position):
+        return self.t_end * (position / 2 ** self.LEVELS)
+
+    def step(self):
+        """Take one accepted step (retrying rejected ones)."""
+        integ = self.integrator
+        if self.start is None:
+            self.start = integ.state()
+        while True:
+            saved, units, dt = integ.state(), 2 ** (self.LEVELS - self.level), self.dt
+            try:
+                y = integ.step(dt)
+            except StabilityError as exc:
+                integ.restore(saved)
+                self._reject(1, exc)
+                continue
+            integ.t = self._time(self.position + units)
+            ratio = self._error_ratio(integ.t, y)
+            if ratio is not None and ratio > 1.0:
+                integ.restore(saved)
+                self._reject(max(1, math.ceil(math.log2(ratio ** (1.0 / (self.order + 1)) / self.SAFETY))),
+                             f"the local error estimate was {ratio:.3g} times the tolerance")
+                continue
+            self.checked = self.checked or ratio is not None
+            self.position += units
+            self.history = (self.history + [(integ.t, y)])[-(self.order + 2):]
+            self.dt_range = [min(self.dt_range[0], dt), max(self.dt_range[1], dt)]
+            grow = ratio is not None and (ratio == 0.0 or self.SAFETY * ratio ** (-1.0 / (self.order + 1)) >= 2.0)
+            if grow and self.level > 0 and self.position % (2 * units) == 0:
+                self.level -= 1
+            integ.dt = self.dt
+            return y
+
+    def _error_ratio(self, t, y):
+        """max_i |e_i| / (atol + rtol max(|y_n,i|, |y_n+1,i|)) of a step to (t, y), or None without the history."""
+        points = self.history + [(t, y)]
+        if len(points) < self.order + 2:
+            return None
+        ts, ys = zip(*points[-(self.order + 2):])
+        e = self.constant * (t - ts[-2]) ** (self.order + 1) * math.factorial(self.order + 1) * \
+            divided_difference(ts, ys)
+        scale = self.atol + self.rtol * np.maximum(np.abs(ys[-2]), np.abs(y))
+        return float(np.max(np.abs(e) / scale, initial=0.0))
+
+    def _reject(self, halvings, why):
+        self.rejected += 1
+        self.level += halvings
+        if self.level > self.LEVELS:
+            raise StabilityError(f"{self.integrator.name}: the adaptive step fell below t_end / 2^{self.LEVELS} at "
+                                 f"t = {self.integrator.t:.6g} ({why}); loosen rtol/atol, or check the data for "
+                                 f"jumps in time and the operator (hdx, normals)")
+        if not self.checked:                         # the first steps had no estimate: take them again
+            self.integrator.restore(self.start)
+            self.position, self.history = 0, self.history[:1]
+        self.integrator.dt = self.dt
+
+    def interpolate(self, t):
+        """Interior temperatures at a time t of the last step, by the polynomial through the last p + 1 solutions."""
+        ts, ys = zip(*self.history[-(self.order + 1):])
+        weights = [math.prod((t - tj) / (ti - tj) for j, tj in enumerate(ts) if j != i) for i, ti in enumerate(ts)]
+        return sum(w * y for w, y in zip(weights, ys))
+
+    def stats(self):
+        return dict(rejected_steps=self.rejected, dt_min=self.dt_range[0], dt_max=self.dt_range[1],
+                    rtol=self.rtol, atol=self.atol)
+
+    def state(self):
+        """What a restart needs (with the integrator's own state)."""
+        return dict(level=self.level, position=self.position, checked=self.checked, rejected=self.rejected,
+                    dt_range=self.dt_range, rtol=self.rtol, atol=self.atol,
+                    history_t=[t for t, _ in self.history], history_y=[y for _, y in self.history])
+
+    def same_tolerances(self, state):
+        return float(state["rtol"]) == self.rtol and float(state["atol"]) == self.atol
+
+    def restore(self, state):
+        self.level, self.position = int(state["level"]), int(state["position"])
+        self.checked, self.rejected = bool(state["checked"]), int(state["rejected"])
+        self.dt_range = [float(v) for v in state["dt_range"]]
+        self.history = [(float(t), np.array(y, dtype=float)) for t, y in zip(state["history_t"], state["history_y"])]
+
+
+def divided_difference(ts, ys):
+    """The divided difference y[t_0, ..., t_m] of the arrays ys at the times ts."""
+    d = list(ys)
+    for gap in range(1, len(ts)):
+        d = [(d[i + 1] - d[i]) / (ts[i + gap] - ts[i]) for i in range(len(d) - 1)]
+    return d[0]
 
 
 def temperature_bounds(problem, margin=0.05):
@@ -218,10 +378,10 @@ def temperature_bounds(problem, margin=0.05):
     return lo - pad, hi + pad
 
 
-def solve(problem, t_end, integrator="backward_euler", dt=None, output_times=None, **options):
-    """Integrate ``problem`` from t = 0 to ``t_end``; returns a :class:`Result` (see :class:`Simulation`;
-    ``options`` go to the integrator)."""
-    run = Simulation(problem, t_end, integrator, dt, output_times, **options)
+def solve(problem, t_end, integrator="backward_euler", dt=None, output_times=None, rtol=None, atol=None, **options):
+    """Integrate ``problem`` from t = 0 to ``t_end``; returns a :class:`Result` (see :class:`Simulation`: dt=None
+    with an implicit integrator takes adaptive steps for ``rtol``/``atol``; ``options`` go to the integrator)."""
+    run = Simulation(problem, t_end, integrator, dt, output_times, rtol, atol, **options)
     run.advance()
     return run.result()
 

@@ -133,6 +133,18 @@ def test_restart_is_bit_identical(tmp_path):
     assert (full / "slab_probes.csv").read_text() == (part / "slab_probes.csv").read_text()
 
 
+def test_adaptive_case_runs_and_restarts_bit_identical(tmp_path):
+    """[numerics] rtol without dt: adaptive steps, within the tolerance's error; a restart changes nothing."""
+    path = write_case(tmp_path, text=SLAB.replace("dt = {dt}", "rtol = 1e-5"))
+    full, part = tmp_path / "full", tmp_path / "part"
+    assert cli.main(["run", str(path), "-o", str(full), "-q"]) == 0
+    assert cli.main(["run", str(path), "-o", str(part), "-q", "--stop-after-steps", "9"]) == 0
+    assert cli.main(["run", str(path), "-o", str(part), "-q", "--restart", str(part / "slab.checkpoint.npz")]) == 0
+    a, b = np.load(full / "slab.npz", allow_pickle=False), np.load(part / "slab.npz", allow_pickle=False)
+    assert np.array_equal(a["T"], b["T"]) and np.array_equal(a["times"], b["times"])
+    assert np.abs(a["error"][-1]).max() < 1e-3
+
+
 def test_restart_from_another_case_is_refused(tmp_path, capsys):
     path = write_case(tmp_path)
     assert cli.main(["run", str(path), "-o", str(tmp_path), "-q", "--stop-after-steps", "3"]) == 0
@@ -292,6 +304,8 @@ CASE_ERRORS = [
     (replace("numerics", {"integrator": "bdf3"}), "did you mean 'bdf2'"),
     (replace("numerics", {"linear_solver": "amgg"}), "numerics.linear_solver 'amgg' is unknown; did you mean 'amg'"),
     (replace("numerics", {"hdx": "big"}), "hdx must be a finite number"),
+    (replace("numerics", {"dt": 0.01, "rtol": 1e-3}), r"takes dt \(uniform steps\) or rtol/atol"),
+    (replace("numerics", {"rtol": "tight"}), "numerics.rtol must be a finite number"),
     (replace("time", {"t_end": 0}), "t_end must be positive"),
     (replace("time", {}), "needs the key 't_end'"),
     (replace("time", {"t_end": 1.0, "output_times": [0.5, 0.2]}), "increasing"),

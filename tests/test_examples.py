@@ -118,3 +118,11 @@ def test_chip_on_board_example_balances_its_heat(capsys):
     assert out["out"] == pytest.approx(out["released"], rel=0.08)
     assert 0 < out["into_board"] < out["released"] and 25 < out["hottest"] < 100
     assert "interfaces" in capsys.readouterr().out
+
+
+def test_adaptive_steps_example(capsys):
+    """The time error of each integrator falls as rtol tightens, and stays below 100 rtol."""
+    rows = runpy.run_path(str(EXAMPLES / "adaptive_steps.py"))["main"](quick=True)
+    for name in ("backward_euler", "bdf2", "crank_nicolson"):
+        assert rows[name, 1e-5] < rows[name, 1e-3] / 5 and rows[name, 1e-3] < 0.1 and rows[name, 1e-5] < 1e-3
+    assert "factorised" in capsys.readouterr().out

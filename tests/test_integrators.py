@@ -161,13 +161,95 @@ def test_output_times_do_not_change_the_steps(name):
     assert error[-1] < (0.02 if order == 1 else 2e-3), error      # side steps add no larger error than steps
 
 
-def test_bdf2_restarts_only_when_the_step_changes():
+def test_bdf2_with_variable_steps_keeps_second_order(exact):
+    """Steps alternating h and 2h (ratios 2 and 1/2, the variable-step formula): order 2; a ratio above
+    1 + sqrt 2 restarts with backward Euler."""
+    def alternating(pairs):
+        integ = sphbc.get("integrator", "bdf2", system=SmallSystem(), y0=Y0, dt=None)
+        h = T_END / (3 * pairs)
+        for dt in [h, 2 * h] * pairs:
+            integ.step(dt)
+        assert np.isclose(integ.t, T_END)
+        return integ.y
+
+    errors = [np.abs(alternating(10 * 2**k) - exact).max() for k in range(3)]
+    orders = np.log2(np.array(errors[:-1]) / errors[1:])
+    assert (np.abs(orders - 2) < 0.15).all(), (errors, orders)
     calls = []
     integ = sphbc.get("integrator", "bdf2", system=SmallSystem(), y0=Y0, dt=0.01)
     original = integ.backward_euler
     integ.backward_euler = lambda *args: calls.append(args[2]) or original(*args)
-    for dt in (0.01, 0.01, 0.01, 0.02, 0.02):
+    for dt in (0.01, 0.01, 0.02, 0.01, 0.03):
         integ.step(dt)
-    assert calls == [0.01, 0.02]
+    assert calls == [0.01, 0.03]
     integ.peek(0.005)
-    assert calls == [0.01, 0.02, 0.005] and integ._previous[1] == 0.02 and len(integ._prepared) == 2
+    assert calls == [0.01, 0.03, 0.005] and integ._previous[1] == 0.03 and len(integ._prepared) == 2
+
+
+@pytest.mark.parametrize("name", ["backward_euler", "bdf2", "crank_nicolson"])
+def test_adaptive_steps_meet_the_tolerance(name):
+    """dt=None: the time error (against the exact-in-time solution) falls with rtol as a local error
+    control gives, tol^(p/(p+1)), and stays below 100 rtol; steps grow once the start's transient decays."""
+    ps, pb = dirichlet_slab()
+    exact_in_time = sphbc.solve(pb, 0.1, integrator="exponential").T[-1]
+    runs = [sphbc.solve(pb, 0.1, integrator=name, rtol=rtol, atol=1e-2 * rtol) for rtol in (1e-3, 1e-5)]
+    errors = np.array([np.abs(r.T[-1] - exact_in_time).max() for r in runs])
+    order = registry.lookup("integrator", name).order
+    assert errors[0] / errors[1] > 0.5 * 100 ** (order / (order + 1)), errors
+    assert (errors < 100 * np.array([1e-3, 1e-5])).all(), errors
+    assert all(r.stats["dt_max"] >= 4 * r.stats["dt_min"] for r in runs)
+    assert runs[1].stats["steps"] > runs[0].stats["steps"]
+
+
+def test_adaptive_steps_grow_on_a_steady_state():
+    """Started at the steady state the error estimate is round-off: the step doubles at every aligned step."""
+    ps = sphbc.geometry.box([0, 0], [1, 1], 0.1)
+    bc = {t: sphbc.Robin(h=2.0, T_inf=1.0 + ps.x[:, 0]) for t in ps.tag_names}
+    steady = sphbc.solve_steady(sphbc.HeatProblem(ps, initial=0.0, closure="lsq2", boundary=bc)).T[0]
+    res = sphbc.solve(sphbc.HeatProblem(ps, initial=steady, closure="lsq2", boundary=bc), 10.0, "bdf2")
+    np.testing.assert_allclose(res.T[-1], steady, atol=1e-10)
+    assert res.stats["steps"] < 30 and res.stats["dt_max"] >= 1.0, res.stats
+
+
+@pytest.mark.parametrize("name", ["backward_euler", "bdf2"])
+def test_adaptive_output_times_are_interpolated_without_solves(name):
+    """40 outputs: the same steps, final field and factorisations as one output; each output within the
+    run's time error; the cache stays at two."""
+    _, pb = dirichlet_slab()
+    times = np.geomspace(1e-3, 0.1, 40)
+    run = sphbc.simulation.Simulation(pb, 0.1, integrator=name, output_times=times, rtol=1e-4)
+    run.advance()
+    single = sphbc.solve(pb, 0.1, integrator=name, rtol=1e-4)
+    assert run.integrator.n_steps == single.stats["steps"] and run.integrator.n_prepared == single.stats["prepared"]
+    assert len(run.integrator._prepared) <= 2
+    np.testing.assert_array_equal(run.result().T[-1], single.T[-1])
+    exact_in_time = sphbc.solve(pb, 0.1, integrator="exponential", output_times=times).T
+    error = np.abs(run.result().T - exact_in_time).max(axis=1)
+    assert error.max() < 3 * error[-1], error
+
+
+def test_adaptive_run_restarts_bit_for_bit():
+    _, pb = dirichlet_slab()
+    full = sphbc.solve(pb, 0.1, integrator="bdf2", output_times=[0.02, 0.1])
+    part = sphbc.simulation.Simulation(pb, 0.1, integrator="bdf2", output_times=[0.02, 0.1])
+    part.advance(max_steps=7)
+    again = sphbc.simulation.Simulation(pb, 0.1, integrator="bdf2", output_times=[0.02, 0.1])
+    again.restore(part.state())
+    again.advance()
+    np.testing.assert_array_equal(again.result().T, full.T)
+    assert again.result().stats["steps"] == full.stats["steps"]
+    with pytest.raises(ValueError, match="another run"):
+        sphbc.simulation.Simulation(pb, 0.1, integrator="bdf2", output_times=[0.02, 0.1], rtol=1e-6).restore(
+            part.state())
+
+
+def test_adaptive_tolerances_are_checked():
+    _, pb = dirichlet_slab()
+    with pytest.raises(ValueError, match="rtol and atol choose the step"):
+        sphbc.solve(pb, 0.1, dt=0.01, rtol=1e-3)
+    with pytest.raises(ValueError, match="rtol and atol choose the step"):
+        sphbc.solve(pb, 0.1, integrator="rk2", rtol=1e-3)
+    with pytest.raises(ValueError, match=r"rtol=-1 must be a number in \[0, 1\)"):
+        sphbc.solve(pb, 0.1, rtol=-1)
+    with pytest.raises(ValueError, match="cannot both be 0"):
+        sphbc.solve(pb, 0.1, rtol=0, atol=0)
