@@ -1,9 +1,11 @@
 """Memory per particle of each stage: particles, the discrete system, a direct and an amg implicit step.
 
-Each stage runs in a fresh process (python -c), and the stage's cost is that process's peak resident
+Each stage runs in a fresh process (python -c). A stage's peak cost is that process's peak resident
 memory minus the peak of the process of the stage it builds on (BASE: import only for the particles,
 the particles for the system, the system for the solvers), measured in the same run, divided by the
-number of particles.
+number of particles; its kept cost is the same difference of the resident memory at the end of the
+stage (what stays allocated: the system's build transients are freed, a solver's hierarchy is kept). A
+peak cost near 0 means the stage's peak stays below that of the stage before.
 Run: python benchmarks/bench_memory.py [--n2 320] [--n3 24]
 """
 import argparse
@@ -32,9 +34,12 @@ SETUP = ("import resource, numpy as np; from scipy import sparse; import sphbc; 
          "boundary={{t: sphbc.Robin(h=2.0, T_inf=0.0) for t in ps.tag_names}}); ")
 
 
-def peak_kib(dim, n, stage):
-    code = SETUP.format(dim=dim, n=n) + STAGES[stage] + "; print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)"
-    return int(subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True).stdout)
+def memory_kib(dim, n, stage):
+    """(peak, resident at the end) KiB of a fresh process that runs ``stage``."""
+    code = (SETUP.format(dim=dim, n=n) + STAGES[stage] + "; import os; print(resource.getrusage(resource.RUSAGE_SELF)"
+            ".ru_maxrss, int(open('/proc/self/statm').read().split()[1]) * os.sysconf('SC_PAGE_SIZE') // 1024)")
+    out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True).stdout
+    return tuple(int(v) for v in out.split())
 
 
 def main():
@@ -42,15 +47,14 @@ def main():
     parser.add_argument("--n2", type=int, default=320, help="2D box: n x n cells")
     parser.add_argument("--n3", type=int, default=24, help="3D box: n^3 cells")
     args = parser.parse_args()
-    print(f"{'case':<16} {'stage':<42} {'peak MiB':>9} {'stage MiB':>10} {'bytes/particle':>15}")
+    print(f"{'case':<16} {'stage':<42} {'peak MiB':>9} {'peak B/particle':>16} {'kept B/particle':>16}")
     for dim, n in ((2, args.n2), (3, args.n3)):
         particles = (n + 1) ** dim
-        peaks = {stage: peak_kib(dim, n, stage) for stage in STAGES}
+        memory = {stage: memory_kib(dim, n, stage) for stage in STAGES}
         for stage in list(STAGES)[1:]:
-            peak = peaks[stage]
-            cost = (peak - peaks[BASE[stage]]) * 1024
-            print(f"{dim}D N = {particles:<9} {stage:<42} {peak / 1024:>9.0f} {cost / 2**20:>10.0f} "
-                  f"{cost / particles:>15.0f}")
+            (peak, kept), (base_peak, base_kept) = memory[stage], memory[BASE[stage]]
+            print(f"{dim}D N = {particles:<9} {stage:<42} {peak / 1024:>9.0f} "
+                  f"{(peak - base_peak) * 1024 / particles:>16.0f} {(kept - base_kept) * 1024 / particles:>16.0f}")
 
 
 if __name__ == "__main__":

@@ -1,15 +1,18 @@
-"""sphbc against finite elements (scikit-fem P1 and P2) on the 2D Robin square: time to a given accuracy.
+"""sphbc against finite elements (scikit-fem P1 and P2) on the Robin square and cube: time to a given accuracy.
 
-The unit square, k = rho c = 1, Robin h = 2 on every edge, T0 = 1, t = 0.1, max error over all nodes or
-particles against ``sphbc.analytic.box_robin``. Both sides integrate in time with BDF2 (started by one
-backward-Euler step) and a sparse LU, one thread; at each resolution the number of steps is doubled
-until the error changes by less than 10 %, so the time-step error stays below the space error. The
-time of a resolution is its last run: set-up (geometry or mesh, assembly, closures) plus the steps.
-For each method it prints error, unknowns and time per resolution, then the time to reach max errors
-of 1e-3 and 1e-4 (the fastest run that reaches it) and the ratio to scikit-fem P2.
+The unit square (``--dim 2``) or cube (``--dim 3``), k = rho c = 1, Robin h = 2 on every face, T0 = 1,
+t = 0.1, max error over all nodes or particles against ``sphbc.analytic.box_robin``. Both sides integrate
+in time with BDF2 (started by one backward-Euler step), one thread, and solve with the same rule: a sparse
+LU in 2D and below 3000 unknowns in 3D, algebraic multigrid above (sphbc's ``auto``; for the symmetric FEM
+matrices pyamg's smoothed aggregation inside conjugate gradients, to a relative residual of 1e-10). At
+each resolution the number of steps is doubled until the error changes by less than 10 %, so the
+time-step error stays below the space error. The time of a resolution is its last run: set-up (geometry
+or mesh, assembly, closures) plus the steps. For each method it prints error, unknowns and time per
+resolution, then the time to reach max errors of 1e-3 and 1e-4 (the fastest run that reaches it) and the
+ratio to scikit-fem P2.
 
 scikit-fem is a dependency of this benchmark only: pip install scikit-fem.
-Run: OMP_NUM_THREADS=1 python benchmarks/vs_fem.py [--quick]
+Run: OMP_NUM_THREADS=1 python benchmarks/vs_fem.py [--dim 3] [--quick]
 """
 import argparse
 import os
@@ -23,18 +26,31 @@ from scipy.sparse.linalg import splu                     # noqa: E402
 import sphbc                                             # noqa: E402
 
 H, T_END = 2.0, 0.1
+AMG_FROM = {2: np.inf, 3: 3000}                 # unknowns from which both sides solve with multigrid
 
 
 def exact(x):
-    return sphbc.analytic.box_robin(x, T_END, [0.0, 0.0], [1.0, 1.0], h=H)
+    dim = x.shape[1]
+    return sphbc.analytic.box_robin(x, T_END, [0.0] * dim, [1.0] * dim, h=H)
 
 
-def fem_run(order, n, steps):
-    """(max error, unknowns) of scikit-fem P``order`` on an n x n triangulated square, BDF2 with ``steps``."""
+def fem_solver(A, dim):
+    """solve(b) for the symmetric positive definite FEM matrix A: LU, or CG with smoothed aggregation."""
+    if A.shape[0] < AMG_FROM[dim]:
+        return splu(A.tocsc()).solve
+    import pyamg
+    hierarchy = pyamg.smoothed_aggregation_solver(A.tocsr())
+    return lambda b: hierarchy.solve(b, tol=1e-10, accel="cg")
+
+
+def fem_run(dim, order, n, steps):
+    """(max error, unknowns) of scikit-fem P``order`` on an n^dim grid of triangles or tetrahedra, BDF2 with
+    ``steps``."""
     import skfem
     from skfem.helpers import dot, grad
-    mesh = skfem.MeshTri.init_tensor(np.linspace(0, 1, n + 1), np.linspace(0, 1, n + 1))
-    element = skfem.ElementTriP2() if order == 2 else skfem.ElementTriP1()
+    mesh = (skfem.MeshTri if dim == 2 else skfem.MeshTet).init_tensor(*[np.linspace(0, 1, n + 1)] * dim)
+    element = {(2, 1): skfem.ElementTriP1, (2, 2): skfem.ElementTriP2, (3, 1): skfem.ElementTetP1,
+               (3, 2): skfem.ElementTetP2}[dim, order]()
     basis = skfem.Basis(mesh, element)
     facets = skfem.FacetBasis(mesh, element)
     stiffness = skfem.BilinearForm(lambda u, v, w: dot(grad(u), grad(v))).assemble(basis)
@@ -42,20 +58,20 @@ def fem_run(order, n, steps):
     robin = skfem.BilinearForm(lambda u, v, w: H * u * v).assemble(facets)
     A = stiffness + robin
     dt = T_END / steps
-    first = splu((mass + dt * A).tocsc())
-    bdf2 = splu((3 * mass + 2 * dt * A).tocsc())
+    first = fem_solver(mass + dt * A, dim)
+    bdf2 = fem_solver(3 * mass + 2 * dt * A, dim)
     previous = np.ones(basis.N)
-    current = first.solve(mass @ previous)
+    current = first(mass @ previous)
     for _ in range(steps - 1):
-        previous, current = current, bdf2.solve(mass @ (4 * current - previous))
+        previous, current = current, bdf2(mass @ (4 * current - previous))
     return np.abs(current - exact(basis.doflocs.T)).max(), basis.N
 
 
-def sphbc_run(order, n, steps):
+def sphbc_run(dim, order, n, steps):
     """(max error, unknowns) of sphbc at ``order`` (2: consistent + lsq2, 4: consistent4 + lsq4), n across."""
-    ps = sphbc.geometry.box([0.0, 0.0], [1.0, 1.0], 1.0 / n)
+    ps = sphbc.geometry.box([0.0] * dim, [1.0] * dim, 1.0 / n)
     pb = sphbc.HeatProblem(ps, initial=1.0, order=order, closure="lsq2" if order == 2 else None,
-                           linear_solver="direct", boundary={t: sphbc.Robin(h=H, T_inf=0.0) for t in ps.tag_names})
+                           linear_solver="auto", boundary={t: sphbc.Robin(h=H, T_inf=0.0) for t in ps.tag_names})
     T = sphbc.solve(pb, T_END, integrator="bdf2", dt=T_END / steps).T[-1]
     return np.abs(T - exact(ps.x)).max(), len(ps.interior)
 
@@ -72,29 +88,33 @@ def converged_in_time(run, n):
         previous, steps = error, 2 * steps
 
 
-METHODS = {
-    "scikit-fem P2": (lambda n, s: fem_run(2, n, s), (4, 6, 8, 10, 12, 14, 16, 24, 32)),
-    "scikit-fem P1": (lambda n, s: fem_run(1, n, s), (8, 16, 32, 48, 64, 96, 128)),
-    "sphbc order 2 (lsq2)": (lambda n, s: sphbc_run(2, n, s), (10, 20, 30, 40, 60, 80)),
-    "sphbc order 4": (lambda n, s: sphbc_run(4, n, s), (8, 10, 12, 14, 16, 20, 24, 32)),
-}
+SIZES = {2: {"scikit-fem P2": (4, 6, 8, 10, 12, 14, 16, 24, 32), "scikit-fem P1": (8, 16, 32, 48, 64, 96, 128),
+             "sphbc order 2 (lsq2)": (10, 20, 30, 40, 60, 80), "sphbc order 4": (8, 10, 12, 14, 16, 20, 24, 32)},
+         3: {"scikit-fem P2": (2, 3, 4, 6, 8, 10, 12, 14, 16), "scikit-fem P1": (4, 8, 12, 16, 24, 32),
+             "sphbc order 2 (lsq2)": (8, 12, 16, 24, 32), "sphbc order 4": (6, 8, 10, 12, 14, 16, 18, 20)}}
+RUNS = {"scikit-fem P2": lambda dim, n, s: fem_run(dim, 2, n, s),
+        "scikit-fem P1": lambda dim, n, s: fem_run(dim, 1, n, s),
+        "sphbc order 2 (lsq2)": lambda dim, n, s: sphbc_run(dim, 2, n, s),
+        "sphbc order 4": lambda dim, n, s: sphbc_run(dim, 4, n, s)}
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--dim", type=int, choices=(2, 3), default=2, help="the square (2) or the cube (3)")
     parser.add_argument("--quick", action="store_true", help="the two coarsest resolutions of each method")
     args = parser.parse_args()
+    print(f"Robin {'square' if args.dim == 2 else 'cube'}, h = {H}, t = {T_END}")
     print(f"{'method':<22} {'n':>4} {'unknowns':>9} {'steps':>6} {'max error':>10} {'seconds':>8}")
     reached = {}
-    for name, (run, sizes) in METHODS.items():
+    for name, sizes in SIZES[args.dim].items():
         for n in sizes[:2] if args.quick else sizes:
-            error, unknowns, seconds, steps = converged_in_time(run, n)
+            error, unknowns, seconds, steps = converged_in_time(lambda n, s: RUNS[name](args.dim, n, s), n)
             print(f"{name:<22} {n:>4} {unknowns:>9} {steps:>6} {error:>10.3e} {seconds:>8.3f}", flush=True)
             for target in (1e-3, 1e-4):
                 if error <= target and seconds < reached.get((name, target), (np.inf,))[0]:
                     reached[name, target] = (seconds, unknowns)
     print(f"\n{'method':<22} {'time to 1e-3':>13} {'vs P2':>6} {'time to 1e-4':>13} {'vs P2':>6}")
-    for name in METHODS:
+    for name in SIZES[args.dim]:
         cells = []
         for target in (1e-3, 1e-4):
             if (name, target) in reached:

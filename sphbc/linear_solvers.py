@@ -138,7 +138,7 @@ class AMG(Iterative):
         build = pyamg.smoothed_aggregation_solver if self.aggregation == "smoothed" else pyamg.rootnode_solver
         A = lumped(A, self.drop)
         if A.nnz < 2**31:          # pyamg's kernels want the int32 indices its own products have
-            A.indices, A.indptr = A.indices.astype(np.int32), A.indptr.astype(np.int32)
+            A.indices, A.indptr = A.indices.astype(np.int32, copy=False), A.indptr.astype(np.int32, copy=False)
         return build(A, symmetry="nonsymmetric").aspreconditioner(cycle="V")
 
 
@@ -148,14 +148,21 @@ def lumped(A, drop):
     preconditioner."""
     counts = np.diff(A.indptr)
     rows = np.repeat(np.arange(A.shape[0], dtype=A.indices.dtype), counts)
-    off = np.abs(np.where(A.indices != rows, A.data, 0.0))
+    off = np.abs(A.data)
+    off[A.indices == rows] = 0.0
     largest = np.zeros(A.shape[0])
     filled = counts > 0
     largest[filled] = np.maximum.reduceat(off, A.indptr[:-1][filled])
-    weak = (off > 0) & (off < drop * largest[rows])
-    kept = sparse.csr_matrix((np.where(weak, 0.0, A.data), A.indices.copy(), A.indptr.copy()), shape=A.shape)
-    kept.eliminate_zeros()
+    weak = off < np.repeat(drop * largest, counts)
+    weak &= off > 0
+    del off                                      # the temporaries are of the size of A: freed as soon as used
     lump = np.bincount(rows[weak], A.data[weak], minlength=A.shape[0]).astype(float)
+    del rows
+    data = A.data.copy()
+    data[weak] = 0.0
+    kept = sparse.csr_matrix((data, A.indices.copy(), A.indptr.copy()), shape=A.shape)
+    del data, weak
+    kept.eliminate_zeros()
     return (kept + sparse.diags(lump)).tocsr()
 
 

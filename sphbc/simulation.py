@@ -323,8 +323,12 @@ class StepControl:
         self.integrator.dt = self.dt
 
     def interpolate(self, t):
-        """Interior temperatures at a time t of the last step, by the polynomial through the last p + 1 solutions."""
-        ts, ys = zip(*self.history[-(self.order + 1):])
+        """Interior temperatures at a time t within the kept solutions, by the polynomial through the p + 1 of
+        them around the step that holds t."""
+        times = [ti for ti, _ in self.history]
+        end = next((i for i, ti in enumerate(times) if ti >= t), len(times) - 1)
+        first = max(0, min(end - self.order, len(times) - self.order - 1))
+        ts, ys = zip(*self.history[first:first + self.order + 1])
         weights = [math.prod((t - tj) / (ti - tj) for j, tj in enumerate(ts) if j != i) for i, ti in enumerate(ts)]
         return sum(w * y for w, y in zip(weights, ys))
 

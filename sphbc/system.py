@@ -19,6 +19,13 @@ from .messages import plain
 from .registry import get
 
 
+def narrow(M):
+    """The CSR matrix M with int32 indices where they fit: a third less memory, faster products."""
+    if M.nnz < 2**31 and max(M.shape) < 2**31:
+        M.indices, M.indptr = M.indices.astype(np.int32, copy=False), M.indptr.astype(np.int32, copy=False)
+    return M
+
+
 class LinearSystem:
     """dT_int/dt = K(t) T_int + f(t) for a :class:`HeatProblem`, and T = P(t) T_int + p(t).
 
@@ -50,6 +57,9 @@ class LinearSystem:
         self._cache = {}
         self._constant = {}           # offsets and forcing, where they do not change in time
         self.matrix(0.0)
+        if not (self.nonlinear or self.time_dependent_forcing):
+            self.forcing(0.0)
+            self._drop_conduction()
         self.setup_seconds = time.perf_counter() - start
 
     def _setup(self, pairs):
@@ -58,9 +68,14 @@ class LinearSystem:
         if not self.problem.time_dependent_properties:
             self._pairs = None                                   # kept only to rebuild L(t)
 
+    def _drop_conduction(self):
+        """Free L (as large as K) once K and f are built and neither changes in time."""
+        P, G, K, _, C = self._cache[None]
+        self._cache[None], self.L = (P, G, K, None, C), None
+
     def _divided(self, operator, t, T=None):
         """diag(1 / rho c) of the interior rows times ``operator``."""
-        return sparse.diags_array(1.0 / self.problem.heat_capacity_per_volume(t, T)[self.interior]) @ operator
+        return narrow(sparse.diags_array(1.0 / self.problem.heat_capacity_per_volume(t, T)[self.interior]) @ operator)
 
     def conduction(self, t, T=None):
         """The interior rows of div(k grad .) (not divided by rho c) with k at time t and temperatures T."""
@@ -289,7 +304,7 @@ class LinearSystem:
                 self._cache.clear()
             P, G, C = self.closure_rows(t)
             L = self._divided(self.conduction(t), t) if self.problem.time_dependent_properties else self.L
-            self._cache[key] = (P, G, (L @ P).tocsr(), L, C)
+            self._cache[key] = (P, G, narrow((L @ narrow(P)).tocsr()), L, C)
         return self._cache[key]
 
     def _once(self, name, varies, compute, t):

@@ -213,10 +213,10 @@ def test_adaptive_steps_grow_on_a_steady_state():
 
 @pytest.mark.parametrize("name", ["backward_euler", "bdf2"])
 def test_adaptive_output_times_are_interpolated_without_solves(name):
-    """40 outputs: the same steps, final field and factorisations as one output; each output within the
-    run's time error; the cache stays at two."""
+    """40 outputs, from within the first steps on: the same steps, final field and factorisations as one
+    output; each output within 20 rtol of the exact-in-time solution; the cache stays at two."""
     _, pb = dirichlet_slab()
-    times = np.geomspace(1e-3, 0.1, 40)
+    times = np.geomspace(1e-6, 0.1, 40)
     run = sphbc.simulation.Simulation(pb, 0.1, integrator=name, output_times=times, rtol=1e-4)
     run.advance()
     single = sphbc.solve(pb, 0.1, integrator=name, rtol=1e-4)
@@ -225,7 +225,7 @@ def test_adaptive_output_times_are_interpolated_without_solves(name):
     np.testing.assert_array_equal(run.result().T[-1], single.T[-1])
     exact_in_time = sphbc.solve(pb, 0.1, integrator="exponential", output_times=times).T
     error = np.abs(run.result().T - exact_in_time).max(axis=1)
-    assert error.max() < 3 * error[-1], error
+    assert error.max() < 20 * 1e-4, error
 
 
 def test_adaptive_run_restarts_bit_for_bit():
