@@ -2,7 +2,8 @@
 
 For each size it times, in the same run, the sparse LU (the baseline) and GMRES with each preconditioner:
 the set-up (factorisation or preconditioner, once per matrix) and one solve (every step), then the
-total for the run's default number of steps and for 10 steps, as a ratio to the LU. ``auto`` switches
+total for the run's default number of steps and for 10 steps, as a ratio to the LU, and the non-zeros a
+row of the matrix a preconditioner starts from (amg: without its weak entries; drop=0.0 keeps them). ``auto`` switches
 from direct to amg at the crossover these figures show (``sphbc.linear_solvers.Auto.CROSSOVER``).
 With ``--cube`` it also times ``sphbc.solve`` (5 backward-Euler steps, dt = 0.005) on a 3D Robin cube
 with linear_solver='direct' and 'auto'.
@@ -16,11 +17,13 @@ import numpy as np
 from scipy import sparse
 
 import sphbc
+from sphbc.linear_solvers import lumped
 from sphbc.simulation import default_dt
 
 SIZES = {2: (50, 100, 200, 300), 3: (12, 16, 20, 25)}
 QUICK = {2: (50, 100), 3: (12, 16)}
-SOLVERS = (("direct", {}), ("amg", {}), ("krylov", {"preconditioner": "jacobi"}), ("krylov", {"preconditioner": "ilu"}))
+SOLVERS = (("direct", {}), ("amg", {}), ("amg", {"drop": 0.0}), ("krylov", {"preconditioner": "jacobi"}),
+           ("krylov", {"preconditioner": "ilu"}))
 
 
 def robin_box(dim, n, linear_solver="direct"):
@@ -40,7 +43,7 @@ def timed(solver, A, b):
 
 def table(sizes):
     print(f"{'dim':>3} {'unknowns':>9} {'steps':>6} {'solver':<14} {'set-up s':>9} {'solve s':>8} "
-          f"{'total s':>8} {'vs LU':>6} {'10 steps vs LU':>15} {'max rel diff':>12}")
+          f"{'total s':>8} {'vs LU':>6} {'10 steps vs LU':>15} {'max rel diff':>12} {'nnz/row':>8}")
     for dim, ns in sizes.items():
         for n in ns:
             problem = robin_box(dim, n)
@@ -56,14 +59,16 @@ def table(sizes):
                 total, ten = setup + steps * solve, setup + 10 * solve
                 if base is None:
                     base = (total, ten, x)
-                label = name + (f"/{options['preconditioner']}" if options else "")
+                label = name + "".join(f"/{v}" if k == "preconditioner" else f"/{k}={v:g}" for k, v in options.items())
                 diff = np.abs(x - base[2]).max() / np.abs(base[2]).max()
+                fine = lumped(A, solver.drop) if name == "amg" else A          # the matrix its hierarchy starts from
                 print(f"{dim:>3} {K.shape[0]:>9} {steps:>6} {label:<14} {setup:>9.3f} {solve:>8.4f} {total:>8.2f} "
-                      f"{total / base[0]:>6.2f} {ten / base[1]:>15.2f} {diff:>12.1e}", flush=True)
+                      f"{total / base[0]:>6.2f} {ten / base[1]:>15.2f} {diff:>12.1e} {fine.nnz / A.shape[0]:>8.1f}",
+                      flush=True)
 
 
 def cube(n):
-    print(f"\n3D Robin cube, {n}^3 lattice, 5 backward-Euler steps of dt = 0.005 (sphbc.solve, setup excluded)")
+    print(f"\n3D Robin cube, {n}^3 lattice, 5 backward-Euler steps of dt = 0.005 (sphbc.solve, set-up excluded)")
     for name in ("direct", "auto"):
         problem = robin_box(3, n - 1, name)
         problem.system()

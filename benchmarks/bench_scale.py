@@ -1,10 +1,10 @@
-"""Large implicit runs: the Robin box (lsq2, consistent, default linear solver), 10 steps of dt = 0.005.
+"""Large implicit runs: the Robin box (lsq2, consistent, default linear solver), 10 steps (dt = 0.005).
 
 Each size runs in a fresh process, which reports the seconds of each stage (particles, discrete system, the
 10 steps) and its peak resident memory. The smallest size of each dimension is the baseline of the cost
 exponent: total time ~ N^p between it and each larger size, measured in the same run.
 
-Run: python benchmarks/bench_scale.py [--sizes 3:47,100 2:1001,3163] [--integrator bdf2]
+Run: python benchmarks/bench_scale.py [--sizes 3:47,100 2:1001,3163] [--integrator bdf2] [--dt 0.005]
 """
 import argparse
 import json
@@ -17,7 +17,7 @@ import time
 DEFAULT = "3:47,100"
 
 
-def child(dim, n, integrator):
+def child(dim, n, integrator, dt):
     """One run in this process; prints a JSON line."""
     import sphbc
     start = time.perf_counter()
@@ -27,7 +27,7 @@ def child(dim, n, integrator):
                                 boundary={t: sphbc.Robin(h=2.0, T_inf=0.0) for t in ps.tag_names})
     problem.system()
     built = time.perf_counter()
-    res = sphbc.solve(problem, 0.05, integrator=integrator, dt=0.005)
+    res = sphbc.solve(problem, 10 * dt, integrator=integrator, dt=dt)
     done = time.perf_counter()
     print(json.dumps(dict(N=ps.n, particles=made - start, system=built - made, steps=done - built,
                           total=done - start, peak_gb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6,
@@ -39,20 +39,21 @@ def main():
     parser.add_argument("--sizes", nargs="+", default=[DEFAULT],
                         help="dim:n,n,... (n particles a side), e.g. 3:47,100 2:1000,3163")
     parser.add_argument("--integrator", default="bdf2", help="an implicit integrator (default bdf2)")
+    parser.add_argument("--dt", type=float, default=0.005, help="the step (default 0.005)")
     parser.add_argument("--child", nargs=2, type=int, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
-        child(*args.child, args.integrator)
+        child(*args.child, args.integrator, args.dt)
         return
-    print(f"10 {args.integrator} steps of dt = 0.005")
+    print(f"10 {args.integrator} steps of dt = {args.dt:g}")
     print(f"{'dim':>3} {'N':>9} {'particles s':>11} {'system s':>9} {'10 steps s':>10} {'total s':>8} "
           f"{'peak GB':>8} {'B/particle':>10} {'exponent':>8}")
     for spec in args.sizes:
         dim, sides = spec.split(":")
         base = None
         for n in map(int, sides.split(",")):
-            out = subprocess.run([sys.executable, __file__, "--child", dim, str(n), "--integrator", args.integrator],
-                                 capture_output=True, text=True)
+            out = subprocess.run([sys.executable, __file__, "--child", dim, str(n), "--integrator", args.integrator,
+                                  "--dt", str(args.dt)], capture_output=True, text=True)
             if out.returncode:
                 sys.exit(f"the run of dim {dim}, n {n} failed:\n{out.stderr}")
             r = json.loads(out.stdout.strip().splitlines()[-1])

@@ -176,11 +176,11 @@ class Auto(LinearSolver):
     """``direct`` below ``CROSSOVER[dim]`` unknowns (and in 1D), ``amg`` above when pyamg is installed.
 
     Measured by ``python benchmarks/bench_linear_solvers.py`` (backward-Euler matrices of a Robin box with
-    lsq2, set-up plus the run's default number of steps, one thread): in 3D AMG took 1.7x the LU's time
-    at 1331 unknowns, 0.33x at 3375 and 0.21x at 13824 (LU fill-in). In 2D the LU's cheaper solves keep
-    it ahead over the default 2000 steps (AMG 1.8x slower at 9e4 and at 2e5 unknowns), while for 10
-    steps AMG is 4.2x faster at 9e4; the LU's set-up (40 s at 2e5, growing like N^1.5) and memory
-    decide above 2e5. For few large steps in 2D pass ``linear_solver="amg"``.
+    lsq2, set-up plus the run's default number of steps, one thread): in 3D AMG took 1.8x the LU's time
+    at 1331 unknowns, 0.42x at 3375 and 0.13x at 13824 (LU fill-in). In 2D the LU's cheaper solves keep
+    it ahead over the default 2000 steps (AMG 1.4x slower at 4e4 and at 9e4 unknowns), while for 10 steps
+    AMG is 5x faster at 9e4; the LU's set-up (5.5 s at 4e4, 16 s at 9e4, growing like N^1.3-1.5) and
+    memory decide above 2e5. For few large steps in 2D pass ``linear_solver="amg"``.
     """
 
     name = "auto"
