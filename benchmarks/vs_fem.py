@@ -7,8 +7,9 @@ LU in 2D and below 3000 unknowns in 3D, algebraic multigrid above (sphbc's ``aut
 matrices pyamg's smoothed aggregation inside conjugate gradients, to a relative residual of 1e-10). At
 each resolution the number of steps is doubled until the error changes by less than 10 %, so the
 time-step error stays below the space error. The time of a resolution is its last run: set-up (geometry
-or mesh, assembly, closures) plus the steps. For each method it prints error, unknowns and time per
-resolution, then the time to reach max errors of 1e-3 and 1e-4 (the fastest run that reaches it) and the
+or mesh, assembly, closures; FEM: and its two matrices' solvers) plus the solve (the steps; sphbc
+prepares its solvers in its first steps). For each method it prints error, unknowns, set-up, solve and
+total time per resolution, then the time to reach max errors of 1e-3 and 1e-4 (the fastest run that reaches it) and the
 ratio to scikit-fem P2.
 
 scikit-fem is a dependency of this benchmark only: pip install scikit-fem.
@@ -44,8 +45,9 @@ def fem_solver(A, dim):
 
 
 def fem_run(dim, order, n, steps):
-    """(max error, unknowns) of scikit-fem P``order`` on an n^dim grid of triangles or tetrahedra, BDF2 with
-    ``steps``."""
+    """(max error, unknowns, set-up seconds) of scikit-fem P``order`` on an n^dim grid of triangles or
+    tetrahedra, BDF2 with ``steps``; the set-up is the mesh, the assembly and the two matrices' solvers."""
+    start = time.perf_counter()
     import skfem
     from skfem.helpers import dot, grad
     mesh = (skfem.MeshTri if dim == 2 else skfem.MeshTet).init_tensor(*[np.linspace(0, 1, n + 1)] * dim)
@@ -60,31 +62,37 @@ def fem_run(dim, order, n, steps):
     dt = T_END / steps
     first = fem_solver(mass + dt * A, dim)
     bdf2 = fem_solver(3 * mass + 2 * dt * A, dim)
+    setup = time.perf_counter() - start
     previous = np.ones(basis.N)
     current = first(mass @ previous)
     for _ in range(steps - 1):
         previous, current = current, bdf2(mass @ (4 * current - previous))
-    return np.abs(current - exact(basis.doflocs.T)).max(), basis.N
+    return np.abs(current - exact(basis.doflocs.T)).max(), basis.N, setup
 
 
 def sphbc_run(dim, order, n, steps):
-    """(max error, unknowns) of sphbc at ``order`` (2: consistent + lsq2, 4: consistent4 + lsq4), n across."""
+    """(max error, unknowns, set-up seconds) of sphbc at ``order`` (2: consistent + lsq2, 4: consistent4 +
+    lsq4), n across; the set-up is the particles and the discrete system (neighbours, operator, closures)."""
+    start = time.perf_counter()
     ps = sphbc.geometry.box([0.0] * dim, [1.0] * dim, 1.0 / n)
     pb = sphbc.HeatProblem(ps, initial=1.0, order=order, closure="lsq2" if order == 2 else None,
                            linear_solver="auto", boundary={t: sphbc.Robin(h=H, T_inf=0.0) for t in ps.tag_names})
+    pb.system()
+    setup = time.perf_counter() - start
     T = sphbc.solve(pb, T_END, integrator="bdf2", dt=T_END / steps).T[-1]
-    return np.abs(T - exact(ps.x)).max(), len(ps.interior)
+    return np.abs(T - exact(ps.x)).max(), len(ps.interior), setup
 
 
 def converged_in_time(run, n):
-    """(error, unknowns, seconds of the last run, steps): steps doubled until the error changes < 10 %."""
+    """(error, unknowns, set-up and total seconds of the last run, steps): steps doubled until the error
+    changes < 10 %."""
     steps, previous = 10, None
     while True:
         start = time.perf_counter()
-        error, unknowns = run(n, steps)
+        error, unknowns, setup = run(n, steps)
         seconds = time.perf_counter() - start
         if previous is not None and abs(error - previous) < 0.1 * error:
-            return error, unknowns, seconds, steps
+            return error, unknowns, setup, seconds, steps
         previous, steps = error, 2 * steps
 
 
@@ -104,12 +112,14 @@ def main():
     parser.add_argument("--quick", action="store_true", help="the two coarsest resolutions of each method")
     args = parser.parse_args()
     print(f"Robin {'square' if args.dim == 2 else 'cube'}, h = {H}, t = {T_END}")
-    print(f"{'method':<22} {'n':>4} {'unknowns':>9} {'steps':>6} {'max error':>10} {'seconds':>8}")
+    print(f"{'method':<22} {'n':>4} {'unknowns':>9} {'steps':>6} {'max error':>10} {'set-up s':>9} {'solve s':>8} "
+          f"{'seconds':>8}")
     reached = {}
     for name, sizes in SIZES[args.dim].items():
         for n in sizes[:2] if args.quick else sizes:
-            error, unknowns, seconds, steps = converged_in_time(lambda n, s: RUNS[name](args.dim, n, s), n)
-            print(f"{name:<22} {n:>4} {unknowns:>9} {steps:>6} {error:>10.3e} {seconds:>8.3f}", flush=True)
+            error, unknowns, setup, seconds, steps = converged_in_time(lambda n, s: RUNS[name](args.dim, n, s), n)
+            print(f"{name:<22} {n:>4} {unknowns:>9} {steps:>6} {error:>10.3e} {setup:>9.3f} {seconds - setup:>8.3f} "
+                  f"{seconds:>8.3f}", flush=True)
             for target in (1e-3, 1e-4):
                 if error <= target and seconds < reached.get((name, target), (np.inf,))[0]:
                     reached[name, target] = (seconds, unknowns)
