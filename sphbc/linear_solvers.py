@@ -136,10 +136,15 @@ class AMG(Iterative):
     def preconditioner(self, A):
         import pyamg
         build = pyamg.smoothed_aggregation_solver if self.aggregation == "smoothed" else pyamg.rootnode_solver
-        A = lumped(A, self.drop)
-        if A.nnz < 2**31:          # pyamg's kernels want the int32 indices its own products have
-            A.indices, A.indptr = A.indices.astype(np.int32, copy=False), A.indptr.astype(np.int32, copy=False)
+        A = narrow(lumped(A, self.drop))       # pyamg's kernels want the int32 indices its own products have
         return build(A, symmetry="nonsymmetric").aspreconditioner(cycle="V")
+
+
+def narrow(M):
+    """The CSR matrix M with int32 indices where they fit: a third less memory, faster products."""
+    if M.nnz < 2**31 and max(M.shape) < 2**31:
+        M.indices, M.indptr = M.indices.astype(np.int32, copy=False), M.indptr.astype(np.int32, copy=False)
+    return M
 
 
 def lumped(A, drop):

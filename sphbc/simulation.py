@@ -108,7 +108,7 @@ class Simulation:
         elif dt is None:
             dt = np.inf if integ.name == "exponential" else self.control.dt
         self.grid_steps = max(1, math.ceil(t_end / dt - 1e-9))
-        integ.dt = t_end / self.grid_steps if self.control is None else dt
+        integ.dt = t_end / self.grid_steps            # the adaptive start t_end / 2^k itself
         self.outputs = []
         self.run_seconds = 0.0
         self.bounds = temperature_bounds(problem)
@@ -199,10 +199,9 @@ class Simulation:
 
     def state(self):
         """The run's state as a dict of numpy arrays (for checkpoints)."""
-        out = {f"integrator_{k}": np.asarray(v) for k, v in self.integrator.state().items()}
-        out.update({f"system_{k}": np.asarray(v) for k, v in self.system.state().items()})
-        if self.control is not None:
-            out.update({f"control_{k}": np.asarray(v) for k, v in self.control.state().items()})
+        parts = {"integrator": self.integrator, "system": self.system, "control": self.control}
+        out = {f"{name}_{k}": np.asarray(v) for name, part in parts.items() if part is not None
+               for k, v in part.state().items()}
         out.update(outputs=np.array(self.outputs).reshape(-1, self.system.n), times=self.times,
                    n_particles=np.asarray(self.system.n), integrator=np.asarray(self.integrator.name),
                    run_seconds=np.asarray(self.run_seconds))
@@ -210,15 +209,18 @@ class Simulation:
 
     def restore(self, state):
         """Continue from a :meth:`state` of the same problem and schedule."""
-        control = {k[len("control_"):]: v for k, v in state.items() if k.startswith("control_")}
+        def part(name):
+            return {k[len(name) + 1:]: v for k, v in state.items() if k.startswith(name + "_")}
+
+        control = part("control")
         if (str(state["integrator"]) != self.integrator.name or int(state["n_particles"]) != self.system.n
                 or not np.array_equal(state["times"], self.times) or bool(control) != (self.control is not None)
                 or (self.control is None and float(state["integrator_dt"]) != self.integrator.dt)
                 or (control and not self.control.same_tolerances(control))):
             raise ValueError("the checkpoint belongs to another run (integrator, particles, step, tolerances or "
                              "output times differ)")
-        self.integrator.restore({k[len("integrator_"):]: v for k, v in state.items() if k.startswith("integrator_")})
-        self.system.restore({k[len("system_"):]: v for k, v in state.items() if k.startswith("system_")})
+        self.integrator.restore(part("integrator"))
+        self.system.restore(part("system"))
         if control:
             self.control.restore(control)
         self.outputs = list(state["outputs"])
@@ -284,17 +286,17 @@ class StepControl:
                 continue
             integ.t = self._time(self.position + units)
             ratio = self._error_ratio(integ.t, y)
+            factor = None if ratio is None else np.inf if ratio == 0 else self.SAFETY * ratio ** (-1 / (self.order + 1))
             if ratio is not None and ratio > 1.0:
                 integ.restore(saved)
-                self._reject(max(1, math.ceil(math.log2(ratio ** (1.0 / (self.order + 1)) / self.SAFETY))),
+                self._reject(max(1, math.ceil(-math.log2(factor))),
                              f"the local error estimate was {ratio:.3g} times the tolerance")
                 continue
             self.checked = self.checked or ratio is not None
             self.position += units
             self.history = (self.history + [(integ.t, y)])[-(self.order + 2):]
             self.dt_range = [min(self.dt_range[0], dt), max(self.dt_range[1], dt)]
-            grow = ratio is not None and (ratio == 0.0 or self.SAFETY * ratio ** (-1.0 / (self.order + 1)) >= 2.0)
-            if grow and self.level > 0 and self.position % (2 * units) == 0:
+            if factor is not None and factor >= 2.0 and self.level > 0 and self.position % (2 * units) == 0:
                 self.level -= 1
             integ.dt = self.dt
             return y

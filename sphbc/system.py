@@ -14,16 +14,10 @@ from scipy import sparse
 from . import operators
 from .boundary import Faces, StencilBuilder
 from .integrators import StabilityError
+from .linear_solvers import narrow
 from .materials import conormal, difference_step
 from .messages import plain
 from .registry import get
-
-
-def narrow(M):
-    """The CSR matrix M with int32 indices where they fit: a third less memory, faster products."""
-    if M.nnz < 2**31 and max(M.shape) < 2**31:
-        M.indices, M.indptr = M.indices.astype(np.int32, copy=False), M.indptr.astype(np.int32, copy=False)
-    return M
 
 
 class LinearSystem:
