@@ -4,6 +4,7 @@ import hashlib
 import importlib.resources
 import logging
 import pathlib
+import re
 import shlex
 import signal
 import sys
@@ -16,6 +17,8 @@ from .case import Case, CaseError, read
 from .heat_flow import balance
 from .registry import GROUPS, available
 from .integrators import StabilityError
+from .linear_solvers import petsc
+from .distributed import collective, gathered, launched_rank, scattered, world
 from .simulation import Simulation
 
 log = logging.getLogger("sphbc")
@@ -33,18 +36,22 @@ class Run:
         self.fingerprint = hashlib.sha256(case.text.encode()).hexdigest()
         self.sim = Simulation(case.problem, case.t_end, case.integrator, case.dt, case.output_times,
                               **case.tolerances)
+        self.comm = self.sim.system.comm
+        self.main = self.comm is None or self.comm.rank == 0      # the rank that writes gathered outputs
         x = case.particles.x
         self.probe_index = np.array([int(np.argmin(((x - p) ** 2).sum(axis=1))) for p in case.probes], dtype=int)
         self.meter = case.problem.heat_meter()
         self.history = {key: [] for key in self.HISTORY}
         self._record(self.sim)
-        self.checkpoint_path = self.folder / f"{case.name}.checkpoint.npz"
+        self.checkpoint_path = self.folder / f"{case.name}.checkpoint.npz"   # each rank's: io.rank_path
         self.last_checkpoint = time.monotonic()
 
     def _record(self, sim):
-        """Probe temperatures, heat rates, stored heat and source of the current state."""
+        """Probe temperatures, heat rates, stored heat and source of the current state (gathered on rank 0)."""
         t = sim.integrator.t
-        T = sim.system.expand(sim.integrator.y, t)
+        T = gathered(self.comm, sim.system.index, sim.system.expand(sim.integrator.y, t))
+        if not self.main:
+            return
         rates = self.meter.heat_rates(T, t)
         row = (t, T[self.probe_index], [rates[tag] for tag in self.meter.tags], self.meter.energy(T, t),
                self.meter.source_rate(T, t))
@@ -52,7 +59,7 @@ class Run:
             self.history[key].append(value)
 
     def restore(self, path):
-        state = io.read_checkpoint(path, self.fingerprint)
+        state = collective(self.comm, lambda: io.read_checkpoint(io.rank_path(path, self.comm), self.fingerprint))
         self.history = {key: list(state.pop(f"history_{key}")) for key in self.HISTORY}
         self.sim.restore(state)
         log.info("restarted from %s at t = %.6g (step %d)", path, self.sim.integrator.t, self.sim.integrator.n_steps)
@@ -60,7 +67,7 @@ class Run:
     def checkpoint(self):
         state = self.sim.state()
         state.update({f"history_{key}": np.array(values) for key, values in self.history.items()})
-        io.write_checkpoint(self.checkpoint_path, state, self.fingerprint)
+        io.write_checkpoint(io.rank_path(self.checkpoint_path, self.comm), state, self.fingerprint)
         self.last_checkpoint = time.monotonic()
         log.info("checkpoint %s at t = %.6g", self.checkpoint_path, self.sim.integrator.t)
 
@@ -74,9 +81,9 @@ class Run:
         self._record(sim)
         if bar is not None:
             bar.update(1)
-        if interrupted:
-            raise KeyboardInterrupt     # here, after a whole step: the state is consistent
-        if time.monotonic() - self.last_checkpoint > self.every:
+        if sim.system.agree("interrupted" if interrupted else None):
+            raise KeyboardInterrupt     # here, after a whole step: the state is consistent (on every rank)
+        if sim.system.agree("due" if time.monotonic() - self.last_checkpoint > self.every else None):
             self.checkpoint()
 
     def advance(self, max_steps=None):
@@ -101,7 +108,7 @@ class Run:
         return done
 
     def _progress(self):
-        if self.quiet or not sys.stderr.isatty():
+        if self.quiet or not self.main or not sys.stderr.isatty():
             return None
         try:
             from tqdm import tqdm
@@ -112,18 +119,25 @@ class Run:
                     desc=self.case.name, file=sys.stderr)
 
     def write_outputs(self):
-        """Write what the case asks for; returns the result and its (max, L2) errors or None."""
-        case, res = self.case, self.sim.result()
-        ps = res.particles
-        fields, errors = {"heat_flux": res.heat_flux()}, None
-        if case.reference is not None:
-            exact = np.array([case.reference(ps.x, t) for t in res.times])
-            fields.update(T_exact=exact, error=res.T - exact)
-            e = fields["error"][-1]
-            errors = (float(np.abs(e).max()), float(np.sqrt(e**2 @ ps.volume / ps.volume.sum())))
+        """Write what the case asks for; returns the result and its (max, L2) errors or None (on rank 0; on
+        the other ranks of a distributed run (None, None) once they wrote their VTU pieces)."""
+        case, piece = self.case, self.sim.result()
+        res = piece.gather()
+        fields, errors = {}, None
+        if self.main:
+            ps = res.particles
+            fields["heat_flux"] = res.heat_flux()
+            if case.reference is not None:
+                exact = np.array([case.reference(ps.x, t) for t in res.times])
+                fields.update(T_exact=exact, error=res.T - exact)
+                e = fields["error"][-1]
+                errors = (float(np.abs(e).max()), float(np.sqrt(e**2 @ ps.volume / ps.volume.sum())))
         name, out = case.name, self.folder
         if case.output["vtu"]:
-            log.info("wrote %s", io.write_vtu_series(out, name, res, fields))
+            path = io.write_vtu_series(out, name, piece, scattered(self.comm, piece.index, fields))
+            log.info("wrote %s", path) if self.main else None
+        if not self.main:
+            return None, None
         if case.output["npz"]:
             metadata = {"case": case.text, "sphbc_version": __version__, "stats": res.stats,
                         "errors": errors, "probes": case.probes.tolist(), "heat_balance": self.heat_balance()}
@@ -148,8 +162,18 @@ def default_case_text():
     return (importlib.resources.files("sphbc") / "data" / "plate_robin.toml").read_text(encoding="utf-8")
 
 
+def same_case(comm, case):
+    """CaseError on every rank if the ranks did not read the same case."""
+    if comm is not None and len(set(comm.allgather(hashlib.sha256(case.text.encode()).hexdigest()))) > 1:
+        raise CaseError("the ranks read different case files (their texts differ): give every rank the same "
+                        "file, on a file system they all see")
+
+
 def command_run(args):
-    case = Case(read(args.case) if args.case else read(text=default_case_text()), n_threads=args.threads)
+    comm = world()
+    case = collective(comm, lambda: Case(read(args.case) if args.case else read(text=default_case_text()),
+                                         n_threads=args.threads))
+    same_case(comm, case)
     if args.output:
         case.output["folder"] = args.output
     folder = pathlib.Path(case.output["folder"])
@@ -157,24 +181,26 @@ def command_run(args):
     if missing:
         raise CaseError("this case writes outputs that need packages not installed: " + "; ".join(missing)
                         + ". Install them (pip install \"sphbc[all]\") or switch those outputs off in [output]")
-    io.prepare_folder(folder)
+    collective(comm, lambda: io.prepare_folder(folder))
     run = Run(case, folder, quiet=args.quiet, checkpoint_every=args.checkpoint_every)
     if args.restart:
         run.restore(args.restart)
     try:
         done = run.advance(max_steps=args.stop_after_steps)
     except KeyboardInterrupt:
-        print(f"\ninterrupted at t = {run.sim.integrator.t:.6g}; continue with: "
-              f"{continue_command(args.argv, run.checkpoint_path)}", file=sys.stderr)
+        if run.main:
+            print(f"\ninterrupted at t = {run.sim.integrator.t:.6g}; continue with: "
+                  f"{continue_command(args.argv, run.checkpoint_path)}", file=sys.stderr)
         return 130
     except StabilityError as exc:
         raise StabilityError(f"{exc}. The last good state (t = {run.sim.integrator.t:.6g}) is in "
                              f"{run.checkpoint_path}") from None
     if not done:
-        print(f"stopped after {args.stop_after_steps} steps; checkpoint {run.checkpoint_path}", file=sys.stderr)
+        if run.main:
+            print(f"stopped after {args.stop_after_steps} steps; checkpoint {run.checkpoint_path}", file=sys.stderr)
         return 0
     res, errors = run.write_outputs()
-    if not args.quiet:
+    if not args.quiet and run.main:
         print(f"{'case':<24} {'N':>8} {'dx':>9} {'closure':<18} {'max error':>10} {'L2 error':>10} {'run s':>7}")
         closure = case.problem.closure if isinstance(case.problem.closure, str) else case.problem.closure.name
         err = ("%10.3e %10.3e" % errors) if errors else f"{'-':>10} {'-':>10}"
@@ -252,17 +278,28 @@ def parser():
     return top
 
 
+def petsc_split(argv):
+    """(sphbc's arguments, PETSc's): PETSc options are single-dash words with an underscore (-ksp_type cg,
+    -pc_type hypre, -ksp_monitor) and all that follows the first of them."""
+    first = next((k for k, word in enumerate(argv) if re.fullmatch(r"-[a-z]+_\w+", word)), len(argv))
+    return argv[:first], argv[first:]
+
+
 def main(argv=None):
     argv = sys.argv[1:] if argv is None else list(argv)
+    argv, petsc_options = petsc_split(argv)
     args = parser().parse_args(argv)
     args.argv = argv
     logging.basicConfig(level=logging.INFO if getattr(args, "verbose", False) else logging.WARNING,
                         format="%(levelname)s: %(message)s")
     signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
+        if petsc_options:
+            petsc(petsc_options)
         return args.handler(args)
     except ValueError as exc:            # CaseError and StabilityError included
-        print(f"sphbc: error: {exc}", file=sys.stderr)
+        if launched_rank() == 0:         # every rank of a distributed run raises it; one says it
+            print(f"sphbc: error: {exc}", file=sys.stderr)
         return 2
 
 

@@ -23,10 +23,9 @@ class HeatMeter:
 
     def __init__(self, problem):
         self.problem = pb = problem
-        self.system = pb.system()
         ps = pb.particles
         self.tags, self.interfaces = ps.tag_names, tuple(pb.interfaces)
-        beta = self.system.condition_coefficients(0.0)[1]
+        beta = pb.condition_coefficients(0.0)[1]
         self.gradient_faces = np.flatnonzero((beta == 0) | np.isin(ps.face_tag, self.interfaces))
         self._gradient_rows = np.unique(ps.face_particle[self.gradient_faces])
         index = {name: k for k, name in enumerate(self.tags + self.interfaces)}
@@ -54,8 +53,8 @@ class HeatMeter:
     def face_flux(self, T, t):
         """Outward heat flux q_f (W/m^2) of every row of the face table."""
         ps, pb = self.problem.particles, self.problem
-        alpha, beta, gamma = self.system.condition_coefficients(t, T)
-        k = self.system.face_conductivity(t, T)[0]
+        alpha, beta, gamma = pb.condition_coefficients(t, T)
+        k = pb.face_conductivity(t, T)[0]
         Tb = T[ps.face_particle]
         flux = np.empty(len(Tb))
         condition = beta != 0

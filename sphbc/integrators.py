@@ -81,11 +81,12 @@ class Integrator(abc.ABC):
         with np.errstate(over="ignore", invalid="ignore"):   # reported below, with the step and the cause
             y = impl(self.t, self.y, dt)
         bad = np.flatnonzero(~np.isfinite(y))
-        if bad.size:
-            raise StabilityError(
-                f"{self.name}: non-finite temperature at step {self.n_steps + 1}, t={self.t + dt:.6g}, "
-                f"interior unknown {bad[0]}; dt={dt:.3g} is probably too large for this operator, or a particle "
-                f"has too few neighbours")
+        message = self.system.agree(
+            f"{self.name}: non-finite temperature at step {self.n_steps + 1}, t={self.t + dt:.6g}, at particle "
+            f"{self.system.interior[bad[0]]}; dt={dt:.3g} is probably too large for this operator, or a particle "
+            f"has too few neighbours" if bad.size else None)
+        if message:
+            raise StabilityError(message)
         if self.validator is not None and self.keeps_bounds(dt):
             self.validator(y, self.t + dt, self.n_steps + 1)
         return y
@@ -153,7 +154,7 @@ class ExplicitRungeKutta(Integrator):
         (:class:`sphbc.simulation.Simulation`); a nonlinear problem's is that of its Jacobian at the start,
         so where the temperature changes the properties much prefer an implicit integrator.
         """
-        lam = leading_eigenvalues(self.system.matrix(self.t if t is None else t))
+        lam = self.system.leading_eigenvalues(self.t if t is None else t)
         lam = lam[np.abs(lam) > 1e-12 * np.abs(lam).max(initial=0.0)]
         if not lam.size:
             return np.inf
@@ -225,8 +226,7 @@ class ImplicitScheme(Integrator):
         key = (c, t if self.system.time_dependent_matrix else None)
         solve = self._prepared.get(key)
         if solve is None:
-            K = self.system.matrix(t)
-            solve = self.linear_solver.prepare(sparse.identity(K.shape[0], format="csr") - c * K)
+            solve = self.linear_solver.prepare(self.system.shifted(c, t))
             self.n_prepared += 1
             if self._cached:
                 while len(self._prepared) >= self.cache_size:
@@ -287,7 +287,7 @@ class CrankNicolson(ImplicitScheme):
     def keeps_bounds(self, dt):
         if self._starting():
             return True
-        return 0.5 * dt * np.abs(self.system.matrix(self.t).diagonal()).max(initial=0.0) <= 1.0
+        return 0.5 * dt * self.system.global_max(np.abs(self.system.diagonal(self.t)).max(initial=0.0)) <= 1.0
 
 
 @register("integrator")

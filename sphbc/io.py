@@ -57,24 +57,59 @@ def _points3(x):
 
 def write_vtu_series(folder, name, result, fields):
     """One VTU per output time (vertex cells, the given point fields: (n_out, N) scalars or (n_out, N, d)
-    vectors, written with 3 components) and ``name.pvd`` indexing them."""
+    vectors, written with 3 components) and ``name.pvd`` indexing them.
+
+    On several ranks (``result`` holds a rank's particles, ``fields`` theirs) every rank writes its piece
+    ``name_k_rank.vtu`` of each time and rank 0 the ``name_k.pvtu`` joining them and the .pvd (collective)."""
     import meshio
     folder = pathlib.Path(folder)
-    ps = result.particles
-    cells = [("vertex", np.arange(ps.n).reshape(-1, 1))]
+    ps, comm = result.particles, result.comm
+    index = np.arange(ps.n) if result.index is None else result.index
+    x = _points3(ps.x[index])
+    cells = [("vertex", np.arange(len(index)).reshape(-1, 1))]
     entries = []
     for k, t in enumerate(result.times):
-        file = f"{name}_{k:04d}.vtu"
-        data = {"T": result.T[k], "volume": ps.volume, "boundary": ps.is_boundary.astype(np.int8)}
+        data = {"T": result.T[k], "volume": ps.volume[index], "boundary": ps.is_boundary[index].astype(np.int8)}
         data.update({key: value[k] if value[k].ndim == 1 else _points3(value[k]) for key, value in fields.items()})
+        file = f"{name}_{k:04d}.vtu" if comm is None else f"{name}_{k:04d}_{comm.rank}.vtu"
         with atomic(folder / file) as tmp:
-            meshio.write_points_cells(tmp, _points3(ps.x), cells, point_data=data, file_format="vtu")
+            meshio.write_points_cells(tmp, x, cells, point_data=data, file_format="vtu")
+        if comm is not None:
+            file = f"{name}_{k:04d}.pvtu"
+            if comm.rank == 0:
+                with atomic(folder / file) as tmp:
+                    tmp.write_text(_pvtu([f"{name}_{k:04d}_{r}.vtu" for r in range(comm.size)], data))
         entries.append(f'    <DataSet timestep="{float(t)!r}" group="" part="0" '
                        f'file={xml.sax.saxutils.quoteattr(file)}/>')
+    if comm is not None:
+        comm.barrier()
+        if comm.rank != 0:
+            return folder / f"{name}.pvd"
     with atomic(folder / f"{name}.pvd") as tmp:
         tmp.write_text('<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1">\n  <Collection>\n'
                        + "\n".join(entries) + "\n  </Collection>\n</VTKFile>\n")
     return folder / f"{name}.pvd"
+
+
+VTK_TYPES = {"float64": "Float64", "int8": "Int8"}
+
+
+def _pvtu(pieces, data):
+    """A .pvtu file joining the VTU ``pieces`` with the point ``data`` (name -> array, as written)."""
+    arrays = "\n".join(f'      <PDataArray type="{VTK_TYPES[np.asarray(v).dtype.name]}" Name="{key}" '
+                       f'NumberOfComponents="{1 if np.ndim(v) == 1 else np.shape(v)[1]}"/>' for key, v in data.items())
+    sources = "\n".join(f"    <Piece Source={xml.sax.saxutils.quoteattr(p)}/>" for p in pieces)
+    return ('<?xml version="1.0"?>\n<VTKFile type="PUnstructuredGrid" version="0.1" byte_order="LittleEndian">\n'
+            '  <PUnstructuredGrid GhostLevel="0">\n    <PPointData>\n' + arrays + '\n    </PPointData>\n'
+            '    <PPoints>\n      <PDataArray type="Float64" NumberOfComponents="3"/>\n    </PPoints>\n'
+            + sources + "\n  </PUnstructuredGrid>\n</VTKFile>\n")
+
+
+def rank_path(path, comm):
+    """A rank's own file of ``path`` in a run on several ranks (``name.rank2-of-3.npz``); ``path`` itself
+    in a serial run (``comm`` None)."""
+    path = pathlib.Path(path)
+    return path if comm is None else path.with_name(f"{path.stem}.rank{comm.rank}-of-{comm.size}{path.suffix}")
 
 
 def write_npz(path, result, metadata, fields):
@@ -158,7 +193,9 @@ def read_checkpoint(path, fingerprint):
     """The state saved by :func:`write_checkpoint`; ValueError if it belongs to another case."""
     path = pathlib.Path(path)
     if not path.is_file():
-        raise ValueError(f"--restart: no checkpoint file {str(path)!r}")
+        written = sorted(p.name for p in path.parent.glob(f"{path.stem.split('.rank')[0]}*{path.suffix}"))
+        raise ValueError(f"--restart: no checkpoint file {str(path)!r}" + (f"; there are {written} (a run on "
+                         f"several ranks continues on as many)" if written else ""))
     try:
         with np.load(path, allow_pickle=False) as data:
             state = {k: data[k] for k in data.files}

@@ -171,6 +171,74 @@ def lumped(A, drop):
     return (kept + sparse.diags(lump)).tocsr()
 
 
+MPI_EXTRA = ("install the extra 'mpi' (petsc4py and mpi4py against the system's PETSc and MPI; README, "
+             "'Distributed runs'): e.g. apt-get install petsc-dev, then PETSC_DIR=/usr/lib/petsc pip install "
+             "--no-build-isolation \"sphbc[mpi]\"")
+
+
+class MissingExtra(ImportError, ValueError):
+    """A feature asked for needs an optional extra that is not installed (the message says which)."""
+
+
+def petsc(options=()):
+    """The petsc4py ``PETSc`` module, initialised once (with the command-line ``options``, e.g. -ksp_type cg,
+    added to PETSc's options database)."""
+    try:
+        import petsc4py
+        petsc4py.init()
+        from petsc4py import PETSc
+    except ImportError:
+        raise MissingExtra(f"PETSc is not installed: {MPI_EXTRA}") from None
+    if options:
+        PETSc.Options().insertString(" ".join(options))
+    return PETSc
+
+
+@register("linear_solver")
+class Petsc(LinearSolver):
+    """PETSc's Krylov solvers (KSP) on a PETSc matrix, serial or distributed (MPIAIJ); the solver of runs on
+    several ranks. By default right-preconditioned GMRES(100) with PETSc's algebraic multigrid (``gamg``;
+    ``pc_type="hypre"`` for BoomerAMG where PETSc has it), stopped at ``|b - A x| <= rtol |b|`` as the
+    other solvers; PETSc's options database (``-ksp_type``, ``-pc_type``, ``-ksp_monitor``, ... on the
+    command line or in PETSC_OPTIONS) overrides these."""
+
+    name = "petsc"
+
+    def __init__(self, dim=None, rtol=1e-11, maxiter=1000, ksp_type="gmres", pc_type="gamg"):
+        super().__init__(dim, rtol, maxiter)
+        self.ksp_type, self.pc_type = ksp_type, pc_type
+
+    def prepare(self, A):
+        PETSc = petsc()
+        if sparse.issparse(A):
+            A = narrow(sparse.csr_array(A))
+            A = PETSc.Mat().createAIJ(size=A.shape, csr=(A.indptr, A.indices, A.data), comm=PETSc.COMM_SELF)
+        ksp = PETSc.KSP().create(A.getComm())
+        ksp.setOperators(A)
+        ksp.setType(self.ksp_type)
+        ksp.getPC().setType(self.pc_type)
+        if self.ksp_type == "gmres":
+            ksp.setGMRESRestart(100)
+        ksp.setPCSide(PETSc.PC.Side.RIGHT)
+        ksp.setNormType(PETSc.KSP.NormType.UNPRECONDITIONED)
+        ksp.setTolerances(rtol=self.rtol, atol=0.0, max_it=self.maxiter)
+        ksp.setFromOptions()
+        ksp.setUp()
+        x, b = A.createVecs()
+
+        def solve(rhs):
+            b.array[:] = rhs
+            ksp.solve(b, x)
+            if ksp.getConvergedReason() < 0 or not np.isfinite(x.array).all():
+                raise LinearSolverError(
+                    f"linear solver 'petsc' ({ksp.getType()}, {ksp.getPC().getType()}) stopped after "
+                    f"{ksp.getIterationNumber()} iterations at a residual of {ksp.getResidualNorm():.3g} (reason "
+                    f"{ksp.getConvergedReason()}); try -pc_type hypre or raise maxiter")
+            return x.array.copy()
+
+        return solve
+
+
 def amg_available():
     """Whether pyamg is installed."""
     return importlib.util.find_spec("pyamg") is not None

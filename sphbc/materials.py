@@ -7,6 +7,7 @@ use). A conductivity may also be a symmetric positive definite tensor: one (d, d
 t make the operator change in time (it is rebuilt at every time it is needed); properties of T make
 the problem nonlinear (solved by Newton's method, :mod:`sphbc.system`).
 """
+import copy
 import inspect
 
 import numpy as np
@@ -110,6 +111,14 @@ class Property:
             raise ValueError(f"{self.name} must be positive definite (all eigenvalues > 0); particle {i}{where} has "
                              f"{plain(K[i].tolist())} with eigenvalue {plain(lowest[i])}")
         return K
+
+    def restricted(self, index, x):
+        """The property of the particles ``index``, at positions ``x`` (a subdomain of a distributed run)."""
+        out = copy.copy(self)
+        out.x = x
+        if self.arity == 0:
+            out.value = self.value[index]
+        return out
 
     def __call__(self, t=0.0, T=None):
         """Values (N,) at time t and temperatures T (N,)."""

@@ -76,6 +76,7 @@ class ParticleSet:
             raise ValueError("material must be a non-empty string without '|' or one such string per particle")
         self.interface_pairs = self._check_interfaces(interface_pairs)
         self._check_distinct()
+        self.index = np.arange(n)        # the particles' numbers in the set they were taken from (:meth:`subset`)
 
     def _faces_from_arrays(self, normals, tags):
         mask, (n, d) = self.is_boundary, self.x.shape
@@ -194,6 +195,21 @@ class ParticleSet:
         """(tags, normals) of the faces boundary particle i lies on."""
         rows = np.flatnonzero(self.face_particle == i)
         return tuple(self.face_tag[rows]), self.face_normal[rows]
+
+    def subset(self, index):
+        """The particles ``index`` (sorted, unique) of this set, their faces and the interfaces within them;
+        ``index`` of the result holds their numbers here."""
+        index = np.asarray(index, dtype=int)
+        local = np.full(self.n, -1)
+        local[index] = np.arange(len(index))
+        rows = np.flatnonzero(local[self.face_particle] >= 0)
+        pairs = local[self.interface_pairs]
+        out = ParticleSet(self.x[index], self.volume[index], self.is_boundary[index], dx=self.dx,
+                          faces=(local[self.face_particle[rows]], self.face_tag[rows], self.face_normal[rows],
+                                 self.face_area[rows]),
+                          material=self.material[index], interface_pairs=pairs[(pairs >= 0).all(axis=1)])
+        out.index = self.index[index]
+        return out
 
     def perturbed(self, eps=0.2, seed=0):
         """Copy with interior particles moved uniformly by up to ``eps * dx`` per coordinate."""

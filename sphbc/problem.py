@@ -1,5 +1,6 @@
 r"""Heat problems on particles: :math:`\rho c\, dT/dt = \nabla\cdot(k\nabla T) + Q` with a condition per
 boundary tag, and the checks of their properties (METHOD.md sections 1 and 2)."""
+import copy
 import math
 import warnings
 
@@ -7,7 +8,7 @@ import numpy as np
 
 from .boundary import BoundaryCondition, ContactResistance
 from .heat_flow import HeatMeter
-from .materials import property_of
+from .materials import conormal, property_of
 from .messages import plain
 from .parallel import resolve_threads
 from .particles import ParticleSet
@@ -28,6 +29,12 @@ def _per_particle(value, n, name, positive=True):
     if not np.isfinite(arr).all() or (positive and arr.min() <= 0):
         raise ValueError(f"{name} must be finite{' and positive' if positive else ''}; got min {plain(arr.min())}")
     return arr
+
+
+def _material_group(ps):
+    """(N,) ints numbering the materials of ``ps``, or None for a single material."""
+    materials, group = np.unique(ps.material, return_inverse=True)
+    return group if len(materials) > 1 else None
 
 
 ORDERS = {2: {"laplacian": "consistent", "closure": "esmaili", "hdx": 1.2},
@@ -108,8 +115,7 @@ class HeatProblem:
         self.n_threads = resolve_threads(n_threads)
         self.boundary = self._check_boundary(boundary or {})
         self.interfaces = self._check_interfaces(interfaces or {})
-        materials, group = np.unique(ps.material, return_inverse=True)
-        self.material_group = group if len(materials) > 1 else None
+        self.material_group = _material_group(ps)
         if not (~ps.is_boundary).any():
             raise ValueError("the particle set has no interior particles")
         if self.laplacian.name == "brookshaw" and ps.is_boundary.any():
@@ -118,6 +124,7 @@ class HeatProblem:
                           stacklevel=2)
         self._system = None
         self._meter = None
+        self._tag_faces = None
 
     def _check_boundary(self, boundary):
         ps = self.particles
@@ -179,6 +186,54 @@ class HeatProblem:
         """alpha = k / (rho c) per particle (the largest eigenvalue of a conductivity tensor)."""
         k = np.linalg.eigvalsh(self.conductivity)[:, -1] if self.anisotropic else self.conductivity
         return k / (self.density * self.heat_capacity)
+
+    def restricted(self, index):
+        """The problem on the particles ``index`` (sorted) of this one, its data and conditions unchanged: a
+        rank's subdomain and halo. Conditions see the particles' numbers in the whole set
+        (``particles.index``)."""
+        local = copy.copy(self)
+        local.particles = ps = self.particles.subset(index)
+        local.initial = self.initial[index]
+        local.properties = {name: prop.restricted(index, ps.x) for name, prop in self.properties.items()}
+        local.conductivity, local.density, local.heat_capacity = (prop(0.0, local.initial)
+                                                                  for prop in local.properties.values())
+        local.source = None if self.source is None else self.source.restricted(index, ps.x)
+        local.material_group = _material_group(ps)
+        local._system = local._meter = local._tag_faces = None
+        return local
+
+    @property
+    def tag_faces(self):
+        """{tag: rows of the face table on that tag}."""
+        if self._tag_faces is None:
+            ps = self.particles
+            self._tag_faces = {tag: np.flatnonzero(ps.face_tag == tag) for tag in ps.tag_names}
+        return self._tag_faces
+
+    def condition_coefficients(self, t, T=None):
+        """(alpha, beta, gamma) of every row of the face table at time t and temperatures T (N,):
+        alpha T + beta dT/dn = gamma (a nonlinear condition's coefficients at T)."""
+        ps = self.particles
+        T = self.initial if T is None else T
+        conductivity = self.face_conductivity(t, T)[0]
+        alpha, gamma = np.zeros(len(ps.face_particle)), np.zeros(len(ps.face_particle))
+        beta = conductivity.copy()                          # interface faces: flux faces with g from the coupling
+        for tag, faces in self.tag_faces.items():
+            idx = ps.face_particle[faces]
+            bc = self.boundary[tag]
+            extra = (T[idx],) if bc.nonlinear else ()
+            coefs = bc.coefficients(ps.x[idx], t, conductivity[faces], ps.index[idx], *extra)
+            alpha[faces], beta[faces], gamma[faces] = (np.broadcast_to(np.asarray(c, float), (len(faces),))
+                                                       for c in coefs)
+        return alpha, beta, gamma
+
+    def face_conductivity(self, t, T=None):
+        """(k_f, m_f) of every row of the face table: the conductivity and direction of the flux conditions,
+        k and the normal n, or for a tensor |K n| and the co-normal K n / |K n|
+        (:func:`sphbc.materials.conormal`)."""
+        ps = self.particles
+        k = self.properties["conductivity"](t, self.initial if T is None else T)
+        return conormal(k[ps.face_particle], ps.face_normal)
 
     def system(self):
         """The :class:`LinearSystem` (:class:`NonlinearSystem` if :attr:`nonlinear`) of the interior

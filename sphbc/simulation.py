@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .distributed import DistributedSystem, gathered, world
 from .integrators import StabilityError
 from .linear_solvers import LinearSolverError
 from .messages import plain
@@ -24,29 +25,52 @@ class Result:
     particles: ParticleSet
     problem: HeatProblem
     stats: dict = field(default_factory=dict)
+    index: np.ndarray = None      # the particles T holds, in a run on several ranks (None: all)
+    comm: object = None           # the MPI communicator of such a run
+
+    def gather(self):
+        """On rank 0 of a run on several ranks, the Result of all particles in their order; None on the other
+        ranks (collective). A serial run's Result is returned as it is."""
+        if self.comm is None:
+            return self
+        T = gathered(self.comm, self.index, self.T)
+        return None if T is None else Result(self.times, T, self.particles, self.problem, self.stats)
+
+    def _whole(self):
+        if self.comm is not None:
+            raise ValueError("this Result holds one rank's particles; call gather() and use the Result it returns "
+                             "on rank 0")
+        return self.problem.heat_meter()
 
     def heat_flux(self):
         """-k grad T (n_out, N, d) at every particle and output time."""
-        meter = self.problem.heat_meter()
+        meter = self._whole()
         return np.array([meter.heat_flux(T, t) for t, T in zip(self.times, self.T)]).reshape(
             len(self.times), self.particles.n, self.particles.dim)
 
     def heat_rate(self, tag):
         """Heat leaving through the faces of ``tag`` (n_out,), positive outward: W in 3D, W/m in 2D; for an
         interface "a|b" the heat from a to b."""
-        self.problem.heat_meter().check_tag(tag)
+        self._whole().check_tag(tag)
         return self.heat_rates()[tag]
 
     def heat_rates(self):
         """{tag or interface: :meth:`heat_rate`} of every boundary tag and interface, in one pass."""
-        meter = self.problem.heat_meter()
+        meter = self._whole()
         rows = [meter.heat_rates(T, t, interfaces=True) for t, T in zip(self.times, self.T)]
         return {name: np.array([row[name] for row in rows]) for name in meter.tags + meter.interfaces}
 
     def energy(self):
         """Stored heat sum V rho c T (n_out,)."""
-        meter = self.problem.heat_meter()
+        meter = self._whole()
         return np.array([meter.energy(T, t) for t, T in zip(self.times, self.T)])
+
+
+def system_of(problem):
+    """The system a run integrates: on several MPI ranks this rank's :class:`DistributedSystem`, else
+    ``problem.system()``."""
+    comm = world()
+    return problem.system() if comm is None else DistributedSystem(problem, comm)
 
 
 def _output_times(t_end, output_times):
@@ -88,7 +112,9 @@ class Simulation:
         self.times = _output_times(t_end, output_times)
         if dt is not None and not (isinstance(dt, numbers.Real) and dt > 0):
             raise ValueError(f"dt={plain(dt)} must be a positive number of time units, or None for the default")
-        self.system = problem.system()
+        self.system = system_of(problem)
+        if integrator == "exponential" and isinstance(self.system, DistributedSystem):
+            raise ValueError("the exponential integrator runs on one rank; use bdf2 on several ranks")
         self.integrator = get("integrator", integrator, system=self.system,
                               y0=problem.initial[self.system.interior], dt=dt, **options)
         integ = self.integrator
@@ -120,14 +146,15 @@ class Simulation:
             return
         lo, hi = self.bounds
         outside = np.maximum(lo - y, y - hi)
-        k = int(np.argmax(outside))
-        if outside[k] > 0:
-            i = int(self.system.interior[k])
-            raise StabilityError(
-                f"{self.integrator.name}: T = {y[k]:.6g} at particle {i} (x = {self.problem.particles.x[i].tolist()}) "
-                f"at step {step}, t = {t:.6g}, leaves [{lo:.6g}, {hi:.6g}], the range of the initial, boundary and "
-                f"ambient temperatures (plus 5 %); likely causes: dt too large, too few neighbours (increase hdx) or "
-                f"a wrong boundary normal")
+        k = int(np.argmax(outside)) if len(y) else 0
+        i = int(self.system.interior[k]) if len(y) else None
+        message = self.system.agree(
+            f"{self.integrator.name}: T = {y[k]:.6g} at particle {i} (x = {self.problem.particles.x[i].tolist()}) "
+            f"at step {step}, t = {t:.6g}, leaves [{lo:.6g}, {hi:.6g}], the range of the initial, boundary and "
+            f"ambient temperatures (plus 5 %); likely causes: dt too large, too few neighbours (increase hdx) or "
+            f"a wrong boundary normal" if len(y) and outside[k] > 0 else None)
+        if message:
+            raise StabilityError(message)
 
     def grid_time(self, k):
         """Time after k steps."""
@@ -194,8 +221,9 @@ class Simulation:
                      prepared=getattr(integ, "n_prepared", None))
         if self.control is not None:
             stats.update(self.control.stats())
+        stats["n_ranks"] = self.system.n_ranks
         return Result(self.times[:len(self.outputs)], np.array(self.outputs).reshape(-1, self.system.n),
-                      self.problem.particles, self.problem, stats)
+                      self.problem.particles, self.problem, stats, self.system.index, self.system.comm)
 
     def state(self):
         """The run's state as a dict of numpy arrays (for checkpoints)."""
@@ -203,7 +231,8 @@ class Simulation:
         out = {f"{name}_{k}": np.asarray(v) for name, part in parts.items() if part is not None
                for k, v in part.state().items()}
         out.update(outputs=np.array(self.outputs).reshape(-1, self.system.n), times=self.times,
-                   n_particles=np.asarray(self.system.n), integrator=np.asarray(self.integrator.name),
+                   n_particles=np.asarray(self.system.n), n_ranks=np.asarray(self.system.n_ranks),
+                   integrator=np.asarray(self.integrator.name),
                    run_seconds=np.asarray(self.run_seconds))
         return out
 
@@ -213,6 +242,9 @@ class Simulation:
             return {k[len(name) + 1:]: v for k, v in state.items() if k.startswith(name + "_")}
 
         control = part("control")
+        if int(state.get("n_ranks", 1)) != self.system.n_ranks:
+            raise ValueError(f"the checkpoint was written by a run on {int(state['n_ranks'])} ranks; continue it on "
+                             f"as many (mpiexec -n {int(state['n_ranks'])})")
         if (str(state["integrator"]) != self.integrator.name or int(state["n_particles"]) != self.system.n
                 or not np.array_equal(state["times"], self.times) or bool(control) != (self.control is not None)
                 or (self.control is None and float(state["integrator_dt"]) != self.integrator.dt)
@@ -310,7 +342,7 @@ class StepControl:
         e = self.constant * (t - ts[-2]) ** (self.order + 1) * math.factorial(self.order + 1) * \
             divided_difference(ts, ys)
         scale = self.atol + self.rtol * np.maximum(np.abs(ys[-2]), np.abs(y))
-        return float(np.max(np.abs(e) / scale, initial=0.0))
+        return float(self.integrator.system.global_max(np.max(np.abs(e) / scale, initial=0.0)))
 
     def _reject(self, halvings, why):
         self.rejected += 1
@@ -374,7 +406,7 @@ def temperature_bounds(problem, margin=0.05):
     if pb.source is not None or pb.nonlinear or pb.time_dependent_properties or \
             any(bc.time_dependent or bc.time_dependent_data for bc in pb.boundary.values()):
         return None
-    alpha, _, gamma = pb.system().condition_coefficients(0.0)
+    alpha, _, gamma = pb.condition_coefficients(0.0)
     fixed = alpha != 0
     if np.any(~fixed & (gamma != 0)):
         return None                        # a prescribed non-zero flux adds or removes heat: no bound
@@ -395,7 +427,7 @@ def solve(problem, t_end, integrator="backward_euler", dt=None, output_times=Non
 def solve_steady(problem, t=0.0):
     """Steady state K T = -f with the data frozen at time ``t`` (F(t, T) = 0 by Newton's method from the
     initial temperatures for a nonlinear problem); a :class:`Result` with one time."""
-    system = problem.system()
+    system = system_of(problem)
     singular = ("the steady problem is singular (e.g. insulated everywhere with no fixed temperature); add a "
                 "Dirichlet or Robin condition")
     try:
@@ -405,6 +437,7 @@ def solve_steady(problem, t=0.0):
             y = system.linear_solver.prepare(system.matrix(t))(-system.forcing(t))
     except LinearSolverError as exc:
         raise LinearSolverError(f"{singular} ({exc})") from None
-    if not np.isfinite(y).all():
+    if system.agree(None if np.isfinite(y).all() else singular):
         raise LinearSolverError(singular)
-    return Result(np.array([t]), system.expand(y, t)[None, :], problem.particles, problem)
+    return Result(np.array([t]), system.expand(y, t)[None, :], problem.particles, problem,
+                  {"n_ranks": system.n_ranks}, system.index, system.comm)

@@ -13,9 +13,9 @@ from scipy import sparse
 
 from . import operators
 from .boundary import Faces, StencilBuilder
-from .integrators import StabilityError
+from .integrators import StabilityError, leading_eigenvalues
 from .linear_solvers import narrow
-from .materials import conormal, difference_step
+from .materials import difference_step
 from .messages import plain
 from .registry import get
 
@@ -26,6 +26,7 @@ class LinearSystem:
     Properties of (x, t) are honoured at every time: L(t), the closures and K(t) are rebuilt there."""
 
     nonlinear = False
+    comm, index, n_ranks = None, None, 1     # a rank's part of a distributed run (:mod:`sphbc.distributed`)
 
     def __init__(self, problem):
         self.problem = pb = problem
@@ -82,8 +83,7 @@ class LinearSystem:
     def _faces_setup(self):
         """Group the face table by condition, and the flux particles by the closure that closes them."""
         ps, pb = self.problem.particles, self.problem
-        self.tag_faces = {tag: np.flatnonzero(ps.face_tag == tag) for tag in ps.tag_names}
-        dirichlet_face = self.condition_coefficients(0.0, pb.initial)[1] == 0
+        dirichlet_face = pb.condition_coefficients(0.0, pb.initial)[1] == 0
         self.dirichlet = np.unique(ps.face_particle[dirichlet_face])
         # where an interface meets a Dirichlet face both sides take the wall's value, and the interface is not coupled
         fixed = np.isin(ps.interface_pairs, self.dirichlet)
@@ -134,7 +134,7 @@ class LinearSystem:
 
     def interface_coupling(self, t, G, face_k):
         r"""C (N, N) sparse with T = C (P y + p) on the interface particles (identity elsewhere), or None;
-        ``face_k`` the conductivities of the face table's rows (:meth:`face_conductivity`).
+        ``face_k`` the conductivities of the face table's rows (:meth:`HeatProblem.face_conductivity`).
 
         Each side's closure takes its interface face as a flux face, :math:`T_a = r_a - (G_a/eta_a) q`,
         :math:`T_b = r_b + (G_b/eta_b) q`, q the heat flux from a to b (r the rest of the closure
@@ -151,7 +151,7 @@ class LinearSystem:
         R = np.zeros(len(a))
         for name, contact in pb.interfaces.items():
             mine = np.flatnonzero(ps.face_tag[self.flux_faces[slot[:, 0]]] == name)
-            R[mine] = contact.resistance(ps.x[a[mine]], t, a[mine])
+            R[mine] = contact.resistance(ps.x[a[mine]], t, ps.index[a[mine]])
         D = R + g.sum(axis=1)
         if not (D > 0).all():
             at = ps.x[a[np.argmin(D)]]
@@ -188,35 +188,10 @@ class LinearSystem:
         ps = self.problem.particles
         closed = self.flux_faces[np.isin(self.flux_row, rows)]
         for tag in set(ps.face_tag[closed]):
-            normals = ps.face_normal[self.tag_faces[tag]]
+            normals = ps.face_normal[self.problem.tag_faces[tag]]
             if np.abs(normals - normals[0]).max(initial=0.0) > 1e-8:
                 raise ValueError(f"closure {name!r} needs planar walls, but face {tag!r} is curved; "
                                  f"use esmaili, mls1d or lsq2 there")
-
-    def condition_coefficients(self, t, T=None):
-        """(alpha, beta, gamma) of every row of the face table at time t and temperatures T (N,):
-        alpha T + beta dT/dn = gamma (a nonlinear condition's coefficients at T)."""
-        ps, pb = self.problem.particles, self.problem
-        T = pb.initial if T is None else T
-        conductivity = self.face_conductivity(t, T)[0]
-        alpha, gamma = np.zeros(len(ps.face_particle)), np.zeros(len(ps.face_particle))
-        beta = conductivity.copy()                          # interface faces: flux faces with g from the coupling
-        for tag, faces in self.tag_faces.items():
-            idx = ps.face_particle[faces]
-            bc = pb.boundary[tag]
-            extra = (T[idx],) if bc.nonlinear else ()
-            coefs = bc.coefficients(ps.x[idx], t, conductivity[faces], idx, *extra)
-            alpha[faces], beta[faces], gamma[faces] = (np.broadcast_to(np.asarray(c, float), (len(faces),))
-                                                       for c in coefs)
-        return alpha, beta, gamma
-
-    def face_conductivity(self, t, T=None):
-        """(k_f, m_f) of every row of the face table: the conductivity and direction of the flux conditions,
-        k and the normal n, or for a tensor |K n| and the co-normal K n / |K n|
-        (:func:`sphbc.materials.conormal`)."""
-        ps, pb = self.problem.particles, self.problem
-        k = pb.properties["conductivity"](t, pb.initial if T is None else T)
-        return conormal(k[ps.face_particle], ps.face_normal)
 
     def _face_coefficients(self, t, T=None):
         """(a, g) of every flux face at time t (n.grad T = a T + g), and the Dirichlet particles' values.
@@ -224,8 +199,8 @@ class LinearSystem:
         With temperatures T (N,) the conditions are linearised there (Newton): n.grad T = phi(T_b) with
         phi = (gamma - alpha T_b) / beta, a = phi'(T_b) by central differences, g = phi(T_b) - a T_b.
         """
-        ps = self.problem.particles
-        alpha, beta, gamma = self.condition_coefficients(t, T)
+        ps, pb = self.problem.particles, self.problem
+        alpha, beta, gamma = pb.condition_coefficients(t, T)
         flux = self.flux_faces
         if (beta[flux] == 0).any():
             raise ValueError("a boundary condition switched between Dirichlet and flux form in time")
@@ -236,7 +211,7 @@ class LinearSystem:
             for sign in (1.0, -1.0):
                 shifted = T.copy()
                 shifted[ps.face_particle[flux]] += sign * step          # a particle's faces share its step
-                al, be, ga = self.condition_coefficients(t, shifted)
+                al, be, ga = pb.condition_coefficients(t, shifted)
                 phi[sign] = (ga[flux] - al[flux] * (Tb + sign * step)) / be[flux]
             a = (phi[1.0] - phi[-1.0]) / (2 * step)
             return a, (gamma[flux] - alpha[flux] * Tb) / beta[flux] - a * Tb, self._dirichlet_values(alpha, beta, gamma)
@@ -267,7 +242,7 @@ class LinearSystem:
         ps = self.problem.particles
         a = self._face_coefficients(t)[0] if a is None else a
         d = ps.dim
-        face_k, direction = self.face_conductivity(t, T)
+        face_k, direction = self.problem.face_conductivity(t, T)
         normal_all = direction[self.flux_faces]
         column = np.full(ps.n, -1)
         column[self.interior] = np.arange(len(self.interior))
@@ -330,6 +305,27 @@ class LinearSystem:
     def matrix(self, t):
         """K(t) (n_int, n_int) CSR."""
         return self._at(t)[2]
+
+    def shifted(self, c, t):
+        """I - c K(t), the matrix of an implicit step."""
+        K = self.matrix(t)
+        return sparse.identity(K.shape[0], format="csr") - c * K
+
+    def diagonal(self, t):
+        """The diagonal of K(t)."""
+        return self.matrix(t).diagonal()
+
+    def leading_eigenvalues(self, t):
+        """Eigenvalues of largest magnitude of K(t) (the stability limit of explicit steps)."""
+        return leading_eigenvalues(self.matrix(t))
+
+    def global_max(self, value):
+        """The largest ``value`` over the ranks of a distributed run: ``value`` itself here."""
+        return value
+
+    def agree(self, message):
+        """The message of an error found on some rank of a distributed run, the same on all: ``message`` here."""
+        return message
 
     def forcing(self, t):
         """f(t) (n_int,)."""

@@ -1,0 +1,266 @@
+r"""Runs on several MPI ranks with PETSc: subdomains, halos and the distributed system.
+
+Every rank holds the particle set (positions, faces, data: O(N) each) and splits it the same way into
+subdomains by recursive coordinate bisection balanced by particle count (:func:`bisection`). A rank builds
+the system of its subdomain and a halo around it (:func:`halo`), deep enough that the rows of its own
+interior particles are those of the whole set (:func:`reach`: the operator's support, and the closures'
+around the boundary particles in it), and hands those rows to PETSc as its part of
+an MPIAIJ matrix: implicit steps and steady solves use PETSc's KSP (:class:`sphbc.linear_solvers.Petsc`),
+explicit steps MatMult. The unknowns are numbered rank by rank, in particle order within a rank.
+mpi4py and PETSc are imported only when the run has several ranks (:func:`world`).
+"""
+import os
+import time
+
+import numpy as np
+from scipy import sparse
+
+from .integrators import leading_eigenvalues
+from .linear_solvers import MPI_EXTRA, MissingExtra, Petsc, petsc
+from .neighbours import query_neighbours
+from .registry import get
+from .system import LinearSystem
+
+LAUNCHER_SIZE = ("OMPI_COMM_WORLD_SIZE", "PMI_SIZE")     # Open MPI, MPICH (hydra)
+LAUNCHER_RANK = ("OMPI_COMM_WORLD_RANK", "PMI_RANK")
+
+
+def launched_ranks():
+    """How many ranks mpiexec started (1 outside mpiexec), from the launcher's environment."""
+    return next((int(os.environ[name]) for name in LAUNCHER_SIZE if name in os.environ), 1)
+
+
+def launched_rank():
+    """This process's rank as mpiexec started it (0 outside mpiexec), from the launcher's environment."""
+    return next((int(os.environ[name]) for name in LAUNCHER_RANK if name in os.environ), 0)
+
+
+def world():
+    """MPI's COMM_WORLD for a run on several ranks, None for a serial run (mpi4py is not imported then)."""
+    if launched_ranks() <= 1:
+        return None
+    try:
+        from mpi4py import MPI
+    except ImportError:
+        raise MissingExtra(f"this run was started on {launched_ranks()} ranks, but mpi4py is not installed: "
+                           f"{MPI_EXTRA}") from None
+    petsc()
+    return MPI.COMM_WORLD if MPI.COMM_WORLD.size > 1 else None
+
+
+def gathered(comm, index, values):
+    """The field ``values`` (..., n) of a rank's particles ``index``, gathered in particle order on rank 0
+    (None on the others); ``values`` itself in a serial run (``comm`` None)."""
+    if comm is None:
+        return values
+    parts = comm.gather((index, values), root=0)
+    if comm.rank != 0:
+        return None
+    out = np.empty(np.shape(values)[:-1] + (sum(len(i) for i, _ in parts),))
+    for i, v in parts:
+        out[..., i] = v
+    return out
+
+
+def scattered(comm, index, fields):
+    """Each rank's part (its particles ``index``) of the fields {name: (n_out, N, ...)} that rank 0 holds."""
+    if comm is None:
+        return fields
+    indices = comm.gather(index, root=0)
+    parts = None if comm.rank else [{k: v[:, i] for k, v in fields.items()} for i in indices]
+    return comm.scatter(parts, root=0)
+
+
+def agree(comm, message):
+    """The first rank's non-empty ``message`` (an error found on one rank), the same on every rank; None if
+    no rank has one. Collective: every rank calls it at the same point, so none waits for a rank that
+    stopped."""
+    return next((m for m in comm.allgather(message) if m), None)
+
+
+def collective(comm, build):
+    """``build()`` on every rank; a ValueError on any rank is raised on all of them (``build()`` alone in a
+    serial run, ``comm`` None)."""
+    if comm is None:
+        return build()
+    try:
+        value, message = build(), None
+    except ValueError as exc:
+        value, message = None, f"{exc} (rank {comm.rank})"
+    message = agree(comm, message)
+    if message:
+        raise ValueError(message)
+    return value
+
+
+def bisection(x, parts):
+    """Owner (N,) in [0, parts) of each particle: recursive coordinate bisection balanced by count.
+
+    Each cut splits a group across its longest extent in proportion to the ranks on either side; ties in
+    the coordinate go by particle number, so every rank computes the same split."""
+    owner = np.empty(len(x), dtype=int)
+    todo = [(np.arange(len(x)), 0, parts)]
+    while todo:
+        index, first, count = todo.pop()
+        if count == 1:
+            owner[index] = first
+            continue
+        points = x[index]
+        axis = int(np.argmax(points.max(axis=0) - points.min(axis=0)))
+        ordered = index[np.lexsort((index, points[:, axis]))]
+        left = count // 2
+        cut = len(index) * left // count
+        todo += [(ordered[:cut], first, left), (ordered[cut:], first + left, count - left)]
+    return owner
+
+
+def reach(problem):
+    r"""(r, w): the Laplacian's support :math:`r = \kappa h` and the widest support a closure may try,
+    :math:`w = f_{max} r` (:attr:`sphbc.boundary.Closure.attempts`)."""
+    pb = problem
+    specs = [pb.closure] + [bc.closure for bc in pb.boundary.values() if bc.closure is not None]
+    widest = max(max(a["factor"] for a in get("closure", spec).attempts) for spec in specs)
+    support = pb.kernel.radius_scale * float(pb.smoothing_length.max()) * (1 + 1e-9)   # round-off at the edge
+    return support, widest * support
+
+
+def halo(particles, own, support, closure_support):
+    """Sorted indices of the particles a subdomain's rows need: those within the box of its particles ``own``
+    grown by ``support``, and those within ``closure_support`` of the boundary particles among them (their
+    closure rows take part in the subdomain's rows)."""
+    x = particles.x
+    lo, hi = x[own].min(axis=0) - support, x[own].max(axis=0) + support
+    near = np.flatnonzero(((x >= lo) & (x <= hi)).all(axis=1))
+    walls = near[particles.is_boundary[near]]
+    reached = query_neighbours(x[walls], np.full(len(walls), closure_support), np.ascontiguousarray(x),
+                               np.zeros(len(x)))[1]
+    return np.union1d(near, reached)
+
+
+class DistributedSystem:
+    r"""The system :math:`dy/dt = K y + f` of one rank's interior particles in a run on the ranks of ``comm``.
+
+    Offers what the integrators and :class:`sphbc.simulation.Simulation` use of a
+    :class:`~sphbc.system.LinearSystem`: ``matrix`` and ``shifted`` give PETSc matrices, ``rhs`` and
+    ``forcing`` act on the rank's own unknowns, ``expand`` returns the temperatures of the rank's own
+    particles (``index``, numbers in the whole set), ``global_max`` and ``agree`` make decisions that all
+    ranks take alike.
+    """
+
+    nonlinear = False
+
+    def __init__(self, problem, comm):
+        start = time.perf_counter()
+        self.PETSc = PETSc = petsc()
+        self.problem, self.comm = problem, comm
+        ps, rank, size = problem.particles, comm.rank, comm.size
+        if problem.nonlinear:
+            raise ValueError("runs on several ranks take linear problems; a property, source or condition of T "
+                             "(nonlinear) runs on one rank")
+        if ps.n < size:
+            raise ValueError(f"{size} ranks for {ps.n} particles: run on at most {ps.n} ranks")
+        owner = bisection(ps.x, size)
+        counts = np.bincount(owner[ps.interior], minlength=size)
+        if not counts.all():
+            raise ValueError(f"the subdomain of rank {int(np.argmin(counts))} has no interior particles ({ps.n} "
+                             f"particles, {len(ps.interior)} interior, on {size} ranks): run on fewer ranks")
+        self.n_ranks, self.owner = size, owner
+        local = halo(ps, np.flatnonzero(owner == rank), *reach(problem))
+        self.halo_fraction = 1.0 - np.count_nonzero(owner[local] == rank) / len(local)
+        self.inner = collective(comm, lambda: LinearSystem(problem.restricted(local)))
+        unknown = np.full(ps.n, -1)
+        unknown[ps.interior[np.argsort(owner[ps.interior], kind="stable")]] = np.arange(len(ps.interior))
+        self.column_particles = local[self.inner.interior]    # each local unknown's particle
+        self.columns = unknown[self.column_particles]         # and its number among all unknowns
+        self.rows = np.flatnonzero(owner[self.column_particles] == rank)   # the local unknowns this rank owns
+        self.interior = self.column_particles[self.rows]
+        self.own = np.flatnonzero(owner[local] == rank)       # the rank's particles among the local ones
+        self.index = local[self.own]
+        self.n = len(self.index)
+        self.n_unknowns, self.first = len(ps.interior), int(counts[:rank].sum())
+        self.layout = (len(self.rows), self.n_unknowns)
+        self.linear_solver = problem.linear_solver if isinstance(problem.linear_solver, Petsc) else \
+            get("linear_solver", "petsc", dim=ps.dim)
+        self.time_dependent_matrix = self.inner.time_dependent_matrix
+        self.time_dependent_forcing = self.inner.time_dependent_forcing
+        self._halo_values = PETSc.Vec().createSeq(len(self.columns), comm=PETSc.COMM_SELF)
+        self._own_values = PETSc.Vec().createMPI(self.layout, comm=comm)
+        self._scatter = PETSc.Scatter().create(
+            self._own_values, PETSc.IS().createGeneral(self.columns.astype(PETSc.IntType), comm=PETSc.COMM_SELF),
+            self._halo_values, None)
+        self._matrices = {}
+        self.setup_seconds = time.perf_counter() - start
+
+    def _petsc_matrix(self, rows):
+        """The PETSc MPIAIJ matrix whose rows here are ``rows`` (CSR, columns numbered as the local unknowns)."""
+        M = sparse.csr_array((rows.data, self.columns[rows.indices], rows.indptr), shape=(len(self.rows),
+                             self.n_unknowns))
+        M.sort_indices()
+        IntType = self.PETSc.IntType
+        return self.PETSc.Mat().createAIJ(size=(self.layout, self.layout), comm=self.comm,
+                                          csr=(M.indptr.astype(IntType), M.indices.astype(IntType), M.data))
+
+    def _own_rows(self, t):
+        return self.inner.matrix(t)[self.rows]
+
+    def matrix(self, t):
+        """K(t) as a PETSc matrix (kept while K does not change in time)."""
+        key = t if self.time_dependent_matrix else None
+        if key not in self._matrices:
+            self._matrices = {key: self._petsc_matrix(self._own_rows(t))}
+        return self._matrices[key]
+
+    def shifted(self, c, t):
+        """I - c K(t) as a PETSc matrix."""
+        own = sparse.csr_array((np.ones(len(self.rows)), (np.arange(len(self.rows)), self.rows)),
+                               shape=(len(self.rows), len(self.columns)))
+        return self._petsc_matrix((own - c * self._own_rows(t)).tocsr())
+
+    def diagonal(self, t):
+        """The diagonal of K(t) on the rank's unknowns."""
+        return self.inner.matrix(t).diagonal()[self.rows]
+
+    def forcing(self, t):
+        """f(t) on the rank's unknowns."""
+        return self.inner.forcing(t)[self.rows]
+
+    def rhs(self, t, y):
+        """K(t) y + f(t) on the rank's unknowns (PETSc MatMult)."""
+        K = self.matrix(t)
+        out = K.createVecLeft()
+        K.mult(K.createVecRight().createWithArray(y, size=self.layout, comm=self.comm), out)
+        return out.array + self.forcing(t)
+
+    def expand(self, y, t):
+        """Temperatures T = P y + p of the rank's particles, from its unknowns y (the halo's from their ranks)."""
+        self._own_values.array[:] = y
+        self._scatter.scatter(self._own_values, self._halo_values, self.PETSc.InsertMode.INSERT,
+                              self.PETSc.ScatterMode.FORWARD)
+        return self.inner.expand(self._halo_values.array.copy(), t, rows=self.own)
+
+    def leading_eigenvalues(self, t):
+        """The leading eigenvalues of K(t) (explicit steps): K is gathered on rank 0 in the serial numbering of
+        the unknowns, so the step is the serial run's; O(nnz) memory on rank 0, once a run."""
+        K, serial = self._own_rows(t).tocoo(), self.problem.particles.interior
+        parts = self.comm.gather((np.searchsorted(serial, self.interior[K.row]),
+                                  np.searchsorted(serial, self.column_particles[K.col]), K.data), root=0)
+        lam = None
+        if self.comm.rank == 0:
+            rows, cols, data = (np.concatenate(p) for p in zip(*parts))
+            n = self.n_unknowns
+            lam = leading_eigenvalues(sparse.csr_array((data, (rows, cols)), shape=(n, n)))
+        return self.comm.bcast(lam, root=0)
+
+    def global_max(self, value):
+        """The largest ``value`` over the ranks."""
+        from mpi4py import MPI
+        return self.comm.allreduce(value, op=MPI.MAX)
+
+    def agree(self, message):
+        return agree(self.comm, message)
+
+    def state(self):
+        return {}
+
+    def restore(self, state):
+        """Nothing to restore (a linear system)."""
