@@ -10,6 +10,7 @@ explicit steps MatMult. The unknowns are numbered rank by rank, in particle orde
 mpi4py and PETSc are imported only when the run has several ranks (:func:`world`).
 """
 import os
+import sys
 import time
 
 import numpy as np
@@ -36,8 +37,11 @@ def launched_rank():
 
 
 def world():
-    """MPI's COMM_WORLD for a run on several ranks, None for a serial run (mpi4py is not imported then)."""
-    if launched_ranks() <= 1:
+    """MPI's COMM_WORLD for a run on several ranks, None for a serial run. Several ranks: mpiexec's environment
+    says so, or the script imported mpi4py and its COMM_WORLD has several (other launchers); mpi4py is not
+    imported otherwise."""
+    started = sys.modules.get("mpi4py.MPI")
+    if launched_ranks() <= 1 and (started is None or started.COMM_WORLD.size == 1):
         return None
     try:
         from mpi4py import MPI
@@ -132,9 +136,14 @@ def halo(particles, own, support, closure_support):
     lo, hi = x[own].min(axis=0) - support, x[own].max(axis=0) + support
     near = np.flatnonzero(((x >= lo) & (x <= hi)).all(axis=1))
     walls = near[particles.is_boundary[near]]
-    reached = query_neighbours(x[walls], np.full(len(walls), closure_support), np.ascontiguousarray(x),
-                               np.zeros(len(x)))[1]
-    return np.union1d(near, reached)
+    lowest, highest = x.min(axis=0), x.max(axis=0)
+    out = ((x[walls] - closure_support < lo) & (lo > lowest)) | ((x[walls] + closure_support > hi) & (hi < highest))
+    walls = walls[out.any(axis=1)]          # whose closure support leaves the box where there are particles
+    needed = np.zeros(len(x), dtype=bool)
+    needed[near] = True
+    needed[query_neighbours(x[walls], np.full(len(walls), closure_support), np.ascontiguousarray(x),
+                            np.zeros(len(x)))[1]] = True
+    return np.flatnonzero(needed)
 
 
 class DistributedSystem:
@@ -185,6 +194,7 @@ class DistributedSystem:
         self.time_dependent_forcing = self.inner.time_dependent_forcing
         self._halo_values = PETSc.Vec().createSeq(len(self.columns), comm=PETSc.COMM_SELF)
         self._own_values = PETSc.Vec().createMPI(self.layout, comm=comm)
+        self._product = self._own_values.duplicate()
         self._scatter = PETSc.Scatter().create(
             self._own_values, PETSc.IS().createGeneral(self.columns.astype(PETSc.IntType), comm=PETSc.COMM_SELF),
             self._halo_values, None)
@@ -226,10 +236,9 @@ class DistributedSystem:
 
     def rhs(self, t, y):
         """K(t) y + f(t) on the rank's unknowns (PETSc MatMult)."""
-        K = self.matrix(t)
-        out = K.createVecLeft()
-        K.mult(K.createVecRight().createWithArray(y, size=self.layout, comm=self.comm), out)
-        return out.array + self.forcing(t)
+        self._own_values.array[:] = y
+        self.matrix(t).mult(self._own_values, self._product)
+        return self._product.array + self.forcing(t)
 
     def expand(self, y, t):
         """Temperatures T = P y + p of the rank's particles, from its unknowns y (the halo's from their ranks)."""

@@ -207,6 +207,7 @@ class Petsc(LinearSolver):
     def __init__(self, dim=None, rtol=1e-11, maxiter=1000, ksp_type="gmres", pc_type="gamg"):
         super().__init__(dim, rtol, maxiter)
         self.ksp_type, self.pc_type = ksp_type, pc_type
+        self.solves = self.iterations = 0       # solves so far and their Krylov iterations
 
     def prepare(self, A):
         PETSc = petsc()
@@ -229,6 +230,7 @@ class Petsc(LinearSolver):
         def solve(rhs):
             b.array[:] = rhs
             ksp.solve(b, x)
+            self.solves, self.iterations = self.solves + 1, self.iterations + ksp.getIterationNumber()
             if ksp.getConvergedReason() < 0 or not np.isfinite(x.array).all():
                 raise LinearSolverError(
                     f"linear solver 'petsc' ({ksp.getType()}, {ksp.getPC().getType()}) stopped after "

@@ -1,4 +1,6 @@
 """Linear solver plug-ins: every solver gives the direct answer, preconditioners are built once per matrix."""
+import importlib.util
+
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose
@@ -7,9 +9,13 @@ from scipy import sparse
 import sphbc
 from sphbc import linear_solvers
 
+needs_petsc = pytest.mark.skipif(importlib.util.find_spec("petsc4py") is None,
+                                 reason="needs the extra 'mpi' (petsc4py)")
 SOLVERS = [("direct", {}), ("krylov", {"preconditioner": "ilu"}), ("krylov", {"preconditioner": "jacobi"}),
            ("amg", {"aggregation": "smoothed"}), ("amg", {"aggregation": "rootnode"}), ("amg", {"drop": 0.0}),
-           ("amg", {"drop": 0.3}), ("auto", {})]
+           ("amg", {"drop": 0.3}), ("auto", {}),
+           pytest.param("petsc", {}, marks=needs_petsc),
+           pytest.param("petsc", {"pc_type": "jacobi", "ksp_type": "bcgs"}, marks=needs_petsc)]
 
 
 def robin_box(dim, n, linear_solver="direct", source=None):
