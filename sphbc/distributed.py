@@ -16,7 +16,7 @@ import time
 import numpy as np
 from scipy import sparse
 
-from .integrators import leading_eigenvalues
+from .integrators import System, leading_eigenvalues
 from .linear_solvers import MPI_EXTRA, MissingExtra, Petsc, petsc
 from .neighbours import query_neighbours
 from .registry import get
@@ -130,8 +130,9 @@ def reach(problem):
 
 def halo(particles, own, support, closure_support):
     """Sorted indices of the particles a subdomain's rows need: those within the box of its particles ``own``
-    grown by ``support``, and those within ``closure_support`` of the boundary particles among them (their
-    closure rows take part in the subdomain's rows)."""
+    grown by ``support``, and the interior ones within ``closure_support`` of the boundary particles among
+    them (their closure rows take part in the subdomain's rows). So every boundary particle of the result
+    has all the interior neighbours a closure may take."""
     x = particles.x
     lo, hi = x[own].min(axis=0) - support, x[own].max(axis=0) + support
     near = np.flatnonzero(((x >= lo) & (x <= hi)).all(axis=1))
@@ -140,13 +141,14 @@ def halo(particles, own, support, closure_support):
     out = ((x[walls] - closure_support < lo) & (lo > lowest)) | ((x[walls] + closure_support > hi) & (hi < highest))
     walls = walls[out.any(axis=1)]          # whose closure support leaves the box where there are particles
     needed = np.zeros(len(x), dtype=bool)
-    needed[near] = True
     needed[query_neighbours(x[walls], np.full(len(walls), closure_support), np.ascontiguousarray(x),
                             np.zeros(len(x)))[1]] = True
+    needed &= ~particles.is_boundary             # closures take interior neighbours only
+    needed[near] = True
     return np.flatnonzero(needed)
 
 
-class DistributedSystem:
+class DistributedSystem(System):
     r"""The system :math:`dy/dt = K y + f` of one rank's interior particles in a run on the ranks of ``comm``.
 
     Offers what the integrators and :class:`sphbc.simulation.Simulation` use of a
@@ -176,18 +178,19 @@ class DistributedSystem:
         self.n_ranks, self.owner = size, owner
         local = halo(ps, np.flatnonzero(owner == rank), *reach(problem))
         self.halo_fraction = 1.0 - np.count_nonzero(owner[local] == rank) / len(local)
-        self.inner = collective(comm, lambda: LinearSystem(problem.restricted(local)))
+        rows = np.flatnonzero((owner[local] == rank) & ~ps.is_boundary[local])
+        self.inner = collective(comm, lambda: LinearSystem(problem.restricted(local), rows))
         unknown = np.full(ps.n, -1)
         unknown[ps.interior[np.argsort(owner[ps.interior], kind="stable")]] = np.arange(len(ps.interior))
         self.column_particles = local[self.inner.interior]    # each local unknown's particle
         self.columns = unknown[self.column_particles]         # and its number among all unknowns
-        self.rows = np.flatnonzero(owner[self.column_particles] == rank)   # the local unknowns this rank owns
-        self.interior = self.column_particles[self.rows]
+        self.mine = np.searchsorted(self.inner.interior, rows)   # the rank's unknowns among the local ones
+        self.interior = local[rows]
         self.own = np.flatnonzero(owner[local] == rank)       # the rank's particles among the local ones
         self.index = local[self.own]
         self.n = len(self.index)
         self.n_unknowns, self.first = len(ps.interior), int(counts[:rank].sum())
-        self.layout = (len(self.rows), self.n_unknowns)
+        self.layout = (len(rows), self.n_unknowns)
         self.linear_solver = problem.linear_solver if isinstance(problem.linear_solver, Petsc) else \
             get("linear_solver", "petsc", dim=ps.dim)
         self.time_dependent_matrix = self.inner.time_dependent_matrix
@@ -203,36 +206,32 @@ class DistributedSystem:
 
     def _petsc_matrix(self, rows):
         """The PETSc MPIAIJ matrix whose rows here are ``rows`` (CSR, columns numbered as the local unknowns)."""
-        M = sparse.csr_array((rows.data, self.columns[rows.indices], rows.indptr), shape=(len(self.rows),
-                             self.n_unknowns))
+        M = sparse.csr_array((rows.data, self.columns[rows.indices], rows.indptr), shape=self.layout)
         M.sort_indices()
         IntType = self.PETSc.IntType
         return self.PETSc.Mat().createAIJ(size=(self.layout, self.layout), comm=self.comm,
                                           csr=(M.indptr.astype(IntType), M.indices.astype(IntType), M.data))
 
-    def _own_rows(self, t):
-        return self.inner.matrix(t)[self.rows]
-
     def matrix(self, t):
         """K(t) as a PETSc matrix (kept while K does not change in time)."""
         key = t if self.time_dependent_matrix else None
         if key not in self._matrices:
-            self._matrices = {key: self._petsc_matrix(self._own_rows(t))}
+            self._matrices = {key: self._petsc_matrix(self.inner.matrix(t))}
         return self._matrices[key]
 
     def shifted(self, c, t):
         """I - c K(t) as a PETSc matrix."""
-        own = sparse.csr_array((np.ones(len(self.rows)), (np.arange(len(self.rows)), self.rows)),
-                               shape=(len(self.rows), len(self.columns)))
-        return self._petsc_matrix((own - c * self._own_rows(t)).tocsr())
+        n = len(self.mine)
+        own = sparse.csr_array((np.ones(n), (np.arange(n), self.mine)), shape=(n, len(self.columns)))
+        return self._petsc_matrix((own - c * self.inner.matrix(t)).tocsr())
 
     def diagonal(self, t):
         """The diagonal of K(t) on the rank's unknowns."""
-        return self.inner.matrix(t).diagonal()[self.rows]
+        return self.inner.matrix(t)[np.arange(len(self.mine)), self.mine]
 
     def forcing(self, t):
         """f(t) on the rank's unknowns."""
-        return self.inner.forcing(t)[self.rows]
+        return self.inner.forcing(t)
 
     def rhs(self, t, y):
         """K(t) y + f(t) on the rank's unknowns (PETSc MatMult)."""
@@ -250,7 +249,7 @@ class DistributedSystem:
     def leading_eigenvalues(self, t):
         """The leading eigenvalues of K(t) (explicit steps): K is gathered on rank 0 in the serial numbering of
         the unknowns, so the step is the serial run's; O(nnz) memory on rank 0, once a run."""
-        K, serial = self._own_rows(t).tocoo(), self.problem.particles.interior
+        K, serial = self.inner.matrix(t).tocoo(), self.problem.particles.interior
         parts = self.comm.gather((np.searchsorted(serial, self.interior[K.row]),
                                   np.searchsorted(serial, self.column_particles[K.col]), K.data), root=0)
         lam = None
@@ -266,6 +265,7 @@ class DistributedSystem:
         return self.comm.allreduce(value, op=MPI.MAX)
 
     def agree(self, message):
+        """The first rank's ``message``, on every rank (:func:`agree`)."""
         return agree(self.comm, message)
 
     def state(self):

@@ -22,15 +22,52 @@ class StabilityError(FloatingPointError, ValueError):
     """
 
 
+class System:
+    """What the integrators use of a system dy/dt = K(t) y + f(t): subclasses give ``matrix(t)`` (sparse K) and
+    ``forcing(t)``, ``time_dependent_matrix`` and ``time_dependent_forcing``; the rest has serial defaults here
+    (a distributed system overrides them, :class:`sphbc.distributed.DistributedSystem`)."""
+
+    def rhs(self, t, y):
+        """K(t) y + f(t)."""
+        return self.matrix(t) @ y + self.forcing(t)
+
+    def shifted(self, c, t):
+        """I - c K(t), the matrix of an implicit step."""
+        K = self.matrix(t)
+        return sparse.identity(K.shape[0], format="csr") - c * K
+
+    def diagonal(self, t):
+        """The diagonal of K(t)."""
+        return self.matrix(t).diagonal()
+
+    def leading_eigenvalues(self, t):
+        """Eigenvalues of largest magnitude of K(t) (the stability limit of explicit steps)."""
+        return leading_eigenvalues(self.matrix(t))
+
+    def global_max(self, value):
+        """The largest ``value`` over the ranks of a distributed run: ``value`` itself here."""
+        return value
+
+    def agree(self, message):
+        """The message of an error found on some rank of a distributed run, the same on all: ``message`` here."""
+        return message
+
+    def describe(self, k):
+        """Unknown k in messages: its particle where the system knows them (``interior``)."""
+        interior = getattr(self, "interior", None)
+        return f"interior unknown {k}" if interior is None else f"particle {interior[k]}"
+
+
 class Integrator(abc.ABC):
     """Plug-in base for time integrators.
 
     Contract for subclass authors:
 
     1. set the class attributes ``name``, ``order`` (nominal order) and ``explicit``;
-    2. implement ``_step_impl(t, y, dt) -> y_new`` using ``self.system`` (``matrix(t)``,
-       ``forcing(t)``, ``rhs(t, y)``; implicit schemes ``ImplicitScheme.solve``, which also serves
-       nonlinear systems, whose ``rhs`` is F(t, y)); ``step`` rejects a non-finite result with
+    2. implement ``_step_impl(t, y, dt) -> y_new`` using ``self.system`` (a :class:`System`: ``forcing(t)``,
+       ``rhs(t, y)``, ``global_max``; implicit schemes ``ImplicitScheme.solve``, which also serves
+       nonlinear systems, whose ``rhs`` is F(t, y); K itself only through the system's methods, so that the
+       scheme also runs on several ranks); ``step`` rejects a non-finite result with
        :class:`StabilityError`;
     3. explicit schemes may override ``stability_limit()`` (the largest stable dt);
     4. a scheme that keeps a history overrides ``_side_step_impl``: :meth:`peek` uses it to reach a time
@@ -82,8 +119,8 @@ class Integrator(abc.ABC):
             y = impl(self.t, self.y, dt)
         bad = np.flatnonzero(~np.isfinite(y))
         message = self.system.agree(
-            f"{self.name}: non-finite temperature at step {self.n_steps + 1}, t={self.t + dt:.6g}, at particle "
-            f"{self.system.interior[bad[0]]}; dt={dt:.3g} is probably too large for this operator, or a particle "
+            f"{self.name}: non-finite temperature at step {self.n_steps + 1}, t={self.t + dt:.6g}, at "
+            f"{self.system.describe(bad[0])}; dt={dt:.3g} is probably too large for this operator, or a particle "
             f"has too few neighbours" if bad.size else None)
         if message:
             raise StabilityError(message)

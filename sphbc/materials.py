@@ -163,6 +163,15 @@ class PerMaterial:
             out[rows] = piece[:, None, None] * np.eye(d) if tensor and piece.ndim == 1 else piece
         return out
 
+    def restricted(self, index, x):
+        """The property of the particles ``index`` (sorted), at positions ``x`` (:meth:`Property.restricted`)."""
+        out = copy.copy(self)
+        out.x, out.parts = x, []
+        for rows, part in self.parts:
+            mine = np.flatnonzero(np.isin(index, rows))
+            out.parts.append((mine, part.restricted(np.searchsorted(rows, index[mine]), x[mine])))
+        return out
+
     def __call__(self, t=0.0, T=None):
         return self._joined([part(t, None if T is None else np.asarray(T)[rows]) for rows, part in self.parts])
 

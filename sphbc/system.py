@@ -13,29 +13,32 @@ from scipy import sparse
 
 from . import operators
 from .boundary import Faces, StencilBuilder
-from .integrators import StabilityError, leading_eigenvalues
+from .integrators import StabilityError, System
 from .linear_solvers import narrow
 from .materials import difference_step
 from .messages import plain
 from .registry import get
 
 
-class LinearSystem:
+class LinearSystem(System):
     """dT_int/dt = K(t) T_int + f(t) for a :class:`HeatProblem`, and T = P(t) T_int + p(t).
 
-    Properties of (x, t) are honoured at every time: L(t), the closures and K(t) are rebuilt there."""
+    Properties of (x, t) are honoured at every time: L(t), the closures and K(t) are rebuilt there. ``rows``
+    (interior particles, sorted) limits the rows of K and f to theirs (a rank's own, in a distributed run);
+    by default all interior particles have theirs (K square)."""
 
     nonlinear = False
     comm, index, n_ranks = None, None, 1     # a rank's part of a distributed run (:mod:`sphbc.distributed`)
 
-    def __init__(self, problem):
+    def __init__(self, problem, rows=None):
         self.problem = pb = problem
         self.linear_solver = pb.linear_solver
         ps = pb.particles
         self.interior = ps.interior
+        self.rows = self.interior if rows is None else rows
         self.n = ps.n
         start = time.perf_counter()
-        pairs = operators.pairs(ps.x, ps.volume, pb.smoothing_length, pb.kernel, rows=self.interior,
+        pairs = operators.pairs(ps.x, ps.volume, pb.smoothing_length, pb.kernel, rows=self.rows,
                                 n_threads=pb.n_threads)          # each use sets its conductivity (conduction)
         self.group = pb.material_group
         self._setup(pairs if self.group is None else operators.within(pairs, self.group))
@@ -69,11 +72,11 @@ class LinearSystem:
         self._cache[None], self.L = (P, G, K, None, C), None
 
     def _divided(self, operator, t, T=None):
-        """diag(1 / rho c) of the interior rows times ``operator``."""
-        return narrow(sparse.diags_array(1.0 / self.problem.heat_capacity_per_volume(t, T)[self.interior]) @ operator)
+        """diag(1 / rho c) of the rows times ``operator``."""
+        return narrow(sparse.diags_array(1.0 / self.problem.heat_capacity_per_volume(t, T)[self.rows]) @ operator)
 
     def conduction(self, t, T=None):
-        """The interior rows of div(k grad .) (not divided by rho c) with k at time t and temperatures T."""
+        """The rows of div(k grad .) (not divided by rho c) with k at time t and temperatures T."""
         pb = self.problem
         k = pb.properties["conductivity"](t, pb.initial if T is None else T)
         if k.ndim == 3:
@@ -303,39 +306,18 @@ class LinearSystem:
         return p if coupling is None else coupling @ p
 
     def matrix(self, t):
-        """K(t) (n_int, n_int) CSR."""
+        """K(t) (n_rows, n_int) CSR (square unless ``rows`` were given)."""
         return self._at(t)[2]
 
-    def shifted(self, c, t):
-        """I - c K(t), the matrix of an implicit step."""
-        K = self.matrix(t)
-        return sparse.identity(K.shape[0], format="csr") - c * K
-
-    def diagonal(self, t):
-        """The diagonal of K(t)."""
-        return self.matrix(t).diagonal()
-
-    def leading_eigenvalues(self, t):
-        """Eigenvalues of largest magnitude of K(t) (the stability limit of explicit steps)."""
-        return leading_eigenvalues(self.matrix(t))
-
-    def global_max(self, value):
-        """The largest ``value`` over the ranks of a distributed run: ``value`` itself here."""
-        return value
-
-    def agree(self, message):
-        """The message of an error found on some rank of a distributed run, the same on all: ``message`` here."""
-        return message
-
     def forcing(self, t):
-        """f(t) (n_int,)."""
+        """f(t) (n_rows,)."""
         return self._once("forcing", self.time_dependent_forcing, self._forcing, t)
 
     def _forcing(self, t):
         pb = self.problem
         f = self._at(t)[3] @ self.offsets(t)
         if pb.source is not None:
-            f = f + (pb.source(t) / pb.heat_capacity_per_volume(t))[self.interior]
+            f = f + (pb.source(t) / pb.heat_capacity_per_volume(t))[self.rows]
         return f
 
     def state(self):
@@ -344,10 +326,6 @@ class LinearSystem:
 
     def restore(self, state):
         """Continue from a :meth:`state`."""
-
-    def rhs(self, t, y):
-        """K(t) y + f(t)."""
-        return self.matrix(t) @ y + self.forcing(t)
 
     def expand(self, y, t, rows=None):
         """All temperatures T = P(t) y + p(t), or only those of the particles ``rows``."""

@@ -36,7 +36,18 @@ def ball(linear_solver):
                              linear_solver=linear_solver)
 
 
-PROBLEMS = {"disc": disc, "cube": cube, "ball": ball}
+def wall(linear_solver):
+    """2D wall of two materials (an interface with contact resistance across the cut), Robin outside."""
+    a = sphbc.geometry.box([0.0, 0.0], [1.0, 1.0], 0.05, material="copper")
+    b = sphbc.geometry.box([1.0, 0.0], [1.5, 1.0], 0.05, material="steel")
+    ps = sphbc.geometry.bodies(a, b)
+    return sphbc.HeatProblem(ps, conductivity={"copper": 5.0, "steel": 1.0}, initial=lambda x: 1.0 + x[:, 1],
+                             closure="lsq2", interfaces={("copper", "steel"): sphbc.ContactResistance(0.05)},
+                             boundary={t: sphbc.Robin(h=2.0, T_inf=0.0) for t in ps.tag_names},
+                             linear_solver=linear_solver)
+
+
+PROBLEMS = {"disc": disc, "cube": cube, "ball": ball, "wall": wall}
 RUNS = {  # name -> (problem, how it is solved)
     "disc_bdf2": ("disc", dict(t_end=0.05, integrator="bdf2", dt=0.005, output_times=[0.01, 0.05])),
     "disc_adaptive": ("disc", dict(t_end=0.05, integrator="bdf2", rtol=1e-3)),
@@ -44,6 +55,7 @@ RUNS = {  # name -> (problem, how it is solved)
     "cube_crank_nicolson": ("cube", dict(t_end=0.05, integrator="crank_nicolson", dt=0.01)),
     "ball_bdf2": ("ball", dict(t_end=0.04, integrator="bdf2", dt=0.01)),
     "ball_steady": ("ball", None),
+    "wall_bdf2": ("wall", dict(t_end=0.05, integrator="bdf2", dt=0.01)),
 }
 
 

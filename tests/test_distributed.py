@@ -196,24 +196,28 @@ def test_bisection_balances_counts_and_ignores_the_order(parts):
 
 def test_the_halo_rows_are_the_rows_of_the_whole_set():
     """The rows of a subdomain's own unknowns built from the subdomain and its halo (a restricted problem)
-    are those of the whole set, closure rows of boundary neighbours included, to round-off (the least-squares
+    are those of the whole set, closure rows of boundary neighbours included, and so are the temperatures of
+    its particles, to round-off (the least-squares
     closures see their neighbours in another order: 1e-10 of the largest entry)."""
-    pb = mpi_runs.disc("direct")
+    pb = mpi_runs.wall("direct")                 # an interface: closures coupled across it (on 3 ranks, the cuts)
     whole = pb.system()
     ps = pb.particles
+    whole_y = pb.initial[ps.interior] * (1.0 + ps.x[ps.interior, 0])
+    whole_T = whole.expand(whole_y, 0.0)
     owner = distributed.bisection(ps.x, 3)
     for rank in range(3):
         local = distributed.halo(ps, np.flatnonzero(owner == rank), *distributed.reach(pb))
-        part = sphbc.system.LinearSystem(pb.restricted(local))
-        mine = np.flatnonzero(owner[local[part.interior]] == rank)
-        K_part = part.matrix(0.0)[mine].toarray()
+        mine = np.flatnonzero((owner[local] == rank) & ~ps.is_boundary[local])
+        part = sphbc.system.LinearSystem(pb.restricted(local), rows=mine)
         columns = np.searchsorted(ps.interior, local[part.interior])
-        rows = np.searchsorted(ps.interior, local[part.interior][mine])
+        rows = np.searchsorted(ps.interior, local[mine])
         expected = whole.matrix(0.0)[rows].toarray()
         got = np.zeros_like(expected)
-        got[:, columns] = K_part
+        got[:, columns] = part.matrix(0.0).toarray()
         assert_allclose(got, expected, rtol=0, atol=1e-10 * np.abs(expected).max())
-        assert_allclose(part.forcing(0.0)[mine], whole.forcing(0.0)[rows], rtol=1e-10, atol=1e-10)
+        assert_allclose(part.forcing(0.0), whole.forcing(0.0)[rows], rtol=1e-10, atol=1e-10)
+        assert_allclose(part.expand(whole_y[columns], 0.0)[owner[local] == rank], whole_T[owner == rank],
+                        rtol=1e-10)
 
 
 def test_subset_keeps_faces_interfaces_and_numbers():

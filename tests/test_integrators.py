@@ -7,7 +7,7 @@ import sphbc
 from sphbc import analytic, registry
 
 
-class SmallSystem:
+class SmallSystem(sphbc.integrators.System):
     """dy/dt = K y + f(t) with a non-symmetric K (complex eigenvalues, like the corrected operators)."""
 
     time_dependent_matrix = False
@@ -23,9 +23,6 @@ class SmallSystem:
 
     def forcing(self, t):
         return np.cos(3 * t) * np.arange(1.0, 7.0)
-
-    def rhs(self, t, y):
-        return self.K @ y + self.forcing(t)
 
 
 def reference(y0, t_end):
