@@ -27,8 +27,9 @@ ENV = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIR
            OMPI_MCA_rmaps_base_oversubscribe="1")
 
 
-def mpiexec(ranks, *command, cwd=None, timeout=300):
-    """Run ``command`` on ``ranks`` ranks; the finished process (a hang fails the test by its timeout)."""
+def mpiexec(ranks, *command, cwd, timeout=300):
+    """Run ``command`` on ``ranks`` ranks in the folder ``cwd`` (not the source tree, whose sphbc has no compiled
+    core); the finished process (a hang fails the test by its timeout)."""
     return subprocess.run(["mpiexec", "-n", str(ranks), *command], cwd=cwd, env=ENV, capture_output=True, text=True,
                           timeout=timeout)
 
@@ -46,7 +47,7 @@ def test_the_serial_answer_on_any_number_of_ranks(name, ranks, serial, tmp_path)
     """2D disc and 3D ball (curved walls, Robin closures across the cuts) and a disordered box: implicit,
     adaptive, explicit and steady runs agree with the serial run to 1e-8 (relative) on 1, 2 and 3 ranks."""
     out = tmp_path / "T.npz"
-    done = mpiexec(ranks, sys.executable, str(HERE / "mpi_runs.py"), name, str(out))
+    done = mpiexec(ranks, sys.executable, str(HERE / "mpi_runs.py"), name, str(out), cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     with np.load(out) as got:
         expected = serial[name]
@@ -163,7 +164,7 @@ def test_bad_input_stops_every_rank_with_one_message(case_folder, tmp_path):
             "pb = sphbc.HeatProblem(ps, boundary={{t: sphbc.Robin(h=1.0, T_inf=0.0) for t in ps.tag_names}}); "
             "sphbc.solve(pb, 0.1, dt=0.05)")
     for dx, ranks, message in ((0.5, 4, "4 ranks for 3 particles"), (0.5, 3, "no interior particles")):
-        done = mpiexec(ranks, sys.executable, "-c", line.format(dx=dx), timeout=120)
+        done = mpiexec(ranks, sys.executable, "-c", line.format(dx=dx), cwd=tmp_path, timeout=120)
         assert done.returncode != 0 and message in done.stderr, done.stderr
 
 
