@@ -175,7 +175,7 @@ class DistributedSystem(System):
         if not counts.all():
             raise ValueError(f"the subdomain of rank {int(np.argmin(counts))} has no interior particles ({ps.n} "
                              f"particles, {len(ps.interior)} interior, on {size} ranks): run on fewer ranks")
-        self.n_ranks, self.owner = size, owner
+        self.n_ranks = size
         local = halo(ps, np.flatnonzero(owner == rank), *reach(problem))
         self.halo_fraction = 1.0 - np.count_nonzero(owner[local] == rank) / len(local)
         rows = np.flatnonzero((owner[local] == rank) & ~ps.is_boundary[local])
@@ -189,7 +189,7 @@ class DistributedSystem(System):
         self.own = np.flatnonzero(owner[local] == rank)       # the rank's particles among the local ones
         self.index = local[self.own]
         self.n = len(self.index)
-        self.n_unknowns, self.first = len(ps.interior), int(counts[:rank].sum())
+        self.n_unknowns = len(ps.interior)
         self.layout = (len(rows), self.n_unknowns)
         self.linear_solver = problem.linear_solver if isinstance(problem.linear_solver, Petsc) else \
             get("linear_solver", "petsc", dim=ps.dim)
@@ -252,12 +252,18 @@ class DistributedSystem(System):
         K, serial = self.inner.matrix(t).tocoo(), self.problem.particles.interior
         parts = self.comm.gather((np.searchsorted(serial, self.interior[K.row]),
                                   np.searchsorted(serial, self.column_particles[K.col]), K.data), root=0)
-        lam = None
+        lam = message = None
         if self.comm.rank == 0:
             rows, cols, data = (np.concatenate(p) for p in zip(*parts))
             n = self.n_unknowns
-            lam = leading_eigenvalues(sparse.csr_array((data, (rows, cols)), shape=(n, n)))
-        return self.comm.bcast(lam, root=0)
+            try:
+                lam = leading_eigenvalues(sparse.csr_array((data, (rows, cols)), shape=(n, n)))
+            except ValueError as exc:
+                message = str(exc)
+        lam, message = self.comm.bcast((lam, message), root=0)
+        if message:
+            raise ValueError(message)                  # on every rank
+        return lam
 
     def global_max(self, value):
         """The largest ``value`` over the ranks."""

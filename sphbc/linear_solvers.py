@@ -231,7 +231,7 @@ class Petsc(LinearSolver):
             b.array[:] = rhs
             ksp.solve(b, x)
             self.solves, self.iterations = self.solves + 1, self.iterations + ksp.getIterationNumber()
-            if ksp.getConvergedReason() < 0 or not np.isfinite(x.array).all():
+            if ksp.getConvergedReason() < 0 or not np.isfinite(x.norm()):     # both the same on every rank
                 raise LinearSolverError(
                     f"linear solver 'petsc' ({ksp.getType()}, {ksp.getPC().getType()}) stopped after "
                     f"{ksp.getIterationNumber()} iterations at a residual of {ksp.getResidualNorm():.3g} (reason "
