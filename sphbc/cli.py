@@ -33,7 +33,7 @@ class Run:
     def __init__(self, case, folder, quiet=False, checkpoint_every=None):
         self.case, self.folder, self.quiet = case, pathlib.Path(folder), quiet
         self.every = case.output["checkpoint_every"] if checkpoint_every is None else checkpoint_every
-        self.fingerprint = hashlib.sha256(case.text.encode()).hexdigest()
+        self.fingerprint = fingerprint(case)
         self.sim = Simulation(case.problem, case.t_end, case.integrator, case.dt, case.output_times,
                               **case.tolerances)
         self.comm = self.sim.system.comm
@@ -135,7 +135,8 @@ class Run:
         name, out = case.name, self.folder
         if case.output["vtu"]:
             path = io.write_vtu_series(out, name, piece, scattered(self.comm, piece.index, fields))
-            log.info("wrote %s", path) if self.main else None
+            if self.main:
+                log.info("wrote %s", path)
         if not self.main:
             return None, None
         if case.output["npz"]:
@@ -162,9 +163,14 @@ def default_case_text():
     return (importlib.resources.files("sphbc") / "data" / "plate_robin.toml").read_text(encoding="utf-8")
 
 
+def fingerprint(case):
+    """The SHA-256 of the case text (checkpoints name the case they belong to by it)."""
+    return hashlib.sha256(case.text.encode()).hexdigest()
+
+
 def same_case(comm, case):
     """CaseError on every rank if the ranks did not read the same case."""
-    if comm is not None and len(set(comm.allgather(hashlib.sha256(case.text.encode()).hexdigest()))) > 1:
+    if comm is not None and len(set(comm.allgather(fingerprint(case)))) > 1:
         raise CaseError("the ranks read different case files (their texts differ): give every rank the same "
                         "file, on a file system they all see")
 
