@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .callables import Function, varies_in_time
 from .messages import plain
 from .neighbours import query_neighbours, within_group
 from .polynomials import exponents, monomials
@@ -25,7 +26,8 @@ from .registry import register
 
 
 def field(value, x, t, index, name):
-    """Evaluate condition data: a scalar, a per-particle (N,) array indexed by ``index``, or callable(x, t)."""
+    """Evaluate condition data: a scalar, a per-particle (N,) array indexed by ``index``, or a function of
+    some of x and t (:class:`~sphbc.callables.Function`)."""
     if callable(value):
         out = np.asarray(value(x, t), dtype=float)
         out = np.broadcast_to(out, (len(x),)) if out.ndim == 0 else out
@@ -34,8 +36,8 @@ def field(value, x, t, index, name):
     else:
         arr = np.asarray(value, dtype=float)
         if arr.ndim > 1 or (arr.ndim == 1 and len(index) and index.max() >= len(arr)):
-            raise ValueError(f"{name} must be a scalar, callable(x, t) or an array with one value per particle of "
-                             f"the set; got shape {arr.shape}")
+            raise ValueError(f"{name} must be a scalar, a function of x and t or an array with one value per "
+                             f"particle of the set; got shape {arr.shape}")
         out = np.broadcast_to(arr, (len(x),)) if arr.ndim == 0 else arr[index]
     if not np.isfinite(out).all():
         raise ValueError(f"{name} is not finite at t={plain(t)} (first at particle {index[~np.isfinite(out)][0]})")
@@ -43,18 +45,47 @@ def field(value, x, t, index, name):
 
 
 def _check_data(value, name, minimum=None):
+    """Condition data as stored: a :class:`~sphbc.callables.Function` of some of (x, t), or a read-only number or
+    (N,) array."""
     if callable(value):
-        return value
-    arr = np.asarray(value)
-    if not np.issubdtype(arr.dtype, np.number) or not np.isfinite(arr).all():
-        raise ValueError(f"{name}={plain(value)} must be a finite number, an array of one per particle, or "
-                         f"callable(x, t)")
+        return Function(value, name, ("x", "t"))
+    arr = np.array(value)
+    if not np.issubdtype(arr.dtype, np.number) or arr.ndim > 1 or not np.isfinite(arr).all():
+        raise ValueError(f"{name}={plain(value)} must be a finite number, an array of one per particle, or a "
+                         f"function of x and t")
     if minimum is not None and (arr < minimum).any():
         raise ValueError(f"{name} must be >= {minimum}; got min {plain(arr.min())}")
-    return value
+    arr = arr.astype(float)
+    arr.flags.writeable = False
+    return arr
 
 
-class BoundaryCondition(abc.ABC):
+class Frozen(abc.ABCMeta):
+    """Makes the instances of its classes immutable once made: a condition changed after a problem used it
+    would leave the problem's discrete system stale."""
+
+    def __call__(cls, *args, **kwargs):
+        obj = super().__call__(*args, **kwargs)
+        object.__setattr__(obj, "_frozen", True)
+        return obj
+
+
+class Immutable(metaclass=Frozen):
+    """Base of objects that cannot change after they are made (:class:`Frozen`)."""
+
+    def __setattr__(self, key, value):
+        if getattr(self, "_frozen", False):
+            raise AttributeError(f"{type(self).__name__} is immutable: make a new one (e.g. "
+                                 f"sphbc.Robin(h=10.0, T_inf=0.0)) and a problem with it, "
+                                 f"problem.replace(boundary={{...}})")
+        object.__setattr__(self, key, value)
+
+    def data(self):
+        """{name: value} of what was given (for repr and checks)."""
+        return {k: v for k, v in vars(self).items() if k != "_frozen"}
+
+
+class BoundaryCondition(Immutable):
     r"""Plug-in base: :math:`\alpha T + \beta\, n\cdot\nabla T = \gamma` on a boundary tag.
 
     A subclass sets ``name`` and implements ``coefficients``. Two attributes say what changes in time:
@@ -87,25 +118,25 @@ class BoundaryCondition(abc.ABC):
         """
 
     def __repr__(self):
-        args = ", ".join(f"{k}={v!r}" for k, v in vars(self).items() if v is not None)
+        args = ", ".join(f"{k}={v!r}" for k, v in self.data().items() if v is not None)
         return f"{type(self).__name__}({args})"
 
 
 class DataCondition(BoundaryCondition):
-    """A condition whose data are constants, per-particle arrays or callables of (x, t); its alpha and
+    """A condition whose data are constants, per-particle arrays or functions of some of (x, t); its alpha and
     beta are constant unless a subclass says otherwise."""
 
     time_dependent = False
 
     @property
     def time_dependent_data(self):
-        """True if any datum is a callable of (x, t)."""
-        return any(callable(v) for k, v in vars(self).items() if k != "closure")
+        """True if any datum is a function of t."""
+        return any(varies_in_time(v) for v in self.data().values())
 
 
 @register("boundary_condition")
 class Dirichlet(DataCondition):
-    """Prescribed temperature T = value (required: a number, a per-particle array or callable(x, t))."""
+    """Prescribed temperature T = value (required: a number, a per-particle array or a function of x and t)."""
 
     name = "dirichlet"
 
@@ -141,7 +172,7 @@ class Robin(DataCondition):
         super().__init__(closure)
         self.h = _check_data(h, "h", minimum=0.0)
         self.T_inf = _check_data(T_inf, "T_inf")
-        self.time_dependent = callable(h)
+        self.time_dependent = varies_in_time(self.h)
 
     def coefficients(self, x, t, conductivity, index):
         h = field(self.h, x, t, index, "h")
@@ -150,15 +181,15 @@ class Robin(DataCondition):
         return h, conductivity, h * field(self.T_inf, x, t, index, "T_inf")
 
 
-class ContactResistance:
+class ContactResistance(Immutable):
     r"""The condition of an interface between two materials: the heat flux from a to b is
-    :math:`q = (T_a - T_b) / R` (R in m^2 K / W, >= 0: a number, one per particle or callable(x, t)),
+    :math:`q = (T_a - T_b) / R` (R in m^2 K / W, >= 0: a number, one per particle or a function of x and t),
     two temperatures at the interface, one on each side; :math:`R = 0` is perfect contact (one
     temperature, continuous normal flux), the default of every interface."""
 
     def __init__(self, R=0.0):
         self.R = _check_data(R, "R", minimum=0.0)
-        self.time_dependent = callable(R)
+        self.time_dependent = varies_in_time(self.R)
 
     def resistance(self, x, t, index):
         """R at the interface points x (n, d) of the particles ``index`` at time t."""
@@ -192,13 +223,13 @@ class Radiation(DataCondition):
     def __init__(self, emissivity, T_env, sigma=STEFAN_BOLTZMANN, h=0.0, T_inf=None, closure=None):
         super().__init__(closure)
         self.emissivity = _check_data(emissivity, "emissivity", minimum=0.0)
-        if not callable(emissivity) and (np.asarray(emissivity) > 1).any():
+        if not callable(self.emissivity) and (self.emissivity > 1).any():
             raise ValueError(f"emissivity must lie in [0, 1]; got max {plain(np.max(emissivity))}")
         self.T_env = _check_data(T_env, "T_env", minimum=0.0)
         self.sigma = _check_data(sigma, "sigma", minimum=0.0)
         self.h = _check_data(h, "h", minimum=0.0)
         self.T_inf = self.T_env if T_inf is None else _check_data(T_inf, "T_inf")
-        self.time_dependent = any(callable(v) for v in (emissivity, sigma, h))
+        self.time_dependent = any(varies_in_time(v) for v in (self.emissivity, self.sigma, self.h))
 
     def coefficients(self, x, t, conductivity, index, T):
         T = np.asarray(T, dtype=float)
@@ -244,14 +275,21 @@ class Stencil:
 
 class StencilBuilder:
     """Makes :class:`Stencil` s for boundary particles among the interior particles of a set; the last
-    ones made are kept, for closures rebuilt in time or at each Newton iterate (the particles do not move)."""
+    ones made are kept, for closures rebuilt in time or at each Newton iterate (the particles do not move).
+    :meth:`widen` gives some particles a wider support for good (the repair of an unstable operator)."""
 
     def __init__(self, x, volume, interior, h, kernel, n_threads, group=None):
-        self.x, self.volume, self.h, self.kernel, self.n_threads = x, volume, h, kernel, n_threads
+        self.x, self.volume, self.kernel, self.n_threads = x, volume, kernel, n_threads
+        self.h = np.array(h, dtype=float)
         self.group = group           # (N,) ints: only neighbours of a particle's own group (its material)
         self.interior = np.flatnonzero(interior)
         self.x_int = np.ascontiguousarray(x[self.interior])
         self._kept = {}
+
+    def widen(self, particles, factor):
+        """Multiply the support radius of ``particles`` by ``factor`` in the stencils made from now on."""
+        self.h[particles] *= factor
+        self._kept.clear()
 
     def __call__(self, boundary, factor=1.0):
         key = (boundary.tobytes(), factor)
@@ -332,8 +370,9 @@ class Closure(abc.ABC):
             todo = todo[~ok]
             if not todo.size:
                 return _merge(boundary, parts)
-        raise ValueError(f"closure {self.name!r}: boundary particle {boundary[todo[0]]} has too few interior "
-                         f"neighbours for a well-posed closure, even with a {factor}x wider support "
+        i = boundary[todo[0]]
+        raise ValueError(f"closure {self.name!r}: boundary particle {i} at {plain(np.round(build.x[i], 12))} has too "
+                         f"few interior neighbours for a well-posed closure, even with a {factor}x wider support "
                          f"({todo.size} particles affected); increase hdx or refine the particles")
 
 

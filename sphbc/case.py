@@ -1,5 +1,9 @@
 """TOML case files: geometry, material, initial field, source, conditions per tag, numerics, time, output.
 
+A case names what its run uses: nothing defaults unseen (a transient needs the conductivity, density, heat
+capacity and ``initial``; a steady one, ``[time] steady = true``, the conductivity). Values are in SI units; a
+mesh drawn in another unit of length says so (``[geometry] unit = "mm"``).
+
 Values may be numbers or expressions of x, y, z and t (``"1 + 0.5*sin(pi*x)"``), parsed into a
 whitelisted syntax tree (numbers, those names, arithmetic, comparisons and a few numpy functions),
 never evaluated with bare ``eval``. Every error names the offending key; typos get a suggestion.
@@ -16,6 +20,7 @@ from . import expressions, geometry
 from .boundary import ContactResistance
 from .geometry import mesh as meshes
 from .geometry.extras import shapely
+from .geometry.units import MAX_PARTICLES, metres_per
 from .particles import ParticleSet
 from .registry import available, get
 from .problem import HeatProblem
@@ -94,7 +99,8 @@ GEOMETRY_KEYS = {"line": ("x0", "x1", "dx"), "box": ("lower", "upper", "dx"), "d
                  "annulus": ("center", "r_inner", "r_outer", "dx"), "ball": ("center", "radius", "dx"),
                  "polygon": ("outer", "dx"), "mesh": ("path", "dx"), "csg": ("parts", "expression", "dx"),
                  "points": ("path",), "file": ("path",)}
-GEOMETRY_OPTIONS = {"polygon": ("holes", "tags", "relax"), "mesh": ("tags", "tag_where", "feature_angle", "relax"),
+GEOMETRY_OPTIONS = {"polygon": ("holes", "tags", "relax"),
+                    "mesh": ("tags", "tag_where", "feature_angle", "relax", "unit"),
                     "csg": ("relax",), "points": ("dx",), "file": ("dx",)}
 # parts of a csg geometry: the shape class, its required and optional keys
 PARTS = {"box": ("Box", ("lower", "upper"), ("tag",)), "disc": ("Disc", ("center", "radius"), ("tag",)),
@@ -219,7 +225,8 @@ def _measure(kind, table, source):
     if kind == "polygon":
         return shapely.Polygon(_ring(table["outer"], "geometry.outer")).area, 2
     if kind == "mesh":
-        return meshes.measure(source)
+        measure, dim = meshes.measure(source)
+        return measure * _unit(table) ** dim, dim
     return (source.region().area, 2) if source.dim == 2 else (abs(source.mesh().volume), 3)
 
 
@@ -293,7 +300,12 @@ def load_cloud(path, dx=None):
     return geometry.from_points(x, dx=dx, volumes=volume)
 
 
-MAX_PARTICLES = 2e7
+def _unit(table):
+    """Metres per unit of length of a mesh file's coordinates ([geometry] unit, default "m")."""
+    try:
+        return metres_per(table.get("unit", "m"))
+    except ValueError as exc:
+        raise CaseError(f"geometry.{exc}") from None
 
 
 def _particle_estimate(kind, table, source):
@@ -344,7 +356,7 @@ def _generate(kind, table, base, source):
             raise CaseError("[geometry] takes tags (physical groups of a .msh) or tag_where (expressions), not both")
         tags = _group_tags(table["tags"], "geometry.tags") if "tags" in table else \
             _tag_where(table["tag_where"], "geometry.tag_where") if "tag_where" in table else None
-        return geometry.from_mesh(source, dx, tags=tags, relax=relax,
+        return geometry.from_mesh(source, dx, tags=tags, relax=relax, unit=table.get("unit", "m"),
                                   feature_angle=_number(table.get("feature_angle", 30.0), "geometry.feature_angle"))
     return source.particles(dx, relax=relax)
 
@@ -391,7 +403,8 @@ def build_particles(table, base=pathlib.Path(".")):
         estimate = _particle_estimate(kind, table, source)
         if estimate > MAX_PARTICLES:
             raise CaseError(f"[geometry] would make about {estimate:.3g} particles; more than {MAX_PARTICLES:.0e} "
-                            f"will not fit this machine: use a larger dx")
+                            f"will not fit this machine: use a larger dx (in metres: sphbc works in SI"
+                            + ("; a mesh drawn in mm needs unit = \"mm\" in [geometry])" if kind == "mesh" else ")"))
         ps = _generate(kind, table, base, source)
     except CaseError:
         raise
@@ -436,6 +449,29 @@ def build_condition(name, table, dim):
         raise CaseError(f"[{where}]: {exc}") from None
 
 
+PROPERTIES = {"conductivity": "W/(m K)", "density": "kg/m^3", "heat_capacity": "J/(kg K)"}   # [material], SI
+
+
+def _needed(case, steady):
+    """The [material] table, once the case is seen to name what its run uses: the conductivity always, and the
+    density, the heat capacity and the initial field in a transient run (nothing defaults to 1 or 0 unseen)."""
+    run = "a steady case" if steady else "a transient case (steady = true in [time] for the steady state)"
+    needed = ["conductivity"] if steady else list(PROPERTIES)
+    material = case.get("material")
+    if material is None:
+        raise CaseError(f"the case has no [material]: {run} needs " + ", ".join(f"{k} ({PROPERTIES[k]})"
+                        for k in needed) + " there, e.g. [material] conductivity = 1.0")
+    _check_keys(material, set(PROPERTIES), "material")
+    missing = [k for k in needed if k not in material]
+    if missing:
+        raise CaseError(f"[material] needs {' and '.join(repr(k) for k in missing)} ("
+                        + ", ".join(PROPERTIES[k] for k in missing) + f"): {run} uses them")
+    if not steady and "initial" not in case:
+        raise CaseError("the case has no 'initial' (the temperature at t = 0): a transient case needs it, a number or "
+                        "an expression of x, y, z, as a top-level key before the first [section]")
+    return {k: material[k] for k in PROPERTIES if k in material}
+
+
 SECTIONS = {"name", "geometry", "material", "initial", "source", "boundary", "interfaces", "numerics", "time",
             "output", "reference"}
 
@@ -458,19 +494,21 @@ def read(path=None, text=None):
 
 
 class Case:
-    """A validated case: the particles, the problem, the run settings and the outputs it asks for."""
+    """A validated case: the particles, the problem, the run settings (``steady``, or ``t_end`` and the output
+    times) and the outputs it asks for."""
 
     def __init__(self, case, n_threads=None):
         self.text = case.get("_text", "")
         self.name = str(case.get("name", "case"))
         if not self.name.replace("_", "").replace("-", "").isalnum():
             raise CaseError(f"name {self.name!r} must be letters, digits, '-' and '_' (it names the output files)")
+        timing = case["time"]
+        _check_keys(timing, {"steady", "t_end", "output_times", "n_outputs"}, "time")
+        self.steady = _flag(timing.get("steady", False), "time.steady")
+        material = _needed(case, self.steady)
         self.particles = ps = build_particles(case["geometry"], pathlib.Path(case.get("_base", ".")))
         dim = ps.dim
-        material = case.get("material", {})
-        _check_keys(material, {"conductivity", "density", "heat_capacity"}, "material")
-        props = {k: self._material(material.get(k, 1.0), f"material.{k}") for k in
-                 ("conductivity", "density", "heat_capacity")}
+        props = {k: self._material(v, f"material.{k}") for k, v in material.items()}
         numerics = case.get("numerics", {})
         _check_keys(numerics, {"kernel", "hdx", "laplacian", "closure", "integrator", "dt", "rtol", "atol",
                                "linear_solver", "order"}, "numerics")
@@ -514,8 +552,36 @@ class Case:
         if self.tolerances and self.dt is not None:
             raise CaseError("[numerics] takes dt (uniform steps) or rtol/atol (adaptive steps of an implicit "
                             "integrator), not both")
-        timing = case["time"]
-        _check_keys(timing, {"t_end", "output_times", "n_outputs"}, "time", required=("t_end",))
+        self._times(timing, numerics)
+        output = case.get("output", {})
+        _check_keys(output, {"folder", "vtu", "npz", "png", "probes", "checkpoint_every", "temperature_unit"},
+                    "output")
+        unit = output.get("temperature_unit", "K")
+        if not (isinstance(unit, str) and 0 < len(unit) <= 8):
+            raise CaseError(f"output.temperature_unit must be a short name such as \"K\" or \"°C\"; got {unit!r}")
+        self.output = {"folder": str(output.get("folder", "sphbc-output")), "vtu": bool(output.get("vtu", True)),
+                       "temperature_unit": unit,
+                       "npz": bool(output.get("npz", True)), "png": bool(output.get("png", True)),
+                       "checkpoint_every": _number(output.get("checkpoint_every", 60.0), "output.checkpoint_every",
+                                                   positive=True)}
+        probes = output.get("probes", [])
+        if not isinstance(probes, list):
+            raise CaseError("output.probes must be a list of points, e.g. [[0.5, 0.5]]")
+        self.probes = np.array([_vector(p, f"output.probes[{i}]", dim) for i, p in enumerate(probes)]).reshape(-1, dim)
+        self.reference = self._reference(case.get("reference"))
+
+    def _times(self, timing, numerics):
+        """t_end and the output times of a transient [time] (t = 0 first); a steady one takes no times."""
+        if self.steady:
+            given = sorted(set(timing) - {"steady"}) + [f"numerics.{k}" for k in ("integrator", "dt", "rtol", "atol")
+                                                         if k in numerics]
+            if given:
+                raise CaseError(f"a steady case ([time] steady = true) has no time steps: remove {', '.join(given)}")
+            self.t_end, self.output_times = 0.0, [0.0]
+            return
+        if "t_end" not in timing:
+            raise CaseError("[time] needs the key 't_end' (the end of the run, in s), or steady = true for the "
+                            "steady state")
         self.t_end = _number(timing["t_end"], "time.t_end", positive=True)
         if "output_times" in timing and "n_outputs" in timing:
             raise CaseError("[time] takes output_times or n_outputs, not both")
@@ -531,17 +597,6 @@ class Case:
                 raise CaseError("time.output_times must be increasing times in [0, t_end]")
         if self.output_times[0] > 0:
             self.output_times.insert(0, 0.0)               # the initial state is always the first output
-        output = case.get("output", {})
-        _check_keys(output, {"folder", "vtu", "npz", "png", "probes", "checkpoint_every"}, "output")
-        self.output = {"folder": str(output.get("folder", "sphbc-output")), "vtu": bool(output.get("vtu", True)),
-                       "npz": bool(output.get("npz", True)), "png": bool(output.get("png", True)),
-                       "checkpoint_every": _number(output.get("checkpoint_every", 60.0), "output.checkpoint_every",
-                                                   positive=True)}
-        probes = output.get("probes", [])
-        if not isinstance(probes, list):
-            raise CaseError("output.probes must be a list of points, e.g. [[0.5, 0.5]]")
-        self.probes = np.array([_vector(p, f"output.probes[{i}]", dim) for i, p in enumerate(probes)]).reshape(-1, dim)
-        self.reference = self._reference(case.get("reference"))
 
     def _at_particles(self, value, key):
         """A number, or an expression evaluated at the particles at t = 0."""

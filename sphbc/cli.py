@@ -19,44 +19,119 @@ from .registry import GROUPS, available
 from .integrators import StabilityError
 from .linear_solvers import petsc
 from .distributed import collective, gathered, launched_rank, scattered, world
-from .simulation import Simulation
+from .simulation import Simulation, solve_steady
 
 log = logging.getLogger("sphbc")
 
 
-class Run:
-    """A case running to completion: progress, probes and heat rates at every step, periodic and final
-    checkpoints, outputs and the heat balance."""
+class Outputs:
+    """What a run of a case writes and prints: probes and heat rates at every step of its history (from
+    :meth:`record`), the fields of its result, the heat balance; the subclass gives ``result()`` and
+    ``heat_balance()``."""
 
     HISTORY = ("t", "probe_T", "heat_rate", "energy", "source_rate")     # one row a step, from t = 0
 
-    def __init__(self, case, folder, quiet=False, checkpoint_every=None):
-        self.case, self.folder, self.quiet = case, pathlib.Path(folder), quiet
-        self.every = case.output["checkpoint_every"] if checkpoint_every is None else checkpoint_every
-        self.fingerprint = fingerprint(case)
-        self.sim = Simulation(case.problem, case.t_end, case.integrator, case.dt, case.output_times,
-                              **case.tolerances)
-        self.comm = self.sim.system.comm
-        self.main = self.comm is None or self.comm.rank == 0      # the rank that writes gathered outputs
+    def __init__(self, case, folder, comm):
+        self.case, self.folder, self.comm = case, pathlib.Path(folder), comm
+        self.main = comm is None or comm.rank == 0      # the rank that writes gathered outputs
         x = case.particles.x
         self.probe_index = np.array([int(np.argmin(((x - p) ** 2).sum(axis=1))) for p in case.probes], dtype=int)
         self.meter = case.problem.heat_meter()
         self.history = {key: [] for key in self.HISTORY}
+
+    def record(self, index, T, t):
+        """Probe temperatures, heat rates, stored heat and source of the field ``T`` of this rank's particles
+        ``index`` at ``t`` (gathered on rank 0; collective)."""
+        T = gathered(self.comm, index, T)
+        if not self.main:
+            return
+        rates = self.meter.heat_rates(T, t)
+        row = (t, T[self.probe_index], [rates[tag] for tag in self.meter.tags],
+               None if self.case.steady else self.meter.energy(T, t), self.meter.source_rate(T, t))
+        for key, value in zip(self.HISTORY, row):
+            self.history[key].append(value)
+
+    def write_outputs(self):
+        """Write what the case asks for; returns the result and its (max, L2) errors or None (on rank 0; on
+        the other ranks of a distributed run (None, None) once they wrote their VTU pieces)."""
+        case, piece = self.case, self.result()
+        res = piece.gather()
+        fields, errors = {}, None
+        if self.main:
+            ps = res.particles
+            fields["heat_flux"] = res.heat_flux()
+            if case.reference is not None:
+                exact = np.array([case.reference(ps.x, t) for t in res.times])
+                fields.update(T_exact=exact, error=res.T - exact)
+                e = fields["error"][-1]
+                errors = (float(np.abs(e).max()), float(np.sqrt(e**2 @ ps.volume / ps.volume.sum())))
+        name, out = case.name, self.folder
+        if case.output["vtu"]:
+            path = io.write_vtu_series(out, name, piece, scattered(self.comm, piece.index, fields))
+            if self.main:
+                log.info("wrote %s", path)
+        if not self.main:
+            return None, None
+        if case.output["npz"]:
+            metadata = {"case": case.text, "sphbc_version": __version__, "stats": res.stats,
+                        "errors": errors, "probes": case.probes.tolist(), "heat_balance": self.heat_balance()}
+            rates = {f"heat_rate_{tag}": rate for tag, rate in res.heat_rates().items() if tag in self.meter.tags}
+            stored = {} if case.steady else {"energy": res.energy()}
+            log.info("wrote %s", io.write_npz(out / f"{name}.npz", res, metadata, dict(fields, **stored, **rates)))
+        h = self.history
+        log.info("wrote %s", io.write_probes(out / f"{name}_probes.csv", case.probes, h["t"],
+                                             np.reshape(h["probe_T"], (len(h["t"]), -1)), self.meter.tags,
+                                             h["heat_rate"]))
+        if case.output["png"]:
+            when, unit = "steady state" if case.steady else f"t = {res.times[-1]:g} s", case.output["temperature_unit"]
+            log.info("wrote %s", io.plot_field(out / f"{name}_T.png", ps, res.T[-1], f"{name}: T, {when}",
+                                               f"T ({unit})"))
+            if errors is not None:
+                log.info("wrote %s", io.plot_field(out / f"{name}_error.png", ps, fields["error"][-1],
+                                                   f"{name}: T - T_exact, {when}", f"error ({unit})", signed=True))
+        return res, errors
+
+
+class Steady(Outputs):
+    """A steady case ([time] steady = true): one :func:`sphbc.solve_steady`, its outputs and its balance of heat
+    rates."""
+
+    def __init__(self, case, folder):
+        start = time.monotonic()
+        self.piece = solve_steady(case.problem)
+        self.piece.stats["run_seconds"] = time.monotonic() - start       # the set-up included
+        super().__init__(case, folder, self.piece.comm)
+        self.record(self.piece.index, self.piece.T[0], 0.0)
+
+    def result(self):
+        return self.piece
+
+    def heat_balance(self):
+        """:func:`sphbc.simulation.steady_balance` of the solution (rank 0)."""
+        return self.piece.stats["heat_balance"]
+
+
+class Run(Outputs):
+    """A transient case running to completion: progress, probes and heat rates at every step, periodic and
+    final checkpoints, outputs and the heat balance."""
+
+    def __init__(self, case, folder, quiet=False, checkpoint_every=None):
+        self.quiet = quiet
+        self.every = case.output["checkpoint_every"] if checkpoint_every is None else checkpoint_every
+        self.fingerprint = fingerprint(case)
+        self.sim = Simulation(case.problem, case.t_end, case.integrator, case.dt, case.output_times,
+                              **case.tolerances)
+        super().__init__(case, folder, self.sim.system.comm)
         self._record(self.sim)
         self.checkpoint_path = self.folder / f"{case.name}.checkpoint.npz"   # each rank's: io.rank_path
         self.last_checkpoint = time.monotonic()
 
     def _record(self, sim):
-        """Probe temperatures, heat rates, stored heat and source of the current state (gathered on rank 0)."""
         t = sim.integrator.t
-        T = gathered(self.comm, sim.system.index, sim.system.expand(sim.integrator.y, t))
-        if not self.main:
-            return
-        rates = self.meter.heat_rates(T, t)
-        row = (t, T[self.probe_index], [rates[tag] for tag in self.meter.tags], self.meter.energy(T, t),
-               self.meter.source_rate(T, t))
-        for key, value in zip(self.HISTORY, row):
-            self.history[key].append(value)
+        self.record(sim.system.index, sim.system.expand(sim.integrator.y, t), t)
+
+    def result(self):
+        return self.sim.result()
 
     def restore(self, path):
         state = collective(self.comm, lambda: io.read_checkpoint(io.rank_path(path, self.comm), self.fingerprint))
@@ -118,46 +193,6 @@ class Run:
         return tqdm(total=self.sim.total_steps, initial=self.sim.integrator.n_steps, unit="step", delay=1.0,
                     desc=self.case.name, file=sys.stderr)
 
-    def write_outputs(self):
-        """Write what the case asks for; returns the result and its (max, L2) errors or None (on rank 0; on
-        the other ranks of a distributed run (None, None) once they wrote their VTU pieces)."""
-        case, piece = self.case, self.sim.result()
-        res = piece.gather()
-        fields, errors = {}, None
-        if self.main:
-            ps = res.particles
-            fields["heat_flux"] = res.heat_flux()
-            if case.reference is not None:
-                exact = np.array([case.reference(ps.x, t) for t in res.times])
-                fields.update(T_exact=exact, error=res.T - exact)
-                e = fields["error"][-1]
-                errors = (float(np.abs(e).max()), float(np.sqrt(e**2 @ ps.volume / ps.volume.sum())))
-        name, out = case.name, self.folder
-        if case.output["vtu"]:
-            path = io.write_vtu_series(out, name, piece, scattered(self.comm, piece.index, fields))
-            if self.main:
-                log.info("wrote %s", path)
-        if not self.main:
-            return None, None
-        if case.output["npz"]:
-            metadata = {"case": case.text, "sphbc_version": __version__, "stats": res.stats,
-                        "errors": errors, "probes": case.probes.tolist(), "heat_balance": self.heat_balance()}
-            rates = {f"heat_rate_{tag}": rate for tag, rate in res.heat_rates().items() if tag in self.meter.tags}
-            log.info("wrote %s", io.write_npz(out / f"{name}.npz", res, metadata,
-                                              dict(fields, energy=res.energy(), **rates)))
-        h = self.history
-        log.info("wrote %s", io.write_probes(out / f"{name}_probes.csv", ps.x[self.probe_index], h["t"],
-                                             np.reshape(h["probe_T"], (len(h["t"]), -1)), self.meter.tags,
-                                             h["heat_rate"]))
-        if case.output["png"]:
-            title = f"{name}: T at t = {res.times[-1]:g}"
-            log.info("wrote %s", io.plot_field(out / f"{name}_T.png", ps, res.T[-1], title, "T"))
-            if errors is not None:
-                log.info("wrote %s", io.plot_field(out / f"{name}_error.png", ps, fields["error"][-1],
-                                                   f"{name}: T - T_exact at t = {res.times[-1]:g}", "error",
-                                                   signed=True))
-        return res, errors
-
 
 def default_case_text():
     return (importlib.resources.files("sphbc") / "data" / "plate_robin.toml").read_text(encoding="utf-8")
@@ -188,6 +223,13 @@ def command_run(args):
         raise CaseError("this case writes outputs that need packages not installed: " + "; ".join(missing)
                         + ". Install them (pip install \"sphbc[all]\") or switch those outputs off in [output]")
     collective(comm, lambda: io.prepare_folder(folder))
+    if not args.quiet and launched_rank() == 0:
+        print(header(case), flush=True)
+    if case.steady:
+        if args.restart:
+            raise CaseError("--restart continues a transient run; a steady case ([time] steady = true) has no "
+                            "checkpoints: run it without --restart")
+        return report(case, Steady(case, folder), folder, args.quiet)
     run = Run(case, folder, quiet=args.quiet, checkpoint_every=args.checkpoint_every)
     if args.restart:
         run.restore(args.restart)
@@ -205,23 +247,50 @@ def command_run(args):
         if run.main:
             print(f"stopped after {args.stop_after_steps} steps; checkpoint {run.checkpoint_path}", file=sys.stderr)
         return 0
+    return report(case, run, folder, args.quiet)
+
+
+def report(case, run, folder, quiet):
+    """Write the outputs of a finished ``run`` (:class:`Run` or :class:`Steady`); print its table and heat
+    balance unless ``quiet``."""
     res, errors = run.write_outputs()
-    if not args.quiet and run.main:
+    if not quiet and run.main:
         print(f"{'case':<24} {'N':>8} {'dx':>9} {'closure':<18} {'max error':>10} {'L2 error':>10} {'run s':>7}")
         closure = case.problem.closure if isinstance(case.problem.closure, str) else case.problem.closure.name
         err = ("%10.3e %10.3e" % errors) if errors else f"{'-':>10} {'-':>10}"
-        print(f"{case.name:<24} {case.particles.n:>8} {case.particles.dx:>9.4g} {closure:<18} {err} "
-              f"{res.stats['setup_seconds'] + res.stats['run_seconds']:>7.2f}")
-        print(balance_table(run.heat_balance(), case.t_end))
+        seconds = res.stats.get("setup_seconds", 0.0) + res.stats["run_seconds"]
+        print(f"{case.name:<24} {case.particles.n:>8} {case.particles.dx:>9.4g} {closure:<18} {err} {seconds:>7.2f}")
+        print(balance_table(run.heat_balance(), case.particles.dim, None if case.steady else case.t_end))
         print(f"outputs in {folder}/")
     return 0
 
 
-def balance_table(b, t_end):
-    """The heat balance as printed lines (heat in the units of rho c T V)."""
-    lines = [f"heat balance from t = 0 to {t_end:g} (the rates integrated over the steps):",
-             f"  {'stored heat change':<30} {b['stored']:>13.6g}",
-             f"  {'released by the source':<30} {b['source']:>13.6g}"]
+def header(case):
+    """The run's first lines: the particles, their bounding box (m) and what is solved."""
+    ps = case.particles
+    box = " x ".join(f"[{lo:.6g}, {hi:.6g}]" for lo, hi in zip(ps.x.min(axis=0), ps.x.max(axis=0)))
+    if case.steady:
+        what = "the steady state"
+    else:
+        step = "adaptive steps" if case.dt is None else f"dt = {case.dt:g} s"
+        what = f"from t = 0 to {case.t_end:g} s, {case.integrator}, {step}"
+    return (f"{case.name}: {ps.dim}D, {ps.n} particles ({int(ps.is_boundary.sum())} on the boundary), "
+            f"dx = {ps.dx:.6g} m, within {box} m; {what}")
+
+
+HEAT_UNITS = {1: ("J/m^2", "W/m^2"), 2: ("J/m", "W/m"), 3: ("J", "W")}   # per unit cross-section or depth
+
+
+def balance_table(b, dim, t_end=None):
+    """The heat balance as printed lines: amounts from t = 0 to ``t_end``, or rates of a steady state
+    (``t_end`` None), in SI units."""
+    energy, power = HEAT_UNITS[dim]
+    if t_end is None:
+        lines = [f"heat balance of the steady state (heat rates, {power}):"]
+    else:
+        lines = [f"heat balance from t = 0 to {t_end:g} s (the rates integrated over the steps, {energy}):",
+                 f"  {'stored heat change':<30} {b['stored']:>13.6g}"]
+    lines.append(f"  {'released by the source':<30} {b['source']:>13.6g}")
     lines += [f"  {'out through ' + tag:<30} {value:>13.6g}" for tag, value in b["out"].items()]
     lines.append(f"  {'imbalance':<30} {b['imbalance']:>13.6g}  ({b['imbalance_percent']:.3g} % of the largest term)")
     return "\n".join(lines)
@@ -272,7 +341,8 @@ def parser():
     run.add_argument("-o", "--output", help="output folder (default: the case's, else ./sphbc-output)")
     run.add_argument("-q", "--quiet", action="store_true", help="no table, no progress bar, warnings only")
     run.add_argument("-v", "--verbose", action="store_true", help="log every file written and checkpoint")
-    run.add_argument("--threads", type=int, help="threads of the compiled loops (default: all CPUs)")
+    run.add_argument("--threads", type=int, help="threads of the compiled loops (default: the CPUs, "
+                     "shared by the MPI ranks on a node)")
     run.add_argument("--restart", help="continue from a checkpoint file written by an interrupted run")
     run.add_argument("--checkpoint-every", type=float, help="seconds between checkpoints (default 60)")
     run.add_argument("--stop-after-steps", type=int, help=argparse.SUPPRESS)   # tests: interrupt deterministically

@@ -68,7 +68,7 @@ def write_vtu_series(folder, name, result, fields):
     x = _points3(ps.x[index])
     cells = [("vertex", np.arange(len(index)).reshape(-1, 1))]
     entries = []
-    for k, t in enumerate(result.times):
+    for k, label in enumerate(time_labels(result.times)):
         data = {"T": result.T[k], "volume": ps.volume[index], "boundary": ps.is_boundary[index].astype(np.int8)}
         data.update({key: value[k] if value[k].ndim == 1 else _points3(value[k]) for key, value in fields.items()})
         file = f"{name}_{k:04d}.vtu" if comm is None else f"{name}_{k:04d}_{comm.rank}.vtu"
@@ -79,7 +79,7 @@ def write_vtu_series(folder, name, result, fields):
             if comm.rank == 0:
                 with atomic(folder / file) as tmp:
                     tmp.write_text(_pvtu([f"{name}_{k:04d}_{r}.vtu" for r in range(comm.size)], data))
-        entries.append(f'    <DataSet timestep="{float(t)!r}" group="" part="0" '
+        entries.append(f'    <DataSet timestep="{label}" group="" part="0" '
                        f'file={xml.sax.saxutils.quoteattr(file)}/>')
     if comm is not None:
         comm.barrier()
@@ -89,6 +89,19 @@ def write_vtu_series(folder, name, result, fields):
         tmp.write_text('<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1">\n  <Collection>\n'
                        + "\n".join(entries) + "\n  </Collection>\n</VTKFile>\n")
     return folder / f"{name}.pvd"
+
+
+def time_labels(times):
+    """The output times as the shortest decimals within 1e-9 of the smallest gap between them (of the time itself
+    for a single one): float noise such as 0.020000000000000004 is written 0.02."""
+    times = np.asarray(times, dtype=float)
+    gap = np.diff(times).min() if len(times) > 1 else max(abs(times[0]), 1e-300)
+
+    def label(t):
+        return next(text for digits in range(1, 18) for text in [f"{t:.{digits}g}"]
+                    if abs(float(text) - t) <= 1e-9 * gap or digits == 17)
+
+    return [label(float(t)) for t in times]
 
 
 VTK_TYPES = {"float64": "Float64", "int8": "Int8"}
@@ -127,8 +140,8 @@ def write_npz(path, result, metadata, fields):
 
 
 def write_probes(path, probes, times, values, tags, rates):
-    """CSV with a column t, one column a probe (temperature of the nearest particle) and one column a
-    boundary tag (heat rate out through it)."""
+    """CSV with a column t, one column a probe (headed by the probe's position, the temperature of the particle
+    nearest to it) and one column a boundary tag (heat rate out through it)."""
     with atomic(path) as tmp:
         with open(tmp, "w", newline="") as f:
             out = csv.writer(f)
@@ -150,35 +163,75 @@ def plot_field(path, particles, values, title, label, signed=False):
 
 
 def field_figure(particles, values, title, label, signed=False):
-    """Figure of a particle field: a line in 1D, coloured markers in 2D, the mid-plane z slice in 3D.
+    """Figure of a particle field: a line in 1D, coloured markers in 2D, in 3D the boundary particles (the
+    surface) seen from two opposite directions, which the panel titles name.
 
-    ``signed`` fields (errors) take a diverging colour map centred at 0.
+    The colours span the whole field (every particle); ``signed`` fields (errors) take a diverging colour map
+    centred at 0. ``label`` names the colour bar (with its unit).
     """
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from matplotlib.ticker import MaxNLocator
     x = particles.x
+    if particles.dim == 3:
+        return _surface_figure(particles, values, title, label, _colours(values, signed))
     fig, ax = plt.subplots(figsize=(6, 4.5), constrained_layout=True)
     if particles.dim == 1:
         order = np.argsort(x[:, 0])
         ax.plot(x[order, 0], values[order], ".-")
-        ax.set_xlabel("x")
+        ax.set_xlabel("x (m)")
         ax.set_ylabel(label)
     else:
-        keep = np.ones(len(x), bool) if particles.dim == 2 else \
-            np.abs(x[:, 2] - np.median(x[:, 2])) <= 0.5 * particles.dx
-        size = max(2.0, min(40.0, 2e4 / max(keep.sum(), 1)))
-        extent = float(np.abs(values[keep]).max(initial=0.0)) or 1.0
-        colours = dict(cmap="RdBu_r", vmin=-extent, vmax=extent) if signed else dict(cmap="inferno")
-        sc = ax.scatter(x[keep, 0], x[keep, 1], c=values[keep], s=size, **colours)
+        size = max(2.0, min(40.0, 2e4 / max(len(x), 1)))
+        sc = ax.scatter(x[:, 0], x[:, 1], c=values, s=size, **_colours(values, signed))
         fig.colorbar(sc, ax=ax, label=label)
         ax.set_aspect("equal")
-        ax.set_xlabel("x")
-        ax.set_ylabel("y")
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
     ax.xaxis.set_major_locator(MaxNLocator(5))            # room for labels such as -0.75 on narrow axes
     ax.set_title(title, fontsize=10)
     return fig
+
+
+def _colours(values, signed):
+    """Colour map and range of a field: all of it, or symmetric about 0 for a ``signed`` one."""
+    if signed:
+        extent = float(np.abs(values).max(initial=0.0)) or 1.0
+        return dict(cmap="RdBu_r", vmin=-extent, vmax=extent)
+    return dict(cmap="inferno", vmin=float(np.min(values)), vmax=float(np.max(values)))
+
+
+VIEWS = ((25.0, -60.0), (-25.0, 120.0))      # (elevation, azimuth) in degrees: two opposite directions
+
+
+def _surface_figure(particles, values, title, label, colours):
+    """The boundary particles of a 3D set coloured by ``values``, seen from the two :data:`VIEWS`."""
+    import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
+    b = particles.is_boundary
+    x, v = particles.x[b], values[b]
+    size = max(1.0, min(30.0, 3e4 / max(len(x), 1)))
+    fig = plt.figure(figsize=(10, 4.8), constrained_layout=True)
+    for k, (elevation, azimuth) in enumerate(VIEWS):
+        ax = fig.add_subplot(1, 2, k + 1, projection="3d")
+        sc = ax.scatter(x[:, 0], x[:, 1], x[:, 2], c=v, s=size, depthshade=False, **colours)
+        ax.view_init(elev=elevation, azim=azimuth)
+        ax.set_box_aspect(np.ptp(particles.x, axis=0) + 1e-12 * np.ptp(particles.x).max())
+        for axis, name in zip((ax.xaxis, ax.yaxis, ax.zaxis), "xyz"):
+            axis.set_major_locator(MaxNLocator(4))
+            axis.set_label_text(f"{name} (m)")
+        ax.set_title(f"surface seen from {_direction(elevation, azimuth)}", fontsize=9)
+    fig.colorbar(sc, ax=fig.axes, label=label, shrink=0.8)
+    fig.suptitle(title, fontsize=10)
+    return fig
+
+
+def _direction(elevation, azimuth):
+    """The side a view looks from, as signed axes ("+x -y +z")."""
+    e, a = np.radians(elevation), np.radians(azimuth)
+    eye = (np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e))
+    return " ".join(f"{'+' if c > 0 else '-'}{axis}" for c, axis in zip(eye, "xyz") if abs(c) > 1e-9)
 
 
 def write_checkpoint(path, state, fingerprint):

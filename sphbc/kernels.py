@@ -26,7 +26,11 @@ class Kernel(abc.ABC):
     sigma = {}
     _c_type = None
 
-    def __init__(self, dim=1):
+    def __init__(self, dim=None):
+        if dim is None:
+            raise ValueError(f"kernel {self.name!r} needs the dimension of the particles it works on: pass dim=1, 2 "
+                             f"or 3, e.g. sphbc.get('kernel', {self.name!r}, dim=2) (HeatProblem and sphbc.laplacian "
+                             f"pass their particles' dim when given the name)")
         if dim not in (1, 2, 3):
             raise ValueError(f"dim={plain(dim)} is not supported; use 1, 2 or 3")
         if dim not in self.sigma:

@@ -8,6 +8,8 @@ pyamg's smoothed or root-node aggregation, which handles the non-symmetric SPH m
 """
 import abc
 import importlib.util
+import time
+import warnings
 
 import numpy as np
 from scipy import sparse
@@ -19,6 +21,18 @@ from .registry import get, register
 
 class LinearSolverError(ValueError):
     """An iterative solve that did not reach its tolerance, or a singular matrix."""
+
+
+class NotConverged(LinearSolverError):
+    """An iterative solve that ran out of its iteration or time budget, or stagnated."""
+
+
+class _Stop(Exception):
+    """Raised from GMRES's callback to stop it with the iterate x."""
+
+    def __init__(self, x, reason):
+        super().__init__(reason)
+        self.x, self.reason = x.copy(), reason
 
 
 class LinearSolver(abc.ABC):
@@ -33,17 +47,23 @@ class LinearSolver(abc.ABC):
         answer within 1e-8 (relative) of the direct one for the matrices of implicit steps (tested),
         far below any time-discretisation error.
     maxiter : int
-        Iterations allowed to an iterative solver before it raises :class:`LinearSolverError`.
+        Krylov iterations allowed to one solve of an iterative solver before it raises
+        :class:`NotConverged`.
+    max_seconds : float
+        Wall-clock time allowed to one iterative solve (checked at each GMRES restart) before it raises
+        :class:`NotConverged`.
     """
 
     name = None
 
-    def __init__(self, dim=None, rtol=1e-11, maxiter=1000):
+    def __init__(self, dim=None, rtol=1e-11, maxiter=5000, max_seconds=900.0):
         if not (isinstance(rtol, (int, float)) and 0 < rtol < 1):
             raise ValueError(f"rtol={plain(rtol)} must be a number between 0 and 1 (e.g. 1e-11)")
         if not (isinstance(maxiter, (int, np.integer)) and maxiter > 0):
             raise ValueError(f"maxiter={plain(maxiter)} must be a positive whole number")
-        self.dim, self.rtol, self.maxiter = dim, float(rtol), int(maxiter)
+        if not (isinstance(max_seconds, (int, float)) and max_seconds > 0):
+            raise ValueError(f"max_seconds={plain(max_seconds)} must be a positive number of seconds")
+        self.dim, self.rtol, self.maxiter, self.max_seconds = dim, float(rtol), int(maxiter), float(max_seconds)
 
     @abc.abstractmethod
     def prepare(self, A):
@@ -64,7 +84,15 @@ class Direct(LinearSolver):
 
 
 class Iterative(LinearSolver):
-    """Restarted GMRES(50) (``scipy.sparse.linalg.gmres``) with the preconditioner of ``preconditioner(A)``."""
+    r"""Restarted GMRES(50) (``scipy.sparse.linalg.gmres``) with the preconditioner of ``preconditioner(A)``.
+
+    A solve stops at :math:`|b - A x| \le \max(rtol\,|b|, 10\,\epsilon\,\| |A| |x| \|)`: the second
+    term is the round-off level of the residual of any computed x (a sparse LU's is about
+    :math:`2\epsilon\,\| |A| |x| \|`), which exceeds rtol |b| for large stiff matrices (about 1e-10 |b| at
+    2.5e5 particles in 2D), where GMRES would otherwise restart for ever. It fails
+    (:class:`NotConverged`) after ``maxiter`` iterations, ``max_seconds``, or a restart that does not
+    lower the residual by 1 %.
+    """
 
     restart = 50
 
@@ -75,15 +103,40 @@ class Iterative(LinearSolver):
     def prepare(self, A):
         A = sparse.csr_matrix(A)
         M = self.preconditioner(A)
+        magnitude = abs(A)
 
         def solve(b):
-            x, info = gmres(A, b, rtol=self.rtol, atol=0.0, M=M, restart=self.restart, maxiter=self.maxiter)
-            if info != 0 or not np.isfinite(x).all():
-                residual = np.linalg.norm(b - A @ x) / max(np.linalg.norm(b), 1e-300)
-                raise LinearSolverError(
-                    f"linear solver {self.name!r}: GMRES stopped at a relative residual of {residual:.3g} after "
-                    f"{self.maxiter} restarts (asked {self.rtol:.3g}); use linear_solver='direct', or raise maxiter")
-            return x
+            start, norm_b, checks = time.perf_counter(), max(np.linalg.norm(b), 1e-300), []
+
+            def check(x):                       # after every restart: stop on success or on a spent budget
+                residual = np.linalg.norm(b - A @ x)
+                reason = None
+                if residual <= 10 * np.finfo(float).eps * np.linalg.norm(magnitude @ np.abs(x)):
+                    reason = "converged"
+                elif (len(checks) + 1) * self.restart >= self.maxiter:
+                    reason = f"maxiter={self.maxiter} reached"
+                elif time.perf_counter() - start > self.max_seconds:
+                    reason = f"max_seconds={plain(self.max_seconds)} exceeded"
+                elif not np.isfinite(residual) or (checks and residual > 0.99 * checks[-1]):
+                    reason = "stagnated: a restart did not lower the residual"
+                checks.append(residual)
+                if reason:
+                    raise _Stop(x, reason)
+
+            try:
+                x, _ = gmres(A, b, rtol=self.rtol, atol=0.0, M=M, restart=self.restart, maxiter=self.maxiter,
+                             callback=check, callback_type="x")
+                reason = "converged" if np.linalg.norm(b - A @ x) <= self.rtol * norm_b else "maxiter reached"
+            except _Stop as stop:
+                x, reason = stop.x, stop.reason
+            if reason == "converged" and np.isfinite(x).all():
+                return x
+            residual = np.linalg.norm(b - A @ x) / norm_b
+            raise NotConverged(
+                f"linear solver {self.name!r} failed: GMRES({self.restart}) reached a relative residual of "
+                f"{residual:.3g} (asked {self.rtol:.3g}) after {len(checks)} restarts ({len(checks) * self.restart} "
+                f"iterations at most) in {time.perf_counter() - start:.1f} s ({reason}); use "
+                f"linear_solver='direct' (sparse LU), another preconditioner, or raise maxiter / max_seconds")
 
         return solve
 
@@ -94,8 +147,8 @@ class Krylov(Iterative):
 
     name = "krylov"
 
-    def __init__(self, dim=None, rtol=1e-11, maxiter=1000, preconditioner="ilu"):
-        super().__init__(dim, rtol, maxiter)
+    def __init__(self, dim=None, rtol=1e-11, maxiter=5000, max_seconds=900.0, preconditioner="ilu"):
+        super().__init__(dim, rtol, maxiter, max_seconds)
         if preconditioner not in ("ilu", "jacobi"):
             raise ValueError(f"preconditioner={plain(preconditioner)} is unknown; use 'ilu' or 'jacobi'")
         self.kind = preconditioner
@@ -121,8 +174,8 @@ class AMG(Iterative):
 
     name = "amg"
 
-    def __init__(self, dim=None, rtol=1e-11, maxiter=1000, aggregation="smoothed", drop=0.05):
-        super().__init__(dim, rtol, maxiter)
+    def __init__(self, dim=None, rtol=1e-11, maxiter=5000, max_seconds=900.0, aggregation="smoothed", drop=0.05):
+        super().__init__(dim, rtol, maxiter, max_seconds)
         if aggregation not in ("smoothed", "rootnode"):
             raise ValueError(f"aggregation={plain(aggregation)} is unknown; use 'smoothed' or 'rootnode'")
         if not (isinstance(drop, (int, float)) and 0 <= drop < 1):
@@ -137,7 +190,12 @@ class AMG(Iterative):
         import pyamg
         build = pyamg.smoothed_aggregation_solver if self.aggregation == "smoothed" else pyamg.rootnode_solver
         A = narrow(lumped(A, self.drop))       # pyamg's kernels want the int32 indices its own products have
-        return build(A, symmetry="nonsymmetric").aspreconditioner(cycle="V")
+        saved = np.random.get_state()          # pyamg's spectral-radius estimates start from np.random.rand: a
+        np.random.seed(0)                      # fixed start makes the hierarchy, so the run, the same every time
+        try:
+            return build(A, symmetry="nonsymmetric").aspreconditioner(cycle="V")
+        finally:
+            np.random.set_state(saved)         # the caller's random stream is left as it was
 
 
 def narrow(M):
@@ -255,17 +313,35 @@ class Auto(LinearSolver):
     at 1331 unknowns, 0.42x at 3375 and 0.13x at 13824 (LU fill-in). In 2D the LU's cheaper solves keep
     it ahead over the default 2000 steps (AMG 1.4x slower at 4e4 and at 9e4 unknowns), while for 10 steps
     AMG is 5x faster at 9e4; the LU's set-up (5.5 s at 4e4, 16 s at 9e4, growing like N^1.3-1.5) and
-    memory decide above 2e5. For few large steps in 2D pass ``linear_solver="amg"``.
+    memory decide above 2e5. For few large steps in 2D pass ``linear_solver="amg"``. An amg solve that fails
+    (:class:`NotConverged`) is done again by the LU up to ``FALLBACK[dim]`` unknowns, with a warning.
     """
 
     name = "auto"
     CROSSOVER = {1: np.inf, 2: 2e5, 3: 3000}
+    FALLBACK = {2: 3e5, 3: 3e4}       # up to these sizes a failed iterative solve is done again by sparse LU
 
     def prepare(self, A):
-        return self.choice(A.shape[0]).prepare(A)
+        chosen = self.choice(A.shape[0])
+        solve = chosen.prepare(A)
+        if chosen.name == "direct" or A.shape[0] > self.FALLBACK.get(self.dim, 0):
+            return solve
+        lu = []
+
+        def guarded(b):
+            if not lu:
+                try:
+                    return solve(b)
+                except NotConverged as exc:
+                    warnings.warn(f"{exc}; solving by sparse LU instead", stacklevel=2)
+                    lu.append(get("linear_solver", "direct").prepare(A))
+            return lu[0](b)
+
+        return guarded
 
     def choice(self, n):
         """The solver for a matrix of n unknowns."""
         limit = self.CROSSOVER.get(self.dim, self.CROSSOVER[3])
         name = "amg" if n >= limit and amg_available() else "direct"
-        return get("linear_solver", name, dim=self.dim, rtol=self.rtol, maxiter=self.maxiter)
+        return get("linear_solver", name, dim=self.dim, rtol=self.rtol, maxiter=self.maxiter,
+                   max_seconds=self.max_seconds)

@@ -1,40 +1,23 @@
 r"""Material properties and sources that vary in space, time and temperature.
 
-A property is a number, one number per particle, or a callable told apart by its number of
-parameters: f(x), f(x, t) or f(x, t, T) (compiled case-file expressions say which of x, t and T they
-use). A conductivity may also be a symmetric positive definite tensor: one (d, d) for all particles,
-(N, d, d), or a callable returning those; and any property a dict {material: value}. Properties of
-t make the operator change in time (it is rebuilt at every time it is needed); properties of T make
-the problem nonlinear (solved by Newton's method, :mod:`sphbc.system`).
+A property is a number, one number per particle, or a function of some of x, t and T, told apart by
+the names of its parameters (:mod:`sphbc.callables`). A conductivity may also be a symmetric positive
+definite tensor: one (d, d) for all particles, (N, d, d), or a function returning those; and any property a
+dict {material: value}. Properties of t make the operator change in time (it is rebuilt at every time
+it is needed); properties of T make the problem nonlinear (solved by Newton's method, :mod:`sphbc.system`).
 """
 import copy
-import inspect
 
 import numpy as np
 
+from .callables import Function
 from .messages import plain
 
 
-def difference_step(T):
-    """The step of the central differences in T (derivatives of properties and conditions)."""
-    return 1e-6 * (np.abs(T) + 1.0)
-
-
-def _arity(value, name):
-    """How many of (x, t, T) the callable ``value`` takes."""
-    used = getattr(value, "variables", None)
-    if used is not None:                     # a compiled expression: the variables it uses
-        return 3 if "T" in used else 2 if "t" in used else 1
-    try:
-        parameters = [p for p in inspect.signature(value).parameters.values()
-                      if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD) and p.default is p.empty]
-    except (TypeError, ValueError):
-        raise ValueError(f"{name}: cannot read the parameters of {value!r}; pass a function of (x), (x, t) or "
-                         f"(x, t, T)") from None
-    if not 1 <= len(parameters) <= 3:
-        raise ValueError(f"{name} must be a function of (x), (x, t) or (x, t, T); {value!r} takes "
-                         f"{len(parameters)} parameters")
-    return len(parameters)
+def difference_step(scale):
+    """The step of the central differences in T (derivatives of properties and conditions): 1e-6 of the
+    problem's temperature scale (:attr:`sphbc.problem.HeatProblem.temperature_scale`), whatever the offset of T."""
+    return 1e-6 * scale
 
 
 class Property:
@@ -42,7 +25,7 @@ class Property:
 
     Parameters
     ----------
-    value : float, (N,) array, callable(x), callable(x, t) or callable(x, t, T)
+    value : float, (N,) array, or a function of some of x, t and T (by parameter name)
     x : (N, d) particle positions
     name : str, for messages
     positive : bool, whether values must be > 0 (conductivity, density, heat capacity; not the source)
@@ -51,27 +34,28 @@ class Property:
 
     def __init__(self, value, x, name, positive=True, tensor=False):
         self.name, self.positive, self.x, self.tensor = name, positive, x, tensor
-        self.arity = _arity(value, name) if callable(value) else 0
-        self.value = value if callable(value) else self._checked(self._array(value), None, None)
-        if self.arity == 1:
-            self.value, self.arity = self._checked(self._array(value(x)), None, None), 0
+        self.function = Function(value, name) if callable(value) else None
+        self.variables = () if self.function is None else self.function.variables
+        if self.function is None or "t" not in self.variables and "T" not in self.variables:
+            self.value = self._checked(self._array(value if self.function is None else self.function(x)), None, None)
+            self.function, self.variables = None, ()
 
     @property
     def time_dependent(self):
-        """True for a callable of (x, t) or (x, t, T)."""
-        return self.arity >= 2
+        """True for a function of t."""
+        return "t" in self.variables
 
     @property
     def temperature_dependent(self):
-        """True for a callable of (x, t, T)."""
-        return self.arity == 3
+        """True for a function of T."""
+        return "T" in self.variables
 
     def _array(self, value):
         try:
             arr = np.asarray(value, dtype=float)
         except (TypeError, ValueError):
             raise ValueError(f"{self.name} must be a number or an array of numbers, one per particle, or a "
-                             f"function of (x), (x, t) or (x, t, T); got {plain(value)[:80]}") from None
+                             f"function of some of x, t and T; got {plain(value)[:80]}") from None
         n, d = self.x.shape
         if self.tensor and d > 1 and arr.ndim in (2, 3) and arr.shape[-2:] == (d, d):
             if arr.ndim == 3 and len(arr) != n:
@@ -116,23 +100,24 @@ class Property:
         """The property of the particles ``index``, at positions ``x`` (a subdomain of a distributed run)."""
         out = copy.copy(self)
         out.x = x
-        if self.arity == 0:
+        if self.function is None:
             out.value = self.value[index]
         return out
 
     def __call__(self, t=0.0, T=None):
         """Values (N,) at time t and temperatures T (N,)."""
-        if self.arity == 0:
+        if self.function is None:
             return self.value
-        args = (self.x, t) if self.arity == 2 else (self.x, t, np.asarray(T, dtype=float))
-        return self._checked(self._array(self.value(*args)), t, T)
+        T = None if T is None else np.asarray(T, dtype=float)
+        return self._checked(self._array(self.function(self.x, t, T)), t, T)
 
-    def derivative(self, t, T):
-        """d value / dT (N,) by central differences (0 unless the property depends on T)."""
+    def derivative(self, t, T, scale):
+        """d value / dT (N,) by central differences of step :func:`difference_step` (``scale``) (0 unless the
+        property depends on T)."""
         if not self.temperature_dependent:
             return np.zeros(len(self.x))
-        step = difference_step(T)
-        above, below = (self._array(self.value(self.x, t, T + sign * step)) for sign in (1.0, -1.0))
+        step = difference_step(scale)
+        above, below = (self._array(self.function(self.x, t, T + sign * step)) for sign in (1.0, -1.0))
         return (above - below) / (2 * step)
 
 
@@ -149,7 +134,7 @@ class PerMaterial:
         self.x, self.tensor = x, tensor
         self.parts = [(np.flatnonzero(material == m), Property(values[m], x[material == m], f"{name}[{m!r}]",
                                                                positive, tensor)) for m in sorted(present)]
-        self.arity = max(part.arity for _, part in self.parts)
+        self.variables = tuple(sorted({v for _, part in self.parts for v in part.variables}))
 
     time_dependent = Property.time_dependent
     temperature_dependent = Property.temperature_dependent
@@ -175,8 +160,8 @@ class PerMaterial:
     def __call__(self, t=0.0, T=None):
         return self._joined([part(t, None if T is None else np.asarray(T)[rows]) for rows, part in self.parts])
 
-    def derivative(self, t, T):
-        return self._joined([part.derivative(t, np.asarray(T)[rows]) for rows, part in self.parts])
+    def derivative(self, t, T, scale):
+        return self._joined([part.derivative(t, np.asarray(T)[rows], scale) for rows, part in self.parts])
 
 
 def property_of(value, x, material, name, positive=True, tensor=False):

@@ -3,11 +3,26 @@ import os
 
 from .messages import plain
 
+LAUNCHER_LOCAL_SIZE = ("OMPI_COMM_WORLD_LOCAL_SIZE", "MPI_LOCALNRANKS")     # Open MPI, MPICH (hydra)
+
+
+def local_ranks():
+    """How many MPI ranks mpiexec started on this node (1 outside mpiexec), from the launcher's environment."""
+    return next((int(os.environ[name]) for name in LAUNCHER_LOCAL_SIZE if name in os.environ), 1)
+
+
+def available_cpus():
+    """The CPUs this process may run on (its affinity, where the system tells it; else all of them)."""
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1
+
 
 def resolve_threads(n_threads=None):
-    """``n_threads`` if given, else $SPHBC_NUM_THREADS, else the number of CPUs; at least 1."""
+    """``n_threads`` if given, else $SPHBC_NUM_THREADS, else the available CPUs shared by the MPI ranks on this
+    node (so that P ranks on a node of C CPUs take C // P threads each, not C); at least 1."""
     if n_threads is None:
-        n_threads = int(os.environ.get("SPHBC_NUM_THREADS", os.cpu_count() or 1))
+        n_threads = int(os.environ.get("SPHBC_NUM_THREADS", max(1, available_cpus() // local_ranks())))
     if int(n_threads) != n_threads or n_threads < 1:
         raise ValueError(f"n_threads={plain(n_threads)} must be a positive integer")
     return int(n_threads)

@@ -2,7 +2,7 @@
 import numpy as np
 
 from .messages import plain
-from .neighbours import as_positions, find_neighbours
+from .neighbours import as_positions, find_neighbours, query_neighbours
 
 
 class ParticleSet:
@@ -139,6 +139,14 @@ class ParticleSet:
         if pairs.size and (pairs.min() < 0 or pairs.max() >= self.n):
             raise ValueError(f"interface_pairs name particles outside 0..{self.n - 1}")
         rows = set(zip(self.face_particle.tolist(), self.face_tag.tolist()))
+        shared, count = np.unique(pairs, return_counts=True)
+        if (count > 1).any():
+            k = int(shared[np.argmax(count > 1)])
+            met = sorted({str(m) for m in self.material[pairs[(pairs == k).any(axis=1)]].ravel()})
+            raise ValueError(f"materials {', '.join(map(repr, met))} meet at one point, "
+                             f"{plain(np.round(self.x[k], 12))} (particle {k} is in {int(count.max())} interface "
+                             f"pairs): three or more materials meeting at a particle are not supported yet; keep "
+                             f"their junctions apart by at least 2 dx, or merge two of the materials there")
         for i, j in pairs.tolist():
             name = self.interface_name(self.material[i], self.material[j])
             if self.material[i] == self.material[j] or not (self.is_boundary[i] and self.is_boundary[j]):
@@ -147,7 +155,8 @@ class ParticleSet:
                 raise ValueError(f"interface pair ({i}, {j}) must be at one point")
             for k in (i, j):
                 if (k, name) not in rows:
-                    raise ValueError(f"interface particle {k} needs a face row tagged {name!r}")
+                    raise ValueError(f"interface particle {k} at {plain(np.round(self.x[k], 12))} needs a face row "
+                                     f"tagged {name!r} (the interface between its two materials)")
         return pairs
 
     @classmethod
@@ -210,6 +219,32 @@ class ParticleSet:
                           material=self.material[index], interface_pairs=pairs[(pairs >= 0).all(axis=1)])
         out.index = self.index[index]
         return out
+
+    def check_normals(self, radius):
+        r"""Refuse a face whose normal points inwards: the centroid :math:`c_b` of the interior particles of the
+        same material within ``radius`` of a boundary particle b must lie on the inner side of each of its
+        faces, :math:`(c_b - x_b)\cdot n_f < 0`. Particles with no such neighbours are left to the closures."""
+        owner = np.unique(self.face_particle)
+        interior = self.interior
+        indptr, local = query_neighbours(np.ascontiguousarray(self.x[owner]), np.full(len(owner), float(radius)),
+                                         np.ascontiguousarray(self.x[interior]), np.zeros(len(interior)))
+        neighbour = interior[local]
+        row = np.repeat(np.arange(len(owner)), np.diff(indptr))
+        same = self.material[neighbour] == self.material[owner[row]]
+        counts = np.bincount(row[same], minlength=len(owner))
+        offset = np.zeros((len(owner), self.dim))
+        np.add.at(offset, row[same], self.x[neighbour[same]] - self.x[owner[row[same]]])
+        at = np.searchsorted(owner, self.face_particle)
+        inward = (counts[at] > 0) & (np.einsum("fd,fd->f", offset[at], self.face_normal) >= 0)
+        if inward.any():
+            f = int(np.argmax(inward))
+            i = int(self.face_particle[f])
+            raise ValueError(f"the interior particles near boundary particle {i} at {plain(np.round(self.x[i], 12))} "
+                             f"lie on the outer side of its face {self.face_tag[f]!r} (normal "
+                             f"{plain(np.round(self.face_normal[f], 6))}; {int(inward.sum())} faces are so): either "
+                             f"the normal points into the body (boundary normals must point outwards: flip it) or "
+                             f"the part is too thin there for dx = {plain(self.dx)} (no interior particle of its own "
+                             f"inside that face: use a smaller dx)")
 
     def perturbed(self, eps=0.2, seed=0):
         """Copy with interior particles moved uniformly by up to ``eps * dx`` per coordinate."""

@@ -7,6 +7,7 @@ import warnings
 import numpy as np
 
 from .boundary import BoundaryCondition, ContactResistance
+from .callables import Function
 from .heat_flow import HeatMeter
 from .materials import conormal, property_of
 from .messages import plain
@@ -31,13 +32,21 @@ def _per_particle(value, n, name, positive=True):
     return arr
 
 
+def _check_lengths(condition, n, where):
+    """Per-particle data of ``condition`` must have one value for each of the n particles."""
+    for name, value in condition.data().items():
+        if isinstance(value, np.ndarray) and value.ndim == 1 and len(value) != n:
+            raise ValueError(f"{where}.{name} has {len(value)} values; give a number, a function of x and t, or "
+                             f"one value per particle of the set ({n})")
+
+
 def _material_group(ps):
     """(N,) ints numbering the materials of ``ps``, or None for a single material."""
     materials, group = np.unique(ps.material, return_inverse=True)
     return group if len(materials) > 1 else None
 
 
-ORDERS = {2: {"laplacian": "consistent", "closure": "esmaili", "hdx": 1.2},
+ORDERS = {2: {"laplacian": "consistent", "closure": "lsq2", "hdx": 1.2},
           4: {"laplacian": "consistent4", "closure": "lsq4", "hdx": 1.75}}
 
 
@@ -47,8 +56,8 @@ class HeatProblem:
     Parameters
     ----------
     particles : ParticleSet
-    conductivity, density, heat_capacity : float, (N,) array or callable of (x), (x, t) or (x, t, T), > 0
-        Told apart by the number of parameters (:class:`sphbc.materials.Property`). The conductivity
+    conductivity, density, heat_capacity : float, (N,) array or a function of some of x, t and T, > 0
+        Told apart by the names of the parameters (:mod:`sphbc.callables`). The conductivity
         may be a symmetric positive definite tensor, (d, d) or (N, d, d), or a callable of (x) or (x, t)
         returning those (the ``consistent`` and ``consistent4`` Laplacians; flux conditions act along
         the co-normal K n). Properties of t are
@@ -57,14 +66,15 @@ class HeatProblem:
         ``density`` and ``heat_capacity`` hold the values at t = 0 and the initial temperature;
         ``properties`` the :class:`~sphbc.materials.Property` objects.
         Each may also be a dict {material: value} (``ps.material``).
-    initial : float, (N,) array or callable(x) -> (N,)
-    source : None, float, (N,) array or callable of (x), (x, t) or (x, t, T), volumetric heat source Q
+    initial : float, (N,) array or a function of x (and t, taken at t = 0)
+    source : None, float, (N,) array or a function of some of x, t and T, volumetric heat source Q
     boundary : dict tag -> BoundaryCondition
         Every boundary tag of the particle set must be covered.
     kernel, laplacian, closure : plug-in names, classes or instances; by default those of ``order``
     hdx : float, smoothing length h = hdx * dx; by default that of ``order``
     order : 2 or 4
-        The consistency order of the defaults: 2 (``consistent``, ``esmaili``, hdx = 1.2) or 4
+        The order of accuracy of the defaults: 2 (``consistent``, ``lsq2``, hdx = 1.2; the paper's first-order
+        closure is ``closure="esmaili"``) or 4
         (``consistent4``, ``lsq4``, hdx = 1.75: a support of 3.5 dx for kernels of support 2h, 5.25 dx
         for the quintic spline). Arguments given explicitly win.
     interfaces : dict (material a, material b) -> :class:`~sphbc.boundary.ContactResistance`, optional
@@ -78,11 +88,12 @@ class HeatProblem:
     def __init__(self, particles, conductivity=1.0, density=1.0, heat_capacity=1.0, initial=0.0, source=None,
                  boundary=None, kernel="cubic_spline", hdx=None, laplacian=None, closure=None,
                  n_threads=None, linear_solver="auto", order=2, interfaces=None):
+        self._arguments = {name: value for name, value in locals().items() if name not in ("self", "__class__")}
         if not isinstance(particles, ParticleSet):
             raise ValueError(f"particles must be a sphbc.ParticleSet; got {type(particles).__name__}")
         ps = self.particles = particles
         n = ps.n
-        self.initial = initial(ps.x) if callable(initial) else initial
+        self.initial = Function(initial, "initial", ("x", "t"))(ps.x, 0.0) if callable(initial) else initial
         self.initial = _per_particle(self.initial, n, "initial", positive=False)
         self.properties = {name: property_of(value, ps.x, ps.material, name, tensor=name == "conductivity")
                            for name, value in (("conductivity", conductivity), ("density", density),
@@ -111,6 +122,7 @@ class HeatProblem:
             raise ValueError(f"a conductivity that depends on the temperature needs a Laplacian of the form "
                              f"k lap T + grad k . grad T (consistent, consistent4, fatehi_manzari); "
                              f"{self.laplacian.name!r} is not")
+        get("closure", closure)                             # an unknown name is refused here, not at solve time
         self.closure = closure
         self.n_threads = resolve_threads(n_threads)
         self.boundary = self._check_boundary(boundary or {})
@@ -118,6 +130,7 @@ class HeatProblem:
         self.material_group = _material_group(ps)
         if not (~ps.is_boundary).any():
             raise ValueError("the particle set has no interior particles")
+        ps.check_normals(self.kernel.radius_scale * self.hdx * ps.dx)
         if self.laplacian.name == "brookshaw" and ps.is_boundary.any():
             warnings.warn("the brookshaw Laplacian does not converge next to walls with boundary particles and no "
                           "ghosts (errors of 2-23 % that do not shrink with dx); use laplacian='consistent'",
@@ -125,6 +138,23 @@ class HeatProblem:
         self._system = None
         self._meter = None
         self._tag_faces = None
+        self.temperature_scale = self._temperature_scale()
+        self._frozen = True
+
+    def __setattr__(self, key, value):
+        if not key.startswith("_") and self.__dict__.get("_frozen"):
+            raise AttributeError(f"a HeatProblem is immutable (its discrete system is built from it once); make a "
+                                 f"variant with problem.replace({key}=...)")
+        object.__setattr__(self, key, value)
+
+    def replace(self, **changes):
+        """A new problem with the constructor arguments ``changes`` replaced, e.g.
+        ``problem.replace(boundary={**problem.boundary, "xmax": sphbc.Robin(h=10.0, T_inf=0.0)})``."""
+        unknown = sorted(set(changes) - set(self._arguments))
+        if unknown:
+            raise ValueError(f"replace() takes the arguments of HeatProblem ({', '.join(self._arguments)}); got "
+                             f"{unknown}")
+        return HeatProblem(**{**self._arguments, **changes})
 
     def _check_boundary(self, boundary):
         ps = self.particles
@@ -139,6 +169,9 @@ class HeatProblem:
         for tag, bc in boundary.items():
             if not isinstance(bc, BoundaryCondition):
                 raise ValueError(f"boundary[{tag!r}] must be a sphbc.BoundaryCondition; got {bc!r}")
+            if bc.closure is not None:
+                get("closure", bc.closure)
+            _check_lengths(bc, ps.n, f"boundary[{tag!r}]")
         return dict(boundary)
 
     def _check_interfaces(self, interfaces):
@@ -154,8 +187,27 @@ class HeatProblem:
                                  f"{list(ps.interfaces)}")
             if not isinstance(contact, ContactResistance):
                 raise ValueError(f"interfaces[{key!r}] must be a sphbc.ContactResistance; got {contact!r}")
+            _check_lengths(contact, ps.n, f"interfaces[{key!r}]")
             out[name] = contact
         return out
+
+    def _temperature_scale(self):
+        r"""S, the temperature differences the problem spans: the largest of the range of its initial, boundary
+        and ambient temperatures, :math:`|Q| L^2 / k` and :math:`|q| L / k` (the rises its sources and
+        prescribed fluxes drive across its size L), or 1 where all are 0 (a uniform field that stays so). The
+        tolerances in T (Newton's, the adaptive steps', the difference steps) are relative to S, so results do
+        not depend on the unit or the offset of T."""
+        ps = self.particles
+        alpha, beta, gamma = self.condition_coefficients(0.0)
+        fixed, flux = alpha != 0, (alpha == 0) & (beta != 0)
+        values = np.concatenate([self.initial, gamma[fixed] / alpha[fixed]])
+        size = float(np.ptp(ps.x, axis=0).max())
+        k = np.linalg.eigvalsh(self.conductivity)[:, -1] if self.anisotropic else self.conductivity
+        rises = [np.ptp(values), size * np.abs(gamma[flux] / beta[flux]).max(initial=0.0)]
+        if self.source is not None:
+            rises.append(size ** 2 * np.abs(self.source(0.0, self.initial)).max() / k.max())
+        scale = float(max(rises))
+        return scale if scale > 0 else 1.0
 
     @property
     def nonlinear(self):
@@ -192,14 +244,15 @@ class HeatProblem:
         rank's subdomain and halo. Conditions see the particles' numbers in the whole set
         (``particles.index``)."""
         local = copy.copy(self)
-        local.particles = ps = self.particles.subset(index)
-        local.initial = self.initial[index]
-        local.properties = {name: prop.restricted(index, ps.x) for name, prop in self.properties.items()}
-        local.conductivity, local.density, local.heat_capacity = (prop(0.0, local.initial)
-                                                                  for prop in local.properties.values())
-        local.source = None if self.source is None else self.source.restricted(index, ps.x)
-        local.material_group = _material_group(ps)
-        local._system = local._meter = local._tag_faces = None
+        ps = self.particles.subset(index)
+        properties = {name: prop.restricted(index, ps.x) for name, prop in self.properties.items()}
+        initial = self.initial[index]
+        local.__dict__.update(
+            particles=ps, initial=initial, properties=properties,
+            conductivity=properties["conductivity"](0.0, initial), density=properties["density"](0.0, initial),
+            heat_capacity=properties["heat_capacity"](0.0, initial),
+            source=None if self.source is None else self.source.restricted(index, ps.x),
+            material_group=_material_group(ps), _system=None, _meter=None, _tag_faces=None)
         return local
 
     @property

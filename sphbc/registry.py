@@ -104,7 +104,11 @@ def lookup(kind, name):
 
 
 def get(kind, spec, **kwargs):
-    """Instance for ``spec``: a name, a class (instantiated with ``kwargs``) or an instance (returned)."""
+    """Instance for ``spec``: a name, a class (instantiated with ``kwargs``) or an instance (returned).
+
+    An instance made for another space dimension than the ``dim`` asked for (a 2D kernel given to 3D
+    particles) is refused: its normalisation sigma_d / h^d would be wrong.
+    """
     _check_kind(kind)
     if isinstance(spec, str):
         return lookup(kind, spec)(**kwargs)
@@ -112,4 +116,9 @@ def get(kind, spec, **kwargs):
         return spec(**kwargs)
     if spec is None:
         raise ValueError(f"a {kind} is required; available: {', '.join(available(kind))}")
+    made_for, asked = getattr(spec, "dim", None), kwargs.get("dim")
+    if made_for is not None and asked is not None and made_for != asked:
+        raise ValueError(f"the {kind} {type(spec).__name__}(dim={made_for}) was made for {made_for}D, but the "
+                         f"particles are {asked}D; make it with dim={asked}, or pass its name "
+                         f"{getattr(spec, 'name', None)!r} and sphbc makes it")
     return spec

@@ -8,8 +8,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .distributed import DistributedSystem, gathered, world
+from .heat_flow import balance
 from .integrators import StabilityError
-from .linear_solvers import LinearSolverError
+from .linear_solvers import LinearSolverError, NotConverged
 from .messages import plain
 from .particles import ParticleSet
 from .problem import HeatProblem
@@ -61,7 +62,8 @@ class Result:
         return {name: np.array([row[name] for row in rows]) for name in meter.tags + meter.interfaces}
 
     def energy(self):
-        """Stored heat sum V rho c T (n_out,)."""
+        """Stored heat (n_out,): the enthalpy relative to T = 0, sum V rho c T where rho c does not depend on T
+        (:meth:`sphbc.heat_flow.HeatMeter.energy`)."""
         meter = self._whole()
         return np.array([meter.energy(T, t) for t, T in zip(self.times, self.T)])
 
@@ -98,8 +100,8 @@ class Simulation:
     before it (:meth:`Integrator.peek`), which leaves the state as it was. ``dt=None``: the stability limit for
     explicit schemes (the smallest of five times of the run where the operator changes in time), a single step
     for ``exponential`` (every output is then a side step from t = 0, exact in time), and adaptive steps for the
-    implicit schemes, chosen by :class:`StepControl` for the local error tolerances ``rtol`` and ``atol``
-    (default 1e-4 and 1e-6, in the units of T). An explicit dt above the stability limit raises ValueError.
+    implicit schemes, chosen by :class:`StepControl` for the local error tolerances ``rtol`` (default 1e-4, of
+    the problem's temperature scale) and ``atol`` (default 0, in the units of T). An explicit dt above the stability limit raises ValueError.
     The state (the integrator's, the step control's and the outputs so far) round-trips through
     :meth:`state` / :meth:`restore`, so a restarted run performs the same floating-point operations.
     ``options`` go to the integrator (e.g. ``rannacher_steps`` of crank_nicolson).
@@ -122,7 +124,8 @@ class Simulation:
         if not adaptive and (rtol, atol) != (None, None):
             raise ValueError(f"rtol and atol choose the step of an implicit integrator with dt=None; drop them, or "
                              f"drop dt (integrator {integ.name!r}, dt={plain(dt)})")
-        self.control = StepControl(integ, t_end, default_dt(problem, t_end), rtol, atol) if adaptive else None
+        self.control = StepControl(integ, t_end, default_dt(problem, t_end), rtol, atol,
+                                   problem.temperature_scale) if adaptive else None
         if integ.explicit:
             at = np.linspace(0.0, t_end, 5) if self.system.time_dependent_matrix else [0.0]
             limit = min(integ.stability_limit(t) for t in at)
@@ -266,7 +269,9 @@ class StepControl:
     (p+1)-th divided difference (Milne's device; Hairer & Wanner, Solving ODEs II, III.7):
     :math:`e = C\, dt^{p+1} (p+1)!\, y[t_{n-p}, \dots, t_{n+1}]`, C the scheme's ``error_constant`` (1/2
     backward Euler, 2/9 BDF2, 1/12 Crank-Nicolson). A step is accepted when
-    :math:`\max_i |e_i| / (atol + rtol \max(|y_{n,i}|, |y_{n+1,i}|)) \le 1`. The steps are t_end / 2^k: a
+    :math:`\max_i |e_i| / (atol + rtol\, S) \le 1`, S the problem's temperature scale
+    (:attr:`~sphbc.problem.HeatProblem.temperature_scale`: a tolerance relative to the temperature
+    differences, not to |T|, whose offset is arbitrary), atol absolute (default 0). The steps are t_end / 2^k: a
     rejected step is retried with dt / 2^m for the m the estimate asks for (the first steps, which have no
     estimate of their own, are taken again from t = 0), and dt doubles when the estimate allows twice the
     step and the time is a multiple of the doubled step. So the run ends on t_end exactly, each step size is
@@ -278,14 +283,16 @@ class StepControl:
     SAFETY = 0.9
     LEVELS = 52          # the smallest step is t_end / 2^52
 
-    def __init__(self, integrator, t_end, dt_start, rtol=None, atol=None):
+    def __init__(self, integrator, t_end, dt_start, rtol=None, atol=None, scale=1.0):
         self.rtol = 1e-4 if rtol is None else rtol
-        self.atol = 1e-6 if atol is None else atol
-        for name, value in (("rtol", self.rtol), ("atol", self.atol)):
-            if not (isinstance(value, numbers.Real) and 0 <= value < 1 and math.isfinite(value)):
-                raise ValueError(f"{name}={plain(value)} must be a number in [0, 1) (e.g. rtol=1e-4, atol=1e-6)")
+        self.atol = 0.0 if atol is None else atol
+        self.scale = scale
+        if not (isinstance(self.rtol, numbers.Real) and 0 <= self.rtol < 1 and math.isfinite(self.rtol)):
+            raise ValueError(f"rtol={plain(self.rtol)} must be a number in [0, 1) (e.g. rtol=1e-4)")
+        if not (isinstance(self.atol, numbers.Real) and 0 <= self.atol and math.isfinite(self.atol)):
+            raise ValueError(f"atol={plain(self.atol)} must be a temperature >= 0 (e.g. atol=1e-3 K)")
         if self.rtol == 0 and self.atol == 0:
-            raise ValueError("rtol and atol cannot both be 0; e.g. rtol=1e-4, atol=1e-6")
+            raise ValueError("rtol and atol cannot both be 0; e.g. rtol=1e-4")
         self.integrator, self.t_end = integrator, t_end
         self.order, self.constant = integrator.order, integrator.error_constant
         self.level = min(self.LEVELS, max(0, math.ceil(math.log2(t_end / dt_start) - 1e-9)))
@@ -334,15 +341,15 @@ class StepControl:
             return y
 
     def _error_ratio(self, t, y):
-        """max_i |e_i| / (atol + rtol max(|y_n,i|, |y_n+1,i|)) of a step to (t, y), or None without the history."""
+        """max_i |e_i| / (atol + rtol S) of a step to (t, y), or None without the history."""
         points = self.history + [(t, y)]
         if len(points) < self.order + 2:
             return None
         ts, ys = zip(*points[-(self.order + 2):])
         e = self.constant * (t - ts[-2]) ** (self.order + 1) * math.factorial(self.order + 1) * \
             divided_difference(ts, ys)
-        scale = self.atol + self.rtol * np.maximum(np.abs(ys[-2]), np.abs(y))
-        return float(self.integrator.system.global_max(np.max(np.abs(e) / scale, initial=0.0)))
+        tolerance = self.atol + self.rtol * self.scale
+        return float(self.integrator.system.global_max(np.max(np.abs(e), initial=0.0) / tolerance))
 
     def _reject(self, halvings, why):
         self.rejected += 1
@@ -426,7 +433,8 @@ def solve(problem, t_end, integrator="backward_euler", dt=None, output_times=Non
 
 def solve_steady(problem, t=0.0):
     """Steady state K T = -f with the data frozen at time ``t`` (F(t, T) = 0 by Newton's method from the
-    initial temperatures for a nonlinear problem); a :class:`Result` with one time."""
+    initial temperatures for a nonlinear problem); a :class:`Result` with one time, whose
+    ``stats["heat_balance"]`` is :func:`steady_balance` (on rank 0 of a run on several ranks)."""
     system = system_of(problem)
     singular = ("the steady problem is singular (e.g. insulated everywhere with no fixed temperature); add a "
                 "Dirichlet or Robin condition")
@@ -435,9 +443,23 @@ def solve_steady(problem, t=0.0):
             y = system.newton(t, -1.0, 0.0, problem.initial[system.interior], system.linear_solver, mass=0.0)
         else:
             y = system.linear_solver.prepare(system.matrix(t))(-system.forcing(t))
+    except NotConverged:
+        raise
     except LinearSolverError as exc:
         raise LinearSolverError(f"{singular} ({exc})") from None
     if system.agree(None if np.isfinite(y).all() else singular):
         raise LinearSolverError(singular)
-    return Result(np.array([t]), system.expand(y, t)[None, :], problem.particles, problem,
-                  {"n_ranks": system.n_ranks}, system.index, system.comm)
+    result = Result(np.array([t]), system.expand(y, t)[None, :], problem.particles, problem,
+                    {"n_ranks": system.n_ranks}, system.index, system.comm)
+    whole = result.gather()            # the same stats on rank 0 (collective); None on the other ranks
+    if whole is not None:
+        whole.stats["heat_balance"] = steady_balance(problem.heat_meter(), whole.T[0], t)
+    return result
+
+
+def steady_balance(meter, T, t):
+    """The heat balance of a steady field ``T``: :func:`sphbc.heat_flow.balance` over a unit of time with no heat
+    stored, so that its terms are rates (W in 3D, W/m in 2D) and the imbalance is the source's release minus the
+    heat out through the faces."""
+    rates, source = meter.heat_rates(T, t), meter.source_rate(T, t)
+    return balance([0.0, 1.0], [0.0, 0.0], [rates, rates], [source, source])

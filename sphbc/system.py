@@ -10,6 +10,7 @@ import warnings
 
 import numpy as np
 from scipy import sparse
+from scipy.sparse.linalg import ArpackError, ArpackNoConvergence, eigs
 
 from . import operators
 from .boundary import Faces, StencilBuilder
@@ -29,6 +30,8 @@ class LinearSystem(System):
 
     nonlinear = False
     comm, index, n_ranks = None, None, 1     # a rank's part of a distributed run (:mod:`sphbc.distributed`)
+    stability_check_limit = 1e5              # interior unknowns up to which the set-up looks for growing modes
+    repair_factors = (1.5,) * 4              # support widenings (cumulated) tried on a growing mode's closures
 
     def __init__(self, problem, rows=None):
         self.problem = pb = problem
@@ -55,10 +58,39 @@ class LinearSystem(System):
         self._cache = {}
         self._constant = {}           # offsets and forcing, where they do not change in time
         self.matrix(0.0)
+        if not self.nonlinear and rows is None:
+            self._check_stability()
         if not (self.nonlinear or self.time_dependent_forcing):
             self.forcing(0.0)
             self._drop_conduction()
         self.setup_seconds = time.perf_counter() - start
+
+    def _check_stability(self):
+        """Repair or refuse K(0) with a growing mode (:func:`growing_mode`): the boundary particles whose
+        closures take the mode's particles get a support ``repair_factors`` times wider (cumulated), as the
+        closures give particles with too few neighbours; a mode that survives is a ValueError naming where.
+        Skipped where a flux condition feeds heat back (n.grad T = a T + g with a > 0): the problem itself may
+        grow then, and the run's bounds check stops it."""
+        if len(self.interior) > self.stability_check_limit or (self._face_coefficients(0.0)[0] > 0).any():
+            return
+        for factor in self.repair_factors + (None,):
+            mode = growing_mode(self.matrix(0.0))
+            if mode is None:
+                return
+            if factor is not None:
+                self._build.widen(self._closing(mode[1]), factor)
+                self._cache.clear()
+        x = self.problem.particles.x[self.interior[np.argsort(-mode[1])[:3]]]
+        raise ValueError(f"the discrete operator is unstable: it has an eigenvalue {mode[0].real:.4g} 1/s with a "
+                         f"positive real part (a transient run grows without bound), concentrated on the particles at "
+                         f"{plain(np.round(x, 12))}; wider closure supports there did not help: use a larger hdx "
+                         f"(e.g. 1.5), relax=True when making the particles, a smaller dx, or another closure")
+
+    def _closing(self, weight):
+        """The flux particles whose closure rows take an interior particle where ``weight`` (n_int,) is at
+        least a fifth of its largest."""
+        P = sparse.csc_array(self._at(0.0)[0])[:, np.flatnonzero(weight >= 0.2 * weight.max())]
+        return np.intersect1d(P.tocoo().row, self.flux)
 
     def _setup(self, pairs):
         self._pairs = pairs
@@ -129,8 +161,14 @@ class LinearSystem(System):
         position[self.flux_faces] = np.arange(len(self.flux_faces))
         at = position[self.interface_faces]
         owner = ps.face_particle[self.interface_faces]
-        if len(np.unique(owner)) != len(owner):
-            raise ValueError("a particle lies on two interfaces (three materials meet there); not supported")
+        shared, count = np.unique(owner, return_counts=True)
+        if (count > 1).any():
+            i = shared[np.argmax(count > 1)]
+            tags = sorted(set(ps.face_tag[self.interface_faces[owner == i]]))
+            raise ValueError(f"three or more materials meet at {plain(np.round(ps.x[i], 12))}: particle {int(i)} of "
+                             f"material {ps.material[i]!r} lies on the interfaces {', '.join(map(repr, tags))}; a "
+                             f"particle on two interfaces is not supported yet: keep the materials' junctions apart "
+                             f"by at least 2 dx, or merge two of the materials there")
         side = {int(i): k for i, k in zip(owner, at)}
         self.interface_slots = np.array([[side[int(i)], side[int(j)]] for i, j in self.coupled_pairs],
                                         dtype=int).reshape(-1, 2)
@@ -200,7 +238,8 @@ class LinearSystem(System):
         """(a, g) of every flux face at time t (n.grad T = a T + g), and the Dirichlet particles' values.
 
         With temperatures T (N,) the conditions are linearised there (Newton): n.grad T = phi(T_b) with
-        phi = (gamma - alpha T_b) / beta, a = phi'(T_b) by central differences, g = phi(T_b) - a T_b.
+        phi = (gamma - alpha T_b) / beta, a = phi'(T_b) by a forward difference (a condition is never asked below
+        the temperatures it is linearised at: radiation refuses T < 0), g = phi(T_b) - a T_b.
         """
         ps, pb = self.problem.particles, self.problem
         alpha, beta, gamma = pb.condition_coefficients(t, T)
@@ -209,15 +248,13 @@ class LinearSystem(System):
             raise ValueError("a boundary condition switched between Dirichlet and flux form in time")
         if T is not None:
             Tb = T[ps.face_particle[flux]]
-            step = difference_step(Tb)
-            phi = {}
-            for sign in (1.0, -1.0):
-                shifted = T.copy()
-                shifted[ps.face_particle[flux]] += sign * step          # a particle's faces share its step
-                al, be, ga = pb.condition_coefficients(t, shifted)
-                phi[sign] = (ga[flux] - al[flux] * (Tb + sign * step)) / be[flux]
-            a = (phi[1.0] - phi[-1.0]) / (2 * step)
-            return a, (gamma[flux] - alpha[flux] * Tb) / beta[flux] - a * Tb, self._dirichlet_values(alpha, beta, gamma)
+            step = difference_step(pb.temperature_scale)
+            shifted = T.copy()
+            shifted[ps.face_particle[flux]] += step                        # a particle's faces share its step
+            al, be, ga = pb.condition_coefficients(t, shifted)
+            phi = (gamma[flux] - alpha[flux] * Tb) / beta[flux]
+            a = ((ga[flux] - al[flux] * (Tb + step)) / be[flux] - phi) / step
+            return a, phi - a * Tb, self._dirichlet_values(alpha, beta, gamma)
         return -alpha[flux] / beta[flux], gamma[flux] / beta[flux], self._dirichlet_values(alpha, beta, gamma)
 
     def _dirichlet_values(self, alpha, beta, gamma):
@@ -275,8 +312,11 @@ class LinearSystem(System):
             if self.time_dependent_matrix:
                 self._cache.clear()
             P, G, C = self.closure_rows(t)
-            L = self._divided(self.conduction(t), t) if self.problem.time_dependent_properties else self.L
-            self._cache[key] = (P, G, narrow((L @ narrow(P)).tocsr()), L, C)
+            K = L = None
+            if not self.nonlinear:                       # a nonlinear system forms its Jacobian itself (function)
+                L = self._divided(self.conduction(t), t) if self.problem.time_dependent_properties else self.L
+                K = narrow((L @ narrow(P)).tocsr())
+            self._cache[key] = (P, G, K, L, C)
         return self._cache[key]
 
     def _once(self, name, varies, compute, t):
@@ -334,6 +374,38 @@ class LinearSystem(System):
         return self._at(t)[0][rows] @ y + self.offsets(t)[rows]
 
 
+def growing_mode(K, count=2, restarts=10):
+    r"""(lambda, \|v\|) of an eigenvalue of the square sparse K with a positive real part, or None.
+
+    The rightmost eigenvalues (dense up to 400 unknowns, else ARPACK's ``which="LR"`` with a budget of
+    ``restarts``: an isolated growing mode converges within it, the cluster of slow stable modes of a fine
+    set need not, and what has not converged is taken as it stands); a candidate counts
+    only if its residual :math:`\|K v - \lambda v\| \le Re(\lambda)\|v\|/10`: then K is within that
+    distance of a matrix with the eigenvalue :math:`\lambda` (a loose ARPACK estimate proves nothing).
+    """
+    n = K.shape[0]
+    if n == 0:
+        return None
+    if n <= 400:
+        values, vectors = np.linalg.eig(K.toarray())
+    else:
+        try:
+            values, vectors = eigs(K, k=min(count, n - 2), which="LR", tol=1e-6, maxiter=restarts,
+                                   ncv=min(n - 1, 20), v0=np.cos(np.arange(n) * 0.7) + 1.5)
+        except ArpackNoConvergence as exc:
+            values, vectors = exc.eigenvalues, exc.eigenvectors
+        except ArpackError:
+            return None
+    floor = 1e-9 * np.abs(sparse.csr_array(K).data).max(initial=0.0)
+    for k in np.argsort(-values.real):
+        lam, v = values[k], vectors[:, k]
+        if lam.real <= floor:
+            return None
+        if np.linalg.norm(K @ v - lam * v) <= 0.1 * lam.real * np.linalg.norm(v):
+            return lam, np.abs(v)
+    return None
+
+
 def _closure_name(spec):
     return spec if isinstance(spec, str) else getattr(spec, "name", repr(spec))
 
@@ -353,7 +425,7 @@ class NonlinearSystem(LinearSystem):
     """
 
     nonlinear = True
-    tolerance = 1e-10        # Newton stops when the update is below this fraction of max |T|
+    tolerance = 1e-10        # Newton stops when the update is below this fraction of the temperature scale
     max_iterations = 50
 
     def _setup(self, pairs):
@@ -377,19 +449,20 @@ class NonlinearSystem(LinearSystem):
 
     def close(self, y, t):
         """(T, P, p): the field of the interior temperatures y at time t, and its closure rows there."""
+        if not self.closed_boundary:                  # closures that do not depend on T: one evaluation
+            P, p = self._at(t)[0], self.offsets(t)
+            self._guess = T = P @ y + p
+            return T, P, p
         T = self._guess.copy()
         T[self.interior] = y
-        for _ in range(self.max_iterations if self.closed_boundary else 1):
-            if self.closed_boundary:
-                a, g, dvalue = self._face_coefficients(t, T)
-                P, G, C = self.closure_rows(t, a, T)
-                p = self.boundary_offsets(G, g, dvalue, C)
-            else:
-                P, p = self._at(t)[0], self.offsets(t)
+        for _ in range(self.max_iterations):
+            a, g, dvalue = self._face_coefficients(t, T)
+            P, G, C = self.closure_rows(t, a, T)
+            p = self.boundary_offsets(G, g, dvalue, C)
             new = P @ y + p
             change = np.abs(new - T).max(initial=0.0)
             T = new
-            if change <= self.tolerance * np.abs(T).max(initial=1e-300):
+            if change <= self.tolerance * self.problem.temperature_scale:
                 break
         else:
             raise ValueError(f"the boundary temperatures did not converge at t = {t:.6g} (last change {change:.3g}); "
@@ -401,10 +474,11 @@ class NonlinearSystem(LinearSystem):
         r"""(F (n_int,), A (n_int, N) sparse): :math:`F = N(T)/(\rho c)(T)` and :math:`\partial F/\partial T`."""
         pb = self.problem
         rho_c = pb.heat_capacity_per_volume(t, T)
-        d_rho_c = (pb.properties["density"].derivative(t, T) * pb.properties["heat_capacity"](t, T)
-                   + pb.properties["density"](t, T) * pb.properties["heat_capacity"].derivative(t, T))
+        S = pb.temperature_scale
+        d_rho_c = (pb.properties["density"].derivative(t, T, S) * pb.properties["heat_capacity"](t, T)
+                   + pb.properties["density"](t, T) * pb.properties["heat_capacity"].derivative(t, T, S))
         if self.temperature_dependent_conductivity:
-            k, dk = pb.properties["conductivity"](t, T), pb.properties["conductivity"].derivative(t, T)
+            k, dk = pb.properties["conductivity"](t, T), pb.properties["conductivity"].derivative(t, T, S)
             lap_T = self._lap @ T
             N = k[self.interior] * lap_T
             dN = sparse.diags_array(k[self.interior]) @ self._lap + sparse.diags_array(lap_T) @ self._select * dk
@@ -421,7 +495,7 @@ class NonlinearSystem(LinearSystem):
             N = dN @ T
         if pb.source is not None:
             N = N + pb.source(t, T)[self.interior]
-            dN = dN + sparse.diags_array(pb.source.derivative(t, T)[self.interior]) @ self._select
+            dN = dN + sparse.diags_array(pb.source.derivative(t, T, S)[self.interior]) @ self._select
         D, dD = rho_c[self.interior], d_rho_c[self.interior]
         F = N / D
         return F, sparse.diags_array(1.0 / D) @ dN - sparse.diags_array(F * dD / D) @ self._select
@@ -452,7 +526,7 @@ class NonlinearSystem(LinearSystem):
             y = y + step
             if not np.isfinite(y).all():
                 break
-            if np.abs(step).max(initial=0.0) <= self.tolerance * np.abs(T).max(initial=1e-300):
+            if np.abs(step).max(initial=0.0) <= self.tolerance * self.problem.temperature_scale:
                 return y
         raise StabilityError(f"Newton's method did not converge at t = {t:.6g} in {iteration + 1} iterations; take "
                              f"a smaller dt, or start a steady solve from a closer initial temperature")

@@ -134,7 +134,7 @@ q = 0.0
 type = "neumann"
 q = 0.0
 [time]
-t_end = 0.1
+steady = true
 """
     problem = casefile.Case(casefile.read(text=text)).problem
     assert problem.anisotropic and np.allclose(problem.conductivity[0], [[2.0, 0.5], [0.5, 1.0]])

@@ -170,8 +170,8 @@ def test_closures_exact_for_fields_they_are_consistent_for(closure):
         x, y = ps2.x[:, 0], ps2.x[:, 1]
         T2 = x**2 - y**2 + x * y + x
         # outward normal derivatives: xmin -(2x + y + 1), xmax 2x + y + 1, ymin -(-2y + x), ymax -2y + x
-        q = {"xmin": lambda p, t: 2 * p[:, 0] + p[:, 1] + 1, "xmax": lambda p, t: -(2 * p[:, 0] + p[:, 1] + 1),
-             "ymin": lambda p, t: -2 * p[:, 1] + p[:, 0], "ymax": lambda p, t: -(-2 * p[:, 1] + p[:, 0])}
+        q = {"xmin": lambda x, t: 2 * x[:, 0] + x[:, 1] + 1, "xmax": lambda x, t: -(2 * x[:, 0] + x[:, 1] + 1),
+             "ymin": lambda x, t: -2 * x[:, 1] + x[:, 0], "ymax": lambda x, t: -(-2 * x[:, 1] + x[:, 0])}
         pb2 = sphbc.HeatProblem(ps2, closure="lsq2", boundary={t: sphbc.Neumann(q=f) for t, f in q.items()})
         s2 = pb2.system()
         assert_allclose(s2.expand(T2[s2.interior], 0.0), T2, atol=1e-11)
@@ -246,10 +246,15 @@ def test_per_particle_arrays():
 
 def test_bad_data_at_run_time():
     ps = sphbc.geometry.line(0.0, 1.0, 0.1)
-    pb = sphbc.HeatProblem(ps, boundary={"xmin": sphbc.Neumann(q=lambda x, t: np.nan + x[:, 0]),
-                                         "xmax": sphbc.Robin(h=lambda x, t: -1.0 + 0 * x[:, 0], T_inf=0.0)})
+    """Data that are bad at t = 0 are refused when the problem is made, later times when they are reached."""
+    boundary = {"xmin": sphbc.Neumann(q=lambda x, t: np.nan + x[:, 0]),
+                "xmax": sphbc.Robin(h=lambda x, t: -1.0 + 0 * x[:, 0], T_inf=0.0)}
     with pytest.raises(ValueError, match="not finite|h must be >= 0"):
-        sphbc.solve(pb, 0.1)
+        sphbc.HeatProblem(ps, boundary=boundary)
+    later = sphbc.HeatProblem(ps, boundary={"xmin": sphbc.Neumann(q=0.0),
+                                            "xmax": sphbc.Robin(h=lambda x, t: 1.0 - 20 * t + 0 * x[:, 0], T_inf=0.0)})
+    with pytest.raises(ValueError, match="h must be >= 0"):
+        sphbc.solve(later, 0.1, dt=0.01)
 
 
 def test_too_few_neighbours():
@@ -262,7 +267,8 @@ def test_too_few_neighbours():
                            tags=np.where(x < 0.5, "xmin", "xmax"), dx=0.05)
     for closure in CLOSURES:
         pb = sphbc.HeatProblem(ps, closure=closure, boundary={"xmin": sphbc.Robin(h=1.0, T_inf=0.0), "xmax": sphbc.Robin(h=1.0, T_inf=0.0)})
-        with pytest.raises(ValueError, match="boundary particle 0 has too few interior neighbours.*increase hdx"):
+        with pytest.raises(ValueError, match=r"boundary particle 0 at \[0.0\] has too few interior neighbours.*"
+                                             r"increase hdx"):
             pb.system()
 
 
@@ -296,9 +302,9 @@ def test_a_named_closure_wins_at_corners_and_two_named_ones_may_not_meet():
 
 def test_unknown_closure():
     ps = sphbc.geometry.line(0.0, 1.0, 0.1)
-    pb = sphbc.HeatProblem(ps, closure="nope", boundary={"xmin": sphbc.Neumann(q=0.0), "xmax": sphbc.Robin(h=1.0, T_inf=0.0)})
     with pytest.raises(ValueError, match="unknown closure 'nope'; available: esmaili"):
-        pb.system()
+        sphbc.HeatProblem(ps, closure="nope", boundary={"xmin": sphbc.Neumann(q=0.0),
+                                                        "xmax": sphbc.Robin(h=1.0, T_inf=0.0)})
 
 
 @pytest.mark.parametrize("make,missing", [(lambda: sphbc.Robin(), "h"), (lambda: sphbc.Robin(h=1.0), "T_inf"),
@@ -378,3 +384,21 @@ def test_lsq2_takes_faces_that_share_one_normal():
     system = pb.system()
     T = field(ps.x)
     assert_allclose(system.expand(T[system.interior], 0.0), T, atol=1e-10)
+
+
+def test_interface_messages_give_positions():
+    """An interface pair without its face row, and three materials meeting at a point (two interface pairs on one
+    particle: not supported yet), are refused with the particle's position."""
+    from sphbc import geometry as G
+    a, b = G.box([0, 0], [1, 1], 0.25, material="a"), G.box([1, 0], [2, 1], 0.25, material="b")
+    joined = G.bodies(a, b)
+    i, j = joined.interface_pairs[0]
+    keep = (joined.face_particle != i) | (joined.face_tag != "a|b")
+    with pytest.raises(ValueError, match=rf"interface particle {i} at \[1.0, {joined.x[i, 1]}\] needs a face row "
+                                         r"tagged 'a\|b'"):
+        sphbc.ParticleSet(joined.x, joined.volume, joined.is_boundary, dx=joined.dx, material=joined.material,
+                          faces=(joined.face_particle[keep], joined.face_tag[keep], joined.face_normal[keep]),
+                          interface_pairs=joined.interface_pairs)
+    with pytest.raises(ValueError, match=r"materials 'a', 'b', 'c' meet at one point, \[1.0, 1.0\] .*not supported "
+                                         r"yet"):
+        G.bodies(a, b, G.box([0, 1], [2, 2], 0.25, material="c"))

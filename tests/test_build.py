@@ -34,6 +34,7 @@ def probe(tmp_path, name, env=None):
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(1800)                   # compiles the core from a copy of the sources
 def test_serial_build_matches_openmp_build(tmp_path):
     source = tmp_path / "source"
     files = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True, check=True).stdout.split()

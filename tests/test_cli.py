@@ -31,6 +31,10 @@ type = "line"
 x0 = 0.0
 x1 = 1.0
 dx = 0.05
+[material]
+conductivity = 1.0
+density = 1.0
+heat_capacity = 1.0
 [boundary.xmin]
 type = "neumann"
 q = 0.0
@@ -153,6 +157,7 @@ def test_restart_from_another_case_is_refused(tmp_path, capsys):
     assert code == 2 and "different case" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_ctrl_c_checkpoints_and_the_restart_finishes_identically(tmp_path):
     """A real SIGINT: exit code 130, a checkpoint, no half-written file; the restart ends bit-identical."""
     path = write_case(tmp_path, dt=5e-6, t_end=0.1)       # 20000 steps: a few seconds
@@ -182,6 +187,16 @@ def test_list_includes_entry_point_plugins(fake_plugin, capsys):
     assert cli.main(["list"]) == 0
     out = capsys.readouterr().out
     assert "fake_gaussian" in out and "fake_fixed_flux" in out and "lsq2" in out
+
+
+def test_readme_plugin_section_names_every_group_and_base_class():
+    """The group sphbc.linear_solvers was missing from the README's list."""
+    from sphbc.registry import BASES, GROUPS
+    readme = (EXAMPLES.parent / "README.md").read_text()
+    section = readme[readme.index("## Plug-ins"):readme.index("\n## ", readme.index("## Plug-ins") + 3)]
+    groups = section[section.index("Groups:"):section.index("`register`")]
+    for kind, group in GROUPS.items():
+        assert f"`{group}`" in groups and f"`sphbc.{BASES[kind][1]}`" in groups, kind
 
 
 def test_verify(capsys, monkeypatch):
@@ -254,7 +269,8 @@ def test_unsafe_or_bad_expressions(text, match):
 
 
 def base_case():
-    return {"geometry": {"type": "box", "lower": [0, 0], "upper": [1, 1], "dx": 0.1},
+    return {"initial": 0.0, "geometry": {"type": "box", "lower": [0, 0], "upper": [1, 1], "dx": 0.1},
+            "material": {"conductivity": 1.0, "density": 1.0, "heat_capacity": 1.0},
             "boundary": {t: {"type": "robin", "h": 1.0, "T_inf": 0.0} for t in ("xmin", "xmax", "ymin", "ymax")},
             "time": {"t_end": 0.1}}
 
@@ -289,7 +305,7 @@ CASE_ERRORS = [
     (edit("geometry", dx=1e-5), "about 1e\\+10 particles"),
     (edit("geometry", perturb=0.6), "eps"),
     (replace("material", {"conductivty": 1.0}), "did you mean 'conductivity'"),
-    (replace("material", {"conductivity": -1.0}), "positive everywhere"),
+    (replace("material", {"conductivity": -1.0, "density": 1.0, "heat_capacity": 1.0}), "positive everywhere"),
     (drop("boundary", "ymax"), "no condition for the tags \\['ymax'\\]"),
     (edit("boundary", xmn={"type": "robin"}), "no tag 'xmn'; did you mean 'xmin'"),
     (edit("boundary", xmin={"type": "robin", "T_inf": 0.0}), r"\[boundary.xmin\] needs the key 'h'"),

@@ -23,6 +23,7 @@ import mpi_runs  # noqa: E402
 
 HAVE_MPI = all(importlib.util.find_spec(m) for m in ("mpi4py", "petsc4py")) and shutil.which("mpiexec")
 needs_mpi = pytest.mark.skipif(not HAVE_MPI, reason="needs the extra 'mpi' (mpi4py, petsc4py) and mpiexec")
+pytestmark = pytest.mark.xdist_group("mpi")      # the runs on several ranks share one test worker, in turn
 ENV = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
            OMPI_MCA_rmaps_base_oversubscribe="1")
 
@@ -66,6 +67,10 @@ center = [0.0, 0.0]
 radius = 1.0
 dx = 0.1
 perturb = 0.2
+[material]
+conductivity = 1.0
+density = 1.0
+heat_capacity = 1.0
 [boundary.outer]
 type = "robin"
 h = 2.0

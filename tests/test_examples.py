@@ -24,6 +24,7 @@ def test_custom_bc_example():
     assert out["radiation_error"] < 1e-3 and out["balance_error"] < 2e-2
 
 
+@pytest.mark.slow                       # 125 runs of the Robin slab and square
 def test_disorder_study_example(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     module = runpy.run_path(str(EXAMPLES / "disorder_study.py"))
@@ -75,20 +76,53 @@ def test_radiating_fin_example_balances_its_heat(capsys):
     assert 300 < out["tip"] < 500 and "fin efficiency" in capsys.readouterr().out
 
 
-def test_radiating_fin_case_prints_a_closing_heat_balance(tmp_path, capsys):
+def balance_line(line):
+    """("stored heat change", 90628.7) from a line of the printed heat balance."""
+    words = line.split("(")[0].split()
+    return " ".join(words[:-1]), float(words[-1])
+
+
+def run_fin_case(tmp_path, capsys, t_end):
+    """``sphbc run`` on examples/radiating_fin.toml up to t_end, with checks of its printed balance against
+    the written field; returns the balance's lines and the imbalance in % of the largest term."""
     from sphbc import cli
-    text = (EXAMPLES / "radiating_fin.toml").read_text().replace("t_end = 60.0", "t_end = 5.0")
+    text = (EXAMPLES / "radiating_fin.toml").read_text().replace("t_end = 60.0", f"t_end = {t_end}")
     case = tmp_path / "fin.toml"
     case.write_text(text)
     assert cli.main(["run", str(case), "-o", str(tmp_path)]) == 0
-    lines = capsys.readouterr().out.splitlines()
-    stored = float(next(line for line in lines if "stored heat change" in line).split()[-1])
-    through = {line.split()[2]: float(line.split()[-1]) for line in lines if "out through" in line}
-    percent = float(next(line for line in lines if "imbalance" in line).split("(")[1].split()[0])
-    assert stored > 0 and through["xmin"] < 0 and min(through[t] for t in ("xmax", "ymin", "ymax")) > 0
-    assert percent < 2.0
+    out = capsys.readouterr().out
+    lines = out[out.index("heat balance from"):].splitlines()[1:8]
+    terms = dict(balance_line(line) for line in lines)
+    percent = float(lines[-1].split("(")[1].split()[0])
+    through = np.array([terms[f"out through {tag}"] for tag in ("xmax", "xmin", "ymax", "ymin")])
+    stored = terms["stored heat change"]
+    # the balance closes on its own terms (printed to 6 digits), and the stored heat is sum V rho c (T_end - T_0)
+    # of the written field
+    assert terms["released by the source"] == 0
+    assert terms["imbalance"] == pytest.approx(stored + through.sum(), abs=1e-5 * np.abs(through).max())
+    assert percent == pytest.approx(100 * abs(terms["imbalance"]) / max(np.abs(through).max(), stored), rel=5e-3)
     data = np.load(tmp_path / "radiating_fin.npz")
-    assert data["heat_rate_xmin"][-1] < 0 and data["energy"][-1] > data["energy"][0]
+    assert stored == pytest.approx((data["T"][-1] - data["T"][0]) @ data["volume"] * 2700.0 * 900.0, rel=1e-5)
+    assert through[1] < 0 and np.delete(through, 1).min() > 0 and data["heat_rate_xmin"][-1] < 0
+    return lines, percent
+
+
+def test_radiating_fin_case_prints_a_closing_heat_balance(tmp_path, capsys):
+    """After 5 s the imbalance is 1.18 % (most of it from the first steps of the suddenly heated base)."""
+    _, percent = run_fin_case(tmp_path, capsys, 5.0)
+    assert percent < 1.3
+
+
+@pytest.mark.slow
+def test_radiating_fin_case_balance_is_the_readme_one(tmp_path, capsys):
+    """The whole case (60 s): the balance README.md prints, an imbalance of 0.536 % of the largest term."""
+    lines, percent = run_fin_case(tmp_path, capsys, 60.0)
+    assert percent < 0.6
+    readme = (EXAMPLES.parent / "README.md").read_text()
+    quoted = readme[readme.index("heat balance from t = 0 to 60"):].splitlines()[1:8]
+    for printed, line in zip(lines, quoted, strict=True):
+        (name, value), (quoted_name, quoted_value) = balance_line(printed), balance_line(line)
+        assert name == quoted_name and value == pytest.approx(quoted_value, rel=2e-3, abs=1e-3), (printed, line)
 
 
 def test_composite_wall_example_is_exact_with_and_without_contact_resistance(capsys):
@@ -121,8 +155,11 @@ def test_chip_on_board_example_balances_its_heat(capsys):
 
 
 def test_adaptive_steps_example(capsys):
-    """The time error of each integrator falls as rtol tightens, and stays below 100 rtol."""
+    """The time error of each integrator falls as rtol tightens, and is what a local error control gives,
+    C rtol^(p/(p+1)), with C at most twice the C measured (0.11 backward Euler, 0.048-0.081 bdf2, 0.016-0.028
+    Crank-Nicolson; as in tests/test_integrators.py)."""
     rows = runpy.run_path(str(EXAMPLES / "adaptive_steps.py"))["main"](quick=True)
-    for name in ("backward_euler", "bdf2", "crank_nicolson"):
-        assert rows[name, 1e-5] < rows[name, 1e-3] / 5 and rows[name, 1e-3] < 0.1 and rows[name, 1e-5] < 1e-3
+    for name, order, C in (("backward_euler", 1, 0.25), ("bdf2", 2, 0.17), ("crank_nicolson", 2, 0.06)):
+        assert rows[name, 1e-5] < rows[name, 1e-3] / 5
+        assert all(rows[name, rtol] < C * rtol ** (order / (order + 1)) for rtol in (1e-3, 1e-5)), rows
     assert "factorised" in capsys.readouterr().out

@@ -96,3 +96,32 @@ def test_pure_python_kernel_works_everywhere(fake_plugin):
     with pytest.warns(UserWarning, match="no C fast path"):
         lap = sphbc.laplacian(ps, T, kernel="fake_gaussian", hdx=1.0)
     assert_allclose(lap, 2.0, atol=1e-9)
+
+
+def test_a_kernel_needs_its_dimension():
+    """No default dim: a kernel made without one would be normalised for 1D whatever the particles are."""
+    with pytest.raises(ValueError, match=r"needs the dimension .* pass dim=1, 2 or 3"):
+        sphbc.get("kernel", "cubic_spline")
+    with pytest.raises(ValueError, match="pass dim=1, 2 or 3"):
+        sphbc.kernels.WendlandC2()
+
+
+@pytest.mark.parametrize("made_for", [1, 2])
+def test_a_kernel_of_another_dimension_is_refused_by_the_problem_and_the_operator(made_for):
+    ps = sphbc.geometry.box([0, 0, 0], [1, 1, 1], 0.25)
+    kernel = sphbc.get("kernel", "cubic_spline", dim=made_for)
+    with pytest.raises(ValueError, match=f"made for {made_for}D, but the particles are 3D; make it with dim=3"):
+        sphbc.HeatProblem(ps, kernel=kernel, boundary={t: sphbc.Neumann(q=0.0) for t in ps.tag_names})
+    with pytest.raises(ValueError, match=f"made for {made_for}D, but the particles are 3D"):
+        sphbc.laplacian(ps, ps.x[:, 0], kernel=kernel)
+
+
+def test_a_kernel_of_the_particles_dimension_is_used_as_given():
+    """The instance is the one the problem keeps, and it gives the exact Laplacian of a quadratic (6 in 3D)."""
+    ps = sphbc.geometry.box([0, 0, 0], [1, 1, 1], 0.1).perturbed(0.2, seed=1)
+    kernel = sphbc.get("kernel", "wendland_c2", dim=3)
+    insulated = {t: sphbc.Neumann(q=0.0) for t in ps.tag_names}
+    assert sphbc.HeatProblem(ps, kernel=kernel, boundary=insulated).kernel is kernel
+    inside = ~ps.is_boundary
+    lap = sphbc.laplacian(ps, (ps.x ** 2).sum(axis=1), kernel=kernel, hdx=1.3)
+    assert_allclose(lap[inside], 6.0, atol=1e-8)

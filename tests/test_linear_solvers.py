@@ -90,7 +90,8 @@ def test_auto_picks_by_dimension_and_size(monkeypatch):
 
 def test_a_solve_that_does_not_converge_says_so():
     pb = robin_box(2, 20, sphbc.get("linear_solver", "krylov", preconditioner="jacobi", rtol=1e-14, maxiter=1))
-    with pytest.raises(sphbc.LinearSolverError, match="GMRES stopped at a relative residual of .* use "
+    with pytest.raises(sphbc.LinearSolverError, match=r"'krylov' failed: GMRES\(50\) reached a relative residual "
+                                                      r"of .* after 1 restarts .* in .* s \(maxiter=1 reached\); use "
                                                       "linear_solver='direct'"):
         sphbc.solve(pb, 0.1, dt=0.05)
 
@@ -106,3 +107,59 @@ def test_a_solve_that_does_not_converge_says_so():
 def test_bad_solver_options(make, match):
     with pytest.raises(ValueError, match=match):
         make()
+
+
+def test_a_solve_stops_at_the_round_off_level():
+    """rtol=1e-16 is below what any x can reach: the solve stops at the round-off level of the residual
+    (10 eps || |A| |x| ||) with the direct answer, where GMRES used to restart until maxiter and fail."""
+    steady = sphbc.solve_steady(robin_box(2, 20, source=1.0)).T
+    for name, options in (("krylov", {}), ("amg", {})):
+        solver = sphbc.get("linear_solver", name, dim=2, rtol=1e-16, **options)
+        assert_allclose(sphbc.solve_steady(robin_box(2, 20, solver, source=1.0)).T, steady, rtol=1e-10, atol=0)
+
+
+def test_a_solve_out_of_time_says_so():
+    """The time budget: a failed steady solve names the residual, restarts, time and the fix, and is not
+    called singular."""
+    solver = sphbc.get("linear_solver", "krylov", preconditioner="jacobi", max_seconds=1e-9)
+    with pytest.raises(linear_solvers.NotConverged, match=r"^linear solver 'krylov' failed: .*relative residual of "
+                                                           r".* after 1 restarts .* s \(max_seconds=1e-09 exceeded\)"):
+        sphbc.solve_steady(robin_box(2, 20, solver, source=1.0))
+    with pytest.raises(ValueError, match="max_seconds=0 must be a positive number"):
+        sphbc.get("linear_solver", "amg", max_seconds=0)
+
+
+def test_auto_falls_back_to_the_lu(monkeypatch):
+    """An iterative solve that fails within its budget is done again by the LU (with a warning)."""
+    auto = sphbc.get("linear_solver", "auto", dim=3, maxiter=1, rtol=1e-14)
+    monkeypatch.setattr(linear_solvers.Auto, "CROSSOVER", {3: 10})
+    monkeypatch.setattr(linear_solvers.Iterative, "restart", 2)            # GMRES(2): not converged after one
+    steady = sphbc.solve_steady(robin_box(3, 10, source=1.0)).T
+    with pytest.warns(UserWarning, match="maxiter=1 reached.*solving by sparse LU instead"):
+        assert_allclose(sphbc.solve_steady(robin_box(3, 10, auto, source=1.0)).T, steady, rtol=1e-12, atol=0)
+
+
+def steady_square(x, h=2.0, n_terms=60):
+    r"""Steady unit square, k = 1, unit source, Robin h (T_inf = 0) on every side: :math:`T = \int_0^\infty
+    \theta\,dt` with :math:`\theta` the cooling of T0 = 1 (:func:`sphbc.analytic.box_robin`), so
+    :math:`T = \sum_{m,n} C_m C_n \cos(\lambda_m X/a) \cos(\lambda_n Y/a) a^2 / (\lambda_m^2 + \lambda_n^2)`,
+    X, Y from the centre, a = 1/2."""
+    from sphbc import analytic
+    a = 0.5
+    lam = analytic.slab_eigenvalues(h * a, n_terms)
+    C = analytic.slab_coefficients(lam)
+    cx = C * np.cos(lam * np.abs(x[:, :1] - a) / a)
+    cy = C * np.cos(lam * np.abs(x[:, 1:2] - a) / a)
+    return np.einsum("pm,pn,mn->p", cx, cy, a**2 / (lam[:, None] ** 2 + lam[None, :] ** 2))
+
+
+@pytest.mark.slow
+def test_large_2d_steady_solve_with_the_default_solver():
+    """2.5e5 particles, the default solver (amg): it used to restart GMRES for ever (the round-off level of the
+    residual is above rtol |b|); now 6-13 s here. Against the series solution."""
+    ps = sphbc.geometry.box([0.0, 0.0], [1.0, 1.0], 1.0 / 500)
+    pb = sphbc.HeatProblem(ps, initial=0.0, closure="lsq2", source=1.0,
+                           boundary={t: sphbc.Robin(h=2.0, T_inf=0.0) for t in ps.tag_names})
+    T = sphbc.solve_steady(pb).T[0]
+    probe = np.random.default_rng(0).choice(ps.n, 200, replace=False)
+    assert_allclose(T[probe], steady_square(ps.x[probe]), atol=1e-5 * T.max())

@@ -1,6 +1,7 @@
 """Bodies of several materials: interfaces with perfect contact or contact resistance, against closed forms."""
 import numpy as np
 import pytest
+from scipy import sparse
 from scipy.integrate import solve_ivp
 
 import sphbc
@@ -99,7 +100,9 @@ def reference_layers(t_end, n=800, split=0.4, k=(1.0, 10.0), rho_c=(1.0, 2.0)):
         flux = np.concatenate([[-2 * kc[0] * (T[0] - 1.0) / dx], -kf * np.diff(T) / dx, [0.0]])
         return (flux[:-1] - flux[1:]) / dx / cc
 
-    T = solve_ivp(rhs, (0, t_end), np.zeros(n), method="BDF", rtol=1e-10, atol=1e-12).y[:, -1]
+    tridiagonal = sparse.diags_array([np.ones(n - 1), np.ones(n), np.ones(n - 1)], offsets=[-1, 0, 1])
+    T = solve_ivp(rhs, (0, t_end), np.zeros(n), method="BDF", rtol=1e-10, atol=1e-12,
+                  jac_sparsity=tridiagonal).y[:, -1]
     left = np.searchsorted(xc, split) - 1            # the interface value from the continuity of the flux
     interface = (k[0] * T[left] + k[1] * T[left + 1]) / (k[0] + k[1])
     return np.concatenate([[0.0], xc[:left + 1], [split], xc[left + 1:]]), \
@@ -258,7 +261,7 @@ T_inf = 0.0
 [numerics]
 closure = "lsq2"
 [time]
-t_end = 1.0
+steady = true
 """
     case = casefile.Case(casefile.read(text=text))
     ps = case.particles

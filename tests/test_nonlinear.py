@@ -1,7 +1,8 @@
 """Properties of (x, t) and (x, t, T), and radiation, against closed forms and an independent reference."""
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
+from scipy import sparse
+from scipy.integrate import quad, solve_ivp
 from scipy.optimize import brentq
 
 import sphbc
@@ -77,10 +78,12 @@ def reference_1d(k, rho_c, t_end, T_left, n=400):
         flux[-1] = 0.0
         return np.diff(flux) / dx / rho_c(T)
 
-    sol = solve_ivp(rhs, (0, t_end), np.zeros(n), method="BDF", rtol=1e-10, atol=1e-12)
+    tridiagonal = sparse.diags_array([np.ones(n - 1), np.ones(n), np.ones(n - 1)], offsets=[-1, 0, 1])
+    sol = solve_ivp(rhs, (0, t_end), np.zeros(n), method="BDF", rtol=1e-10, atol=1e-12, jac_sparsity=tridiagonal)
     return sol.y[:, -1], xc
 
 
+@pytest.mark.slow
 def test_transient_k_and_rho_c_of_T_against_a_fine_reference():
     k = lambda T: 1 + T
     rho_c = lambda T: 1 + 0.5 * T
@@ -96,6 +99,7 @@ def test_transient_k_and_rho_c_of_T_against_a_fine_reference():
     assert errors[1] < 2e-3 and errors[1] < 0.4 * errors[0]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("integrator, order", [("backward_euler", 1), ("crank_nicolson", 2), ("bdf2", 2),
                                                ("rk2", 2), ("ssp_rk3", 3)])
 def test_integrators_keep_their_order_on_a_nonlinear_problem(integrator, order):
@@ -149,6 +153,7 @@ x1 = 1.0
 dx = 0.05
 [material]
 conductivity = "1 + 0.8 * T"
+density = 1.0
 heat_capacity = "1 + t"
 [boundary.xmin]
 type = "dirichlet"
@@ -185,10 +190,9 @@ def test_radiation_refuses_bad_data(arguments, message):
 
 def test_a_temperature_below_absolute_zero_is_an_error():
     ps = sphbc.geometry.line(0.0, 1.0, 0.1)
-    pb = sphbc.HeatProblem(ps, initial=-10.0, boundary={"xmin": sphbc.Neumann(0.0),
-                                                        "xmax": sphbc.Radiation(0.5, 300.0)})
     with pytest.raises(ValueError, match="radiation needs absolute temperatures"):
-        sphbc.solve(pb, 0.1)
+        sphbc.HeatProblem(ps, initial=-10.0, boundary={"xmin": sphbc.Neumann(0.0),
+                                                       "xmax": sphbc.Radiation(0.5, 300.0)})
 
 
 def test_properties_are_told_apart_by_their_parameters():
@@ -197,7 +201,7 @@ def test_properties_are_told_apart_by_their_parameters():
     of_x = sphbc.HeatProblem(ps, conductivity=lambda x: 1 + x[:, 0], boundary=bc)
     assert not of_x.nonlinear and not of_x.time_dependent_properties
     assert np.allclose(of_x.conductivity, 1 + ps.x[:, 0])
-    with pytest.raises(ValueError, match=r"function of \(x\), \(x, t\) or \(x, t, T\)"):
+    with pytest.raises(ValueError, match=r"conductivity: parameter 'extra' .* is not one of x, t and T"):
         sphbc.HeatProblem(ps, conductivity=lambda x, t, T, extra: 1.0, boundary=bc)
     with pytest.raises(ValueError, match=r"finite and positive; got -1.0 at particle 0 at t = 0.0, T = 1.0"):
         sphbc.HeatProblem(ps, conductivity=lambda x, t, T: 1 - 2 * T, initial=1.0, boundary=bc)
@@ -222,3 +226,78 @@ def test_a_nonlinear_run_restarts_bit_for_bit():
     again.restore(part.state())
     again.advance()
     assert np.array_equal(full.result().T, again.result().T)
+
+
+UNIFORM = {"density": lambda T: 1 + 0.3 * T, "heat_capacity": lambda T: 2 + np.sin(T),
+           "source": lambda T: 1 + 0.5 * T, "conductivity": lambda T: 1 + T}
+
+
+@pytest.mark.parametrize("names", [("density",), ("heat_capacity",), ("source",), ("density", "heat_capacity"),
+                                   ("density", "source"), ("heat_capacity", "source"), ("conductivity", "source"),
+                                   ("conductivity", "heat_capacity")])
+def test_each_property_of_T_alone_and_in_pairs_on_a_uniform_field(names):
+    """Insulated slab from a uniform T0 = 0.5: T stays uniform, rho(T) c(T) dT/dt = Q(T) (k plays no part),
+    against scipy's solve_ivp at tight tolerances."""
+    of_T = {name: (lambda f: lambda x, t, T: f(T))(UNIFORM[name]) for name in names}
+    of_T.setdefault("source", 1.0)
+    pb = sphbc.HeatProblem(SLAB, initial=0.5, closure="lsq2", boundary={t: sphbc.Neumann(0.0) for t in SLAB.tag_names},
+                           **of_T)
+    value = {name: UNIFORM[name] if name in names else (lambda T: 1.0 + 0 * T) for name in UNIFORM}
+    ode = solve_ivp(lambda t, T: value["source"](T) / (value["density"](T) * value["heat_capacity"](T)), (0, 0.5),
+                    [0.5], rtol=1e-12, atol=1e-12)
+    res = sphbc.solve(pb, 0.5, "bdf2", dt=1e-2)
+    np.testing.assert_allclose(res.T[-1], ode.y[0, -1], rtol=2e-4)          # BDF2's time error at dt = 0.01
+
+
+SLAB = sphbc.geometry.line(0.0, 1.0, 0.05)
+
+
+def test_rho_c_of_T_alone_against_a_fine_reference():
+    """T = 1 at x = 0, insulated at x = 1, rho c = 1 + 0.5 T (k = 1): the boundary particle at x = 1 moves with
+    the field (this failed with 'the boundary temperatures did not converge')."""
+    rho_c = lambda T: 1 + 0.5 * T
+    ref, xc = reference_1d(lambda T: 1.0 + 0 * T, rho_c, 0.1, 1.0)
+    pb = sphbc.HeatProblem(SLAB, heat_capacity=lambda x, t, T: rho_c(T), initial=0.0, closure="lsq2",
+                           boundary={"xmin": sphbc.Dirichlet(1.0), "xmax": sphbc.Neumann(0.0)})
+    res = sphbc.solve(pb, 0.1, "bdf2", dt=2.5e-3)
+    inner = SLAB.x[:, 0] > 0.05
+    assert np.abs(np.interp(SLAB.x[:, 0], xc, ref) - res.T[-1])[inner].max() < 3e-3
+
+
+@pytest.mark.parametrize("conductivity", [1.0, lambda x, t, T: 1 + T])
+def test_steady_source_of_T_is_exact_for_a_quadratic(conductivity):
+    """T = x^2 between T(0) = 0 and T(1) = 1 solves div(k grad T) + Q(T) = 0 with Q = T - x^2 - 2 for k = 1 and
+    Q = -(2 + 6 T) for k = 1 + T; consistent + lsq2 are exact for quadratics, so the solve is exact to round-off."""
+    source = (lambda x, T: T - x[:, 0] ** 2 - 2) if conductivity == 1.0 else (lambda x, T: -(2 + 6 * T))
+    ps = SLAB.perturbed(0.2, seed=3)
+    pb = sphbc.HeatProblem(ps, conductivity=conductivity, source=source, initial=0.5, closure="lsq2",
+                           boundary={"xmin": sphbc.Dirichlet(0.0), "xmax": sphbc.Dirichlet(1.0)})
+    np.testing.assert_allclose(sphbc.solve_steady(pb).T[-1], ps.x[:, 0] ** 2, atol=1e-11)
+
+
+def test_stored_heat_is_the_enthalpy():
+    """Insulated slab, c = 1 + T, Q = 1 from T = 0: T + T^2 / 2 = t, and the stored heat equals the heat
+    released, 1 per unit volume at t = 1 (sum V rho c T gave 1.268); for c = 2 + sin T the stored heat of a
+    field is sum V int_0^T c, against scipy's quad."""
+    pb = sphbc.HeatProblem(SLAB, heat_capacity=lambda x, t, T: 1 + T, source=1.0, closure="lsq2",
+                           boundary={t: sphbc.Neumann(0.0) for t in SLAB.tag_names})
+    res = sphbc.solve(pb, 1.0, "bdf2", dt=1e-2, output_times=[0.5, 1.0])
+    np.testing.assert_allclose(res.T[-1], np.sqrt(3.0) - 1, rtol=1e-4)      # BDF2's time error at dt = 0.01
+    np.testing.assert_allclose(res.energy(), [0.5, 1.0], rtol=1e-4)
+    wavy = pb.replace(heat_capacity=lambda x, t, T: 2 + np.sin(T))
+    T = np.linspace(0.0, 3.0, SLAB.n)
+    stored = sum(V * quad(lambda s: 2 + np.sin(s), 0.0, Ti)[0] for V, Ti in zip(SLAB.volume, T))
+    assert wavy.heat_meter().energy(T, 0.0) == pytest.approx(stored, rel=1e-12)
+
+
+@pytest.mark.parametrize("dim", [1, 2])
+def test_steady_radiation_needs_no_initial_guess(dim):
+    """T = 1000 K at x = 0, radiation to 300 K at x = 0.1, no initial field given (T = 0): Newton starts there
+    (its derivatives never ask the condition below the temperatures it is linearised at) and reaches the
+    linear profile whose end solves k (1000 - T1) / L = eps sigma (T1^4 - 300^4)."""
+    ps = sphbc.geometry.line(0, 0.1, 0.005) if dim == 1 else sphbc.geometry.box([0, 0], [0.1, 0.05], 0.005)
+    bc = {t: sphbc.Neumann(0.0) for t in ps.tag_names}
+    bc.update({"xmin": sphbc.Dirichlet(1000.0), "xmax": sphbc.Radiation(0.8, T_env=300.0)})
+    steady = sphbc.solve_steady(sphbc.HeatProblem(ps, conductivity=20.0, closure="lsq2", boundary=bc))
+    T1 = brentq(lambda T: 20 * (1000 - T) / 0.1 - 0.8 * STEFAN_BOLTZMANN * (T**4 - 300**4), 300, 1000)
+    np.testing.assert_allclose(steady.T[-1], 1000 + (T1 - 1000) * ps.x[:, 0] / 0.1, rtol=1e-12)

@@ -91,6 +91,7 @@ def test_fourth_order_on_the_slab_and_the_square(eps):
     assert square[-1] < 5e-5                         # METHOD.md section 9 prototype: 4.54e-5 / 4.62e-5 at n = 20
 
 
+@pytest.mark.slow
 def test_fourth_order_on_the_cube_and_the_disc():
     cube = [robin_box_error(3, n) for n in (8, 12)]
     assert np.log(cube[0] / cube[1]) / np.log(1.5) > 3.6, cube
@@ -120,10 +121,23 @@ def test_order_selects_the_defaults_and_explicit_arguments_win():
     four = sphbc.HeatProblem(ps, boundary=bc, order=4)
     assert (four.laplacian.name, four.closure, four.hdx) == ("consistent4", "lsq4", 1.75)
     two = sphbc.HeatProblem(ps, boundary=bc)
-    assert (two.laplacian.name, two.closure, two.hdx) == ("consistent", "esmaili", 1.2)
+    assert (two.laplacian.name, two.closure, two.hdx) == ("consistent", "lsq2", 1.2)
     mixed = sphbc.HeatProblem(ps, boundary=bc, order=4, hdx=2.0, closure="lsq2")
     assert (mixed.laplacian.name, mixed.closure, mixed.hdx) == ("consistent4", "lsq2", 2.0)
     with pytest.raises(ValueError, match="order=3 is not available; use 2 or 4"):
         sphbc.HeatProblem(ps, boundary=bc, order=3)
     with pytest.raises(ValueError, match="consistent4 Laplacian: the degree-4 fit of particle .* increase hdx"):
         sphbc.HeatProblem(ps, boundary=bc, laplacian="consistent4", hdx=0.8).system()
+
+
+def test_the_defaults_of_order_2_are_second_order():
+    """The README's Robin slab (insulated at 0, Bi = 1 at 1, T = 1 at t = 0) with the defaults, exact in time:
+    the observed order is 2 (the paper's esmaili closure, the old default, gives 1)."""
+    errors = []
+    for n in (20, 40):
+        ps = sphbc.geometry.line(0.0, 1.0, 1.0 / n)
+        pb = sphbc.HeatProblem(ps, initial=1.0, boundary={"xmin": sphbc.Neumann(0.0),
+                                                          "xmax": sphbc.Robin(h=1.0, T_inf=0.0)})
+        T = sphbc.solve(pb, 0.1, "exponential").T[-1]
+        errors.append(np.abs(T - sphbc.analytic.slab_robin(ps.x[:, 0], 0.1, Bi=1.0)).max())
+    assert np.log2(errors[0] / errors[1]) > 1.8, errors

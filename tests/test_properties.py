@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 
 import sphbc
 from sphbc import operators
+from test_operators import REFERENCES
 
 STATS = Counter()
 LARGEST = {"heat_balance": 0.0}
@@ -136,6 +137,8 @@ def test_closures_exact_where_consistent(closure, dims, degree, data):
 
 @given(layouts(), st.sampled_from(["consistent", "brookshaw", "fatehi_manzari"]), st.integers(0, 2**16))
 def test_matrix_free_equals_assembled_and_threads_agree(layout, kind, seed):
+    """Both compiled paths (they share the row code) against the independent O(N^2) numpy sums of
+    test_operators.py, and 1 thread against 2."""
     STATS["matrix-free = assembled, 1 = 2 threads"] += 1
     ps, kernel, hdx = layout
     rng = np.random.default_rng(seed)
@@ -149,7 +152,9 @@ def test_matrix_free_equals_assembled_and_threads_agree(layout, kind, seed):
         assert "singular" in str(exc)
         return
     free = op.apply(one, T)
-    np.testing.assert_allclose(free, L @ T, rtol=0, atol=1e-12 * abs(L).max() * np.abs(T).max() * 40)
+    reference = REFERENCES[kind](ps.x, ps.volume, k, np.full(ps.n, hdx * ps.dx), kernel, T)
+    np.testing.assert_allclose(free, reference, rtol=0, atol=1e-10 * np.abs(reference).max())
+    np.testing.assert_allclose(L @ T, reference, rtol=0, atol=1e-10 * np.abs(reference).max())
     assert np.array_equal(free, op.apply(two, T))
     L2 = op.assemble(two)
     L.sort_indices(), L2.sort_indices()          # scipy may canonicalise L in place during the products above

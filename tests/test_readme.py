@@ -1,4 +1,9 @@
-"""The Python code in README.md runs as written (twice: a re-run notebook cell must work too)."""
+"""The Python code in README.md runs as written, and again (a re-run notebook cell must work too).
+
+The blocks run once per module (``readme``): a run of every block takes 10-20 s, and the tests below
+read its namespace. The default suite re-runs the blocks that register plug-ins (a second run finds their
+names taken); the slow suite re-runs every block.
+"""
 import pathlib
 import re
 
@@ -10,15 +15,23 @@ import sphbc
 
 README = pathlib.Path(__file__).resolve().parents[1] / "README.md"
 BLOCKS = re.findall(r"```python\n(.*?)```", README.read_text(), flags=re.S)
+PLUGIN_BLOCKS = [block for block in BLOCKS if "@sphbc.register" in block]
+pytestmark = pytest.mark.filterwarnings("ignore:kernel .lucy. has no C fast path")
 
 
-@pytest.mark.filterwarnings("ignore:kernel .lucy. has no C fast path")
-def test_readme_python_blocks_run():
-    assert len(BLOCKS) >= 2
-    for _ in range(2):
-        namespace = {}
-        for block in BLOCKS:
-            exec(compile(block, str(README), "exec"), namespace)
+def run(blocks, namespace):
+    for block in blocks:
+        exec(compile(block, str(README), "exec"), namespace)
+    return namespace
+
+
+@pytest.fixture(scope="module")
+def readme():
+    """The namespace of one run of every block, in order, as a reader runs them."""
+    return run(BLOCKS, {})
+
+
+def check(namespace):
     res = namespace["res"]
     assert res.T.shape == (2, namespace["ps"].n) and np.isfinite(res.T).all()
     bc = namespace["LinearisedRadiation"](h_r=2.0, T_env=300.0)
@@ -26,13 +39,20 @@ def test_readme_python_blocks_run():
     assert namespace["lucy_error"] < 3e-3                     # the kernel plug-in solves the Robin slab
 
 
+def test_readme_python_blocks_run(readme):
+    assert len(BLOCKS) >= 2 and len(PLUGIN_BLOCKS) >= 2
+    check(readme)
+    check(run(PLUGIN_BLOCKS, dict(readme)))                   # re-registering the plug-ins works
+
+
+@pytest.mark.slow
+def test_readme_python_blocks_run_twice(readme):
+    check(run(BLOCKS, {}))
+
+
 @pytest.mark.parametrize("dim", [1, 2, 3])
-@pytest.mark.filterwarnings("ignore:kernel .lucy. has no C fast path")
-def test_readme_kernel_plugin_is_normalised(dim):
+def test_readme_kernel_plugin_is_normalised(readme, dim):
     """Its sigma makes W integrate to 1 (quadrature over the support), and dw_dq is the derivative of w."""
-    namespace = {}
-    for block in BLOCKS:
-        exec(compile(block, str(README), "exec"), namespace)
     kernel = sphbc.get("kernel", "lucy", dim=dim)
     surface = {1: 2.0, 2: 2 * np.pi, 3: 4 * np.pi}[dim]
     total = integrate.quad(lambda r: surface * r ** (dim - 1) * kernel.W(r, 0.7), 0, 2 * 0.7)[0]

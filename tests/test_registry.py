@@ -23,7 +23,16 @@ def test_get_accepts_name_class_instance():
     k = sphbc.get("kernel", "cubic_spline", dim=2)
     assert k.name == "cubic_spline" and k.dim == 2
     assert isinstance(sphbc.get("kernel", type(k), dim=3), type(k))
-    assert sphbc.get("kernel", k) is k
+    assert sphbc.get("kernel", k) is k and sphbc.get("kernel", k, dim=2) is k
+
+
+def test_an_instance_made_for_another_dimension_is_refused():
+    kernel, solver = sphbc.get("kernel", "quintic_spline", dim=3), sphbc.get("linear_solver", "auto", dim=2)
+    with pytest.raises(ValueError, match=r"kernel QuinticSpline\(dim=3\) was made for 3D, but the particles are 1D"):
+        sphbc.get("kernel", kernel, dim=1)
+    with pytest.raises(ValueError, match=r"linear_solver Auto\(dim=2\) was made for 2D, but the particles are 3D"):
+        sphbc.get("linear_solver", solver, dim=3)
+    assert sphbc.get("linear_solver", sphbc.get("linear_solver", "direct"), dim=3).dim is None   # no dim: any
 
 
 def test_unknown_name_lists_available():

@@ -51,6 +51,7 @@ def test_cli_keeps_the_last_good_state(tmp_path, capsys):
     sphbc.register("boundary_condition", replace=True)(HeatGeneratingWall)
     case = tmp_path / "bad.toml"
     case.write_text('name = "bad"\ninitial = 1.0\n[geometry]\ntype = "line"\nx0 = 0.0\nx1 = 1.0\ndx = 0.05\n'
+                    '[material]\nconductivity = 1.0\ndensity = 1.0\nheat_capacity = 1.0\n'
                     '[boundary.xmin]\ntype = "neumann"\nq = 0.0\n[boundary.xmax]\ntype = "heat_generating_wall"\n'
                     '[numerics]\nintegrator = "backward_euler"\ndt = 0.01\n[time]\nt_end = 1.0\n')
     assert cli.main(["run", str(case), "-o", str(tmp_path), "-q"]) == 2
@@ -63,8 +64,9 @@ def test_cli_keeps_the_last_good_state(tmp_path, capsys):
 
 def test_same_case_twice_and_with_one_or_two_threads_is_bit_identical(tmp_path):
     case = tmp_path / "plate.toml"
-    text = cli.default_case_text().replace("dx = 0.025", "dx = 0.02").replace('closure = "lsq2"',
-                                                                                'closure = "esmaili"')
+    # 2 threads split every row loop; 400 particles and 20 steps show a difference as well as 2600 and 200 do
+    text = (cli.default_case_text().replace("dx = 0.025", "dx = 0.05").replace("t_end = 0.1", "t_end = 0.01")
+            .replace('closure = "lsq2"', 'closure = "esmaili"'))
     case.write_text(text.replace("[geometry]", "[geometry]\nperturb = 0.2\nseed = 3", 1))
     fields = []
     for k, threads in enumerate(("1", "2", "2")):

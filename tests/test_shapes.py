@@ -68,10 +68,10 @@ def test_areas_within_one_percent(name, ps, area):
 def test_volumes_within_two_percent(tmp_path):
     sphere = trimesh.creation.icosphere(4)
     cases = [(G.from_mesh(HEAT_SINK, 0.001), 9.28e-6),
-             (G.from_mesh(stl(sphere, tmp_path, "sphere"), 2 / 40), sphere.volume),
-             ((G.Box([0, 0, 0], [1, 1, 1]) - G.Cylinder([0.5, 0.5, -1], [0.5, 0.5, 2], 0.2)).particles(0.025),
+             (G.from_mesh(stl(sphere, tmp_path, "sphere"), 2 / 20), sphere.volume),
+             ((G.Box([0, 0, 0], [1, 1, 1]) - G.Cylinder([0.5, 0.5, -1], [0.5, 0.5, 2], 0.2)).particles(0.05),
               1 - math.pi * 0.04),
-             ((G.Box([0, 0, 0], [1, 1, 1]) | G.Sphere([1, 0.5, 0.5], 0.3)).particles(0.025),
+             ((G.Box([0, 0, 0], [1, 1, 1]) | G.Sphere([1, 0.5, 0.5], 0.3)).particles(0.05),
               1 + 2 / 3 * math.pi * 0.027)]
     for ps, volume in cases:
         assert abs(ps.volume.sum() / volume - 1) < 0.02, ps

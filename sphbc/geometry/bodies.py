@@ -2,16 +2,25 @@
 import numpy as np
 from scipy.spatial import cKDTree
 
+from ..messages import plain
 from ..particles import ParticleSet
 
 
 def bodies(*sets, tolerance=0.1):
     """One particle set of the given sets (each of its own material); where boundary particles of two
-    materials coincide (within ``tolerance`` dx) on faces of opposite normals, those faces become an
-    interface ``"a|b"``: both particles stay, one for each side (at their mean position), with the face's
-    normal and area of their own side. Their other faces stay boundary faces with their tags. Boundary
-    particles of two sets nearer than dx / 2 that do not coincide are an error: the sets touch there but
-    their particles miss each other.
+    materials coincide (within ``tolerance`` dx) on faces of opposite normals, the part of those faces that
+    the two bodies share becomes an interface ``"a|b"``: both particles stay, one for each side (at their
+    mean position), with the face's normal of their own side. Boundary particles of two sets nearer than
+    dx / 2 that do not coincide are an error: the sets touch there but their particles miss each other.
+
+    Face areas: where both particles lie inside their faces, each side's face becomes the interface
+    whole. Where the contact ends (a particle on an edge of its body's face), each face row's piece is a
+    rectangle about the particle that reaches along each tangent to the sides where its face goes on
+    (:meth:`_Faces.shared`); a row's share of the interface is its extent on the sides both rows reach, and
+    the rest stays a boundary face of its tag. So the face areas of every tag, and of the interface on
+    each side, keep their sums: on lattices they are exact (e.g. a box on a longer box: the top of the
+    longer one outside the contact keeps its tag and its area). Bodies whose particles coincide but that
+    share no face (they touch along an edge or at a corner only) are refused.
 
     The sets must share a spacing (within 10 %); tags of different sets that are equal name one boundary.
     """
@@ -31,12 +40,11 @@ def bodies(*sets, tolerance=0.1):
     tag = np.concatenate([s.face_tag for s in sets]).astype(object)
     normal = np.concatenate([s.face_normal for s in sets])
     area = np.concatenate([s.face_area for s in sets])
+    faces = _Faces(x.copy(), particle, tag, normal, dx)
+    new_rows = []                  # (particle, tag, normal, area) of the interface parts of split rows
     pairs = [p + o for s, o in zip(sets, offsets) for p in s.interface_pairs]
     boundary = np.flatnonzero(np.concatenate([s.is_boundary for s in sets]))
     owner = np.searchsorted(offsets, boundary, side="right") - 1
-    rows_of = {}
-    for row, i in enumerate(particle.tolist()):
-        rows_of.setdefault(i, []).append(row)
     for a in range(len(sets)):
         mine, others = boundary[owner == a], boundary[owner > a]
         if not len(mine) or not len(others):
@@ -46,25 +54,111 @@ def bodies(*sets, tolerance=0.1):
         missed = (close > tolerance * dx) & np.isfinite(close)
         if missed.any():
             k = int(np.argmax(missed))
-            raise ValueError(f"the boundaries of two sets touch near {np.round(x[mine[k]], 12).tolist()} but their "
+            raise ValueError(f"the boundaries of two sets touch near {plain(np.round(x[mine[k]], 12))} but their "
                              f"particles do not coincide there; choose dx and the shapes so that the particles of the "
                              f"contact faces meet (a lattice spacing that divides the offsets between the shapes)")
         for i, near in zip(mine, tree.query_ball_point(x[mine], tolerance * dx)):
             for j in others[near]:
                 if material[i] == material[j]:
                     continue
-                opposite = [(f, g) for f in rows_of[i] for g in rows_of[int(j)] if normal[f] @ normal[g] < -0.99]
-                if not opposite:
-                    continue
                 name = ParticleSet.interface_name(material[i], material[j])
-                for f, g in opposite:
-                    tag[f] = tag[g] = name
+                shared = [((f, g), faces.shared(f, g)) for f in faces.rows_of[i] for g in faces.rows_of[int(j)]
+                          if normal[f] @ normal[g] < -0.99]
+                shared = [(rows, fractions) for rows, fractions in shared if min(fractions) > 1e-9]
+                if not shared:
+                    raise ValueError(f"particles of {material[i]!r} and {material[j]!r} coincide at "
+                                     f"{plain(np.round(x[i], 12))} but their bodies share no face there (they touch "
+                                     f"along an edge or at a corner only); move the bodies apart or let them share "
+                                     f"a face")
+                for rows, fractions in shared:
+                    for row, fraction in zip(rows, fractions):
+                        if fraction > 1 - 1e-9:
+                            tag[row] = name
+                        else:
+                            new_rows.append((particle[row], name, normal[row], fraction * area[row]))
+                            area[row] *= 1 - fraction
                 x[i] = x[j] = 0.5 * (x[i] + x[j])
                 pairs.append((int(i), int(j)))
+    if new_rows:
+        extra_particle, extra_tag, extra_normal, extra_area = zip(*new_rows)
+        particle = np.concatenate([particle, extra_particle])
+        tag = np.concatenate([tag, np.array(extra_tag, dtype=object)])
+        normal = np.concatenate([normal, np.array(extra_normal)])
+        area = np.concatenate([area, extra_area])
     volume = np.concatenate([s.volume for s in sets])
-    faces = _one_interface_face(particle, tag, normal, area)
+    table = _one_interface_face(particle, tag, normal, area)
     return ParticleSet(x, volume, np.isin(np.arange(len(x)), boundary), dx=dx, material=material,
-                       faces=faces, interface_pairs=np.array(pairs, int).reshape(-1, 2))
+                       faces=table, interface_pairs=np.array(pairs, int).reshape(-1, 2))
+
+
+class _Faces:
+    """The face rows of the joined sets, with what :meth:`shared` needs: each particle's rows, and the rows
+    of each tag near a point (positions as the sets gave them)."""
+
+    CONE = 0.7              # a neighbour within 45 degrees of a tangent direction: the piece reaches that way
+    REACH = 1.6             # neighbours searched within REACH dx
+
+    def __init__(self, x, particle, tag, normal, dx):
+        self.x, self.particle, self.tag, self.normal, self.dx = x, particle, tag.copy(), normal, dx
+        self.rows_of = {}
+        for row, i in enumerate(particle.tolist()):
+            self.rows_of.setdefault(i, []).append(row)
+        self.tree = cKDTree(x[particle])
+
+    def shared(self, f, g):
+        """(fraction of row f, fraction of row g) that the two rows (opposite normals, one point) share.
+
+        Both are 1 where both particles lie inside their faces (no other row). Otherwise each row's piece
+        is a rectangle about its particle along the tangents of f (in 3D along and across the edge of the
+        other row, :func:`_tangents`; :meth:`_piece`), reaching out on the sides where its face goes on; the
+        shared part of each is its extent on the sides both reach, per tangent.
+        """
+        others = [r for r in self.rows_of[self.particle[f]] + self.rows_of[self.particle[g]] if r not in (f, g)]
+        if not others:
+            return 1.0, 1.0
+        basis = _tangents(self.normal[f], self.normal[others[0]])
+        reach_f, reach_g = self._piece(f, basis), self._piece(g, basis)       # (d - 1, 2): -, + side
+        both = (reach_f > 0) & (reach_g > 0)
+        known = (reach_f.sum(axis=1) > 0) & (reach_g.sum(axis=1) > 0)   # else no neighbour that way: all of it
+        fractions = []
+        for reach in (reach_f, reach_g):
+            per_tangent = np.sum(reach * both, axis=1) / np.maximum(reach.sum(axis=1), 1e-300)
+            fractions.append(float(np.prod(np.where(known, per_tangent, 1.0))))
+        return tuple(fractions)
+
+    def _piece(self, f, basis):
+        """(d - 1, 2): how far the piece of face row f reaches along minus and plus each tangent of ``basis``:
+        half way to the nearest neighbour of its face (same tag, normal within 25 degrees) within 45 degrees
+        of that direction; 0 where there is none (the face ends at the particle: an edge of the body, or
+        a face too curved or too sparse there to tell, if no neighbour lies on either side)."""
+        i = self.particle[f]
+        near = np.asarray(self.tree.query_ball_point(self.x[i], self.REACH * self.dx), int)
+        near = near[(self.particle[near] != i) & (self.tag[near] == self.tag[f])
+                    & (self.normal[near] @ self.normal[f] > 0.9)]
+        u = (self.x[self.particle[near]] - self.x[i]) @ basis.T
+        length = np.linalg.norm(u, axis=1)
+        reach = np.zeros((len(basis), 2))
+        for k in range(len(basis)):
+            for s, side in enumerate((-1.0, 1.0)):
+                along = side * u[:, k]
+                ahead = along > self.CONE * length
+                reach[k, s] = 0.5 * along[ahead].min() if ahead.any() else 0.0
+        return reach
+
+
+def _tangents(n, edge_normal):
+    """(d - 1, d) orthonormal tangents of the unit normal n (none in 1D); in 3D the first along the edge
+    where the face of ``edge_normal`` meets it, the second across it."""
+    d = len(n)
+    if d == 1:
+        return np.zeros((0, 1))
+    if d == 2:
+        return np.array([[-n[1], n[0]]])
+    along = np.cross(n, edge_normal)
+    if np.linalg.norm(along) < 1e-6:            # two faces of one normal: any tangent
+        along = np.cross(n, np.eye(3)[np.argmin(np.abs(n))])
+    along /= np.linalg.norm(along)
+    return np.array([along, np.cross(n, along)])
 
 
 def _one_interface_face(particle, tag, normal, area):

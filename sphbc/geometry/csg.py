@@ -2,7 +2,9 @@
 
 The combination is computed on polygons (shapely, 2D) or closed triangle meshes (manifold through
 trimesh, 3D); its boundary is then matched to the exact curves and surfaces of the primitives, so
-boundary particles lie on them with analytic normals (a disc hole's normals are exactly radial).
+boundary particles lie on them with analytic normals (a disc hole's normals are exactly radial). Where
+edges of several parts coincide (2D), the edge takes the tag of a part it bounds from that part's inside,
+and among those of the part named last (:func:`~sphbc.geometry.polygon.edge_owners`).
 """
 import numpy as np
 from scipy.sparse import coo_matrix
@@ -15,6 +17,7 @@ from .fill import assemble, spacing
 from .mesh import checked_with_tags, edge_particles, load_mesh, patches, sample_surface, triangle_tags
 from .bodies import bodies
 from .polygon import Circle, Segment, particles_of_region, polygon_region
+from .units import check_count, metres_per
 
 ARC_SEGMENTS = 64           # polygon segments per quarter circle of discs (matched back to the circle)
 CYLINDER_SECTIONS = 256
@@ -62,10 +65,13 @@ class Shape:
     def particles(self, dx, relax=False, material=None):
         """ParticleSet of the shape with spacing close to dx (:mod:`sphbc.geometry.fill`); ``material``
         for the parts not marked with :meth:`of`."""
+        whole = self.region() if self.dim == 2 else self.mesh()
+        measure = whole.area if self.dim == 2 else abs(whole.volume)
+        check_count(measure, self.dim, spacing(dx), f"the shape of {('area', 'volume')[self.dim - 2]} {measure:.6g}")
         marked = self.materials()
         if marked:
             return self._bodies(marked, dx, relax, material or "body")
-        return self._particles(self.region() if self.dim == 2 else self.mesh(), dx, relax, material)
+        return self._particles(whole, dx, relax, material)
 
     def _bodies(self, marked, dx, relax, rest):
         """The particles of each material's part of the shape (the later part winning overlaps), joined.
@@ -272,8 +278,8 @@ class Box(_Primitive):
 
     def curves(self):
         (x0, y0), (x1, y1) = self.lower, self.upper
-        return [Segment([x0, y0], [x0, y1], self._face_tag(0, -1)), Segment([x1, y0], [x1, y1], self._face_tag(0, 1)),
-                Segment([x0, y0], [x1, y0], self._face_tag(1, -1)), Segment([x0, y1], [x1, y1], self._face_tag(1, 1))]
+        return [Segment([x0, y1], [x0, y0], self._face_tag(0, -1)), Segment([x1, y0], [x1, y1], self._face_tag(0, 1)),
+                Segment([x0, y0], [x1, y0], self._face_tag(1, -1)), Segment([x1, y1], [x0, y1], self._face_tag(1, 1))]
 
     def mesh(self):
         return trimesh.creation.box(bounds=[self.lower, self.upper])
@@ -299,7 +305,10 @@ class Disc(_Primitive):
 
 
 class Polygon(_Primitive):
-    """Polygon with holes (2D); ``tag`` a string for all edges, or per ring as in :func:`polygon`."""
+    """Polygon with holes (2D); ``tag`` a string for all edges, or as :func:`polygon`'s ``tags``: a list with
+    one entry per ring (outer first), each a string or a list of one string per edge (edge k joins vertex k
+    and k + 1 as given). Where its edges coincide with other parts', see
+    :func:`~sphbc.geometry.polygon.edge_owners`."""
 
     dim = 2
 
@@ -405,12 +414,13 @@ class Cylinder(_Primitive):
 
 
 class Mesh(_Primitive):
-    """Body of a closed triangle surface (path, trimesh or meshio mesh), tags as in :func:`from_mesh`."""
+    """Body of a closed triangle surface (path, trimesh or meshio mesh), tags as in :func:`from_mesh`;
+    ``unit`` the unit of length of its coordinates, scaled to metres as :func:`from_mesh` does."""
 
     dim = 3
 
-    def __init__(self, mesh, tag="surface", feature_angle=30.0):
-        tm, groups = load_mesh(mesh)
+    def __init__(self, mesh, tag="surface", feature_angle=30.0, unit="m"):
+        tm, groups = load_mesh(mesh, metres_per(unit))
         tags = (lambda c, n: np.full(len(c), tag, dtype=object)) if isinstance(tag, str) else tag
         self._mesh, raw = checked_with_tags(tm, triangle_tags(tm, groups, tags))
         self._owner, self._patches = patches(self._mesh, raw, feature_angle)

@@ -13,7 +13,7 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
-from ..messages import plain
+from ..messages import plain, rounded_down
 from ..particles import ParticleSet
 from .relax import relax_interior
 
@@ -131,7 +131,25 @@ def check_spacing(boundary, dx):
         i, j = pairs[np.argmin(gap)]
         raise ValueError(f"dx={plain(dx)} is larger than the thinnest feature near {plain(np.round(boundary.x[i], 12))}: "
                          f"boundary particles of {_tags_of(boundary, i)} and {_tags_of(boundary, j)} come within "
-                         f"{plain(gap.min())} of each other there; use dx <= {plain(2 * gap.min())}")
+                         f"{plain(gap.min())} of each other there; use dx <= "
+                         f"{largest_dx(gap.min(), boundary.x.shape[1])}")
+
+
+def largest_dx(thickness, d):
+    """A dx that leaves interior particles in a part ``thickness`` thick, rounded down: they keep MARGIN dx from
+    both walls, and a lattice of spacing dx has a site in every slab at least sqrt(d) dx wide, so
+    dx <= thickness / (2 MARGIN + sqrt(d)) does."""
+    return plain(rounded_down(thickness / (2 * MARGIN + np.sqrt(d))))
+
+
+def thickness(boundary):
+    """About how thick the shape is where it is thickest: the largest distance from a boundary face to the nearest
+    face (of its 24 nearest) that looks the other way (normals more than 120 degrees apart); 0 if none does."""
+    p, n = boundary.x[boundary.face_particle], boundary.face_normal
+    dist, near = cKDTree(p).query(p, k=min(24, len(p)))
+    facing = np.einsum("fd,fkd->fk", n, n[near]) < -0.5
+    across = np.where(facing, dist, np.inf).min(axis=1)
+    return float(across[np.isfinite(across)].max(initial=0.0))
 
 
 def _tags_of(boundary, i):
@@ -181,8 +199,10 @@ def assemble(boundary, dx, lower, upper, contains=None, relax=False, material=No
     keep = inside & (dist >= MARGIN * dx * (1 - 1e-9))      # a site exactly MARGIN dx away stays, at any scale
     interior = sites[keep]
     if not len(interior):
+        width = thickness(boundary)
         raise ValueError(f"dx={plain(dx)} leaves no interior particle: the shape is thinner than about dx "
-                         f"everywhere; use a smaller dx")
+                         f"everywhere" + (f" (at most about {plain(rounded_down(width, 3))} thick); use dx <= "
+                                          f"{largest_dx(width, d)}" if width > 0 else "; use a smaller dx"))
     measured = np.isfinite(dist) | (inside if relax else False)
     sub = inside_subcells(boundary, sites[measured], dx, contains, inside[measured], dist[measured])
     if relax:

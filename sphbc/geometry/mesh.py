@@ -19,6 +19,7 @@ from ..messages import plain
 from .extras import meshio, shapely, trimesh
 from .fill import MARGIN, Collector, assemble, equal_segments, spacing
 from .polygon import Segment, particles_of_region
+from .units import check_count, metres_per
 
 SAMPLES_PER_DX = 4          # dense surface samples per dx and direction
 POISSON_RADIUS = 0.85       # minimum spacing of curved-patch particles, in dx (mean spacing about dx)
@@ -328,13 +329,17 @@ def read_mesh(mesh):
         raise ValueError(f"cannot read the mesh {path.name}: {exc}") from None
 
 
-def load_mesh(mesh):
-    """(trimesh.Trimesh, physical-group name per triangle or None) of a path, trimesh or meshio mesh."""
+def load_mesh(mesh, scale=1.0):
+    """(trimesh.Trimesh, physical-group name per triangle or None) of a path, trimesh or meshio mesh, its
+    coordinates multiplied by ``scale`` (a copy; a mesh given is not changed)."""
     mesh, groups = read_mesh(mesh), None
     if not isinstance(mesh, trimesh.Trimesh):
         mesh, groups = _from_meshio(mesh)
     if not len(mesh.faces):
         raise ValueError("the mesh has no triangles")
+    if scale != 1.0:
+        mesh = mesh.copy()
+        mesh.apply_scale(scale)
     return mesh, groups
 
 
@@ -402,9 +407,11 @@ def checked(mesh):
     mesh.merge_vertices()
     mesh.update_faces(mesh.nondegenerate_faces())
     if not mesh.is_watertight:
-        open_edges = int(np.sum(np.bincount(mesh.edges_unique_inverse) == 1))
-        raise ValueError(f"the mesh is not closed (watertight): {open_edges} edges belong to one triangle only; "
-                         f"close the surface (e.g. trimesh's fill_holes or your CAD tool) before meshing")
+        single = np.flatnonzero(np.bincount(mesh.edges_unique_inverse) == 1)
+        where = f" (one at {plain(np.round(mesh.vertices[mesh.edges_unique[single[0]]].mean(axis=0), 12))})" \
+            if len(single) else ""
+        raise ValueError(f"the mesh is not closed (watertight): {len(single)} edges belong to one triangle "
+                         f"only{where}; close the surface (e.g. trimesh's fill_holes or your CAD tool) before meshing")
     if not mesh.is_winding_consistent:
         raise ValueError("the mesh has inconsistent orientation (neighbouring triangles wind opposite ways); "
                          "fix the winding (e.g. trimesh.repair.fix_winding) before meshing")
@@ -423,30 +430,46 @@ def patches(mesh, tags, feature_angle):
     return owner, [MeshPatch(tags[t]) for t in first]
 
 
-def from_mesh(mesh, dx, tags=None, feature_angle=30.0, material=None, relax=False):
+def from_mesh(mesh, dx, tags=None, feature_angle=30.0, material=None, relax=False, unit="m"):
     """Particles of the body bounded by a closed triangle surface (3D) or closed line loops (2D .msh).
+
+    sphbc works in SI units, lengths in metres: the mesh's coordinates are scaled from ``unit`` to
+    metres when it is read, and dx, the centroids the ``tags`` callable gets and the particles are in
+    metres. A set of more than :data:`~sphbc.geometry.units.MAX_PARTICLES` particles is refused before
+    it is made (a CAD file in mm read as metres would be one).
 
     Parameters
     ----------
     mesh : path (.stl, .obj, .ply, .msh), trimesh.Trimesh or meshio.Mesh
     dx : float
+        Spacing in metres.
     tags : None, mapping or callable
         None gives "surface"; a mapping of Gmsh physical-group name to tag; or a callable of (face
         centroids, face normals) returning one tag per triangle.
     feature_angle : float
         Degrees; an edge where the normals of its triangles differ by more is sharp.
+    unit : str
+        Unit of length of the mesh's coordinates: "m" (default), "dm", "cm", "mm", "um", "in" or "ft"
+        (:func:`~sphbc.geometry.units.metres_per`); e.g. ``unit="mm"`` for most CAD exports.
+
+    Examples
+    --------
+    >>> ps = from_mesh("bracket.stl", dx=1e-3, unit="mm")   # doctest: +SKIP
     """
     dx = spacing(dx)
+    scale = metres_per(unit)
     if not (0 < feature_angle < 180):
         raise ValueError(f"feature_angle={plain(feature_angle)} must lie between 0 and 180 degrees")
     mesh = read_mesh(mesh)
     line_mesh = _line_mesh(mesh)
     if line_mesh is not None:
-        region, curves = _line_region(*line_mesh, tags)
+        points, lines, groups = line_mesh
+        region, curves = _line_region(points * scale, lines, groups, tags)
         return particles_of_region(region, curves, dx, relax=relax, material=material)
-    tm, groups = load_mesh(mesh)
+    tm, groups = load_mesh(mesh, scale)
     raw_tags = triangle_tags(tm, groups, tags)
     tm, raw_tags = checked_with_tags(tm, raw_tags)
+    check_count(tm.volume, 3, dx, f"the body of volume {tm.volume:.6g} m^3 (unit={unit!r})")
     owner, surfaces = patches(tm, raw_tags, feature_angle)
     boundary = sample_surface(tm, owner, surfaces, dx, tm.bounds[0], feature_angle)
     return assemble(boundary, dx, tm.bounds[0], tm.bounds[1], relax=relax, material=material)

@@ -108,10 +108,15 @@ def from_points(x, dx=None, volumes=None, tags=None, material=None):
     if n < 2 * 3**d:
         raise ValueError(f"x has {n} particles; a cloud needs at least {2 * 3**d} to tell its boundary")
     tree = cKDTree(x)
+    nearest, which = tree.query(x, 2)
+    if nearest[:, 1].min() <= 0:
+        k = int(np.argmin(nearest[:, 1]))
+        raise ValueError(f"particles {k} and {int(which[k, 1])} of x coincide at {plain(np.round(x[k], 12))}; "
+                         f"remove the duplicates")
     if dx is None:
-        dx = float(np.median(tree.query(x, 2)[0][:, 1]))
+        dx = float(np.median(nearest[:, 1]))
     if not (np.isfinite(dx) and dx > 0):
-        raise ValueError(f"dx={plain(dx)} must be a positive finite spacing (coincident particles?)")
+        raise ValueError(f"dx={plain(dx)} must be a positive finite spacing")
     kernel = WendlandC2(dim=d)
     h = SUPPORT * dx / kernel.radius_scale
     pairs = tree.query_pairs(max(SUPPORT, HULL_RADIUS) * dx, output_type="ndarray")

@@ -12,6 +12,7 @@ import numpy as np
 from ..messages import plain
 from .extras import shapely
 from .fill import Collector, along, assemble, equal_segments, spacing
+from .units import check_count
 
 SAMPLES_PER_DX = 8          # dense boundary samples per dx (distance and side of lattice sites)
 
@@ -87,6 +88,8 @@ def polygon_region(outer, holes=(), tags=None):
             raise ValueError(f"{name} is not a simple ring ({shapely.is_valid_reason(shape)}); "
                              f"give its vertices in order around the boundary without crossing edges")
         rings.append(shape)
+        if shape.exterior.is_ccw != (name == "outer"):    # normals out of the region: outer ring counter-clockwise
+            segments = [Segment(c.b, c.a, c.tag) for c in segments]
         curves += segments
     for k, hole in enumerate(rings[1:]):
         if not rings[0].contains(hole):
@@ -105,10 +108,26 @@ def _walk(coords, start, stop, closed):
     return coords[(start + np.arange(count + 1)) % m]
 
 
+def edge_owners(curves, midpoints, outward, tolerance):
+    """The curve each edge of a region's ring lies on (its midpoint, outward normal): the nearest one.
+
+    Where curves of several parts lie within ``tolerance`` of the nearest (their edges coincide), the rule
+    is, first, a curve whose normal points out of the region (the edge bounds that part from its inside,
+    e.g. A's edge in A - B where an edge of B coincides with it) and then the curve named last in
+    ``curves`` (the part named last in the expression, as for materials). Curves' normals point out of
+    their parts (:func:`polygon_region` orients the rings so).
+    """
+    distance = np.array([c.distance(midpoints) for c in curves])
+    with np.errstate(invalid="ignore", divide="ignore"):             # a midpoint at a circle's centre
+        facing = np.array([np.einsum("nd,nd->n", c.normal(midpoints), outward) > 0 for c in curves])
+    rank = 2.0 * facing + np.arange(len(curves))[:, None] / len(curves)
+    return np.argmax(np.where(distance <= distance.min(axis=0) + tolerance, rank, -1.0), axis=0)
+
+
 def sample_region(region, curves, dx):
     """Boundary particles and dense samples of a shapely (multi)polygon whose edges lie on ``curves``."""
     out, samples, sample_normal, pieces = Collector(), [], [], []
-
+    tolerance = 1e-9 * max(np.ptp(np.reshape(region.bounds, (2, 2)), axis=0))
     for poly in shapely.get_parts(region):
         poly = shapely.geometry.polygon.orient(poly, 1.0)        # exterior counter-clockwise, holes clockwise
         for ring in [poly.exterior, *poly.interiors]:
@@ -116,9 +135,9 @@ def sample_region(region, curves, dx):
             coords = np.roll(coords, -np.lexsort(coords.T[::-1])[0], axis=0)   # a ring starts where it starts in
             #                                                  any region that shares it (materials meet there)
             nxt = np.roll(coords, -1, axis=0)
-            owner = np.argmin([c.distance((coords + nxt) / 2) for c in curves], axis=0)
             t = (nxt - coords) / np.linalg.norm(nxt - coords, axis=1, keepdims=True)
             outward = np.stack([t[:, 1], -t[:, 0]], axis=1)
+            owner = edge_owners(curves, (coords + nxt) / 2, outward, tolerance)
             corners = np.flatnonzero(owner != np.roll(owner, 1))
             closed = not len(corners)
             starts = [0] if closed else corners
@@ -160,6 +179,7 @@ def particles_of_region(region, curves, dx, relax=False, material=None):
     dx = spacing(dx)
     if region.is_empty or region.area <= 0:
         raise ValueError("the shape is empty; check the parts and the operations combining them")
+    check_count(region.area, 2, dx, f"the shape of area {region.area:.6g}")
     boundary = sample_region(region, curves, dx)
     lower, upper = np.array(region.bounds[:2]), np.array(region.bounds[2:])
     shapely.prepare(region)

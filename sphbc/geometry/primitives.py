@@ -9,6 +9,7 @@ import numpy as np
 
 from ..messages import plain
 from ..particles import ParticleSet
+from .units import check_count
 
 _AXES = "xyz"
 
@@ -40,6 +41,7 @@ def box(lower, upper, dx, material=None):
     if lower.shape != upper.shape or lower.size not in (1, 2, 3):
         raise ValueError(f"lower and upper must be sequences of equal length 1..3; got {lower} and {upper}")
     counts = [_count(u - lo, dx, f"upper[{a}] - lower[{a}]") for a, (lo, u) in enumerate(zip(lower, upper))]
+    check_count(np.prod(upper - lower), len(counts), dx, f"the box from {plain(lower)} to {plain(upper)}")
     axes = [np.linspace(lo, u, n + 1) for lo, u, n in zip(lower, upper, counts)]
     index = np.stack([g.ravel() for g in np.meshgrid(*[np.arange(n + 1) for n in counts], indexing="ij")], axis=1)
     x = np.stack([axes[a][index[:, a]] for a in range(len(counts))], axis=1)
@@ -102,6 +104,8 @@ def _disc_rings(center, r_in, r_out, dx, inner_boundary):
     if center.shape != (2,):
         raise ValueError(f"center must be a point in 2D; got {center}")
     m = _count(r_out - r_in, dx, "the radial extent")
+    check_count(math.pi * (r_out**2 - r_in**2), 2, dx,
+                f"the {'annulus' if inner_boundary else 'disc'} of radius {plain(r_out)}")
     dr = (r_out - r_in) / m
     radii = r_out - dr * np.arange(m + (1 if inner_boundary else 0))
     widths = [(dr / 2, 0.0)] + [(dr / 2, dr / 2)] * (len(radii) - 1)
@@ -150,6 +154,7 @@ def ball(center, radius, dx, material=None):
     if center.shape != (3,):
         raise ValueError(f"center must be a point in 3D; got {center}")
     m = _count(radius, dx, "radius")
+    check_count(4 / 3 * math.pi * radius**3, 3, dx, f"the ball of radius {plain(radius)}")
     dr = radius / m
     radii = radius - dr * np.arange(m)
     widths = [(dr / 2, 0.0)] + [(dr / 2, dr / 2)] * (m - 1)
