@@ -1,10 +1,11 @@
-"""Large implicit runs: the Robin box (lsq2, consistent, default linear solver), 10 steps (dt = 0.005).
+"""Large implicit runs: the Robin box (lsq2, consistent, default linear solver), 10 steps (dt = 0.005), or with
+``--steady`` its steady state with a unit source (solve_steady).
 
 Each size runs in a fresh process, which reports the seconds of each stage (particles, discrete system, the
 10 steps) and its peak resident memory. The smallest size of each dimension is the baseline of the cost
 exponent: total time ~ N^p between it and each larger size, measured in the same run.
 
-Run: python benchmarks/bench_scale.py [--sizes 3:47,100 2:1001,3163] [--integrator bdf2] [--dt 0.005]
+Run: python benchmarks/bench_scale.py [--sizes 3:47,100 2:1001,3163] [--integrator bdf2] [--dt 0.005] [--steady]
 """
 import argparse
 import json
@@ -17,21 +18,21 @@ import time
 DEFAULT = "3:47,100"
 
 
-def child(dim, n, integrator, dt):
+def child(dim, n, integrator, dt, steady):
     """One run in this process; prints a JSON line."""
     import sphbc
     start = time.perf_counter()
     ps = sphbc.geometry.box([0.0] * dim, [1.0] * dim, 1.0 / (n - 1))
     made = time.perf_counter()
-    problem = sphbc.HeatProblem(ps, initial=1.0, closure="lsq2",
+    problem = sphbc.HeatProblem(ps, initial=0.0 if steady else 1.0, closure="lsq2", source=1.0 if steady else None,
                                 boundary={t: sphbc.Robin(h=2.0, T_inf=0.0) for t in ps.tag_names})
     problem.system()
     built = time.perf_counter()
-    res = sphbc.solve(problem, 10 * dt, integrator=integrator, dt=dt)
+    res = sphbc.solve_steady(problem) if steady else sphbc.solve(problem, 10 * dt, integrator=integrator, dt=dt)
     done = time.perf_counter()
     print(json.dumps(dict(N=ps.n, particles=made - start, system=built - made, steps=done - built,
                           total=done - start, peak_gb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6,
-                          steps_taken=res.stats["steps"], T_min=float(res.T[-1].min()))))
+                          steps_taken=res.stats.get("steps", 0), T_min=float(res.T[-1].min()))))
 
 
 def main():
@@ -40,20 +41,22 @@ def main():
                         help="dim:n,n,... (n particles a side), e.g. 3:47,100 2:1000,3163")
     parser.add_argument("--integrator", default="bdf2", help="an implicit integrator (default bdf2)")
     parser.add_argument("--dt", type=float, default=0.005, help="the step (default 0.005)")
+    parser.add_argument("--steady", action="store_true", help="the steady state with a unit source instead")
     parser.add_argument("--child", nargs=2, type=int, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
-        child(*args.child, args.integrator, args.dt)
+        child(*args.child, args.integrator, args.dt, args.steady)
         return
-    print(f"10 {args.integrator} steps of dt = {args.dt:g}")
-    print(f"{'dim':>3} {'N':>9} {'particles s':>11} {'system s':>9} {'10 steps s':>10} {'total s':>8} "
+    print("steady state, unit source" if args.steady else f"10 {args.integrator} steps of dt = {args.dt:g}")
+    solve = "solve s" if args.steady else "10 steps s"
+    print(f"{'dim':>3} {'N':>9} {'particles s':>11} {'system s':>9} {solve:>10} {'total s':>8} "
           f"{'peak GB':>8} {'B/particle':>10} {'exponent':>8}")
     for spec in args.sizes:
         dim, sides = spec.split(":")
         base = None
         for n in map(int, sides.split(",")):
             out = subprocess.run([sys.executable, __file__, "--child", dim, str(n), "--integrator", args.integrator,
-                                  "--dt", str(args.dt)], capture_output=True, text=True)
+                                  "--dt", str(args.dt)] + ["--steady"] * args.steady, capture_output=True, text=True)
             if out.returncode:
                 sys.exit(f"the run of dim {dim}, n {n} failed:\n{out.stderr}")
             r = json.loads(out.stdout.strip().splitlines()[-1])

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .callables import Function, varies_in_time
+from .frozen import Immutable
 from .messages import plain
 from .neighbours import query_neighbours, within_group
 from .polynomials import exponents, monomials
@@ -58,31 +59,6 @@ def _check_data(value, name, minimum=None):
     arr = arr.astype(float)
     arr.flags.writeable = False
     return arr
-
-
-class Frozen(abc.ABCMeta):
-    """Makes the instances of its classes immutable once made: a condition changed after a problem used it
-    would leave the problem's discrete system stale."""
-
-    def __call__(cls, *args, **kwargs):
-        obj = super().__call__(*args, **kwargs)
-        object.__setattr__(obj, "_frozen", True)
-        return obj
-
-
-class Immutable(metaclass=Frozen):
-    """Base of objects that cannot change after they are made (:class:`Frozen`)."""
-
-    def __setattr__(self, key, value):
-        if getattr(self, "_frozen", False):
-            raise AttributeError(f"{type(self).__name__} is immutable: make a new one (e.g. "
-                                 f"sphbc.Robin(h=10.0, T_inf=0.0)) and a problem with it, "
-                                 f"problem.replace(boundary={{...}})")
-        object.__setattr__(self, key, value)
-
-    def data(self):
-        """{name: value} of what was given (for repr and checks)."""
-        return {k: v for k, v in vars(self).items() if k != "_frozen"}
 
 
 class BoundaryCondition(Immutable):

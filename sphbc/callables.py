@@ -8,6 +8,8 @@ parameter must have a default. A compiled case-file expression says which names 
 """
 import inspect
 
+from .frozen import Immutable
+
 VARIABLES = ("x", "t", "T")
 MEANING = {"x": "positions", "t": "time", "T": "temperature"}
 
@@ -29,7 +31,10 @@ def _variables(fn, name, allowed):
             if p.kind in (p.VAR_POSITIONAL, p.VAR_KEYWORD):
                 raise ValueError(f"{name}: cannot tell from *{p.name} which of {_names(allowed)} {fn!r} takes; "
                                  f"name its parameters {_names(allowed)}")
-            if p.name in VARIABLES and p.kind != p.POSITIONAL_ONLY:
+            if p.name in VARIABLES and p.kind == p.POSITIONAL_ONLY:
+                raise ValueError(f"{name}: {fn!r} takes {p.name!r} by position only and is called by name; wrap it, "
+                                 f"e.g. lambda {p.name}: f({p.name})")
+            if p.name in VARIABLES:
                 used.add(p.name)
             elif p.default is p.empty:
                 raise ValueError(f"{name}: parameter {p.name!r} of {fn!r} is not one of {_names(allowed)}; a function "
@@ -46,7 +51,7 @@ def _names(allowed):
     return ", ".join(allowed[:-1]) + (" and " if len(allowed) > 1 else "") + allowed[-1]
 
 
-class Function:
+class Function(Immutable):
     """A user function of some of x, t and T (the module's rule), called by name.
 
     Parameters

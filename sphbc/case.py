@@ -19,8 +19,6 @@ import numpy as np
 from . import expressions, geometry
 from .boundary import ContactResistance
 from .geometry import mesh as meshes
-from .geometry.extras import shapely
-from .geometry.units import MAX_PARTICLES, metres_per
 from .particles import ParticleSet
 from .registry import available, get
 from .problem import HeatProblem
@@ -105,7 +103,7 @@ GEOMETRY_OPTIONS = {"polygon": ("holes", "tags", "relax"),
 # parts of a csg geometry: the shape class, its required and optional keys
 PARTS = {"box": ("Box", ("lower", "upper"), ("tag",)), "disc": ("Disc", ("center", "radius"), ("tag",)),
          "polygon": ("Polygon", ("outer",), ("holes", "tag")), "sphere": ("Sphere", ("center", "radius"), ("tag",)),
-         "cylinder": ("Cylinder", ("p0", "p1", "radius"), ("tag",)), "mesh": ("Mesh", ("path",), ("tag",))}
+         "cylinder": ("Cylinder", ("p0", "p1", "radius"), ("tag",)), "mesh": ("Mesh", ("path",), ("tag", "unit"))}
 
 
 def _ring(value, key):
@@ -183,6 +181,8 @@ def _part(name, table, base):
             args[key] = value
         elif key == "path":
             args["mesh"] = str(base / value)
+        elif key == "unit":
+            args[key] = str(value)
         else:
             args[key] = _vector(value, k)
     shape = getattr(geometry, cls)(**args)
@@ -218,16 +218,6 @@ def _csg(expression_text, parts, base):
         raise CaseError(f"geometry.expression may use part names, |, &, - and parentheses only; got {expression_text!r}")
 
     return build(tree)
-
-
-def _measure(kind, table, source):
-    """(area or volume, dimension) a polygon, mesh or csg generator fills, for the particle estimate."""
-    if kind == "polygon":
-        return shapely.Polygon(_ring(table["outer"], "geometry.outer")).area, 2
-    if kind == "mesh":
-        measure, dim = meshes.measure(source)
-        return measure * _unit(table) ** dim, dim
-    return (source.region().area, 2) if source.dim == 2 else (abs(source.mesh().volume), 3)
 
 
 def _source(kind, table, base):
@@ -298,34 +288,6 @@ def load_cloud(path, dx=None):
     else:
         raise CaseError(f"geometry.path: use a .npz or .csv point file; got {path.name}")
     return geometry.from_points(x, dx=dx, volumes=volume)
-
-
-def _unit(table):
-    """Metres per unit of length of a mesh file's coordinates ([geometry] unit, default "m")."""
-    try:
-        return metres_per(table.get("unit", "m"))
-    except ValueError as exc:
-        raise CaseError(f"geometry.{exc}") from None
-
-
-def _particle_estimate(kind, table, source):
-    """Particles a generator would make, from the extents and dx (0 for particle files)."""
-    if kind in ("file", "points"):
-        return 0.0
-    dx = _number(table["dx"], "geometry.dx", positive=True)
-    if kind in ("polygon", "mesh", "csg"):
-        measure, dim = _measure(kind, table, source)
-        return measure / dx**dim
-    if kind == "line":
-        return abs(_number(table["x1"], "geometry.x1") - _number(table["x0"], "geometry.x0")) / dx
-    if kind == "box":
-        lengths = np.abs(np.subtract(_vector(table["upper"], "geometry.upper"), _vector(table["lower"], "geometry.lower")))
-        return float(np.prod(lengths / dx + 1))
-    if kind == "annulus":
-        return np.pi * (_number(table["r_outer"], "geometry.r_outer") ** 2
-                        - _number(table["r_inner"], "geometry.r_inner") ** 2) / dx**2
-    r = _number(table["radius"], "geometry.radius") / dx
-    return np.pi * r**2 if kind == "disc" else 4 / 3 * np.pi * r**3
 
 
 def _generate(kind, table, base, source):
@@ -399,13 +361,7 @@ def build_particles(table, base=pathlib.Path(".")):
         if key not in table:
             raise CaseError(f"[geometry] of type {kind!r} needs the key {key!r}")
     try:
-        source = _source(kind, table, base)
-        estimate = _particle_estimate(kind, table, source)
-        if estimate > MAX_PARTICLES:
-            raise CaseError(f"[geometry] would make about {estimate:.3g} particles; more than {MAX_PARTICLES:.0e} "
-                            f"will not fit this machine: use a larger dx (in metres: sphbc works in SI"
-                            + ("; a mesh drawn in mm needs unit = \"mm\" in [geometry])" if kind == "mesh" else ")"))
-        ps = _generate(kind, table, base, source)
+        ps = _generate(kind, table, base, _source(kind, table, base))    # the builders refuse too many particles
     except CaseError:
         raise
     except ValueError as exc:

@@ -20,7 +20,7 @@ from .integrators import System, leading_eigenvalues
 from .linear_solvers import MPI_EXTRA, MissingExtra, Petsc, petsc
 from .neighbours import query_neighbours
 from .registry import get
-from .system import LinearSystem
+from .system import LinearSystem, closure_support
 
 LAUNCHER_SIZE = ("OMPI_COMM_WORLD_SIZE", "PMI_SIZE")     # Open MPI, MPICH (hydra)
 LAUNCHER_RANK = ("OMPI_COMM_WORLD_RANK", "PMI_RANK")
@@ -176,10 +176,12 @@ class DistributedSystem(System):
             raise ValueError(f"the subdomain of rank {int(np.argmin(counts))} has no interior particles ({ps.n} "
                              f"particles, {len(ps.interior)} interior, on {size} ranks): run on fewer ranks")
         self.n_ranks = size
-        local = halo(ps, np.flatnonzero(owner == rank), *reach(problem))
+        support = comm.bcast(collective(comm, lambda: closure_support(problem) if rank == 0 else None), root=0)
+        radius, widest = reach(problem)
+        local = halo(ps, np.flatnonzero(owner == rank), radius, widest * float(support.max()))
         self.halo_fraction = 1.0 - np.count_nonzero(owner[local] == rank) / len(local)
         rows = np.flatnonzero((owner[local] == rank) & ~ps.is_boundary[local])
-        self.inner = collective(comm, lambda: LinearSystem(problem.restricted(local), rows))
+        self.inner = collective(comm, lambda: LinearSystem(problem.restricted(local), rows, support[local]))
         unknown = np.full(ps.n, -1)
         unknown[ps.interior[np.argsort(owner[ps.interior], kind="stable")]] = np.arange(len(ps.interior))
         self.column_particles = local[self.inner.interior]    # each local unknown's particle

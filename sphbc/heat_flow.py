@@ -9,9 +9,11 @@ r"""Heat flux, the heat that leaves through each boundary tag, and the stored he
   :math:`h (T - T_\infty)`, radiation), and from the consistent flux :math:`-k\nabla T_b\cdot n_f` on
   Dirichlet faces; W in 3D, W/m in 2D (per unit depth), W/m^2 in 1D; across an interface "a|b" the
   heat from a to b, from the consistent flux of the a side (gradients use one material's particles);
-* stored heat, the enthalpy relative to T = 0 in the units of T,
-  :math:`E = \sum_i V_i \int_0^{T_i} \rho c(\tau)\, d\tau` (:math:`\sum_i V_i \rho_i c_i T_i` where
-  :math:`\rho c` does not depend on T), and heat released by the source :math:`\sum_i V_i Q_i`.
+* stored heat :math:`E = \sum_i V_i \rho_i c_i T_i`; where :math:`\rho c` depends on T, its value at the
+  initial temperatures :math:`T^0` plus the enthalpy gained since,
+  :math:`E = \sum_i V_i (\rho c(T^0_i)\, T^0_i + \int_{T^0_i}^{T_i} \rho c(\tau)\, d\tau)` (the same
+  formula for a constant :math:`\rho c`, and :math:`\rho c` is asked only between temperatures the run
+  reaches), and heat released by the source :math:`\sum_i V_i Q_i`.
 """
 import numpy as np
 
@@ -79,15 +81,18 @@ class HeatMeter:
         return rates if interfaces else {tag: rates[tag] for tag in self.tags}
 
     def energy(self, T, t):
-        r"""Stored heat :math:`\sum_i V_i \int_0^{T_i} \rho c(\tau)\, d\tau` of the field T (N,) at time t: the
-        enthalpy relative to T = 0, by Gauss-Legendre quadrature in :math:`\tau` where :math:`\rho c` depends on
-        T (exact for polynomials of degree < 2 * ENTHALPY_NODES)."""
+        r"""Stored heat of the field T (N,) at time t, :math:`\sum_i V_i \rho_i c_i T_i`; where :math:`\rho c`
+        depends on T, :math:`\sum_i V_i (\rho c(T^0_i) T^0_i + \int_{T^0_i}^{T_i} \rho c\, d\tau)` from the
+        initial field :math:`T^0`, by Gauss-Legendre quadrature in :math:`\tau` (exact for polynomials of degree
+        < 2 * ENTHALPY_NODES)."""
         pb = self.problem
         if not any(pb.properties[name].temperature_dependent for name in ("density", "heat_capacity")):
             return float(np.sum(pb.particles.volume * pb.heat_capacity_per_volume(t, T) * T))
+        T0 = pb.initial
         nodes, weights = np.polynomial.legendre.leggauss(ENTHALPY_NODES)
-        enthalpy = sum(w * pb.heat_capacity_per_volume(t, T * (1 + s) / 2) for s, w in zip(nodes, weights)) * T / 2
-        return float(np.sum(pb.particles.volume * enthalpy))
+        gained = sum(w * pb.heat_capacity_per_volume(t, T0 + (T - T0) * (1 + s) / 2)
+                     for s, w in zip(nodes, weights)) * (T - T0) / 2
+        return float(np.sum(pb.particles.volume * (pb.heat_capacity_per_volume(t, T0) * T0 + gained)))
 
     def source_rate(self, T, t):
         """Heat released per unit time by the source, sum_i V_i Q_i (0 without a source)."""

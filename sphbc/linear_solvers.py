@@ -56,7 +56,7 @@ class LinearSolver(abc.ABC):
 
     name = None
 
-    def __init__(self, dim=None, rtol=1e-11, maxiter=5000, max_seconds=900.0):
+    def __init__(self, dim=None, rtol=1e-11, maxiter=5000, max_seconds=300.0):
         if not (isinstance(rtol, (int, float)) and 0 < rtol < 1):
             raise ValueError(f"rtol={plain(rtol)} must be a number between 0 and 1 (e.g. 1e-11)")
         if not (isinstance(maxiter, (int, np.integer)) and maxiter > 0):
@@ -147,7 +147,7 @@ class Krylov(Iterative):
 
     name = "krylov"
 
-    def __init__(self, dim=None, rtol=1e-11, maxiter=5000, max_seconds=900.0, preconditioner="ilu"):
+    def __init__(self, dim=None, rtol=1e-11, maxiter=5000, max_seconds=300.0, preconditioner="ilu"):
         super().__init__(dim, rtol, maxiter, max_seconds)
         if preconditioner not in ("ilu", "jacobi"):
             raise ValueError(f"preconditioner={plain(preconditioner)} is unknown; use 'ilu' or 'jacobi'")
@@ -174,7 +174,7 @@ class AMG(Iterative):
 
     name = "amg"
 
-    def __init__(self, dim=None, rtol=1e-11, maxiter=5000, max_seconds=900.0, aggregation="smoothed", drop=0.05):
+    def __init__(self, dim=None, rtol=1e-11, maxiter=5000, max_seconds=300.0, aggregation="smoothed", drop=0.05):
         super().__init__(dim, rtol, maxiter, max_seconds)
         if aggregation not in ("smoothed", "rootnode"):
             raise ValueError(f"aggregation={plain(aggregation)} is unknown; use 'smoothed' or 'rootnode'")

@@ -37,7 +37,9 @@ class Property:
         self.function = Function(value, name) if callable(value) else None
         self.variables = () if self.function is None else self.function.variables
         if self.function is None or "t" not in self.variables and "T" not in self.variables:
-            self.value = self._checked(self._array(value if self.function is None else self.function(x)), None, None)
+            given = value if self.function is None else self.function(x)
+            values = self._array(given).copy()                      # the caller's array stays theirs
+            self.value = self._checked(values, None, None)
             self.function, self.variables = None, ()
 
     @property
@@ -65,8 +67,10 @@ class Property:
         arr = np.full(n, float(arr)) if arr.ndim == 0 else arr
         if arr.shape != (n,):
             tensors = f", ({d}, {d}) or ({n}, {d}, {d})" if self.tensor and d > 1 else ""
+            called = ("" if self.function is None else f" (a function of {', '.join(self.variables)} is called with x "
+                      f"the positions, shape ({n}, {d}): for a table of T pass lambda x, T: table(T))")
             raise ValueError(f"{self.name} must be a scalar or an array of shape ({n},){tensors}; "
-                             f"got shape {arr.shape}")
+                             f"got shape {arr.shape}{called}")
         return arr
 
     def _checked(self, arr, t, T):

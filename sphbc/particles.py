@@ -56,6 +56,8 @@ class ParticleSet:
             dx = float(np.median(vol)) ** (1.0 / d)
         if not (np.isfinite(dx) and dx > 0):
             raise ValueError(f"dx={plain(dx)} must be a positive finite spacing")
+        x, vol, mask = (a.copy() if a is given else a                 # the caller's arrays stay theirs
+                        for a, given in ((x, positions), (vol, volumes), (mask, boundary)))
         self.x, self.volume, self.is_boundary, self.dx = x, vol, mask, float(dx)
         self.face_particle, self.face_tag, self.face_normal, self.face_area = (
             self._faces_from_arrays(normals, tags) if faces is None else self._check_faces(*faces))
@@ -77,6 +79,9 @@ class ParticleSet:
         self.interface_pairs = self._check_interfaces(interface_pairs)
         self._check_distinct()
         self.index = np.arange(n)        # the particles' numbers in the set they were taken from (:meth:`subset`)
+        for array in (self.x, self.volume, self.is_boundary, self.normal, self.tag, self.material,
+                      self.face_particle, self.face_tag, self.face_normal, self.face_area, self.interface_pairs):
+            array.flags.writeable = False            # a set is immutable: problems and systems are built from it
 
     def _faces_from_arrays(self, normals, tags):
         mask, (n, d) = self.is_boundary, self.x.shape

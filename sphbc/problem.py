@@ -3,6 +3,7 @@ boundary tag, and the checks of their properties (METHOD.md sections 1 and 2).""
 import copy
 import math
 import warnings
+from types import MappingProxyType
 
 import numpy as np
 
@@ -30,6 +31,12 @@ def _per_particle(value, n, name, positive=True):
     if not np.isfinite(arr).all() or (positive and arr.min() <= 0):
         raise ValueError(f"{name} must be finite{' and positive' if positive else ''}; got min {plain(arr.min())}")
     return arr
+
+
+def _readonly(array):
+    """``array`` (a property's values, which may be its own) no longer writable."""
+    array.flags.writeable = False
+    return array
 
 
 def _check_lengths(condition, n, where):
@@ -89,16 +96,19 @@ class HeatProblem:
                  boundary=None, kernel="cubic_spline", hdx=None, laplacian=None, closure=None,
                  n_threads=None, linear_solver="auto", order=2, interfaces=None):
         self._arguments = {name: value for name, value in locals().items() if name not in ("self", "__class__")}
+        self._arguments.update(boundary=dict(boundary or {}), interfaces=dict(interfaces or {}))
         if not isinstance(particles, ParticleSet):
             raise ValueError(f"particles must be a sphbc.ParticleSet; got {type(particles).__name__}")
         ps = self.particles = particles
         n = ps.n
         self.initial = Function(initial, "initial", ("x", "t"))(ps.x, 0.0) if callable(initial) else initial
-        self.initial = _per_particle(self.initial, n, "initial", positive=False)
-        self.properties = {name: property_of(value, ps.x, ps.material, name, tensor=name == "conductivity")
-                           for name, value in (("conductivity", conductivity), ("density", density),
-                                               ("heat_capacity", heat_capacity))}
-        self.conductivity, self.density, self.heat_capacity = (prop(0.0, self.initial)
+        self.initial = _per_particle(self.initial, n, "initial", positive=False).copy()     # the caller's stays theirs
+        self.initial.flags.writeable = False
+        self.properties = MappingProxyType({
+            name: property_of(value, ps.x, ps.material, name, tensor=name == "conductivity")
+            for name, value in (("conductivity", conductivity), ("density", density),
+                                ("heat_capacity", heat_capacity))})
+        self.conductivity, self.density, self.heat_capacity = (_readonly(prop(0.0, self.initial))
                                                                for prop in self.properties.values())
         self.source = None if source is None else property_of(source, ps.x, ps.material, "source", positive=False)
         if order not in ORDERS:
@@ -125,8 +135,8 @@ class HeatProblem:
         get("closure", closure)                             # an unknown name is refused here, not at solve time
         self.closure = closure
         self.n_threads = resolve_threads(n_threads)
-        self.boundary = self._check_boundary(boundary or {})
-        self.interfaces = self._check_interfaces(interfaces or {})
+        self.boundary = MappingProxyType(self._check_boundary(boundary or {}))
+        self.interfaces = MappingProxyType(self._check_interfaces(interfaces or {}))
         self.material_group = _material_group(ps)
         if not (~ps.is_boundary).any():
             raise ValueError("the particle set has no interior particles")
@@ -245,7 +255,7 @@ class HeatProblem:
         (``particles.index``)."""
         local = copy.copy(self)
         ps = self.particles.subset(index)
-        properties = {name: prop.restricted(index, ps.x) for name, prop in self.properties.items()}
+        properties = MappingProxyType({name: prop.restricted(index, ps.x) for name, prop in self.properties.items()})
         initial = self.initial[index]
         local.__dict__.update(
             particles=ps, initial=initial, properties=properties,

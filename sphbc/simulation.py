@@ -62,8 +62,8 @@ class Result:
         return {name: np.array([row[name] for row in rows]) for name in meter.tags + meter.interfaces}
 
     def energy(self):
-        """Stored heat (n_out,): the enthalpy relative to T = 0, sum V rho c T where rho c does not depend on T
-        (:meth:`sphbc.heat_flow.HeatMeter.energy`)."""
+        """Stored heat (n_out,): sum V rho c T; where rho c depends on T, its value at the initial field plus the
+        enthalpy gained since (:meth:`sphbc.heat_flow.HeatMeter.energy`)."""
         meter = self._whole()
         return np.array([meter.energy(T, t) for t, T in zip(self.times, self.T)])
 
@@ -101,7 +101,8 @@ class Simulation:
     explicit schemes (the smallest of five times of the run where the operator changes in time), a single step
     for ``exponential`` (every output is then a side step from t = 0, exact in time), and adaptive steps for the
     implicit schemes, chosen by :class:`StepControl` for the local error tolerances ``rtol`` (default 1e-4, of
-    the problem's temperature scale) and ``atol`` (default 0, in the units of T). An explicit dt above the stability limit raises ValueError.
+    the problem's temperature scale) and ``atol`` (default 0, in the units of T). An explicit dt above the
+    stability limit raises ValueError.
     The state (the integrator's, the step control's and the outputs so far) round-trips through
     :meth:`state` / :meth:`restore`, so a restarted run performs the same floating-point operations.
     ``options`` go to the integrator (e.g. ``rannacher_steps`` of crank_nicolson).
@@ -432,15 +433,18 @@ def solve(problem, t_end, integrator="backward_euler", dt=None, output_times=Non
 
 
 def solve_steady(problem, t=0.0):
-    """Steady state K T = -f with the data frozen at time ``t`` (F(t, T) = 0 by Newton's method from the
-    initial temperatures for a nonlinear problem); a :class:`Result` with one time, whose
-    ``stats["heat_balance"]`` is :func:`steady_balance` (on rank 0 of a run on several ranks)."""
+    """Steady state K T = -f with the data frozen at time ``t``; a :class:`Result` with one time, whose
+    ``stats["heat_balance"]`` is :func:`steady_balance` (on rank 0 of a run on several ranks).
+
+    A nonlinear problem solves F(t, T) = 0 by Newton's method from the initial temperatures, and where that
+    fails (an iterate a condition or property refuses, or no convergence) by pseudo-transient continuation from
+    them (:func:`steady_newton`); ``stats["continuation_steps"]`` counts its steps (0: Newton alone)."""
     system = system_of(problem)
     singular = ("the steady problem is singular (e.g. insulated everywhere with no fixed temperature); add a "
                 "Dirichlet or Robin condition")
     try:
         if system.nonlinear:
-            y = system.newton(t, -1.0, 0.0, problem.initial[system.interior], system.linear_solver, mass=0.0)
+            y, steps = steady_newton(system, problem, t)
         else:
             y = system.linear_solver.prepare(system.matrix(t))(-system.forcing(t))
     except NotConverged:
@@ -449,12 +453,66 @@ def solve_steady(problem, t=0.0):
         raise LinearSolverError(f"{singular} ({exc})") from None
     if system.agree(None if np.isfinite(y).all() else singular):
         raise LinearSolverError(singular)
-    result = Result(np.array([t]), system.expand(y, t)[None, :], problem.particles, problem,
-                    {"n_ranks": system.n_ranks}, system.index, system.comm)
+    stats = {"n_ranks": system.n_ranks, **({"continuation_steps": steps} if system.nonlinear else {})}
+    result = Result(np.array([t]), system.expand(y, t)[None, :], problem.particles, problem, stats,
+                    system.index, system.comm)
     whole = result.gather()            # the same stats on rank 0 (collective); None on the other ranks
     if whole is not None:
         whole.stats["heat_balance"] = steady_balance(problem.heat_meter(), whole.T[0], t)
     return result
+
+
+def steady_newton(system, problem, t, settle=1e-6, growth=2.0, halvings=30, doublings=60, attempts=300):
+    r"""(y, steps): the interior temperatures where F(t, y) = 0, and the continuation steps it took.
+
+    Newton's method from the initial temperatures first. Where it fails (StabilityError: no convergence or a
+    non-finite iterate; ValueError: a condition or property refuses an iterate, e.g. radiation below 0 K), the
+    solve restarts from them by pseudo-transient continuation (Kelley & Keyes, SIAM J. Numer. Anal. 35, 1998):
+    backward-Euler steps :math:`y_{n+1} - y_n = \Delta t\, F(t, y_{n+1})` of the physical transient, each solved
+    by Newton from :math:`y_n`, with :math:`\Delta t` from one particle's diffusion time dx^2 / alpha, times
+    ``growth`` after a converged step and divided by it after a failed one (at most ``halvings`` times below the
+    start, and ``attempts`` steps in all). Once a step changes T by less than ``settle`` times the temperature scale, or
+    after ``doublings``, a final Newton solve of F = 0 starts from there (the continuation goes on if it fails
+    before the last doubling)."""
+    y0 = problem.initial[system.interior]
+
+    def attempt(c, rhs, y, mass):
+        saved = system.state()
+        try:
+            return system.newton(t, c, rhs, y, system.linear_solver, mass)
+        except LinearSolverError:
+            raise
+        except ValueError as exc:                  # StabilityError is one too
+            system.restore(saved)                  # the boundary temperatures of the failed iterate
+            return exc
+
+    direct = attempt(-1.0, 0.0, y0, 0.0)
+    if not isinstance(direct, Exception):
+        return direct, 0
+    start = dt = problem.particles.dx ** 2 / problem.diffusivity.max()
+    y, steps, failure = y0, 0, "the steps did not settle"
+    for _ in range(attempts):
+        if dt < start * growth ** -halvings:
+            break
+        new = attempt(dt, y, y, 1.0)
+        if isinstance(new, Exception):
+            dt, failure = dt / growth, new
+            continue
+        change, y, steps = np.abs(new - y).max(initial=0.0), new, steps + 1
+        last = dt >= start * growth ** doublings
+        if change <= settle * problem.temperature_scale or last:
+            final = attempt(-1.0, 0.0, y, 0.0)
+            if not isinstance(final, Exception):
+                return final, steps
+            if last:
+                failure = final
+                break
+        dt *= growth
+    raise StabilityError(
+        f"no steady state found at t = {t:.6g}: Newton's method from the initial temperatures failed ({direct}), "
+        f"and so did pseudo-transient continuation from them after {steps} steps, at dt = {dt:.3g} ({failure}); "
+        f"check that a steady state exists (the heat the sources release or absorb must be able to cross the "
+        f"boundary at temperatures the data allow), or give an initial temperature close to it")
 
 
 def steady_balance(meter, T, t):

@@ -26,14 +26,16 @@ class LinearSystem(System):
 
     Properties of (x, t) are honoured at every time: L(t), the closures and K(t) are rebuilt there. ``rows``
     (interior particles, sorted) limits the rows of K and f to theirs (a rank's own, in a distributed run);
-    by default all interior particles have theirs (K square)."""
+    by default all interior particles have theirs (K square), and the set-up repairs or refuses growing modes
+    (:meth:`_check_stability`). ``closure_support`` (N,) multiplies the closures' supports per particle: a
+    distributed rank takes those of the whole set's check (:func:`closure_support`)."""
 
     nonlinear = False
     comm, index, n_ranks = None, None, 1     # a rank's part of a distributed run (:mod:`sphbc.distributed`)
     stability_check_limit = 1e5              # interior unknowns up to which the set-up looks for growing modes
     repair_factors = (1.5,) * 4              # support widenings (cumulated) tried on a growing mode's closures
 
-    def __init__(self, problem, rows=None):
+    def __init__(self, problem, rows=None, closure_support=None):
         self.problem = pb = problem
         self.linear_solver = pb.linear_solver
         ps = pb.particles
@@ -47,6 +49,8 @@ class LinearSystem(System):
         self._setup(pairs if self.group is None else operators.within(pairs, self.group))
         self._build = StencilBuilder(ps.x, ps.volume, ~ps.is_boundary, pb.smoothing_length, pb.kernel, pb.n_threads,
                                      self.group)
+        if closure_support is not None:
+            self._build.widen(np.arange(ps.n), closure_support)
         self._faces_setup()
         self.time_dependent_matrix = (pb.time_dependent_properties
                                       or any(bc.time_dependent for bc in pb.boundary.values())
@@ -58,7 +62,7 @@ class LinearSystem(System):
         self._cache = {}
         self._constant = {}           # offsets and forcing, where they do not change in time
         self.matrix(0.0)
-        if not self.nonlinear and rows is None:
+        if rows is None:
             self._check_stability()
         if not (self.nonlinear or self.time_dependent_forcing):
             self.forcing(0.0)
@@ -66,30 +70,40 @@ class LinearSystem(System):
         self.setup_seconds = time.perf_counter() - start
 
     def _check_stability(self):
-        """Repair or refuse K(0) with a growing mode (:func:`growing_mode`): the boundary particles whose
-        closures take the mode's particles get a support ``repair_factors`` times wider (cumulated), as the
-        closures give particles with too few neighbours; a mode that survives is a ValueError naming where.
-        Skipped where a flux condition feeds heat back (n.grad T = a T + g with a > 0): the problem itself may
-        grow then, and the run's bounds check stops it."""
-        if len(self.interior) > self.stability_check_limit or (self._face_coefficients(0.0)[0] > 0).any():
+        """Repair or refuse K(0) with a growing mode (:func:`growing_mode`), for a nonlinear problem its Jacobian
+        at the initial field: the boundary particles whose closures take the mode's particles get a support
+        ``repair_factors`` times wider (cumulated), as the closures give particles with too few neighbours; a mode
+        that survives is a ValueError naming where. Skipped where a flux condition feeds heat back (n.grad T =
+        a T + g with a > 0): the problem itself may grow then, and the run's bounds check stops it. A source with
+        dQ/dT > 0 lets the problem grow at most at the rate max (dQ/dT)/(rho c) (energy estimate), so only modes
+        growing faster count."""
+        pb = self.problem
+        T = pb.initial if self.nonlinear else None
+        if len(self.interior) > self.stability_check_limit or (self._face_coefficients(0.0, T)[0] > 0).any():
             return
+        physical = 0.0
+        if self.nonlinear and pb.source is not None:
+            rate = pb.source.derivative(0.0, T, pb.temperature_scale) / pb.heat_capacity_per_volume(0.0, T)
+            physical = rate[self.interior].max(initial=0.0)
         for factor in self.repair_factors + (None,):
-            mode = growing_mode(self.matrix(0.0))
+            mode = growing_mode(self.matrix(0.0), above=physical)
             if mode is None:
                 return
             if factor is not None:
                 self._build.widen(self._closing(mode[1]), factor)
                 self._cache.clear()
-        x = self.problem.particles.x[self.interior[np.argsort(-mode[1])[:3]]]
+                self._constant.clear()
+        x = pb.particles.x[self.interior[np.argsort(-mode[1])[:3]]]
         raise ValueError(f"the discrete operator is unstable: it has an eigenvalue {mode[0].real:.4g} 1/s with a "
                          f"positive real part (a transient run grows without bound), concentrated on the particles at "
                          f"{plain(np.round(x, 12))}; wider closure supports there did not help: use a larger hdx "
                          f"(e.g. 1.5), relax=True when making the particles, a smaller dx, or another closure")
 
     def _closing(self, weight):
-        """The flux particles whose closure rows take an interior particle where ``weight`` (n_int,) is at
-        least a fifth of its largest."""
-        P = sparse.csc_array(self._at(0.0)[0])[:, np.flatnonzero(weight >= 0.2 * weight.max())]
+        """The flux particles whose closure rows (at the initial field) take an interior particle where
+        ``weight`` (n_int,) is at least a fifth of its largest."""
+        P = self.close(self._guess[self.interior], 0.0)[1] if self.nonlinear else self._at(0.0)[0]
+        P = sparse.csc_array(P)[:, np.flatnonzero(weight >= 0.2 * weight.max())]
         return np.intersect1d(P.tocoo().row, self.flux)
 
     def _setup(self, pairs):
@@ -374,14 +388,25 @@ class LinearSystem(System):
         return self._at(t)[0][rows] @ y + self.offsets(t)[rows]
 
 
-def growing_mode(K, count=2, restarts=10):
-    r"""(lambda, \|v\|) of an eigenvalue of the square sparse K with a positive real part, or None.
+def closure_support(problem):
+    """The factors (N,) by which the stability check of the whole set's serial system widened the closures'
+    supports (ones where it widened none or did not check): what each rank of a distributed run takes, so that
+    every rank count gives the serial operator."""
+    if len(problem.particles.interior) > LinearSystem.stability_check_limit:
+        return np.ones(problem.particles.n)
+    return (NonlinearSystem if problem.nonlinear else LinearSystem)(problem)._build.h / problem.smoothing_length
 
-    The rightmost eigenvalues (dense up to 400 unknowns, else ARPACK's ``which="LR"`` with a budget of
-    ``restarts``: an isolated growing mode converges within it, the cluster of slow stable modes of a fine
-    set need not, and what has not converged is taken as it stands); a candidate counts
-    only if its residual :math:`\|K v - \lambda v\| \le Re(\lambda)\|v\|/10`: then K is within that
-    distance of a matrix with the eigenvalue :math:`\lambda` (a loose ARPACK estimate proves nothing).
+
+def growing_mode(K, above=0.0, count=2, restarts=15, basis=40):
+    r"""(lambda, \|v\|) of an eigenvalue of the square sparse K with a real part above ``above`` (>= 0), or None.
+
+    The rightmost eigenvalues: dense up to 400 unknowns, else ARPACK's ``which="LR"`` with a Krylov basis of
+    ``basis`` vectors and ``restarts`` restarts (what has not converged is taken as it stands). A mode of
+    5e-4 max|K_ii| beside the cluster of slow stable modes of a fine set converges within that budget up to 1e5
+    unknowns (the former budget, 10 restarts of 20 vectors, missed modes below about 1e-2 max|K_ii|); a stable
+    K takes the whole budget. A candidate counts only if its residual
+    :math:`\|K v - \lambda v\| \le Re(\lambda)\|v\|/10`: then K is within that distance of a matrix with the
+    eigenvalue :math:`\lambda` (a loose ARPACK estimate proves nothing).
     """
     n = K.shape[0]
     if n == 0:
@@ -391,12 +416,12 @@ def growing_mode(K, count=2, restarts=10):
     else:
         try:
             values, vectors = eigs(K, k=min(count, n - 2), which="LR", tol=1e-6, maxiter=restarts,
-                                   ncv=min(n - 1, 20), v0=np.cos(np.arange(n) * 0.7) + 1.5)
+                                   ncv=min(n - 1, basis), v0=np.cos(np.arange(n) * 0.7) + 1.5)
         except ArpackNoConvergence as exc:
             values, vectors = exc.eigenvalues, exc.eigenvectors
         except ArpackError:
             return None
-    floor = 1e-9 * np.abs(sparse.csr_array(K).data).max(initial=0.0)
+    floor = max(1e-9 * np.abs(sparse.csr_array(K).data).max(initial=0.0), above)
     for k in np.argsort(-values.real):
         lam, v = values[k], vectors[:, k]
         if lam.real <= floor:
@@ -426,6 +451,7 @@ class NonlinearSystem(LinearSystem):
 
     nonlinear = True
     tolerance = 1e-10        # Newton stops when the update is below this fraction of the temperature scale
+    roundoff = 256           # ... or below this many eps of max |T| (:meth:`settled`)
     max_iterations = 50
 
     def _setup(self, pairs):
@@ -447,6 +473,15 @@ class NonlinearSystem(LinearSystem):
     def restore(self, state):
         self._guess = np.array(state["guess"], dtype=float)
 
+    def settled(self, change, T):
+        """Whether an iteration (:meth:`close`, :meth:`newton`) whose last change was ``change`` (max norm) at the
+        field T has converged: change <= max(tolerance S, roundoff eps max|T|), S the temperature scale. The
+        floor is the round-off of T itself (eps |T|, times the growth of rounding errors through the closure and
+        Newton solves): with an offset large against the span (T ~ 293 K spanning 1e-3 K, tolerance S = 1e-13 K
+        against eps |T| = 6.5e-14 K) the change stalls at a few ulp of T and would never reach tolerance S."""
+        floor = self.roundoff * np.finfo(float).eps * np.abs(T).max(initial=0.0)
+        return change <= max(self.tolerance * self.problem.temperature_scale, floor)
+
     def close(self, y, t):
         """(T, P, p): the field of the interior temperatures y at time t, and its closure rows there."""
         if not self.closed_boundary:                  # closures that do not depend on T: one evaluation
@@ -462,7 +497,7 @@ class NonlinearSystem(LinearSystem):
             new = P @ y + p
             change = np.abs(new - T).max(initial=0.0)
             T = new
-            if change <= self.tolerance * self.problem.temperature_scale:
+            if self.settled(change, T):
                 break
         else:
             raise ValueError(f"the boundary temperatures did not converge at t = {t:.6g} (last change {change:.3g}); "
@@ -526,7 +561,7 @@ class NonlinearSystem(LinearSystem):
             y = y + step
             if not np.isfinite(y).all():
                 break
-            if np.abs(step).max(initial=0.0) <= self.tolerance * self.problem.temperature_scale:
+            if self.settled(np.abs(step).max(initial=0.0), T):
                 return y
         raise StabilityError(f"Newton's method did not converge at t = {t:.6g} in {iteration + 1} iterations; take "
                              f"a smaller dt, or start a steady solve from a closer initial temperature")

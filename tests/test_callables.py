@@ -78,6 +78,16 @@ def test_conditions_and_problems_cannot_change_after_they_are_made():
         pb.hdx = 1.5
     with pytest.raises(ValueError, match="read-only"):
         sphbc.Robin(h=np.ones(SLAB.n), T_inf=0.0).h[0] = 5.0
+    with pytest.raises(TypeError):
+        pb.boundary["xmax"] = sphbc.Robin(h=10.0, T_inf=0.0)
+    for array in (pb.initial, pb.conductivity, pb.particles.x, pb.particles.volume, pb.particles.face_normal):
+        with pytest.raises(ValueError, match="read-only"):
+            array[0] = 10.0
+    with pytest.raises(AttributeError, match="immutable"):
+        pb.boundary["xmin"].value = 2.0
+    given = np.ones(SLAB.n)
+    sphbc.HeatProblem(SLAB, initial=given, conductivity=given, boundary=pb.boundary)
+    given[0] = 2.0                                        # the caller's arrays stay theirs
 
 
 def test_a_variant_solved_after_the_original_gives_its_own_answer():

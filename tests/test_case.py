@@ -15,17 +15,18 @@ from sphbc import cli, io, parallel
 
 # -k T'' = Q on [0, 1], T(0) = 0, -k T'(1) = h T(1) (k = h = 1, Q = 2): T = 1.5 x - x^2; heat out through xmin
 # k T'(0) = 1.5, through xmax h T(1) = 0.5, together the source's 2. lsq2 is exact for quadratics.
-STEADY = """
-name = "steady_slab"
-source = 2.0
-[geometry]
+LINE = """[geometry]
 type = "line"
 x0 = 0.0
 x1 = 1.0
 dx = 0.05
 [material]
 conductivity = 1.0
-[boundary.xmin]
+"""
+STEADY = """
+name = "steady_slab"
+source = 2.0
+""" + LINE + """[boundary.xmin]
 type = "dirichlet"
 value = 0.0
 [boundary.xmax]
@@ -43,14 +44,7 @@ probes = [[0.52]]
 TRANSIENT = """
 name = "slab"
 initial = 1.0
-[geometry]
-type = "line"
-x0 = 0.0
-x1 = 1.0
-dx = 0.05
-[material]
-conductivity = 1.0
-density = 2.0
+""" + LINE + """density = 2.0
 heat_capacity = 3.0
 [boundary.xmin]
 type = "neumann"
@@ -185,10 +179,10 @@ def test_a_mesh_in_millimetres_is_read_with_its_unit(bar_stl):
     assert ps.volume.sum() == pytest.approx(1e-6, rel=1e-3)                 # 10 x 20 x 5 mm^3 in m^3
     assert "within [0, 0.01] x [0, 0.02] x [0, 0.005] m" in cli.header(case)
     case_file.write_text(BAR.format(unit=""))                                # read as metres: a bar of 1000 m^3
-    with pytest.raises(casefile.CaseError, match=r'about 1e\+12 particles.*unit = "mm"'):
+    with pytest.raises(casefile.CaseError, match=r'about 1e\+12 particles.*unit="mm"'):
         casefile.Case(casefile.read(case_file))
     case_file.write_text(BAR.format(unit='unit = "milimetre"'))
-    with pytest.raises(casefile.CaseError, match="geometry.unit='milimetre' is not a unit of length"):
+    with pytest.raises(casefile.CaseError, match="unit='milimetre' is not a unit of length"):
         casefile.Case(casefile.read(case_file))
 
 
@@ -268,3 +262,17 @@ def test_set_up_runs_in_a_new_environment_and_ci_runs_exactly_its_commands():
     assert '".[test]"' not in commands and lines[-2:] == ["pytest", "pytest -m slow"]
     ci = (pathlib.Path(__file__).resolve().parents[1] / ".ci" / "run").read_text()
     assert "pip install" not in ci and "python3 - README.md" in ci and "rm -rf .venv" in ci
+
+
+def test_a_csg_mesh_part_in_millimetres_is_read_with_its_unit(bar_stl):
+    """[geometry.parts.NAME] of type mesh takes unit as [geometry] does: the bar with a 2 mm hole through it."""
+    geometry = ('[geometry]\ntype = "csg"\nexpression = "bar - hole"\ndx = 0.001\n'
+                '[geometry.parts.bar]\ntype = "mesh"\npath = "bar.stl"\nunit = "mm"\n'
+                '[geometry.parts.hole]\ntype = "cylinder"\np0 = [0.005, 0.01, -0.001]\np1 = [0.005, 0.01, 0.006]\n'
+                'radius = 0.002\n')
+    text = BAR.format(unit="").replace('[geometry]\ntype = "mesh"\npath = "bar.stl"\ndx = 0.001\n', geometry)
+    text = text.replace("[boundary.surface]", "[boundary.cylinder]\ntype = \"neumann\"\nq = 0.0\n[boundary.surface]")
+    (bar_stl / "bar.toml").write_text(text)
+    ps = casefile.Case(casefile.read(bar_stl / "bar.toml")).particles
+    assert_allclose(ps.x.max(axis=0), [0.01, 0.02, 0.005], atol=1e-12)
+    assert ps.volume.sum() == pytest.approx(1e-6 - np.pi * 0.002**2 * 0.005, rel=2e-2)

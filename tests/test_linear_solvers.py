@@ -163,3 +163,17 @@ def test_large_2d_steady_solve_with_the_default_solver():
     T = sphbc.solve_steady(pb).T[0]
     probe = np.random.default_rng(0).choice(ps.n, 200, replace=False)
     assert_allclose(T[probe], steady_square(ps.x[probe]), atol=1e-5 * T.max())
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("dim, n", [(2, 1000), (3, 46)])
+def test_large_steady_solves_with_the_default_solver_finish(dim, n):
+    """1e6 particles in 2D and 1e5 in 3D, the default solver: Robin h = 2 on xmin and xmax, insulated elsewhere,
+    unit source: T = (x - x^2) / 2 + 1/4, a quadratic that consistent + lsq2 reproduce exactly, so what remains is
+    the solver's tolerance."""
+    ps = sphbc.geometry.box([0.0] * dim, [1.0] * dim, 1.0 / n)
+    boundary = {t: sphbc.Neumann(0.0) for t in ps.tag_names}
+    boundary.update({"xmin": sphbc.Robin(h=2.0, T_inf=0.0), "xmax": sphbc.Robin(h=2.0, T_inf=0.0)})
+    pb = sphbc.HeatProblem(ps, initial=0.0, closure="lsq2", source=1.0, boundary=boundary)
+    x = ps.x[:, 0]
+    assert_allclose(sphbc.solve_steady(pb).T[0], (x - x**2) / 2 + 0.25, atol=1e-7)

@@ -284,10 +284,19 @@ def test_stored_heat_is_the_enthalpy():
     res = sphbc.solve(pb, 1.0, "bdf2", dt=1e-2, output_times=[0.5, 1.0])
     np.testing.assert_allclose(res.T[-1], np.sqrt(3.0) - 1, rtol=1e-4)      # BDF2's time error at dt = 0.01
     np.testing.assert_allclose(res.energy(), [0.5, 1.0], rtol=1e-4)
-    wavy = pb.replace(heat_capacity=lambda x, t, T: 2 + np.sin(T))
+    wavy = pb.replace(heat_capacity=lambda x, t, T: 2 + np.sin(T), initial=1.0)
     T = np.linspace(0.0, 3.0, SLAB.n)
-    stored = sum(V * quad(lambda s: 2 + np.sin(s), 0.0, Ti)[0] for V, Ti in zip(SLAB.volume, T))
+    stored = sum(V * (2 + np.sin(1.0) + quad(lambda s: 2 + np.sin(s), 1.0, Ti)[0]) for V, Ti in zip(SLAB.volume, T))
     assert wavy.heat_meter().energy(T, 0.0) == pytest.approx(stored, rel=1e-12)
+
+
+def test_stored_heat_asks_rho_c_only_between_the_temperatures_a_run_reaches():
+    """c = 0.5 + 0.002 (T - 300) is negative below 50: from T = 300 the stored heat is fine (it was refused when
+    integrated from T = 0); an insulated slab with Q = 1 stores exactly what its source releases."""
+    pb = sphbc.HeatProblem(SLAB, heat_capacity=lambda x, T: 0.5 + 0.002 * (T - 300), source=1.0, initial=300.0,
+                           boundary={t: sphbc.Neumann(0.0) for t in SLAB.tag_names})
+    res = sphbc.solve(pb, 1.0, "bdf2", dt=1e-2, output_times=[0.5, 1.0])
+    np.testing.assert_allclose(np.diff(res.energy()), 0.5, rtol=1e-4)
 
 
 @pytest.mark.parametrize("dim", [1, 2])
@@ -301,3 +310,29 @@ def test_steady_radiation_needs_no_initial_guess(dim):
     steady = sphbc.solve_steady(sphbc.HeatProblem(ps, conductivity=20.0, closure="lsq2", boundary=bc))
     T1 = brentq(lambda T: 20 * (1000 - T) / 0.1 - 0.8 * STEFAN_BOLTZMANN * (T**4 - 300**4), 300, 1000)
     np.testing.assert_allclose(steady.T[-1], 1000 + (T1 - 1000) * ps.x[:, 0] / 0.1, rtol=1e-12)
+
+
+def test_steady_radiating_body_with_a_source_needs_no_initial_guess():
+    """A square with Q = 1e5 W/m^3 radiating to 300 K on every face, no initial field (T = 0): Newton's method
+    from there asks radiation below 0 K (it raised that error); the continuation reaches the steady state, whose
+    radiated heat equals the heat released (to the operator's imbalance, 5.5e-4 at dx = 1 cm) and which is the
+    one Newton's method finds from T = 300 K alone."""
+    ps = sphbc.geometry.box([0, 0], [0.1, 0.1], 0.01)
+    pb = sphbc.HeatProblem(ps, conductivity=15.0, source=1e5, closure="lsq2",
+                           boundary={t: sphbc.Radiation(0.8, T_env=300.0) for t in ps.tag_names})
+    steady, guessed = sphbc.solve_steady(pb), sphbc.solve_steady(pb.replace(initial=300.0))
+    assert steady.stats["continuation_steps"] > 0 and guessed.stats["continuation_steps"] == 0
+    out = sum(steady.heat_rate(t)[0] for t in ps.tag_names)
+    assert out == pytest.approx(1e5 * 0.1 * 0.1, rel=1e-3)
+    np.testing.assert_allclose(steady.T[-1], guessed.T[-1], rtol=1e-8)
+    assert 450.0 < steady.T[-1].min()
+
+
+def test_steady_solve_says_when_no_steady_state_is_found():
+    """A heat sink in a body that can only radiate: no steady state above 0 K, so both Newton's method and the
+    continuation fail, and the error says so and what to check."""
+    ps = sphbc.geometry.box([0, 0], [0.1, 0.1], 0.01)
+    pb = sphbc.HeatProblem(ps, conductivity=15.0, source=-1e5, initial=300.0, closure="lsq2",
+                           boundary={t: sphbc.Radiation(0.8, T_env=300.0) for t in ps.tag_names})
+    with pytest.raises(sphbc.StabilityError, match="no steady state found.*continuation.*check that a steady state"):
+        sphbc.solve_steady(pb)

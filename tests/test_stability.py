@@ -5,7 +5,7 @@ from numpy.testing import assert_allclose
 from scipy import sparse
 
 import sphbc
-from sphbc.system import LinearSystem, growing_mode
+from sphbc.system import LinearSystem, NonlinearSystem, closure_support, growing_mode
 
 
 def disordered_square(n=12, seed=5, source=None):
@@ -18,7 +18,13 @@ def disordered_square(n=12, seed=5, source=None):
 
 def unchecked_operator(monkeypatch, problem):
     monkeypatch.setattr(LinearSystem, "stability_check_limit", 0)
-    return sparse.csr_array(LinearSystem(problem).matrix(0.0))
+    return sparse.csr_array(problem.system().matrix(0.0))
+
+
+def stable_lattice(monkeypatch, n):
+    lattice = sphbc.geometry.box([0.0, 0.0], [1.0, 1.0], 1.0 / n)
+    return unchecked_operator(monkeypatch, sphbc.HeatProblem(
+        lattice, initial=0.0, closure="lsq2", boundary={t: sphbc.Robin(h=1.0, T_inf=0.0) for t in lattice.tag_names}))
 
 
 def test_growing_mode_against_dense_eigenvalues(monkeypatch):
@@ -28,9 +34,7 @@ def test_growing_mode_against_dense_eigenvalues(monkeypatch):
     exact = np.linalg.eigvals(K.toarray())
     assert exact.real.max() > 100
     assert_allclose(growing_mode(K)[0], exact[np.argmax(exact.real)], rtol=1e-8)
-    lattice = sphbc.geometry.box([0.0, 0.0], [1.0, 1.0], 1.0 / 24)
-    stable = unchecked_operator(monkeypatch, sphbc.HeatProblem(
-        lattice, initial=0.0, closure="lsq2", boundary={t: sphbc.Robin(h=1.0, T_inf=0.0) for t in lattice.tag_names}))
+    stable = stable_lattice(monkeypatch, 24)
     assert stable.shape[0] > 400 and growing_mode(stable) is None
     lam, weight = growing_mode(sparse.block_diag([stable, K], format="csr"))
     assert_allclose(lam, exact[np.argmax(exact.real)], rtol=1e-5)
@@ -63,3 +67,42 @@ def test_an_unstable_operator_that_cannot_be_repaired_is_refused(monkeypatch):
         sphbc.solve_steady(disordered_square(source=1.0))
     with pytest.raises(ValueError, match=message):
         sphbc.solve(disordered_square(), 1.0, dt=0.1)
+
+
+def test_a_small_growing_mode_in_a_large_stiff_operator_is_found(monkeypatch):
+    """The unstable square's operator scaled so that its rightmost eigenvalue is 1e-3 of the largest |K_ii| of a
+    stable 59^2 lattice beside it (a block diagonal operator): growing_mode finds that eigenvalue (numpy's dense
+    eig of the block) on the block, and the residual test refuses the lattice's slow stable modes."""
+    K = unchecked_operator(monkeypatch, disordered_square())
+    stable = stable_lattice(monkeypatch, 60)
+    exact = np.linalg.eigvals(K.toarray())
+    top = exact[np.argmax(exact.real)]
+    scale = 1e-3 * np.abs(stable.diagonal()).max() / top.real
+    assert growing_mode(stable) is None
+    lam, weight = growing_mode(sparse.block_diag([stable, scale * K], format="csr"))
+    assert_allclose(lam, scale * top, rtol=1e-6)
+    assert np.argmax(weight) >= stable.shape[0]
+
+
+def test_a_nonlinear_problem_is_checked_and_repaired(monkeypatch):
+    """A source Q = 1 + 1e-6 T makes the unstable square nonlinear: the Jacobian at the initial field it steps
+    with gets the repair too (every eigenvalue, numpy's dense eig, below the source's own growth rate
+    dQ/dT / (rho c) = 1e-6), and closure_support reports the widened supports; unchecked, the Jacobian has the
+    linear operator's growing mode."""
+    def make():
+        return disordered_square(source=lambda x, T: 1.0 + 1e-6 * T)
+    assert make().nonlinear
+    repaired = make().system()
+    assert isinstance(repaired, NonlinearSystem)
+    assert np.linalg.eigvals(repaired.matrix(0.0).toarray()).real.max() < 1e-6
+    assert closure_support(make()).max() > 1.0
+    unchecked = unchecked_operator(monkeypatch, make())
+    assert np.linalg.eigvals(unchecked.toarray()).real.max() > 100
+
+
+def test_a_source_that_feeds_heat_back_may_grow_at_its_own_rate():
+    """Q = 50 T: the problem itself grows at up to dQ/dT / (rho c) = 50 1/s (energy estimate), so a mode below that
+    is no defect and the set-up accepts it, while the spurious +705 mode (+755 in the Jacobian) is repaired: the
+    rightmost eigenvalue (numpy's dense eig) lies between 0 and 50."""
+    system = disordered_square(source=lambda x, T: 50.0 * T).system()
+    assert 0.0 < np.linalg.eigvals(system.matrix(0.0).toarray()).real.max() <= 50.0

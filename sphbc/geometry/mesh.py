@@ -343,15 +343,6 @@ def load_mesh(mesh, scale=1.0):
     return mesh, groups
 
 
-def measure(mesh):
-    """(volume, 3) of the body of a closed surface, or (area, 2) of a 2D line mesh: for particle estimates."""
-    mesh = read_mesh(mesh)
-    lines = _line_mesh(mesh)
-    if lines is not None:
-        return _line_region(*lines, None)[0].area, 2
-    return abs(load_mesh(mesh)[0].volume), 3
-
-
 def _from_meshio(mesh):
     if not hasattr(mesh, "cells"):
         raise ValueError(f"mesh must be a path, a trimesh.Trimesh or a meshio.Mesh; got {type(mesh).__name__}")

@@ -1,7 +1,5 @@
 """Lengths in SI: sphbc works in metres (and seconds, kelvin, watts), so a shape drawn in another unit of
 length is scaled to metres when it is read; and a guard on the number of particles a shape would make."""
-import numpy as np
-
 from ..messages import plain
 
 METRES_PER = {"m": 1.0, "dm": 0.1, "cm": 0.01, "mm": 1e-3, "um": 1e-6, "in": 0.0254, "ft": 0.3048}
