@@ -6,7 +6,7 @@ from numpy.testing import assert_allclose
 from scipy import integrate
 
 import sphbc
-from sphbc import registry
+from sphbc import operators, registry
 
 BUILT_IN = ["cubic_spline", "quintic_spline", "wendland_c2", "wendland_c4"]
 DIMS = [1, 2, 3]
@@ -125,3 +125,9 @@ def test_a_kernel_of_the_particles_dimension_is_used_as_given():
     inside = ~ps.is_boundary
     lap = sphbc.laplacian(ps, (ps.x ** 2).sum(axis=1), kernel=kernel, hdx=1.3)
     assert_allclose(lap[inside], 6.0, atol=1e-8)
+
+
+def test_the_pair_sums_refuse_a_kernel_of_another_dimension():
+    x = np.random.default_rng(0).random((20, 3))
+    with pytest.raises(ValueError, match="made for 2D, but the particles are 3D"):
+        operators.pairs(x, np.full(20, 1e-3), np.full(20, 0.3), sphbc.get("kernel", "cubic_spline", dim=2))
