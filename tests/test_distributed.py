@@ -43,7 +43,7 @@ def serial():
 
 @needs_mpi
 @pytest.mark.parametrize("name", list(mpi_runs.RUNS))
-@pytest.mark.parametrize("ranks", [1, 2, 3])
+@pytest.mark.parametrize("ranks", [1, 2, pytest.param(3, marks=pytest.mark.slow)])   # 3 ranks on 2 cores: slow
 def test_the_serial_answer_on_any_number_of_ranks(name, ranks, serial, tmp_path):
     """2D disc and 3D ball (curved walls, Robin closures across the cuts) and a disordered box: implicit,
     adaptive, explicit and steady runs agree with the serial run to 1e-8 (relative) on 1, 2 and 3 ranks."""
