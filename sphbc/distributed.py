@@ -9,7 +9,6 @@ an MPIAIJ matrix: implicit steps and steady solves use PETSc's KSP (:class:`sphb
 explicit steps MatMult. The unknowns are numbered rank by rank, in particle order within a rank.
 mpi4py and PETSc are imported only when the run has several ranks (:func:`world`).
 """
-import os
 import sys
 import time
 
@@ -19,6 +18,7 @@ from scipy import sparse
 from .integrators import System, leading_eigenvalues
 from .linear_solvers import MPI_EXTRA, MissingExtra, Petsc, petsc
 from .neighbours import query_neighbours
+from .parallel import from_launcher
 from .registry import get
 from .system import LinearSystem, closure_support
 
@@ -28,12 +28,12 @@ LAUNCHER_RANK = ("OMPI_COMM_WORLD_RANK", "PMI_RANK")
 
 def launched_ranks():
     """How many ranks mpiexec started (1 outside mpiexec), from the launcher's environment."""
-    return next((int(os.environ[name]) for name in LAUNCHER_SIZE if name in os.environ), 1)
+    return from_launcher(LAUNCHER_SIZE, 1)
 
 
 def launched_rank():
     """This process's rank as mpiexec started it (0 outside mpiexec), from the launcher's environment."""
-    return next((int(os.environ[name]) for name in LAUNCHER_RANK if name in os.environ), 0)
+    return from_launcher(LAUNCHER_RANK, 0)
 
 
 def world():

@@ -82,9 +82,7 @@ def _pair_inputs(x, h, kernel, conductivity, n_threads):
     n = len(x)
     if not isinstance(kernel, Kernel):
         raise ValueError(f"kernel must be a Kernel instance; got {kernel!r}")
-    if kernel.dim != np.shape(x)[1]:
-        raise ValueError(f"the kernel {kernel!r} was made for {kernel.dim}D, but the particles are {np.shape(x)[1]}D; "
-                         f"make it with dim={np.shape(x)[1]}")
+    get("kernel", kernel, dim=np.shape(x)[1])        # refuses a kernel made for another dimension
     h = as_radius(h, n, "h")
     k = np.ones(n) if conductivity is None else as_radius(conductivity, n, "conductivity")
     with np.errstate(over="ignore"):                   # an overflowing support is reported by as_radius

@@ -6,9 +6,14 @@ from .messages import plain
 LAUNCHER_LOCAL_SIZE = ("OMPI_COMM_WORLD_LOCAL_SIZE", "MPI_LOCALNRANKS")     # Open MPI, MPICH (hydra)
 
 
+def from_launcher(names, default):
+    """The first of the environment variables ``names`` that mpiexec set, as an int; ``default`` outside mpiexec."""
+    return next((int(os.environ[name]) for name in names if name in os.environ), default)
+
+
 def local_ranks():
     """How many MPI ranks mpiexec started on this node (1 outside mpiexec), from the launcher's environment."""
-    return next((int(os.environ[name]) for name in LAUNCHER_LOCAL_SIZE if name in os.environ), 1)
+    return from_launcher(LAUNCHER_LOCAL_SIZE, 1)
 
 
 def available_cpus():

@@ -212,10 +212,9 @@ class HeatProblem:
         fixed, flux = alpha != 0, (alpha == 0) & (beta != 0)
         values = np.concatenate([self.initial, gamma[fixed] / alpha[fixed]])
         size = float(np.ptp(ps.x, axis=0).max())
-        k = np.linalg.eigvalsh(self.conductivity)[:, -1] if self.anisotropic else self.conductivity
         rises = [np.ptp(values), size * np.abs(gamma[flux] / beta[flux]).max(initial=0.0)]
         if self.source is not None:
-            rises.append(size ** 2 * np.abs(self.source(0.0, self.initial)).max() / k.max())
+            rises.append(size ** 2 * np.abs(self.source(0.0, self.initial)).max() / self._largest_conductivity().max())
         scale = float(max(rises))
         return scale if scale > 0 else 1.0
 
@@ -246,8 +245,11 @@ class HeatProblem:
     @property
     def diffusivity(self):
         """alpha = k / (rho c) per particle (the largest eigenvalue of a conductivity tensor)."""
-        k = np.linalg.eigvalsh(self.conductivity)[:, -1] if self.anisotropic else self.conductivity
-        return k / (self.density * self.heat_capacity)
+        return self._largest_conductivity() / (self.density * self.heat_capacity)
+
+    def _largest_conductivity(self):
+        """k per particle at t = 0, or the largest eigenvalue of its conductivity tensor."""
+        return np.linalg.eigvalsh(self.conductivity)[:, -1] if self.anisotropic else self.conductivity
 
     def restricted(self, index):
         """The problem on the particles ``index`` (sorted) of this one, its data and conditions unchanged: a
