@@ -13,7 +13,7 @@ Run: python examples/custom_bc.py
 import numpy as np
 
 import sphbc
-from sphbc.boundary import STEFAN_BOLTZMANN
+from sphbc.conditions import STEFAN_BOLTZMANN
 
 
 @sphbc.register("boundary_condition")

@@ -16,7 +16,7 @@ import argparse
 import numpy as np
 
 import sphbc
-from sphbc.boundary import STEFAN_BOLTZMANN
+from sphbc.conditions import STEFAN_BOLTZMANN
 
 LENGTH, THICKNESS = 0.05, 0.004          # m
 T_BASE, T_AIR = 500.0, 300.0             # K

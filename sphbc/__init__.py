@@ -4,7 +4,8 @@ Boundary particles lie on the boundary; Neumann and Robin conditions are closed 
 Esmaili Sikarudi & Nikseresht, Comput. Phys. Commun. 198 (2016) 1-11, or its comparators.
 """
 from . import analytic, geometry, materials
-from .boundary import BoundaryCondition, Closure, ContactResistance, Dirichlet, Neumann, Radiation, Robin
+from .closures import Closure
+from .conditions import BoundaryCondition, ContactResistance, Dirichlet, Neumann, Radiation, Robin
 from .integrators import Integrator, StabilityError
 from .kernels import Kernel
 from .linear_solvers import LinearSolver, LinearSolverError

@@ -17,7 +17,7 @@ import sys
 import numpy as np
 
 from . import expressions, geometry
-from .boundary import ContactResistance
+from .conditions import ContactResistance
 from .geometry import mesh as meshes
 from .particles import ParticleSet
 from .registry import available, get

@@ -120,7 +120,7 @@ def bisection(x, parts):
 
 def reach(problem):
     r"""(r, w): the Laplacian's support :math:`r = \kappa h` and the widest support a closure may try,
-    :math:`w = f_{max} r` (:attr:`sphbc.boundary.Closure.attempts`)."""
+    :math:`w = f_{max} r` (:attr:`sphbc.closures.Closure.attempts`)."""
     pb = problem
     specs = [pb.closure] + [bc.closure for bc in pb.boundary.values() if bc.closure is not None]
     widest = max(max(a["factor"] for a in get("closure", spec).attempts) for spec in specs)

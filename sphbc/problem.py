@@ -7,7 +7,7 @@ from types import MappingProxyType
 
 import numpy as np
 
-from .boundary import BoundaryCondition, ContactResistance
+from .conditions import BoundaryCondition, ContactResistance
 from .callables import Function
 from .heat_flow import HeatMeter
 from .materials import conormal, property_of
@@ -84,7 +84,7 @@ class HeatProblem:
         closure is ``closure="esmaili"``) or 4
         (``consistent4``, ``lsq4``, hdx = 1.75: a support of 3.5 dx for kernels of support 2h, 5.25 dx
         for the quintic spline). Arguments given explicitly win.
-    interfaces : dict (material a, material b) -> :class:`~sphbc.boundary.ContactResistance`, optional
+    interfaces : dict (material a, material b) -> :class:`~sphbc.conditions.ContactResistance`, optional
         The conditions of the interfaces ``ps.interfaces`` (:func:`sphbc.geometry.bodies`); perfect
         contact where none is given.
     linear_solver : plug-in name, class or instance (kind ``linear_solver``) for implicit steps and

@@ -18,8 +18,8 @@ GROUPS = MappingProxyType({
 BASES = MappingProxyType({                  # the class every plug-in of a kind derives from (module, name)
     "kernel": ("sphbc.kernels", "Kernel"),
     "laplacian": ("sphbc.operators", "Laplacian"),
-    "closure": ("sphbc.boundary", "Closure"),
-    "boundary_condition": ("sphbc.boundary", "BoundaryCondition"),
+    "closure": ("sphbc.closures", "Closure"),
+    "boundary_condition": ("sphbc.conditions", "BoundaryCondition"),
     "integrator": ("sphbc.integrators", "Integrator"),
     "linear_solver": ("sphbc.linear_solvers", "LinearSolver"),
 })

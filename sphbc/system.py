@@ -13,7 +13,7 @@ from scipy import sparse
 from scipy.sparse.linalg import ArpackError, ArpackNoConvergence, eigs
 
 from . import operators
-from .boundary import Faces, StencilBuilder
+from .stencils import Faces, StencilBuilder
 from .integrators import StabilityError, System
 from .linear_solvers import narrow
 from .materials import difference_step

@@ -8,7 +8,7 @@ import time
 import numpy as np
 
 from . import analytic, geometry
-from .boundary import Dirichlet, Neumann, Robin
+from .conditions import Dirichlet, Neumann, Robin
 from .problem import HeatProblem
 from .simulation import solve
 

@@ -7,7 +7,7 @@ from scipy.optimize import brentq
 
 import sphbc
 from sphbc import case as casefile
-from sphbc.boundary import STEFAN_BOLTZMANN
+from sphbc.conditions import STEFAN_BOLTZMANN
 
 CLOSURES = ["esmaili", "esmaili_corrected", "mls1d", "ghost", "lsq2", "lsq4"]
 

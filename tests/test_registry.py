@@ -58,7 +58,7 @@ def test_clash_raises_unless_replace():
 
 def test_register_needs_name():
     with pytest.raises(ValueError, match="class attribute `name`"):
-        sphbc.register("closure")(type("Nameless", (sphbc.boundary.Esmaili,), {"name": None}))
+        sphbc.register("closure")(type("Nameless", (sphbc.closures.Esmaili,), {"name": None}))
 
 
 def test_registry_view_is_read_only():
