@@ -20,7 +20,7 @@ def main():
         ps = sphbc.geometry.box([0, 0], [1, 1], 1.0 / n)
         pb = sphbc.HeatProblem(ps, initial=1.0, closure="lsq2", linear_solver="direct",
                                boundary={t: sphbc.Robin(h=2.0, T_inf=0.0) for t in ps.tag_names})
-        pb.system()
+        sphbc.assemble(pb)
         start = time.perf_counter()
         sphbc.solve(pb, 0.1, integrator="exponential")
         middle = time.perf_counter()

@@ -47,7 +47,7 @@ def table(sizes):
     for dim, ns in sizes.items():
         for n in ns:
             problem = robin_box(dim, n)
-            K = problem.system().matrix(0.0)
+            K = sphbc.assemble(problem).matrix(0.0)
             dt = default_dt(problem, 0.1)
             steps = round(0.1 / dt)
             A = sparse.identity(K.shape[0], format="csr") - dt * K
@@ -71,7 +71,7 @@ def cube(n):
     print(f"\n3D Robin cube, {n}^3 lattice, 5 backward-Euler steps of dt = 0.005 (sphbc.solve, set-up excluded)")
     for name in ("direct", "auto"):
         problem = robin_box(3, n - 1, name)
-        problem.system()
+        sphbc.assemble(problem)
         start = time.perf_counter()
         res = sphbc.solve(problem, 0.025, dt=0.005)
         print(f"  linear_solver={name:<7} N = {problem.particles.n}: {time.perf_counter() - start:.2f} s, "

@@ -15,12 +15,12 @@ import sys
 STAGES = {
     "import": "pass",
     "particles": "ps = make()",
-    "system (neighbours, Laplacian, closures)": "ps = make(); s = problem(ps).system(); s.matrix(0.0)",
-    "direct: LU of I - dt K, one solve": "ps = make(); s = problem(ps).system(); A = s.matrix(0.0); "
+    "system (neighbours, Laplacian, closures)": "ps = make(); s = sphbc.assemble(problem(ps)); s.matrix(0.0)",
+    "direct: LU of I - dt K, one solve": "ps = make(); s = sphbc.assemble(problem(ps)); A = s.matrix(0.0); "
                                          "I = sparse.identity(A.shape[0], format='csr'); "
                                          "f = get('linear_solver', 'direct').prepare((I - 1e-3 * A).tocsc()); "
                                          "f(np.ones(A.shape[0]))",
-    "amg: hierarchy of I - dt K, one solve": "ps = make(); s = problem(ps).system(); A = s.matrix(0.0); "
+    "amg: hierarchy of I - dt K, one solve": "ps = make(); s = sphbc.assemble(problem(ps)); A = s.matrix(0.0); "
                                              "I = sparse.identity(A.shape[0], format='csr'); "
                                              "f = get('linear_solver', 'amg').prepare((I - 1e-3 * A).tocsr()); "
                                              "f(np.ones(A.shape[0]))",

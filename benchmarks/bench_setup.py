@@ -14,7 +14,7 @@ import sphbc
 
 def setup_seconds(ps, boundary, closure):
     start = time.perf_counter()
-    sphbc.HeatProblem(ps, initial=1.0, boundary=boundary, closure=closure).system()
+    sphbc.assemble(sphbc.HeatProblem(ps, initial=1.0, boundary=boundary, closure=closure))
     return time.perf_counter() - start
 
 

@@ -22,10 +22,12 @@ class Closure(abc.ABC):
     """Plug-in base: rows T_b = sum_j P_bj T_j + sum_f G_bf g_bf over interior neighbours.
 
     Subclasses implement ``fit(stencil, faces, **options) -> (data (nnz,), G (nb, F), ok (nb,))`` for the
-    :class:`~sphbc.stencils.Stencil` and :class:`~sphbc.stencils.Faces` of some boundary particles; ``ok`` marks the rows whose local
-    problem was well posed. The base tries ``attempts`` in turn (a support ``factor`` and the options for
+    :class:`~sphbc.stencils.Stencil` and :class:`~sphbc.stencils.Faces` of some boundary particles; ``ok`` marks
+    the rows whose local problem was well posed. The base tries ``attempts`` in turn (a support ``factor`` and the options for
     ``fit``) on the rows still failing, so a particle with too few neighbours gets a wider support.
     """
+
+    plugin_kind = "closure"     # the kind its subclasses register as
 
     name = None
     planar_only = False

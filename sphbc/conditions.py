@@ -68,6 +68,8 @@ class BoundaryCondition(Immutable):
     Newton's method, which linearises the condition at each iterate.
     """
 
+    plugin_kind = "boundary_condition"     # the kind its subclasses register as
+
     name = None
     time_dependent = True
     time_dependent_data = True

@@ -7,94 +7,29 @@ interior particles are those of the whole set (:func:`reach`: the operator's sup
 around the boundary particles in it), and hands those rows to PETSc as its part of
 an MPIAIJ matrix: implicit steps and steady solves use PETSc's KSP (:class:`sphbc.linear_solvers.Petsc`),
 explicit steps MatMult. The unknowns are numbered rank by rank, in particle order within a rank.
-mpi4py and PETSc are imported only when the run has several ranks (:func:`world`).
+mpi4py and PETSc are imported only when the run has several ranks (:func:`sphbc.communicator.world`).
 """
-import sys
 import time
 
 import numpy as np
 from scipy import sparse
 
-from .integrators import System, leading_eigenvalues
-from .linear_solvers import MPI_EXTRA, MissingExtra, Petsc, petsc
+from .integrators import LinearODE, leading_eigenvalues
+from .linear_solvers import Petsc, petsc
 from .neighbours import query_neighbours
-from .parallel import from_launcher
+from .newton import serial_system
 from .registry import get
-from .system import LinearSystem, closure_support
-
-LAUNCHER_SIZE = ("OMPI_COMM_WORLD_SIZE", "PMI_SIZE")     # Open MPI, MPICH (hydra)
-LAUNCHER_RANK = ("OMPI_COMM_WORLD_RANK", "PMI_RANK")
+from .system import LinearSystem
 
 
-def launched_ranks():
-    """How many ranks mpiexec started (1 outside mpiexec), from the launcher's environment."""
-    return from_launcher(LAUNCHER_SIZE, 1)
-
-
-def launched_rank():
-    """This process's rank as mpiexec started it (0 outside mpiexec), from the launcher's environment."""
-    return from_launcher(LAUNCHER_RANK, 0)
-
-
-def world():
-    """MPI's COMM_WORLD for a run on several ranks, None for a serial run. Several ranks: mpiexec's environment
-    says so, or the script imported mpi4py and its COMM_WORLD has several (other launchers); mpi4py is not
-    imported otherwise."""
-    started = sys.modules.get("mpi4py.MPI")
-    if launched_ranks() <= 1 and (started is None or started.COMM_WORLD.size == 1):
-        return None
-    try:
-        from mpi4py import MPI
-    except ImportError:
-        raise MissingExtra(f"this run was started on {launched_ranks()} ranks, but mpi4py is not installed: "
-                           f"{MPI_EXTRA}") from None
-    petsc()
-    return MPI.COMM_WORLD if MPI.COMM_WORLD.size > 1 else None
-
-
-def gathered(comm, index, values):
-    """The field ``values`` (..., n) of a rank's particles ``index``, gathered in particle order on rank 0
-    (None on the others); ``values`` itself in a serial run (``comm`` None)."""
-    if comm is None:
-        return values
-    parts = comm.gather((index, values), root=0)
-    if comm.rank != 0:
-        return None
-    out = np.empty(np.shape(values)[:-1] + (sum(len(i) for i, _ in parts),))
-    for i, v in parts:
-        out[..., i] = v
-    return out
-
-
-def scattered(comm, index, fields):
-    """Each rank's part (its particles ``index``) of the fields {name: (n_out, N, ...)} that rank 0 holds."""
-    if comm is None:
-        return fields
-    indices = comm.gather(index, root=0)
-    parts = None if comm.rank else [{k: v[:, i] for k, v in fields.items()} for i in indices]
-    return comm.scatter(parts, root=0)
-
-
-def agree(comm, message):
-    """The first rank's non-empty ``message`` (an error found on one rank), the same on every rank; None if
-    no rank has one. Collective: every rank calls it at the same point, so none waits for a rank that
-    stopped."""
-    return next((m for m in comm.allgather(message) if m), None)
-
-
-def collective(comm, build):
-    """``build()`` on every rank; a ValueError on any rank is raised on all of them (``build()`` alone in a
-    serial run, ``comm`` None)."""
-    if comm is None:
-        return build()
-    try:
-        value, message = build(), None
-    except ValueError as exc:
-        value, message = None, f"{exc} (rank {comm.rank})"
-    message = agree(comm, message)
-    if message:
-        raise ValueError(message)
-    return value
+def closure_support(problem, discretisation):
+    """The factors (N,) by which the stability check of the whole set's serial system widened the closures'
+    supports (ones where it widened none or did not check): what each rank of a distributed run takes, so that
+    every rank count gives the serial operator."""
+    if len(problem.particles.interior) > LinearSystem.stability_check_limit:
+        return np.ones(problem.particles.n)
+    system = serial_system(problem, discretisation)
+    return system.faces.build.h / system.h
 
 
 def bisection(x, parts):
@@ -118,13 +53,14 @@ def bisection(x, parts):
     return owner
 
 
-def reach(problem):
+def reach(problem, discretisation):
     r"""(r, w): the Laplacian's support :math:`r = \kappa h` and the widest support a closure may try,
     :math:`w = f_{max} r` (:attr:`sphbc.closures.Closure.attempts`)."""
-    pb = problem
-    specs = [pb.closure] + [bc.closure for bc in pb.boundary.values() if bc.closure is not None]
+    d, ps = discretisation, problem.particles
+    specs = [d.closure] + [bc.closure for bc in problem.boundary.values() if bc.closure is not None]
     widest = max(max(a["factor"] for a in get("closure", spec).attempts) for spec in specs)
-    support = pb.kernel.radius_scale * float(pb.smoothing_length.max()) * (1 + 1e-9)   # round-off at the edge
+    h = float(d.smoothing_length(ps).max())
+    support = d.kernel_for(ps.dim).radius_scale * h * (1 + 1e-9)   # round-off at the edge
     return support, widest * support
 
 
@@ -148,22 +84,21 @@ def halo(particles, own, support, closure_support):
     return np.flatnonzero(needed)
 
 
-class DistributedSystem(System):
-    r"""The system :math:`dy/dt = K y + f` of one rank's interior particles in a run on the ranks of ``comm``.
+class DistributedSystem(LinearODE):
+    r"""The system :math:`dy/dt = K y + f` of one rank's interior particles in a run on the ranks of ``comm``
+    (:class:`sphbc.communicator.Mpi`), for a problem under a discretisation.
 
     Offers what the integrators and :class:`sphbc.simulation.Simulation` use of a
-    :class:`~sphbc.system.LinearSystem`: ``matrix`` and ``shifted`` give PETSc matrices, ``rhs`` and
-    ``forcing`` act on the rank's own unknowns, ``expand`` returns the temperatures of the rank's own
-    particles (``index``, numbers in the whole set), ``global_max`` and ``agree`` make decisions that all
-    ranks take alike.
+    :class:`~sphbc.system.LinearSystem`: ``rhs`` (PETSc MatMult) and ``forcing`` act on the rank's own unknowns,
+    ``matrix`` gives their rows (their own columns first), ``shifted`` and ``assembled`` PETSc matrices for the
+    shifted and steady solves, ``expand`` the temperatures of the rank's own particles (``index``, numbers in the
+    whole set).
     """
 
-    nonlinear = False
-
-    def __init__(self, problem, comm):
+    def __init__(self, problem, discretisation, comm):
         start = time.perf_counter()
         self.PETSc = PETSc = petsc()
-        self.problem, self.comm = problem, comm
+        self.problem, self.discretisation, self.comm = problem, discretisation, comm
         ps, rank, size = problem.particles, comm.rank, comm.size
         if problem.nonlinear:
             raise ValueError("runs on several ranks take linear problems; a property, source or condition of T "
@@ -176,12 +111,14 @@ class DistributedSystem(System):
             raise ValueError(f"the subdomain of rank {int(np.argmin(counts))} has no interior particles ({ps.n} "
                              f"particles, {len(ps.interior)} interior, on {size} ranks): run on fewer ranks")
         self.n_ranks = size
-        support = comm.bcast(collective(comm, lambda: closure_support(problem) if rank == 0 else None), root=0)
-        radius, widest = reach(problem)
+        support = comm.broadcast(comm.collective(lambda: closure_support(problem, discretisation) if rank == 0
+                                                 else None))
+        radius, widest = reach(problem, discretisation)
         local = halo(ps, np.flatnonzero(owner == rank), radius, widest * float(support.max()))
         self.halo_fraction = 1.0 - np.count_nonzero(owner[local] == rank) / len(local)
         rows = np.flatnonzero((owner[local] == rank) & ~ps.is_boundary[local])
-        self.inner = collective(comm, lambda: LinearSystem(problem.restricted(local), rows, support[local]))
+        self.inner = comm.collective(lambda: LinearSystem(problem.restricted(local), discretisation, rows,
+                                                          support[local]))
         unknown = np.full(ps.n, -1)
         unknown[ps.interior[np.argsort(owner[ps.interior], kind="stable")]] = np.arange(len(ps.interior))
         self.column_particles = local[self.inner.interior]    # each local unknown's particle
@@ -193,12 +130,14 @@ class DistributedSystem(System):
         self.n = len(self.index)
         self.n_unknowns = len(ps.interior)
         self.layout = (len(rows), self.n_unknowns)
-        self.linear_solver = problem.linear_solver if isinstance(problem.linear_solver, Petsc) else \
-            get("linear_solver", "petsc", dim=ps.dim)
+        solver = discretisation.linear_solver
+        self.linear_solver = solver if isinstance(solver, Petsc) else get("linear_solver", "petsc", dim=ps.dim)
         self.time_dependent_matrix = self.inner.time_dependent_matrix
         self.time_dependent_forcing = self.inner.time_dependent_forcing
+        others = np.setdiff1d(np.arange(len(self.columns)), self.mine)
+        self._own_first = np.concatenate([self.mine, others])   # the local columns, the rank's own unknowns first
         self._halo_values = PETSc.Vec().createSeq(len(self.columns), comm=PETSc.COMM_SELF)
-        self._own_values = PETSc.Vec().createMPI(self.layout, comm=comm)
+        self._own_values = PETSc.Vec().createMPI(self.layout, comm=comm.comm)
         self._product = self._own_values.duplicate()
         self._scatter = PETSc.Scatter().create(
             self._own_values, PETSc.IS().createGeneral(self.columns.astype(PETSc.IntType), comm=PETSc.COMM_SELF),
@@ -211,25 +150,25 @@ class DistributedSystem(System):
         M = sparse.csr_array((rows.data, self.columns[rows.indices], rows.indptr), shape=self.layout)
         M.sort_indices()
         IntType = self.PETSc.IntType
-        return self.PETSc.Mat().createAIJ(size=(self.layout, self.layout), comm=self.comm,
+        return self.PETSc.Mat().createAIJ(size=(self.layout, self.layout), comm=self.comm.comm,
                                           csr=(M.indptr.astype(IntType), M.indices.astype(IntType), M.data))
 
-    def matrix(self, t):
+    def assembled(self, t):
         """K(t) as a PETSc matrix (kept while K does not change in time)."""
         key = t if self.time_dependent_matrix else None
         if key not in self._matrices:
             self._matrices = {key: self._petsc_matrix(self.inner.matrix(t))}
         return self._matrices[key]
 
+    def matrix(self, t):
+        """The rows of K(t) of the rank's unknowns, over the local unknowns with the rank's own first."""
+        return self.inner.matrix(t)[:, self._own_first]
+
     def shifted(self, c, t):
         """I - c K(t) as a PETSc matrix."""
         n = len(self.mine)
         own = sparse.csr_array((np.ones(n), (np.arange(n), self.mine)), shape=(n, len(self.columns)))
         return self._petsc_matrix((own - c * self.inner.matrix(t)).tocsr())
-
-    def diagonal(self, t):
-        """The diagonal of K(t) on the rank's unknowns."""
-        return self.inner.matrix(t)[np.arange(len(self.mine)), self.mine]
 
     def forcing(self, t):
         """f(t) on the rank's unknowns."""
@@ -238,7 +177,7 @@ class DistributedSystem(System):
     def rhs(self, t, y):
         """K(t) y + f(t) on the rank's unknowns (PETSc MatMult)."""
         self._own_values.array[:] = y
-        self.matrix(t).mult(self._own_values, self._product)
+        self.assembled(t).mult(self._own_values, self._product)
         return self._product.array + self.forcing(t)
 
     def expand(self, y, t):
@@ -248,12 +187,12 @@ class DistributedSystem(System):
                               self.PETSc.ScatterMode.FORWARD)
         return self.inner.expand(self._halo_values.array.copy(), t, rows=self.own)
 
-    def leading_eigenvalues(self, t):
+    def spectrum(self, t):
         """The leading eigenvalues of K(t) (explicit steps): K is gathered on rank 0 in the serial numbering of
         the unknowns, so the step is the serial run's; O(nnz) memory on rank 0, once a run."""
         K, serial = self.inner.matrix(t).tocoo(), self.problem.particles.interior
-        parts = self.comm.gather((np.searchsorted(serial, self.interior[K.row]),
-                                  np.searchsorted(serial, self.column_particles[K.col]), K.data), root=0)
+        parts = self.comm.comm.gather((np.searchsorted(serial, self.interior[K.row]),
+                                       np.searchsorted(serial, self.column_particles[K.col]), K.data), root=0)
         lam = message = None
         if self.comm.rank == 0:
             rows, cols, data = (np.concatenate(p) for p in zip(*parts))
@@ -262,19 +201,10 @@ class DistributedSystem(System):
                 lam = leading_eigenvalues(sparse.csr_array((data, (rows, cols)), shape=(n, n)))
             except ValueError as exc:
                 message = str(exc)
-        lam, message = self.comm.bcast((lam, message), root=0)
+        lam, message = self.comm.broadcast((lam, message))
         if message:
             raise ValueError(message)                  # on every rank
         return lam
-
-    def global_max(self, value):
-        """The largest ``value`` over the ranks."""
-        from mpi4py import MPI
-        return self.comm.allreduce(value, op=MPI.MAX)
-
-    def agree(self, message):
-        """The first rank's ``message``, on every rank (:func:`agree`)."""
-        return agree(self.comm, message)
 
     def state(self):
         return {}

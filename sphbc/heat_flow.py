@@ -24,10 +24,12 @@ ENTHALPY_NODES = 16
 
 
 class HeatMeter:
-    """Heat flux, heat rates and stored heat of the fields of a :class:`HeatProblem`."""
+    """Heat flux, heat rates and stored heat of the fields of a :class:`HeatProblem` under a
+    :class:`~sphbc.discretisation.Discretisation` (its kernel, smoothing length and order make the gradients)."""
 
-    def __init__(self, problem):
+    def __init__(self, problem, discretisation):
         self.problem = pb = problem
+        self.discretisation = discretisation
         ps = pb.particles
         self.tags, self.interfaces = ps.tag_names, tuple(pb.interfaces)
         beta = pb.condition_coefficients(0.0)[1]
@@ -44,9 +46,9 @@ class HeatMeter:
         """The gradient operators of the particles ``rows`` (built once per set of rows)."""
         key = rows.tobytes()
         if key not in self._gradients:
-            pb = self.problem
-            self._gradients[key] = operators.gradient(pb.particles.x, pb.smoothing_length, pb.kernel, rows,
-                                                      degree=pb.order, n_threads=pb.n_threads, group=pb.material_group)
+            ps, d = self.problem.particles, self.discretisation
+            self._gradients[key] = operators.gradient(ps.x, d.smoothing_length(ps), d.kernel_for(ps.dim), rows,
+                                                      degree=d.order, n_threads=d.n_threads, group=ps.material_group)
         return self._gradients[key]
 
     def heat_flux(self, T, t):

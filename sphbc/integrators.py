@@ -10,6 +10,7 @@ import numpy as np
 from scipy import sparse
 from scipy.sparse.linalg import ArpackError, ArpackNoConvergence, eigs, expm_multiply
 
+from .communicator import SERIAL
 from .messages import plain
 from .registry import get, register
 
@@ -22,40 +23,82 @@ class StabilityError(FloatingPointError, ValueError):
     """
 
 
-class System:
-    """What the integrators use of a system dy/dt = K(t) y + f(t): subclasses give ``matrix(t)`` (sparse K) and
-    ``forcing(t)``, ``time_dependent_matrix`` and ``time_dependent_forcing``; the rest has serial defaults here
-    (a distributed system overrides them, :class:`sphbc.distributed.DistributedSystem`)."""
+class System(abc.ABC):
+    """What the integrators need of the semi-discrete system dy/dt = F(t, y) of some unknowns y.
+
+    Contract for system authors:
+
+    1. ``rhs(t, y)``: F(t, y);
+    2. ``matrix(t)``: K(t) = dF/dy (for a nonlinear system at the last state), a scipy sparse matrix with the rows
+       of the unknowns and, first among its columns, the same unknowns (so ``matrix(t).diagonal()`` is theirs);
+    3. ``solve_shifted(t, c, b, y, keep)``: the x with x - c F(t, x) = b, from y (a nonlinear solve's start);
+       ``keep``: whether what the solve prepares (a factorisation) may be kept for the next one;
+    4. the attributes ``comm`` (:mod:`sphbc.communicator`: the reductions of a run on several ranks, trivial on
+       one), ``interior`` (the particle of each unknown, for messages), ``nonlinear``,
+       ``time_dependent_matrix`` and ``time_dependent_forcing``.
+
+    ``spectrum(t)`` (the leading eigenvalues of K, for the explicit schemes' step) follows from ``matrix``.
+    """
+
+    comm = SERIAL
+    nonlinear = False
+
+    @abc.abstractmethod
+    def rhs(self, t, y):
+        """F(t, y)."""
+
+    @abc.abstractmethod
+    def matrix(self, t):
+        """K(t) = dF/dy, sparse."""
+
+    @abc.abstractmethod
+    def solve_shifted(self, t, c, b, y, keep=True):
+        """The x with x - c F(t, x) = b."""
+
+    def spectrum(self, t):
+        """Eigenvalues of largest magnitude of K(t) (the stability limit of explicit steps)."""
+        return leading_eigenvalues(self.matrix(t))
+
+
+class LinearODE(System):
+    """dy/dt = K(t) y + f(t): a subclass gives ``matrix(t)``, ``forcing(t)``, ``time_dependent_matrix`` and
+    ``time_dependent_forcing``, and may set ``linear_solver`` (a plug-in spec, default direct). The shifted solves
+    (I - c K(t)) x = b + c f(t) keep what the solver prepares for the ``cache_size`` most recent (c, t) (t only
+    where K varies in time); ``n_prepared`` counts the matrices prepared."""
+
+    linear_solver = "direct"
+    cache_size = 2
+    n_prepared = 0
 
     def rhs(self, t, y):
         """K(t) y + f(t)."""
         return self.matrix(t) @ y + self.forcing(t)
+
+    def assembled(self, t):
+        """K(t) in the form the linear solver takes (the sparse matrix itself here)."""
+        return self.matrix(t)
+
+    def steady(self, t):
+        """The y with K(t) y + f(t) = 0."""
+        return get("linear_solver", self.linear_solver).prepare(self.assembled(t))(-self.forcing(t))
 
     def shifted(self, c, t):
         """I - c K(t), the matrix of an implicit step."""
         K = self.matrix(t)
         return sparse.identity(K.shape[0], format="csr") - c * K
 
-    def diagonal(self, t):
-        """The diagonal of K(t)."""
-        return self.matrix(t).diagonal()
-
-    def leading_eigenvalues(self, t):
-        """Eigenvalues of largest magnitude of K(t) (the stability limit of explicit steps)."""
-        return leading_eigenvalues(self.matrix(t))
-
-    def global_max(self, value):
-        """The largest ``value`` over the ranks of a distributed run: ``value`` itself here."""
-        return value
-
-    def agree(self, message):
-        """The message of an error found on some rank of a distributed run, the same on all: ``message`` here."""
-        return message
-
-    def describe(self, k):
-        """Unknown k in messages: its particle where the system knows them (``interior``)."""
-        interior = getattr(self, "interior", None)
-        return f"interior unknown {k}" if interior is None else f"particle {interior[k]}"
+    def solve_shifted(self, t, c, b, y=None, keep=True):
+        prepared = self.__dict__.setdefault("_prepared", {})
+        key = (c, t if self.time_dependent_matrix else None)
+        solve = prepared.get(key)
+        if solve is None:
+            solve = get("linear_solver", self.linear_solver).prepare(self.shifted(c, t))
+            self.n_prepared += 1
+            if keep:
+                while len(prepared) >= self.cache_size:
+                    del prepared[next(iter(prepared))]      # the oldest goes first
+                prepared[key] = solve
+        return solve(b + c * self.forcing(t))
 
 
 class Integrator(abc.ABC):
@@ -64,11 +107,10 @@ class Integrator(abc.ABC):
     Contract for subclass authors:
 
     1. set the class attributes ``name``, ``order`` (nominal order) and ``explicit``;
-    2. implement ``_step_impl(t, y, dt) -> y_new`` using ``self.system`` (a :class:`System`: ``forcing(t)``,
-       ``rhs(t, y)``, ``global_max``; implicit schemes ``ImplicitScheme.solve``, which also serves
-       nonlinear systems, whose ``rhs`` is F(t, y); K itself only through the system's methods, so that the
-       scheme also runs on several ranks); ``step`` rejects a non-finite result with
-       :class:`StabilityError`;
+    2. implement ``_step_impl(t, y, dt) -> y_new`` using ``self.system`` (a :class:`System`: ``rhs(t, y)``;
+       implicit schemes ``ImplicitScheme.solve``, which calls its ``solve_shifted``; K only through ``matrix``
+       and ``spectrum``, reductions over ranks through ``system.comm``, so that the scheme also runs on several
+       ranks); ``step`` rejects a non-finite result with :class:`StabilityError`;
     3. explicit schemes may override ``stability_limit()`` (the largest stable dt);
     4. a scheme that keeps a history overrides ``_side_step_impl``: :meth:`peek` uses it to reach a time
        between two steps without changing the state (the base calls ``_step_impl``);
@@ -77,11 +119,13 @@ class Integrator(abc.ABC):
 
     Parameters
     ----------
-    system : sphbc.system.LinearSystem
+    system : System
     y0 : (n,) array, initial interior temperatures
     t0 : float
     dt : float, the step (``step`` may be given another)
     """
+
+    plugin_kind = "integrator"     # the kind its subclasses register as
 
     name = None
     order = None
@@ -118,10 +162,10 @@ class Integrator(abc.ABC):
         with np.errstate(over="ignore", invalid="ignore"):   # reported below, with the step and the cause
             y = impl(self.t, self.y, dt)
         bad = np.flatnonzero(~np.isfinite(y))
-        message = self.system.agree(
+        message = self.system.comm.agree(
             f"{self.name}: non-finite temperature at step {self.n_steps + 1}, t={self.t + dt:.6g}, at "
-            f"{self.system.describe(bad[0])}; dt={dt:.3g} is probably too large for this operator, or a particle "
-            f"has too few neighbours" if bad.size else None)
+            f"particle {self.system.interior[bad[0]]}; dt={dt:.3g} is probably too large for this operator, or a "
+            f"particle has too few neighbours" if bad.size else None)
         if message:
             raise StabilityError(message)
         if self.validator is not None and self.keeps_bounds(dt):
@@ -191,7 +235,7 @@ class ExplicitRungeKutta(Integrator):
         (:class:`sphbc.simulation.Simulation`); a nonlinear problem's is that of its Jacobian at the start,
         so where the temperature changes the properties much prefer an implicit integrator.
         """
-        lam = self.system.leading_eigenvalues(self.t if t is None else t)
+        lam = self.system.spectrum(self.t if t is None else t)
         lam = lam[np.abs(lam) > 1e-12 * np.abs(lam).max(initial=0.0)]
         if not lam.size:
             return np.inf
@@ -239,44 +283,27 @@ class RK4(ExplicitRungeKutta):
 
 
 class ImplicitScheme(Integrator):
-    """Implicit scheme solving (I - c K) y1 = rhs (c = dt for backward Euler) with a linear solver plug-in;
-    what it prepares (an LU, a preconditioner) is kept for the ``cache_size`` most recent c (and t, where K
-    varies in time). ``linear_solver``: a plug-in spec, default the system's (``HeatProblem(linear_solver=)``)."""
+    """Implicit scheme solving y1 - c F(t, y1) = rhs (c = dt for backward Euler) by the system's shifted solve
+    (:meth:`System.solve_shifted`: a linear solve whose preparation the system keeps, or Newton's method); a side
+    step (:meth:`peek`) keeps nothing."""
 
     explicit = False
-    cache_size = 2
     error_constant = None     # C of the local error C dt^(p+1) y^(p+1), for adaptive steps
 
-    def __init__(self, system, y0, t0=0.0, dt=None, linear_solver=None):
+    def __init__(self, system, y0, t0=0.0, dt=None):
         super().__init__(system, y0, t0, dt)
-        self.linear_solver = get("linear_solver", linear_solver or getattr(system, "linear_solver", "direct"))
-        self._prepared = {}
-        self._cached = True
-        self.n_prepared = 0      # matrices prepared (factorised) so far
+        self._keep = True
 
     def solve(self, t, c, rhs):
-        """Solve x - c F(t, x) = rhs: (I - c K(t)) x = rhs + c f(t) for a linear system (what the solver
-        prepares is kept unless this is a side step), Newton's method from the current state for a
-        nonlinear one."""
-        if getattr(self.system, "nonlinear", False):
-            return self.system.newton(t, c, rhs, self.y, self.linear_solver)
-        key = (c, t if self.system.time_dependent_matrix else None)
-        solve = self._prepared.get(key)
-        if solve is None:
-            solve = self.linear_solver.prepare(self.system.shifted(c, t))
-            self.n_prepared += 1
-            if self._cached:
-                while len(self._prepared) >= self.cache_size:
-                    del self._prepared[next(iter(self._prepared))]      # the oldest goes first
-                self._prepared[key] = solve
-        return solve(rhs + c * self.system.forcing(t))
+        """Solve x - c F(t, x) = rhs from the current state."""
+        return self.system.solve_shifted(t, c, rhs, self.y, keep=self._keep)
 
     def peek(self, dt):
-        self._cached = False
+        self._keep = False
         try:
             return super().peek(dt)
         finally:
-            self._cached = True
+            self._keep = True
 
     def backward_euler(self, t, y, dt):
         """One backward-Euler step: y1 - dt F(t + dt, y1) = y."""
@@ -306,8 +333,8 @@ class CrankNicolson(ImplicitScheme):
 
     name, order, error_constant = "crank_nicolson", 2, 1.0 / 12.0
 
-    def __init__(self, system, y0, t0=0.0, dt=None, linear_solver=None, rannacher_steps=2):
-        super().__init__(system, y0, t0, dt, linear_solver)
+    def __init__(self, system, y0, t0=0.0, dt=None, rannacher_steps=2):
+        super().__init__(system, y0, t0, dt)
         if not (isinstance(rannacher_steps, (int, np.integer)) and rannacher_steps >= 0):
             raise ValueError(f"rannacher_steps={plain(rannacher_steps)} must be a whole number >= 0 (0: no Rannacher "
                              f"start)")
@@ -324,7 +351,8 @@ class CrankNicolson(ImplicitScheme):
     def keeps_bounds(self, dt):
         if self._starting():
             return True
-        return 0.5 * dt * self.system.global_max(np.abs(self.system.diagonal(self.t)).max(initial=0.0)) <= 1.0
+        diagonal = np.abs(self.system.matrix(self.t).diagonal()).max(initial=0.0)
+        return 0.5 * dt * self.system.comm.max(diagonal) <= 1.0
 
 
 @register("integrator")
@@ -338,8 +366,8 @@ class BDF2(ImplicitScheme):
     """
     name, order, error_constant = "bdf2", 2, 2.0 / 9.0
 
-    def __init__(self, system, y0, t0=0.0, dt=None, linear_solver=None):
-        super().__init__(system, y0, t0, dt, linear_solver)
+    def __init__(self, system, y0, t0=0.0, dt=None):
+        super().__init__(system, y0, t0, dt)
         self._previous = None   # (y_{n-1}, dt) of the last step
 
     def _step_impl(self, t, y, dt):
@@ -385,7 +413,7 @@ class Exponential(Integrator):
             raise ValueError("the exponential integrator needs a linear problem with time-independent properties, "
                              "boundary data and sources; use backward_euler or bdf2")
         super().__init__(system, y0, t0, dt)
-        K, f = system.matrix(t0), system.forcing(t0)
+        K, f = system.matrix(t0), system.rhs(t0, np.zeros(len(self.y)))
         n = K.shape[0]
         self._augmented = sparse.bmat([[K, sparse.csr_matrix(f[:, None])], [sparse.csr_matrix((1, n)), None]],
                                       format="csr")

@@ -71,17 +71,17 @@ def write_vtu_series(folder, name, result, fields):
     for k, label in enumerate(time_labels(result.times)):
         data = {"T": result.T[k], "volume": ps.volume[index], "boundary": ps.is_boundary[index].astype(np.int8)}
         data.update({key: value[k] if value[k].ndim == 1 else _points3(value[k]) for key, value in fields.items()})
-        file = f"{name}_{k:04d}.vtu" if comm is None else f"{name}_{k:04d}_{comm.rank}.vtu"
+        file = f"{name}_{k:04d}.vtu" if comm.size == 1 else f"{name}_{k:04d}_{comm.rank}.vtu"
         with atomic(folder / file) as tmp:
             meshio.write_points_cells(tmp, x, cells, point_data=data, file_format="vtu")
-        if comm is not None:
+        if comm.size > 1:
             file = f"{name}_{k:04d}.pvtu"
             if comm.rank == 0:
                 with atomic(folder / file) as tmp:
                     tmp.write_text(_pvtu([f"{name}_{k:04d}_{r}.vtu" for r in range(comm.size)], data))
         entries.append(f'    <DataSet timestep="{label}" group="" part="0" '
                        f'file={xml.sax.saxutils.quoteattr(file)}/>')
-    if comm is not None:
+    if comm.size > 1:
         comm.barrier()
         if comm.rank != 0:
             return folder / f"{name}.pvd"
@@ -120,9 +120,9 @@ def _pvtu(pieces, data):
 
 def rank_path(path, comm):
     """A rank's own file of ``path`` in a run on several ranks (``name.rank2-of-3.npz``); ``path`` itself
-    in a serial run (``comm`` None)."""
+    in a serial run (``comm.size`` 1)."""
     path = pathlib.Path(path)
-    return path if comm is None else path.with_name(f"{path.stem}.rank{comm.rank}-of-{comm.size}{path.suffix}")
+    return path if comm.size == 1 else path.with_name(f"{path.stem}.rank{comm.rank}-of-{comm.size}{path.suffix}")
 
 
 def write_npz(path, result, metadata, fields):

@@ -21,6 +21,8 @@ class Kernel(abc.ABC):
     dimensionless ``w(q)`` and ``dw_dq(q)`` on numpy arrays.
     """
 
+    plugin_kind = "kernel"     # the kind its subclasses register as
+
     name = None
     radius_scale = None
     sigma = {}

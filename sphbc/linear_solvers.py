@@ -54,6 +54,8 @@ class LinearSolver(abc.ABC):
         :class:`NotConverged`.
     """
 
+    plugin_kind = "linear_solver"     # the kind its subclasses register as
+
     name = None
 
     def __init__(self, dim=None, rtol=1e-11, maxiter=5000, max_seconds=300.0):

@@ -131,6 +131,8 @@ class Laplacian(abc.ABC):
     ``assemble(pairs) @ T`` unless a subclass provides a matrix-free loop.
     """
 
+    plugin_kind = "laplacian"     # the kind its subclasses register as
+
     name = None
     product_rule = False     # the weights are k_i (Laplacian) + grad k . (gradient), neither depending on k
 

@@ -185,6 +185,12 @@ class ParticleSet:
         return np.flatnonzero(~self.is_boundary)
 
     @property
+    def material_group(self):
+        """(N,) ints numbering the materials, or None for a single material (neighbours are taken within one)."""
+        materials, group = np.unique(self.material, return_inverse=True)
+        return group if len(materials) > 1 else None
+
+    @property
     def boundary(self):
         """Indices of the boundary particles."""
         return np.flatnonzero(self.is_boundary)

@@ -1,21 +1,18 @@
 r"""Heat problems on particles: :math:`\rho c\, dT/dt = \nabla\cdot(k\nabla T) + Q` with a condition per
-boundary tag, and the checks of their properties (METHOD.md sections 1 and 2)."""
+boundary tag, and the checks of their properties (METHOD.md sections 1 and 2): the data of the physical problem
+only, immutable once made. How it is discretised is a :class:`~sphbc.discretisation.Discretisation`."""
 import copy
-import math
-import warnings
 from types import MappingProxyType
 
 import numpy as np
 
-from .conditions import BoundaryCondition, ContactResistance
 from .callables import Function
-from .heat_flow import HeatMeter
+from .conditions import BoundaryCondition, ContactResistance
+from .discretisation import Discretisation
 from .materials import conormal, property_of
 from .messages import plain
-from .parallel import resolve_threads
 from .particles import ParticleSet
 from .registry import get
-from .system import LinearSystem, NonlinearSystem
 
 
 def _per_particle(value, n, name, positive=True):
@@ -47,14 +44,9 @@ def _check_lengths(condition, n, where):
                              f"one value per particle of the set ({n})")
 
 
-def _material_group(ps):
-    """(N,) ints numbering the materials of ``ps``, or None for a single material."""
-    materials, group = np.unique(ps.material, return_inverse=True)
-    return group if len(materials) > 1 else None
-
-
-ORDERS = {2: {"laplacian": "consistent", "closure": "lsq2", "hdx": 1.2},
-          4: {"laplacian": "consistent4", "closure": "lsq4", "hdx": 1.75}}
+def _tag_faces(ps):
+    """{tag: rows of the face table on that tag} (read-only)."""
+    return MappingProxyType({tag: np.flatnonzero(ps.face_tag == tag) for tag in ps.tag_names})
 
 
 class HeatProblem:
@@ -77,19 +69,13 @@ class HeatProblem:
     source : None, float, (N,) array or a function of some of x, t and T, volumetric heat source Q
     boundary : dict tag -> BoundaryCondition
         Every boundary tag of the particle set must be covered.
-    kernel, laplacian, closure : plug-in names, classes or instances; by default those of ``order``
-    hdx : float, smoothing length h = hdx * dx; by default that of ``order``
-    order : 2 or 4
-        The order of accuracy of the defaults: 2 (``consistent``, ``lsq2``, hdx = 1.2; the paper's first-order
-        closure is ``closure="esmaili"``) or 4
-        (``consistent4``, ``lsq4``, hdx = 1.75: a support of 3.5 dx for kernels of support 2h, 5.25 dx
-        for the quintic spline). Arguments given explicitly win.
     interfaces : dict (material a, material b) -> :class:`~sphbc.conditions.ContactResistance`, optional
         The conditions of the interfaces ``ps.interfaces`` (:func:`sphbc.geometry.bodies`); perfect
         contact where none is given.
-    linear_solver : plug-in name, class or instance (kind ``linear_solver``) for implicit steps and
-        steady solves; ``auto`` picks direct or amg by dimension and size
-    n_threads : int, optional
+    kernel, hdx, laplacian, closure, order, linear_solver, n_threads
+        A shortcut: the problem's default :class:`~sphbc.discretisation.Discretisation` (``discretisation``),
+        which ``sphbc.solve`` and ``sphbc.solve_steady`` take unless given another; checked against the problem
+        here.
     """
 
     def __init__(self, particles, conductivity=1.0, density=1.0, heat_capacity=1.0, initial=0.0, source=None,
@@ -111,49 +97,24 @@ class HeatProblem:
         self.conductivity, self.density, self.heat_capacity = (_readonly(prop(0.0, self.initial))
                                                                for prop in self.properties.values())
         self.source = None if source is None else property_of(source, ps.x, ps.material, "source", positive=False)
-        if order not in ORDERS:
-            raise ValueError(f"order={plain(order)} is not available; use 2 or 4")
-        self.order = order
-        defaults = ORDERS[order]
-        hdx = defaults["hdx"] if hdx is None else hdx
-        laplacian = defaults["laplacian"] if laplacian is None else laplacian
-        closure = defaults["closure"] if closure is None else closure
-        if not (isinstance(hdx, (int, float)) and math.isfinite(hdx) and 0.5 <= hdx <= 5):
-            raise ValueError(f"hdx={plain(hdx)} must be a number between 0.5 and 5 (typically 1.2 to 2)")
-        self.hdx = float(hdx)
-        self.kernel = get("kernel", kernel, dim=ps.dim)
-        self.laplacian = get("laplacian", laplacian)
-        self.linear_solver = get("linear_solver", linear_solver, dim=ps.dim)
         self.anisotropic = self.conductivity.ndim == 3
         if self.anisotropic and self.properties["conductivity"].temperature_dependent:
             raise ValueError("a conductivity tensor that depends on the temperature is not supported; give a tensor "
                              "of (x) or (x, t), or a scalar conductivity of T")
-        if self.properties["conductivity"].temperature_dependent and not self.laplacian.product_rule:
-            raise ValueError(f"a conductivity that depends on the temperature needs a Laplacian of the form "
-                             f"k lap T + grad k . grad T (consistent, consistent4, fatehi_manzari); "
-                             f"{self.laplacian.name!r} is not")
-        get("closure", closure)                             # an unknown name is refused here, not at solve time
-        self.closure = closure
-        self.n_threads = resolve_threads(n_threads)
         self.boundary = MappingProxyType(self._check_boundary(boundary or {}))
         self.interfaces = MappingProxyType(self._check_interfaces(interfaces or {}))
-        self.material_group = _material_group(ps)
         if not (~ps.is_boundary).any():
             raise ValueError("the particle set has no interior particles")
-        ps.check_normals(self.kernel.radius_scale * self.hdx * ps.dx)
-        if self.laplacian.name == "brookshaw" and ps.is_boundary.any():
-            warnings.warn("the brookshaw Laplacian does not converge next to walls with boundary particles and no "
-                          "ghosts (errors of 2-23 % that do not shrink with dx); use laplacian='consistent'",
-                          stacklevel=2)
-        self._system = None
-        self._meter = None
-        self._tag_faces = None
+        self.tag_faces = _tag_faces(ps)
+        self.discretisation = Discretisation(kernel=kernel, hdx=hdx, laplacian=laplacian, closure=closure,
+                                             order=order, linear_solver=linear_solver, n_threads=n_threads)
+        self.discretisation.check(self)
         self.temperature_scale = self._temperature_scale()
         self._frozen = True
 
     def __setattr__(self, key, value):
         if not key.startswith("_") and self.__dict__.get("_frozen"):
-            raise AttributeError(f"a HeatProblem is immutable (its discrete system is built from it once); make a "
+            raise AttributeError(f"a HeatProblem is immutable (its discrete systems are built from it); make a "
                                  f"variant with problem.replace({key}=...)")
         object.__setattr__(self, key, value)
 
@@ -238,11 +199,6 @@ class HeatProblem:
         return self.properties["density"](t, T) * self.properties["heat_capacity"](t, T)
 
     @property
-    def smoothing_length(self):
-        """Smoothing length of each particle, hdx * dx (not the heat-transfer coefficient of a Robin face)."""
-        return np.full(self.particles.n, self.hdx * self.particles.dx)
-
-    @property
     def diffusivity(self):
         """alpha = k / (rho c) per particle (the largest eigenvalue of a conductivity tensor)."""
         return self._largest_conductivity() / (self.density * self.heat_capacity)
@@ -264,16 +220,8 @@ class HeatProblem:
             conductivity=properties["conductivity"](0.0, initial), density=properties["density"](0.0, initial),
             heat_capacity=properties["heat_capacity"](0.0, initial),
             source=None if self.source is None else self.source.restricted(index, ps.x),
-            material_group=_material_group(ps), _system=None, _meter=None, _tag_faces=None)
+            tag_faces=_tag_faces(ps))
         return local
-
-    @property
-    def tag_faces(self):
-        """{tag: rows of the face table on that tag}."""
-        if self._tag_faces is None:
-            ps = self.particles
-            self._tag_faces = {tag: np.flatnonzero(ps.face_tag == tag) for tag in ps.tag_names}
-        return self._tag_faces
 
     def condition_coefficients(self, t, T=None):
         """(alpha, beta, gamma) of every row of the face table at time t and temperatures T (N,):
@@ -299,16 +247,3 @@ class HeatProblem:
         ps = self.particles
         k = self.properties["conductivity"](t, self.initial if T is None else T)
         return conormal(k[ps.face_particle], ps.face_normal)
-
-    def system(self):
-        """The :class:`LinearSystem` (:class:`NonlinearSystem` if :attr:`nonlinear`) of the interior
-        unknowns, built once."""
-        if self._system is None:
-            self._system = (NonlinearSystem if self.nonlinear else LinearSystem)(self)
-        return self._system
-
-    def heat_meter(self):
-        """The :class:`~sphbc.heat_flow.HeatMeter` of heat flux, heat rates and stored heat (built once)."""
-        if self._meter is None:
-            self._meter = HeatMeter(self)
-        return self._meter

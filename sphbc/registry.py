@@ -3,7 +3,6 @@
 Built-ins register explicitly with the decorator when sphbc is imported; third-party plug-ins are
 read from the entry-point groups below, lazily, only when a name is not found (numcodecs/fsspec style).
 """
-import importlib
 from importlib import metadata
 from types import MappingProxyType
 
@@ -15,14 +14,9 @@ GROUPS = MappingProxyType({
     "integrator": "sphbc.integrators",
     "linear_solver": "sphbc.linear_solvers",
 })
-BASES = MappingProxyType({                  # the class every plug-in of a kind derives from (module, name)
-    "kernel": ("sphbc.kernels", "Kernel"),
-    "laplacian": ("sphbc.operators", "Laplacian"),
-    "closure": ("sphbc.closures", "Closure"),
-    "boundary_condition": ("sphbc.conditions", "BoundaryCondition"),
-    "integrator": ("sphbc.integrators", "Integrator"),
-    "linear_solver": ("sphbc.linear_solvers", "LinearSolver"),
-})
+BASES = MappingProxyType({                  # the public name of the class every plug-in of a kind derives from
+    "kernel": "Kernel", "laplacian": "Laplacian", "closure": "Closure", "boundary_condition": "BoundaryCondition",
+    "integrator": "Integrator", "linear_solver": "LinearSolver"})
 _registry = {kind: {} for kind in GROUPS}
 
 
@@ -56,10 +50,10 @@ def register(kind, *, replace=False):
 
 
 def _check_plugin(kind, cls):
-    """A plug-in must be a concrete subclass of its kind's base class: what would fail later fails here."""
-    module, base_name = BASES[kind]
-    base = getattr(importlib.import_module(module), base_name)
-    if not (isinstance(cls, type) and issubclass(cls, base)):
+    """A plug-in must be a concrete subclass of its kind's base class (which says its kind in ``plugin_kind``):
+    what would fail later fails here."""
+    base_name = BASES[kind]
+    if not (isinstance(cls, type) and getattr(cls, "plugin_kind", None) == kind):
         raise ValueError(f"{getattr(cls, '__qualname__', cls)!s} cannot be registered as a {kind}: it must subclass "
                          f"sphbc.{base_name} (write `class {getattr(cls, '__name__', 'Mine')}(sphbc.{base_name})`), "
                          f"which supplies what the solver calls on top of the methods you write")

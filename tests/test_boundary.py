@@ -123,7 +123,7 @@ def test_ghost_rejects_curved_walls():
     ps = sphbc.geometry.disc([0.0, 0.0], 1.0, 0.1)
     pb = sphbc.HeatProblem(ps, initial=1.0, closure="ghost", boundary={"outer": sphbc.Robin(h=1.0, T_inf=0.0)})
     with pytest.raises(ValueError, match="planar walls.*'outer' is curved"):
-        pb.system()
+        sphbc.assemble(pb)
 
 
 @pytest.mark.parametrize("closure", ["esmaili", "lsq2"])
@@ -163,7 +163,7 @@ def test_closures_exact_for_fields_they_are_consistent_for(closure):
     h = 2.0
     pb = sphbc.HeatProblem(ps, closure=closure, boundary={"xmin": sphbc.Neumann(q=3.0),
                                                           "xmax": sphbc.Robin(h=h, T_inf=5.0 + 3.0 / h)})
-    system = pb.system()
+    system = sphbc.assemble(pb)
     assert_allclose(system.expand(T[system.interior], 0.0), T, atol=1e-12)
     if closure == "lsq2":
         ps2 = sphbc.geometry.box([0, 0], [1, 1], 0.1).perturbed(0.2, seed=5)
@@ -173,7 +173,7 @@ def test_closures_exact_for_fields_they_are_consistent_for(closure):
         q = {"xmin": lambda x, t: 2 * x[:, 0] + x[:, 1] + 1, "xmax": lambda x, t: -(2 * x[:, 0] + x[:, 1] + 1),
              "ymin": lambda x, t: -2 * x[:, 1] + x[:, 0], "ymax": lambda x, t: -(-2 * x[:, 1] + x[:, 0])}
         pb2 = sphbc.HeatProblem(ps2, closure="lsq2", boundary={t: sphbc.Neumann(q=f) for t, f in q.items()})
-        s2 = pb2.system()
+        s2 = sphbc.assemble(pb2)
         assert_allclose(s2.expand(T2[s2.interior], 0.0), T2, atol=1e-11)
 
 
@@ -213,7 +213,7 @@ def test_time_dependent_data():
     pb = sphbc.HeatProblem(ps, initial=exact(ps.x, 0.0), source=source, closure="lsq2",
                            boundary={"xmin": sphbc.Neumann(q=lambda x, t: 0.0 * x[:, 0]),
                                      "xmax": sphbc.Robin(h=h, T_inf=T_inf)})
-    assert pb.system().time_dependent_matrix
+    assert sphbc.assemble(pb).time_dependent_matrix
     errors = [np.abs(sphbc.solve(pb, 0.5, integrator="bdf2", dt=dt).T[-1] - exact(ps.x, 0.5)).max()
               for dt in (0.05, 0.025)]
     assert errors[1] < errors[0] / 3.5 and errors[1] < 6e-4    # quadratic in x: the error is bdf2's, in time
@@ -241,7 +241,8 @@ def test_per_particle_arrays():
                                                                  "xmax": sphbc.Robin(h=2.0, T_inf=0.0)}), 0.1).T[-1]
     assert np.array_equal(a, b)
     with pytest.raises(ValueError, match="one value per particle"):
-        sphbc.HeatProblem(ps, boundary={"xmin": sphbc.Neumann(0.0), "xmax": sphbc.Robin(h=h[:3], T_inf=0.0)}).system()
+        sphbc.assemble(sphbc.HeatProblem(ps, boundary={"xmin": sphbc.Neumann(0.0),
+                                                       "xmax": sphbc.Robin(h=h[:3], T_inf=0.0)}))
 
 
 def test_bad_data_at_run_time():
@@ -269,7 +270,7 @@ def test_too_few_neighbours():
         pb = sphbc.HeatProblem(ps, closure=closure, boundary={"xmin": sphbc.Robin(h=1.0, T_inf=0.0), "xmax": sphbc.Robin(h=1.0, T_inf=0.0)})
         with pytest.raises(ValueError, match=r"boundary particle 0 at \[0.0\] has too few interior neighbours.*"
                                              r"increase hdx"):
-            pb.system()
+            sphbc.assemble(pb)
 
 
 def test_sparse_corners_get_a_wider_support():
@@ -282,7 +283,7 @@ def test_sparse_corners_get_a_wider_support():
     for tag in ps.tag_names:
         normal = ps.face_normal[ps.face_tag == tag][0]
         conditions[tag] = sphbc.Neumann(q=-(g @ normal))
-    system = sphbc.HeatProblem(ps, closure="esmaili_corrected", boundary=conditions).system()
+    system = sphbc.assemble(sphbc.HeatProblem(ps, closure="esmaili_corrected", boundary=conditions))
     assert_allclose(system.expand(T[system.interior], 0.0), T, atol=1e-12)
 
 
@@ -290,14 +291,14 @@ def test_a_named_closure_wins_at_corners_and_two_named_ones_may_not_meet():
     ps = sphbc.geometry.box([0, 0], [1, 1], 0.1)
     bc = {t: sphbc.Robin(h=1.0, T_inf=0.0) for t in ps.tag_names}
     bc["xmin"] = sphbc.Robin(h=1.0, T_inf=0.0, closure="lsq2")
-    system = sphbc.HeatProblem(ps, boundary=bc, closure="esmaili").system()
+    system = sphbc.assemble(sphbc.HeatProblem(ps, boundary=bc, closure="esmaili"))
     corner = int(np.flatnonzero(np.all(ps.x == 0, axis=1))[0])
-    on = {name: set(system.flux[rows].tolist()) for name, rows in system.groups.items()}
+    on = {name: set(system.faces.flux[rows].tolist()) for name, rows in system.faces.groups.items()}
     assert corner in on["lsq2"] and corner not in on["esmaili"]
     assert {int(i) for i in np.flatnonzero(ps.x[:, 0] == 0)} == on["lsq2"]
     bc["ymin"] = sphbc.Robin(h=1.0, T_inf=0.0, closure="mls1d")
     with pytest.raises(ValueError, match="name different closures"):
-        sphbc.HeatProblem(ps, boundary=bc).system()
+        sphbc.assemble(sphbc.HeatProblem(ps, boundary=bc))
 
 
 def test_unknown_closure():
@@ -352,7 +353,7 @@ def esmaili_weights(ps):
     """Per tag: the smallest closure weight over the interior values and the largest row sum."""
     pb = sphbc.HeatProblem(ps, initial=1.0, boundary={t: sphbc.Robin(h=1.0, T_inf=0.0) for t in ps.tag_names},
                            closure="esmaili")
-    P = pb.system().closure_rows(0.0)[0].tocsr()
+    P = sphbc.assemble(pb).faces.rows(0.0)[0].tocsr()
     rows = {tag: np.unique(ps.face_particle[ps.face_tag == tag]) for tag in ps.tag_names}
     return {tag: (P[r].data.min(), np.asarray(P[r].sum(axis=1)).max()) for tag, r in rows.items()}
 
@@ -381,7 +382,7 @@ def test_lsq2_takes_faces_that_share_one_normal():
     T_inf = field(ps.x) + k * np.einsum("nd,nd->n", gradient, ps.normal) / h
     pb = sphbc.HeatProblem(ps, conductivity=k, closure="lsq2",
                            boundary={t: sphbc.Robin(h=h, T_inf=T_inf) for t in ps.tag_names})
-    system = pb.system()
+    system = sphbc.assemble(pb)
     T = field(ps.x)
     assert_allclose(system.expand(T[system.interior], 0.0), T, atol=1e-10)
 

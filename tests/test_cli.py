@@ -196,7 +196,7 @@ def test_readme_plugin_section_names_every_group_and_base_class():
     section = readme[readme.index("## Plug-ins"):readme.index("\n## ", readme.index("## Plug-ins") + 3)]
     groups = section[section.index("Groups:"):section.index("`register`")]
     for kind, group in GROUPS.items():
-        assert f"`{group}`" in groups and f"`sphbc.{BASES[kind][1]}`" in groups, kind
+        assert f"`{group}`" in groups and f"`sphbc.{BASES[kind]}`" in groups, kind
 
 
 def test_verify(capsys, monkeypatch):
@@ -392,7 +392,8 @@ def test_unusable_output_folders_are_refused_before_computing(tmp_path, capsys, 
     path = write_case(tmp_path)
     (tmp_path / "file").write_text("not a folder")
     built = []
-    monkeypatch.setattr(cli, "Run", lambda *args, **kwargs: built.append(args))
+    command = sys.modules["sphbc.cli.commands"]          # where command_run finds Run
+    monkeypatch.setattr(command, "Run", lambda *args, **kwargs: built.append(args))
     folders = {str(tmp_path / "file"): "is a file", str(tmp_path / "file" / "sub"): "cannot write to the output folder"}
     if pathlib.Path("/sys/kernel").is_dir():
         try:

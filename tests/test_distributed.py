@@ -15,7 +15,7 @@ import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
 import sphbc
-from sphbc import distributed
+from sphbc import communicator, distributed
 
 HERE = pathlib.Path(__file__).parent
 sys.path.insert(0, str(HERE))
@@ -178,9 +178,9 @@ def test_without_the_extra_mpi_says_what_to_install(monkeypatch):
     monkeypatch.setenv("OMPI_COMM_WORLD_SIZE", "2")
     monkeypatch.setitem(sys.modules, "mpi4py", None)
     with pytest.raises(ImportError, match="mpi4py is not installed.*sphbc\\[mpi\\]"):
-        distributed.world()
+        communicator.world()
     monkeypatch.delenv("OMPI_COMM_WORLD_SIZE")
-    assert distributed.world() is None          # serial: nothing MPI is imported
+    assert communicator.world() is communicator.SERIAL          # serial: nothing MPI is imported
 
 
 @pytest.mark.parametrize("parts", [1, 2, 3, 5, 8])
@@ -206,13 +206,13 @@ def test_the_halo_rows_are_the_rows_of_the_whole_set():
     its particles, to round-off (the least-squares
     closures see their neighbours in another order: 1e-10 of the largest entry)."""
     pb = mpi_runs.wall("direct")                 # an interface: closures coupled across it (on 3 ranks, the cuts)
-    whole = pb.system()
+    whole = sphbc.assemble(pb)
     ps = pb.particles
     whole_y = pb.initial[ps.interior] * (1.0 + ps.x[ps.interior, 0])
     whole_T = whole.expand(whole_y, 0.0)
     owner = distributed.bisection(ps.x, 3)
     for rank in range(3):
-        local = distributed.halo(ps, np.flatnonzero(owner == rank), *distributed.reach(pb))
+        local = distributed.halo(ps, np.flatnonzero(owner == rank), *distributed.reach(pb, pb.discretisation))
         mine = np.flatnonzero((owner[local] == rank) & ~ps.is_boundary[local])
         part = sphbc.system.LinearSystem(pb.restricted(local), rows=mine)
         columns = np.searchsorted(ps.interior, local[part.interior])

@@ -5,7 +5,7 @@ from numpy.polynomial.legendre import leggauss
 
 import sphbc
 from sphbc.geometry import csg
-from sphbc.heat_flow import balance
+from sphbc.heat_flow import HeatMeter, balance
 from manufactured import Field
 
 
@@ -137,7 +137,7 @@ def test_the_energy_balance_closes_as_dx_shrinks():
                                boundary={"outer": sphbc.Robin(h=3.0, T_inf=0.5)}, closure="lsq2")
         times = np.linspace(0, 0.1, 101)
         res = sphbc.solve(pb, 0.1, "crank_nicolson", dt=1e-3, output_times=times)
-        meter = pb.heat_meter()
+        meter = HeatMeter(pb, pb.discretisation)
         b = balance(times, res.energy(), [{"outer": r} for r in res.heat_rate("outer")],
                     [meter.source_rate(T, t) for t, T in zip(times, res.T)])
         assert b["out"]["outer"] > 0 and b["source"] > 0
@@ -151,5 +151,5 @@ def test_order_four_heat_flux_is_exact_for_quartics():
     T = lambda x, t=0.0: x[:, 0] ** 4 + x[:, 0] * x[:, 1] ** 3 + x[:, 1] ** 2
     grad = np.stack([4 * ps.x[:, 0] ** 3 + ps.x[:, 1] ** 3, 3 * ps.x[:, 0] * ps.x[:, 1] ** 2 + 2 * ps.x[:, 1]], axis=1)
     pb = sphbc.HeatProblem(ps, order=4, boundary={t: sphbc.Dirichlet(T) for t in ps.tag_names})
-    flux = pb.heat_meter().heat_flux(T(ps.x), 0.0)
+    flux = HeatMeter(pb, pb.discretisation).heat_flux(T(ps.x), 0.0)
     assert np.abs(flux + grad).max() < 1e-7 * np.abs(grad).max()

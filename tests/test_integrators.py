@@ -7,11 +7,12 @@ import sphbc
 from sphbc import analytic, registry
 
 
-class SmallSystem(sphbc.integrators.System):
+class SmallSystem(sphbc.integrators.LinearODE):
     """dy/dt = K y + f(t) with a non-symmetric K (complex eigenvalues, like the corrected operators)."""
 
     time_dependent_matrix = False
     time_dependent_forcing = True
+    interior = np.arange(6)          # the particle of each unknown (messages)
 
     def __init__(self):
         rng = np.random.default_rng(0)
@@ -129,7 +130,7 @@ def test_crank_nicolson_with_a_rannacher_start_runs_with_second_order():
 def test_crank_nicolson_checks_the_maximum_principle_on_the_steps_that_keep_it():
     _, pb = dirichlet_slab()
     integ = sphbc.simulation.Simulation(pb, 0.1, integrator="crank_nicolson", dt=0.01).integrator
-    diagonal = np.abs(pb.system().matrix(0.0).diagonal()).max()
+    diagonal = np.abs(sphbc.assemble(pb).matrix(0.0).diagonal()).max()
     assert integ.keeps_bounds(0.01)                               # Rannacher half steps: backward Euler
     integ.n_steps = 2
     assert not integ.keeps_bounds(0.01) and integ.keeps_bounds(1.0 / diagonal)
@@ -146,7 +147,7 @@ def test_output_times_do_not_change_the_steps(name):
     run.advance()
     single = sphbc.solve(pb, 0.1, integrator=name, dt=0.004)
     assert run.integrator.n_steps == single.stats["steps"] == 25
-    assert len(run.integrator._prepared) <= 2
+    assert len(run.system._prepared) <= 2
     np.testing.assert_array_equal(run.result().T[-1], single.T[-1])
     exact_in_time = sphbc.solve(pb, 0.1, integrator="exponential", output_times=times).T
     order = {"backward_euler": 1, "bdf2": 2, "crank_nicolson": 2}[name]
@@ -176,7 +177,7 @@ def test_bdf2_with_variable_steps_keeps_second_order(exact):
         integ.step(dt)
     assert calls == [0.01, 0.03]
     integ.peek(0.005)
-    assert calls == [0.01, 0.03, 0.005] and integ._previous[1] == 0.03 and len(integ._prepared) == 2
+    assert calls == [0.01, 0.03, 0.005] and integ._previous[1] == 0.03 and len(integ.system._prepared) == 2
 
 
 @pytest.mark.parametrize("name", ["backward_euler", "bdf2", "crank_nicolson"])
@@ -219,8 +220,8 @@ def test_adaptive_output_times_are_interpolated_without_solves(name):
     run = sphbc.simulation.Simulation(pb, 0.1, integrator=name, output_times=times, rtol=1e-4)
     run.advance()
     single = sphbc.solve(pb, 0.1, integrator=name, rtol=1e-4)
-    assert run.integrator.n_steps == single.stats["steps"] and run.integrator.n_prepared == single.stats["prepared"]
-    assert len(run.integrator._prepared) <= 2
+    assert run.integrator.n_steps == single.stats["steps"] and run.system.n_prepared == single.stats["prepared"]
+    assert len(run.system._prepared) <= 2
     np.testing.assert_array_equal(run.result().T[-1], single.T[-1])
     exact_in_time = sphbc.solve(pb, 0.1, integrator="exponential", output_times=times).T
     error = np.abs(run.result().T - exact_in_time).max(axis=1)

@@ -121,7 +121,7 @@ def test_a_kernel_of_the_particles_dimension_is_used_as_given():
     ps = sphbc.geometry.box([0, 0, 0], [1, 1, 1], 0.1).perturbed(0.2, seed=1)
     kernel = sphbc.get("kernel", "wendland_c2", dim=3)
     insulated = {t: sphbc.Neumann(q=0.0) for t in ps.tag_names}
-    assert sphbc.HeatProblem(ps, kernel=kernel, boundary=insulated).kernel is kernel
+    assert sphbc.HeatProblem(ps, kernel=kernel, boundary=insulated).discretisation.kernel is kernel
     inside = ~ps.is_boundary
     lap = sphbc.laplacian(ps, (ps.x ** 2).sum(axis=1), kernel=kernel, hdx=1.3)
     assert_allclose(lap[inside], 6.0, atol=1e-8)

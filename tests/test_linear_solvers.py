@@ -74,7 +74,7 @@ def test_preconditioners_are_built_once_per_matrix():
     run = sphbc.simulation.Simulation(robin_box(2, 20, Counting()), 0.1, integrator="bdf2", dt=0.005,
                                       output_times=[0.0525, 0.1])
     run.advance()
-    assert run.integrator.n_steps == 20 and Counting.prepared == 3 and len(run.integrator._prepared) == 2
+    assert run.integrator.n_steps == 20 and Counting.prepared == 3 and len(run.system._prepared) == 2
 
 
 def test_auto_picks_by_dimension_and_size(monkeypatch):

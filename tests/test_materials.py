@@ -219,7 +219,7 @@ def test_curved_3d_interfaces_that_meet_the_outer_boundary():
     assert set(alone.material) == {"m"} and alone.interfaces == () and alone.n == 216
     bc["zmax"] = sphbc.Dirichlet(1.0)       # the ball's particles where it leaves the box have no zmax face
     with pytest.raises(ValueError, match="Dirichlet face of one side only"):
-        sphbc.HeatProblem(ps, boundary=bc).system()
+        sphbc.assemble(sphbc.HeatProblem(ps, boundary=bc))
 
 
 def test_an_interface_with_a_conductivity_of_T_takes_it_at_the_current_temperature():

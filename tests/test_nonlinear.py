@@ -8,6 +8,7 @@ from scipy.optimize import brentq
 import sphbc
 from sphbc import case as casefile
 from sphbc.conditions import STEFAN_BOLTZMANN
+from sphbc.heat_flow import HeatMeter
 
 CLOSURES = ["esmaili", "esmaili_corrected", "mls1d", "ghost", "lsq2", "lsq4"]
 
@@ -109,7 +110,7 @@ def test_integrators_keep_their_order_on_a_nonlinear_problem(integrator, order):
     pb = sphbc.HeatProblem(ps, conductivity=lambda x, t, T: 0.02 * T, initial=300.0,
                            source=lambda x, t, T: 50 * np.exp(-T / 300), closure="lsq2",
                            boundary={"xmin": sphbc.Dirichlet(600.0), "xmax": sphbc.Radiation(1.0, 300.0, sigma=1e-8)})
-    explicit = sphbc.get("integrator", integrator, system=pb.system(), y0=np.zeros(1)).explicit
+    explicit = sphbc.get("integrator", integrator, system=sphbc.assemble(pb), y0=np.zeros(1)).explicit
     t_end, base, finer = (0.01, 5e-4, 8) if explicit else (0.5, 0.05, 16)
     options = {"rannacher_steps": 0} if integrator == "crank_nicolson" else {}
     run = lambda dt: sphbc.solve(pb, t_end, integrator, dt=dt, **options).T[-1]
@@ -135,10 +136,10 @@ def test_time_dependent_conductivity_is_honoured_not_frozen():
     exact = np.exp(-np.pi**2 * tau) * np.sin(np.pi * ps.x[:, 0])
     frozen = np.exp(-np.pi**2 * t) * np.sin(np.pi * ps.x[:, 0])
     assert np.abs(at_tau - exact).max() < 3e-4 and np.abs(frozen - exact).max() > 0.01
-    assert pb.system().time_dependent_matrix and not pb.nonlinear
+    assert sphbc.assemble(pb).time_dependent_matrix and not pb.nonlinear
     k_end = sphbc.HeatProblem(ps, conductivity=1 + 4 * t, initial=start, closure="lsq2", boundary=bc)
     explicit = sphbc.simulation.Simulation(pb, 4 * t, "rk2")          # k doubles: the step of k at the end
-    limit = sphbc.get("integrator", "rk2", system=k_end.system(), y0=np.zeros(1)).stability_limit()
+    limit = sphbc.get("integrator", "rk2", system=sphbc.assemble(k_end), y0=np.zeros(1)).stability_limit()
     assert explicit.integrator.dt <= limit
 
 
@@ -287,7 +288,7 @@ def test_stored_heat_is_the_enthalpy():
     wavy = pb.replace(heat_capacity=lambda x, t, T: 2 + np.sin(T), initial=1.0)
     T = np.linspace(0.0, 3.0, SLAB.n)
     stored = sum(V * (2 + np.sin(1.0) + quad(lambda s: 2 + np.sin(s), 1.0, Ti)[0]) for V, Ti in zip(SLAB.volume, T))
-    assert wavy.heat_meter().energy(T, 0.0) == pytest.approx(stored, rel=1e-12)
+    assert HeatMeter(wavy, wavy.discretisation).energy(T, 0.0) == pytest.approx(stored, rel=1e-12)
 
 
 def test_stored_heat_asks_rho_c_only_between_the_temperatures_a_run_reaches():

@@ -66,7 +66,7 @@ def robin_quartic(ps, rng):
 def test_lsq4_gives_the_exact_wall_values_of_quartics(make):
     """Corners take both face conditions; the closure is exact for quartics that satisfy them."""
     pb, T = robin_quartic(make(), np.random.default_rng(5))
-    system = pb.system()
+    system = sphbc.assemble(pb)
     assert_allclose(system.expand(T[system.interior], 0.0), T, rtol=0, atol=1e-8 * np.abs(T).max())
 
 
@@ -112,22 +112,23 @@ def test_no_growing_mode(make):
     rate of these cases is about -3.4 to -5.9)."""
     ps = make()
     pb = sphbc.HeatProblem(ps, order=4, boundary={t: sphbc.Robin(h=2.0, T_inf=0.0) for t in ps.tag_names})
-    assert np.linalg.eigvals(pb.system().matrix(0.0).toarray()).real.max() < -1.0
+    assert np.linalg.eigvals(sphbc.assemble(pb).matrix(0.0).toarray()).real.max() < -1.0
 
 
 def test_order_selects_the_defaults_and_explicit_arguments_win():
     ps = box(2, 10)
     bc = {t: sphbc.Robin(h=2.0, T_inf=0.0) for t in ps.tag_names}
-    four = sphbc.HeatProblem(ps, boundary=bc, order=4)
+    four = sphbc.Discretisation(order=4)
     assert (four.laplacian.name, four.closure, four.hdx) == ("consistent4", "lsq4", 1.75)
-    two = sphbc.HeatProblem(ps, boundary=bc)
+    two = sphbc.HeatProblem(ps, boundary=bc).discretisation
     assert (two.laplacian.name, two.closure, two.hdx) == ("consistent", "lsq2", 1.2)
-    mixed = sphbc.HeatProblem(ps, boundary=bc, order=4, hdx=2.0, closure="lsq2")
+    mixed = sphbc.HeatProblem(ps, boundary=bc, order=4, hdx=2.0, closure="lsq2").discretisation
     assert (mixed.laplacian.name, mixed.closure, mixed.hdx) == ("consistent4", "lsq2", 2.0)
-    with pytest.raises(ValueError, match="order=3 is not available; use 2 or 4"):
-        sphbc.HeatProblem(ps, boundary=bc, order=3)
+    for made in (lambda: sphbc.HeatProblem(ps, boundary=bc, order=3), lambda: sphbc.Discretisation(order=3)):
+        with pytest.raises(ValueError, match="order=3 is not available; use 2 or 4"):
+            made()
     with pytest.raises(ValueError, match="consistent4 Laplacian: the degree-4 fit of particle .* increase hdx"):
-        sphbc.HeatProblem(ps, boundary=bc, laplacian="consistent4", hdx=0.8).system()
+        sphbc.assemble(sphbc.HeatProblem(ps, boundary=bc, laplacian="consistent4", hdx=0.8))
 
 
 def test_the_defaults_of_order_2_are_second_order():

@@ -130,7 +130,7 @@ def test_closures_exact_where_consistent(closure, dims, degree, data):
         field, gradient = (lambda x: x @ g + c), (lambda x: np.broadcast_to(g, x.shape))
     else:
         field, gradient, _ = quadratic(ps.dim, rng)
-    system = robin_problem(ps, kernel, hdx, closure, field, gradient, rng).system()
+    system = sphbc.assemble(robin_problem(ps, kernel, hdx, closure, field, gradient, rng))
     T = field(ps.x)
     np.testing.assert_allclose(system.expand(T[system.interior], 0.0), T, atol=1e-9 * (1 + np.abs(T).max()))
 

@@ -106,7 +106,7 @@ def test_every_integrator_solves_the_slab(integrator):
 def test_explicit_dt_above_limit_raises():
     ps = sphbc.geometry.line(0.0, 1.0, 1 / 40)
     pb = sphbc.HeatProblem(ps, initial=1.0, boundary={"xmin": sphbc.Dirichlet(0.0), "xmax": sphbc.Dirichlet(0.0)})
-    limit = sphbc.get("integrator", "forward_euler", system=pb.system(), y0=np.zeros(39)).stability_limit()
+    limit = sphbc.get("integrator", "forward_euler", system=sphbc.assemble(pb), y0=np.zeros(39)).stability_limit()
     assert 0.5 < limit * 40**2 < 0.9            # alpha dt / dx^2 near the measured 0.86 (times the safety factor)
     with pytest.raises(ValueError, match="exceeds the stability limit"):
         sphbc.solve(pb, 0.1, integrator="forward_euler", dt=2 * limit)
@@ -180,4 +180,4 @@ def test_constant_forcing_is_computed_once(monkeypatch):
     with pytest.raises(ValueError, match="read-only"):
         pb = sphbc.HeatProblem(ps, initial=1.0, boundary={"xmin": sphbc.Neumann(q=0.0),
                                                           "xmax": sphbc.Robin(h=1.0, T_inf=0.5)})
-        pb.system().forcing(0.0)[0] = 1.0            # the cached value cannot be changed by accident
+        sphbc.assemble(pb).forcing(0.0)[0] = 1.0            # the cached value cannot be changed by accident

@@ -5,7 +5,10 @@ from numpy.testing import assert_allclose
 from scipy import sparse
 
 import sphbc
-from sphbc.system import LinearSystem, NonlinearSystem, closure_support, growing_mode
+from sphbc.distributed import closure_support
+from sphbc.newton import NonlinearSystem
+from sphbc.stability import growing_mode
+from sphbc.system import LinearSystem
 
 
 def disordered_square(n=12, seed=5, source=None):
@@ -18,7 +21,7 @@ def disordered_square(n=12, seed=5, source=None):
 
 def unchecked_operator(monkeypatch, problem):
     monkeypatch.setattr(LinearSystem, "stability_check_limit", 0)
-    return sparse.csr_array(problem.system().matrix(0.0))
+    return sparse.csr_array(sphbc.assemble(problem).matrix(0.0))
 
 
 def stable_lattice(monkeypatch, n):
@@ -92,10 +95,11 @@ def test_a_nonlinear_problem_is_checked_and_repaired(monkeypatch):
     def make():
         return disordered_square(source=lambda x, T: 1.0 + 1e-6 * T)
     assert make().nonlinear
-    repaired = make().system()
+    repaired = sphbc.assemble(make())
     assert isinstance(repaired, NonlinearSystem)
     assert np.linalg.eigvals(repaired.matrix(0.0).toarray()).real.max() < 1e-6
-    assert closure_support(make()).max() > 1.0
+    problem = make()
+    assert closure_support(problem, problem.discretisation).max() > 1.0
     unchecked = unchecked_operator(monkeypatch, make())
     assert np.linalg.eigvals(unchecked.toarray()).real.max() > 100
 
@@ -104,5 +108,5 @@ def test_a_source_that_feeds_heat_back_may_grow_at_its_own_rate():
     """Q = 50 T: the problem itself grows at up to dQ/dT / (rho c) = 50 1/s (energy estimate), so a mode below that
     is no defect and the set-up accepts it, while the spurious +705 mode (+755 in the Jacobian) is repaired: the
     rightmost eigenvalue (numpy's dense eig) lies between 0 and 50."""
-    system = disordered_square(source=lambda x, T: 50.0 * T).system()
+    system = sphbc.assemble(disordered_square(source=lambda x, T: 50.0 * T))
     assert 0.0 < np.linalg.eigvals(system.matrix(0.0).toarray()).real.max() <= 50.0

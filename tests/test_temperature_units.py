@@ -24,7 +24,7 @@ def problem(a, b):
 
 def roundoff(a, b):
     """The accuracy in theta that the round-off of T = a theta + b allows."""
-    return sphbc.system.NonlinearSystem.roundoff * np.finfo(float).eps * abs(b) / a
+    return sphbc.newton.NonlinearSystem.roundoff * np.finfo(float).eps * abs(b) / a
 
 
 @pytest.fixture(scope="module")

@@ -1,25 +1,20 @@
-"""The ``sphbc`` command: run a case, list the plug-ins, verify against analytical solutions."""
-import argparse
+"""Running a case: its outputs (fields, probes, heat rates, the heat balance), a steady solve, a transient run
+with its checkpoints and interrupts, and what a run prints."""
 import hashlib
-import importlib.resources
 import logging
 import pathlib
-import re
-import shlex
 import signal
 import sys
 import time
 
 import numpy as np
 
-from . import __version__, io
-from .case import Case, CaseError, read
-from .heat_flow import balance
-from .registry import GROUPS, available
-from .integrators import StabilityError
-from .linear_solvers import petsc
-from .distributed import collective, gathered, launched_rank, scattered, world
-from .simulation import Simulation, solve_steady
+from .. import __version__, io
+from ..case import CaseError
+from ..heat_flow import HeatMeter, balance
+from ..integrators import StabilityError
+from ..simulation import Simulation
+from ..steady import solve_steady
 
 log = logging.getLogger("sphbc")
 
@@ -33,16 +28,16 @@ class Outputs:
 
     def __init__(self, case, folder, comm):
         self.case, self.folder, self.comm = case, pathlib.Path(folder), comm
-        self.main = comm is None or comm.rank == 0      # the rank that writes gathered outputs
+        self.main = comm.rank == 0                       # the rank that writes gathered outputs
         x = case.particles.x
         self.probe_index = np.array([int(np.argmin(((x - p) ** 2).sum(axis=1))) for p in case.probes], dtype=int)
-        self.meter = case.problem.heat_meter()
+        self.meter = HeatMeter(case.problem, case.problem.discretisation)
         self.history = {key: [] for key in self.HISTORY}
 
     def record(self, index, T, t):
         """Probe temperatures, heat rates, stored heat and source of the field ``T`` of this rank's particles
         ``index`` at ``t`` (gathered on rank 0; collective)."""
-        T = gathered(self.comm, index, T)
+        T = self.comm.gather(index, T)
         if not self.main:
             return
         rates = self.meter.heat_rates(T, t)
@@ -67,7 +62,7 @@ class Outputs:
                 errors = (float(np.abs(e).max()), float(np.sqrt(e**2 @ ps.volume / ps.volume.sum())))
         name, out = case.name, self.folder
         if case.output["vtu"]:
-            path = io.write_vtu_series(out, name, piece, scattered(self.comm, piece.index, fields))
+            path = io.write_vtu_series(out, name, piece, self.comm.scatter(piece.index, fields))
             if self.main:
                 log.info("wrote %s", path)
         if not self.main:
@@ -134,7 +129,7 @@ class Run(Outputs):
         return self.sim.result()
 
     def restore(self, path):
-        state = collective(self.comm, lambda: io.read_checkpoint(io.rank_path(path, self.comm), self.fingerprint))
+        state = self.comm.collective(lambda: io.read_checkpoint(io.rank_path(path, self.comm), self.fingerprint))
         self.history = {key: list(state.pop(f"history_{key}")) for key in self.HISTORY}
         self.sim.restore(state)
         log.info("restarted from %s at t = %.6g (step %d)", path, self.sim.integrator.t, self.sim.integrator.n_steps)
@@ -156,9 +151,9 @@ class Run(Outputs):
         self._record(sim)
         if bar is not None:
             bar.update(1)
-        if sim.system.agree("interrupted" if interrupted else None):
+        if sim.system.comm.agree("interrupted" if interrupted else None):
             raise KeyboardInterrupt     # here, after a whole step: the state is consistent (on every rank)
-        if sim.system.agree("due" if time.monotonic() - self.last_checkpoint > self.every else None):
+        if sim.system.comm.agree("due" if time.monotonic() - self.last_checkpoint > self.every else None):
             self.checkpoint()
 
     def advance(self, max_steps=None):
@@ -194,10 +189,6 @@ class Run(Outputs):
                     desc=self.case.name, file=sys.stderr)
 
 
-def default_case_text():
-    return (importlib.resources.files("sphbc") / "data" / "plate_robin.toml").read_text(encoding="utf-8")
-
-
 def fingerprint(case):
     """The SHA-256 of the case text (checkpoints name the case they belong to by it)."""
     return hashlib.sha256(case.text.encode()).hexdigest()
@@ -205,49 +196,9 @@ def fingerprint(case):
 
 def same_case(comm, case):
     """CaseError on every rank if the ranks did not read the same case."""
-    if comm is not None and len(set(comm.allgather(fingerprint(case)))) > 1:
+    if len(set(comm.allgather(fingerprint(case)))) > 1:
         raise CaseError("the ranks read different case files (their texts differ): give every rank the same "
                         "file, on a file system they all see")
-
-
-def command_run(args):
-    comm = world()
-    case = collective(comm, lambda: Case(read(args.case) if args.case else read(text=default_case_text()),
-                                         n_threads=args.threads))
-    same_case(comm, case)
-    if args.output:
-        case.output["folder"] = args.output
-    folder = pathlib.Path(case.output["folder"])
-    missing = io.missing_extras(case.output["vtu"], case.output["png"])
-    if missing:
-        raise CaseError("this case writes outputs that need packages not installed: " + "; ".join(missing)
-                        + ". Install them (pip install \"sphbc[all]\") or switch those outputs off in [output]")
-    collective(comm, lambda: io.prepare_folder(folder))
-    if not args.quiet and launched_rank() == 0:
-        print(header(case), flush=True)
-    if case.steady:
-        if args.restart:
-            raise CaseError("--restart continues a transient run; a steady case ([time] steady = true) has no "
-                            "checkpoints: run it without --restart")
-        return report(case, Steady(case, folder), folder, args.quiet)
-    run = Run(case, folder, quiet=args.quiet, checkpoint_every=args.checkpoint_every)
-    if args.restart:
-        run.restore(args.restart)
-    try:
-        done = run.advance(max_steps=args.stop_after_steps)
-    except KeyboardInterrupt:
-        if run.main:
-            print(f"\ninterrupted at t = {run.sim.integrator.t:.6g}; continue with: "
-                  f"{continue_command(args.argv, run.checkpoint_path)}", file=sys.stderr)
-        return 130
-    except StabilityError as exc:
-        raise StabilityError(f"{exc}. The last good state (t = {run.sim.integrator.t:.6g}) is in "
-                             f"{run.checkpoint_path}") from None
-    if not done:
-        if run.main:
-            print(f"stopped after {args.stop_after_steps} steps; checkpoint {run.checkpoint_path}", file=sys.stderr)
-        return 0
-    return report(case, run, folder, args.quiet)
 
 
 def report(case, run, folder, quiet):
@@ -256,7 +207,8 @@ def report(case, run, folder, quiet):
     res, errors = run.write_outputs()
     if not quiet and run.main:
         print(f"{'case':<24} {'N':>8} {'dx':>9} {'closure':<18} {'max error':>10} {'L2 error':>10} {'run s':>7}")
-        closure = case.problem.closure if isinstance(case.problem.closure, str) else case.problem.closure.name
+        spec = case.problem.discretisation.closure
+        closure = spec if isinstance(spec, str) else spec.name
         err = ("%10.3e %10.3e" % errors) if errors else f"{'-':>10} {'-':>10}"
         seconds = res.stats.get("setup_seconds", 0.0) + res.stats["run_seconds"]
         print(f"{case.name:<24} {case.particles.n:>8} {case.particles.dx:>9.4g} {closure:<18} {err} {seconds:>7.2f}")
@@ -294,90 +246,3 @@ def balance_table(b, dim, t_end=None):
     lines += [f"  {'out through ' + tag:<30} {value:>13.6g}" for tag, value in b["out"].items()]
     lines.append(f"  {'imbalance':<30} {b['imbalance']:>13.6g}  ({b['imbalance_percent']:.3g} % of the largest term)")
     return "\n".join(lines)
-
-
-def continue_command(argv, checkpoint):
-    """The command line that continues an interrupted run: the same arguments, ``--restart checkpoint``."""
-    kept, skip = [], False
-    for word in argv:
-        if skip:
-            skip = False
-        elif word in ("--restart", "--stop-after-steps"):
-            skip = True
-        elif not word.startswith(("--restart=", "--stop-after-steps=")):
-            kept.append(word)
-    return shlex.join(["sphbc"] + kept + ["--restart", str(checkpoint)])
-
-
-def command_list(args):
-    for kind in GROUPS:
-        print(f"{kind}: {', '.join(available(kind))}")
-    return 0
-
-
-def command_verify(args):
-    from .verify import run_all
-    rows = run_all()
-    print(f"{'case':<18} {'closure':<10} {'dx':>7} {'max error':>10} {'bound':>9} {'result':>6} {'s':>5}")
-    failed = 0
-    for name, description, closure, dx, error, bound, seconds in rows:
-        ok = error <= bound
-        failed += not ok
-        print(f"{name:<18} {closure:<10} {dx:>7.4f} {error:>10.3e} {bound:>9.1e} {'ok' if ok else 'FAIL':>6} "
-              f"{seconds:>5.1f}")
-    print(f"{len(rows) - failed} passed, {failed} failed")
-    return 1 if failed else 0
-
-
-def parser():
-    top = argparse.ArgumentParser(prog="sphbc", description="SPH heat conduction with Dirichlet, Neumann and "
-                                  "Robin boundary conditions.")
-    top.add_argument("--version", action="version", version=f"sphbc {__version__}")
-    sub = top.add_subparsers(dest="command", required=True)
-    run = sub.add_parser("run", help="run a case file (default: a 2D plate with Robin edges)",
-                         description="Run CASE.toml (see examples/*.toml), or without it the default case: a 2D "
-                         "plate with Robin edges at Bi = 1 against its analytical solution.")
-    run.add_argument("case", nargs="?", help="TOML case file")
-    run.add_argument("-o", "--output", help="output folder (default: the case's, else ./sphbc-output)")
-    run.add_argument("-q", "--quiet", action="store_true", help="no table, no progress bar, warnings only")
-    run.add_argument("-v", "--verbose", action="store_true", help="log every file written and checkpoint")
-    run.add_argument("--threads", type=int, help="threads of the compiled loops (default: the CPUs, "
-                     "shared by the MPI ranks on a node)")
-    run.add_argument("--restart", help="continue from a checkpoint file written by an interrupted run")
-    run.add_argument("--checkpoint-every", type=float, help="seconds between checkpoints (default 60)")
-    run.add_argument("--stop-after-steps", type=int, help=argparse.SUPPRESS)   # tests: interrupt deterministically
-    run.set_defaults(handler=command_run)
-    lst = sub.add_parser("list", help="list every available plug-in, entry points included")
-    lst.set_defaults(handler=command_list)
-    ver = sub.add_parser("verify", help="run the verification cases against analytical solutions")
-    ver.set_defaults(handler=command_verify)
-    return top
-
-
-def petsc_split(argv):
-    """(sphbc's arguments, PETSc's): PETSc options are single-dash words with an underscore (-ksp_type cg,
-    -pc_type hypre, -ksp_monitor) and all that follows the first of them."""
-    first = next((k for k, word in enumerate(argv) if re.fullmatch(r"-[a-z]+_\w+", word)), len(argv))
-    return argv[:first], argv[first:]
-
-
-def main(argv=None):
-    argv = sys.argv[1:] if argv is None else list(argv)
-    argv, petsc_options = petsc_split(argv)
-    args = parser().parse_args(argv)
-    args.argv = argv
-    logging.basicConfig(level=logging.INFO if getattr(args, "verbose", False) else logging.WARNING,
-                        format="%(levelname)s: %(message)s")
-    signal.signal(signal.SIGINT, signal.default_int_handler)
-    try:
-        if petsc_options:
-            petsc(petsc_options)
-        return args.handler(args)
-    except ValueError as exc:            # CaseError and StabilityError included
-        if launched_rank() == 0:         # every rank of a distributed run raises it; one says it
-            print(f"sphbc: error: {exc}", file=sys.stderr)
-        return 2
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -1,0 +1,21 @@
+"""The discrete system of a problem under a discretisation, built explicitly: on one process or, when mpiexec
+started several ranks, this rank's part of the distributed one."""
+from .communicator import world
+from .distributed import DistributedSystem
+from .newton import serial_system
+
+
+def assemble(problem, discretisation=None, comm=None):
+    """The system dT_int/dt = F(t, T_int) of ``problem`` under ``discretisation`` (default the problem's own,
+    :attr:`HeatProblem.discretisation`), checked to fit it (:meth:`Discretisation.check`): a
+    :class:`~sphbc.system.LinearSystem` or :class:`~sphbc.newton.NonlinearSystem` on one process, this rank's
+    :class:`~sphbc.distributed.DistributedSystem` on several (``comm``, default :func:`sphbc.communicator.world`).
+    It owns its caches; problem and discretisation are immutable, so they cannot go stale."""
+    if discretisation is None or discretisation is problem.discretisation:
+        discretisation = problem.discretisation                # checked when the problem was made
+    else:
+        discretisation.check(problem)
+    comm = world() if comm is None else comm
+    if comm.size > 1:
+        return DistributedSystem(problem, discretisation, comm)
+    return serial_system(problem, discretisation)

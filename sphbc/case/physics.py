@@ -1,0 +1,134 @@
+"""The physics of a case file: the [material] properties, the [source], the [boundary] conditions per tag, the
+[interfaces] contact resistances and the [reference] solution."""
+import difflib
+
+import numpy as np
+
+from ..conditions import ContactResistance
+from ..particles import ParticleSet
+from ..references import REFERENCES
+from ..registry import available, get
+from .schema import CaseError, check_keys, choice, expression, value, vector
+
+BUILT_IN_CONDITIONS = {"dirichlet": (("value",), ()), "neumann": (("q",), ()), "robin": (("h", "T_inf"), ()),
+                       "radiation": (("emissivity", "T_env"), ("sigma", "h", "T_inf"))}   # (required, optional)
+
+
+def build_condition(name, table, dim):
+    where = f"boundary.{name}"
+    if not isinstance(table, dict) or "type" not in table:
+        raise CaseError(f"[{where}] must be a table with a 'type' (one of {', '.join(available('boundary_condition'))})")
+    kind = choice(table["type"], available("boundary_condition"), f"{where}.type")
+    params = {k: v for k, v in table.items() if k != "type"}
+    if kind in BUILT_IN_CONDITIONS:
+        required, optional = BUILT_IN_CONDITIONS[kind]
+        check_keys(params, set(required) | set(optional) | {"closure"}, where, required=required)
+    if "closure" in params:
+        choice(params["closure"], available("closure"), f"{where}.closure")
+    kwargs = {k: (v if k == "closure" else value(v, dim, f"{where}.{k}")) for k, v in params.items()}
+    try:
+        return get("boundary_condition", kind, **kwargs)
+    except TypeError as exc:
+        raise CaseError(f"[{where}]: {exc}") from None
+    except ValueError as exc:
+        raise CaseError(f"[{where}]: {exc}") from None
+
+
+def build_conditions(boundary, ps):
+    """{tag: condition} from [boundary], one table per boundary tag of the particles ``ps``, each tag named once."""
+    if not isinstance(boundary, dict):
+        raise CaseError("[boundary] must hold one table per boundary tag, e.g. [boundary.xmin]")
+    unknown = sorted(set(boundary) - set(ps.tag_names))
+    if unknown:
+        hint = difflib.get_close_matches(unknown[0], ps.tag_names, n=1)
+        raise CaseError(f"[boundary.{unknown[0]}]: the geometry has no tag {unknown[0]!r}"
+                        + (f"; did you mean {hint[0]!r}?" if hint else "") + f" (tags: {', '.join(ps.tag_names)})")
+    missing = sorted(set(ps.tag_names) - set(boundary))
+    if missing:
+        raise CaseError(f"[boundary] has no condition for the tags {missing}; add [boundary.{missing[0]}]")
+    return {tag: build_condition(tag, table, ps.dim) for tag, table in boundary.items()}
+
+
+def build_source(source, dim):
+    """The heat source: None, a number or an expression of x, t and T, or a table {material: source}."""
+    if isinstance(source, dict):
+        return {m: value(v, dim, f"source.{m}", temperature=True) for m, v in source.items()}
+    return None if source is None else value(source, dim, "source", temperature=True)
+
+
+PROPERTIES = {"conductivity": "W/(m K)", "density": "kg/m^3", "heat_capacity": "J/(kg K)"}   # [material], SI
+
+
+def needed(case, steady):
+    """The [material] table, once the case is seen to name what its run uses: the conductivity always, and the
+    density, the heat capacity and the initial field in a transient run (nothing defaults to 1 or 0 unseen)."""
+    run = "a steady case" if steady else "a transient case (steady = true in [time] for the steady state)"
+    needed = ["conductivity"] if steady else list(PROPERTIES)
+    material = case.get("material")
+    if material is None:
+        raise CaseError(f"the case has no [material]: {run} needs " + ", ".join(f"{k} ({PROPERTIES[k]})"
+                        for k in needed) + " there, e.g. [material] conductivity = 1.0")
+    check_keys(material, set(PROPERTIES), "material")
+    missing = [k for k in needed if k not in material]
+    if missing:
+        raise CaseError(f"[material] needs {' and '.join(repr(k) for k in missing)} ("
+                        + ", ".join(PROPERTIES[k] for k in missing) + f"): {run} uses them")
+    if not steady and "initial" not in case:
+        raise CaseError("the case has no 'initial' (the temperature at t = 0): a transient case needs it, a number or "
+                        "an expression of x, y, z, as a top-level key before the first [section]")
+    return {k: material[k] for k in PROPERTIES if k in material}
+
+
+def build_material(given, key, dim):
+    """A number, an expression of x, y, z, t and T (checked where it is evaluated), or for the conductivity
+    a tensor as a nested list of numbers; a table {material: value} gives each material its own."""
+    if isinstance(given, dict):
+        return {m: build_material(v, f"{key}.{m}", dim) for m, v in given.items()}
+    if isinstance(given, list) and key.startswith("material.conductivity"):
+        if not (len(given) == dim and all(isinstance(row, list) and len(row) == dim and
+                                           all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in row)
+                                           for row in given)):
+            raise CaseError(f"{key}: a conductivity tensor is a list of {dim} rows of {dim} numbers, e.g. "
+                            f"{[[1.0 if i == j else 0.0 for j in range(dim)] for i in range(dim)]}")
+        return np.array(given, dtype=float)
+    given = value(given, dim, key, temperature=True)
+    if not callable(given) and given <= 0:
+        raise CaseError(f"{key} must be positive everywhere")
+    return given
+
+
+def build_interfaces(table, dim):
+    """{(a, b): ContactResistance} from [interfaces."a|b"] tables with R."""
+    if not isinstance(table, dict):
+        raise CaseError('[interfaces] holds one table per interface, e.g. [interfaces."copper|steel"] with R')
+    out = {}
+    for name, entry in table.items():
+        where = f'interfaces."{name}"'
+        if name.count(ParticleSet.INTERFACE) != 1 or not isinstance(entry, dict):
+            raise CaseError(f'[{where}] must name two materials as "a|b" and be a table with R')
+        check_keys(entry, {"R"}, where, required=("R",))
+        try:
+            R = value(entry["R"], dim, f"{where}.R")
+            out[tuple(name.split(ParticleSet.INTERFACE))] = ContactResistance(R)
+        except ValueError as exc:
+            raise CaseError(f"[{where}]: {exc}") from None
+    return out
+
+
+def build_reference(table, dim):
+    """The analytical solution T(x, t) to compare with, or None."""
+    if table is None:
+        return None
+    check_keys(table, {"solution"} | {k for _, keys in REFERENCES.values() for k in keys}, "reference",
+               required=("solution",))
+    name = choice(table["solution"], list(REFERENCES), "reference.solution")
+    fn, keys = REFERENCES[name]
+    extra = set(table) - {"solution"} - set(keys)
+    if extra:
+        raise CaseError(f"reference {name!r} takes {', '.join(keys)}; remove {', '.join(sorted(extra))}")
+    if name == "expression":
+        f = expression(str(table.get("T", "")), dim, "reference.T")
+        return lambda x, t: f(x, t)
+    kwargs = {k: (v if isinstance(v, (int, float)) else vector(v, f"reference.{k}")) for k, v in table.items()
+              if k != "solution"}
+    return lambda x, t: fn(x, t, **kwargs)

@@ -1,0 +1,97 @@
+r"""How a heat problem is discretised and its systems solved: the kernel, the smoothing length, the Laplacian, the
+boundary closures and the linear solver (METHOD.md sections 3 to 5), validated when made.
+
+A :class:`Discretisation` is a frozen value: one problem can be solved under several, and one discretisation
+serves any problem (``sphbc.solve(problem, t_end, discretisation=...)``); the discrete system is built from the
+pair (:func:`sphbc.assembly.assemble`), which also checks that they fit (:meth:`Discretisation.check`).
+"""
+import math
+import warnings
+
+import numpy as np
+
+from .frozen import Immutable
+from .messages import plain
+from .parallel import resolve_threads
+from .registry import get, lookup
+
+ORDERS = {2: {"laplacian": "consistent", "closure": "lsq2", "hdx": 1.2},
+          4: {"laplacian": "consistent4", "closure": "lsq4", "hdx": 1.75}}
+
+
+def _plugin(kind, spec):
+    """``spec`` as given (a name, a class or an instance), after checking that a name is registered."""
+    if isinstance(spec, str):
+        lookup(kind, spec)                              # an unknown name is refused here, with the names there are
+    elif spec is None:
+        raise ValueError(f"a {kind} is required")
+    return spec
+
+
+class Discretisation(Immutable):
+    r"""The numerical method: kernel, hdx, Laplacian, closure and order, with the linear solver and threads.
+
+    Parameters
+    ----------
+    kernel : plug-in name, class or instance (kind ``kernel``); a name or class is made for the particles' dimension
+    hdx : float, smoothing length h = hdx * dx; by default that of ``order``
+    laplacian, closure : plug-in names, classes or instances; by default those of ``order``
+    order : 2 or 4
+        The order of accuracy of the defaults: 2 (``consistent``, ``lsq2``, hdx = 1.2; the paper's first-order
+        closure is ``closure="esmaili"``) or 4 (``consistent4``, ``lsq4``, hdx = 1.75: a support of 3.5 dx for
+        kernels of support 2h, 5.25 dx for the quintic spline). Arguments given explicitly win.
+    linear_solver : plug-in name, class or instance (kind ``linear_solver``) for implicit steps and steady solves;
+        ``auto`` picks direct or amg by dimension and size
+    n_threads : int, optional
+    """
+
+    def __init__(self, kernel="cubic_spline", hdx=None, laplacian=None, closure=None, order=2, linear_solver="auto",
+                 n_threads=None):
+        if order not in ORDERS:
+            raise ValueError(f"order={plain(order)} is not available; use 2 or 4")
+        defaults = ORDERS[order]
+        hdx = defaults["hdx"] if hdx is None else hdx
+        if not (isinstance(hdx, (int, float)) and not isinstance(hdx, bool) and math.isfinite(hdx)
+                and 0.5 <= hdx <= 5):
+            raise ValueError(f"hdx={plain(hdx)} must be a number between 0.5 and 5 (typically 1.2 to 2)")
+        self.order = order
+        self.hdx = float(hdx)
+        self.kernel = _plugin("kernel", kernel)
+        self.laplacian = get("laplacian", _plugin("laplacian", defaults["laplacian"] if laplacian is None
+                                                  else laplacian))
+        self.closure = _plugin("closure", defaults["closure"] if closure is None else closure)
+        self.linear_solver = _plugin("linear_solver", linear_solver)
+        self.n_threads = resolve_threads(n_threads)
+
+    def __repr__(self):
+        name = lambda spec: spec if isinstance(spec, str) else getattr(spec, "name", type(spec).__name__)
+        return (f"Discretisation(kernel={name(self.kernel)!r}, hdx={self.hdx}, laplacian={self.laplacian.name!r}, "
+                f"closure={name(self.closure)!r}, order={self.order}, linear_solver={name(self.linear_solver)!r})")
+
+    def kernel_for(self, dim):
+        """The kernel instance for ``dim`` dimensions."""
+        return get("kernel", self.kernel, dim=dim)
+
+    def linear_solver_for(self, dim):
+        """The linear solver instance for ``dim`` dimensions."""
+        return get("linear_solver", self.linear_solver, dim=dim)
+
+    def smoothing_length(self, particles):
+        """Smoothing length of each particle, hdx * dx (not the heat-transfer coefficient of a Robin face)."""
+        return np.full(particles.n, self.hdx * particles.dx)
+
+    def check(self, problem, stacklevel=3):
+        """Refuse a discretisation that does not fit ``problem``: a kernel of another dimension, a conductivity of
+        T with a Laplacian that has no product-rule form, normals that do not point out of the particles within
+        the support; warn for the Brookshaw Laplacian beside boundary particles."""
+        ps = problem.particles
+        kernel = self.kernel_for(ps.dim)
+        if problem.properties["conductivity"].temperature_dependent and not self.laplacian.product_rule:
+            raise ValueError(f"a conductivity that depends on the temperature needs a Laplacian of the form "
+                             f"k lap T + grad k . grad T (consistent, consistent4, fatehi_manzari); "
+                             f"{self.laplacian.name!r} is not")
+        ps.check_normals(kernel.radius_scale * self.hdx * ps.dx)
+        if self.laplacian.name == "brookshaw" and ps.is_boundary.any():
+            warnings.warn("the brookshaw Laplacian does not converge next to walls with boundary particles and no "
+                          "ghosts (errors of 2-23 % that do not shrink with dx); use laplacian='consistent'",
+                          stacklevel=stacklevel)
