@@ -28,7 +28,7 @@ ENV = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIR
 def worker(n, threads, solver, out):
     """One run in this process (a rank of it); rank 0 prints the JSON line of all ranks and saves T."""
     import sphbc
-    from sphbc.distributed import world
+    from sphbc.communicator import world
     comm = world()
     start = time.perf_counter()
     ps = sphbc.geometry.box([0.0] * 3, [1.0] * 3, 1.0 / (n - 1))
@@ -42,12 +42,12 @@ def worker(n, threads, solver, out):
     done = time.perf_counter()
     system = sim.system
     mine = dict(particles=made - start, system=built - made, steps=done - built, own=system.n,
-                local=len(system.inner.problem.particles.x) if comm else ps.n,
+                local=len(system.inner.problem.particles.x) if comm.size > 1 else ps.n,
                 halo=getattr(system, "halo_fraction", 0.0), whole_gb=whole_gb,
                 peak_gb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6,
-                iterations=getattr(sim.integrator.linear_solver, "iterations", None) or 0,
-                solves=getattr(sim.integrator.linear_solver, "solves", None) or 0)
-    ranks = [mine] if comm is None else comm.gather(mine, root=0)
+                iterations=getattr(system.linear_solver, "iterations", None) or 0,
+                solves=getattr(system.linear_solver, "solves", None) or 0)
+    ranks = comm.allgather(mine)
     result = sim.result().gather()
     if result is not None:
         np.save(out, result.T[-1])

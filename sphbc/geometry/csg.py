@@ -14,7 +14,8 @@ from ..messages import plain
 from ..particles import ParticleSet
 from .extras import shapely, trimesh
 from .fill import assemble, spacing
-from .mesh import checked_with_tags, edge_particles, load_mesh, patches, sample_surface, triangle_tags
+from .mesh import checked_with_tags, load_mesh, patches, triangle_tags
+from .surface import edge_particles, sample_surface
 from .bodies import bodies
 from .polygon import Circle, Segment, particles_of_region, polygon_region
 from .units import check_count, metres_per
@@ -78,7 +79,7 @@ class Shape:
 
         In 3D the parts are sampled in turn, each taking the particles of the others that lie on its
         curved faces (the corners and sharp edges of all, the whole boundaries of those sampled before;
-        :func:`~sphbc.geometry.mesh.sample_surface`), so that they coincide on curved interfaces too.
+        :func:`~sphbc.geometry.surface.sample_surface`), so that they coincide on curved interfaces too.
         """
         whole = self.region() if self.dim == 2 else self.mesh()
         pieces, claimed = {}, None
@@ -131,7 +132,7 @@ class Shape:
 
     def _filled(self, mesh, dx, relax, material, owned=None, given=None, edges=None):
         """(ParticleSet, its :class:`~sphbc.geometry.fill.Boundary`) of a closed trimesh whose faces lie on this
-        shape's parts (:func:`~sphbc.geometry.mesh.sample_surface` with ``given`` and ``edges``), on the lattice
+        shape's parts (:func:`~sphbc.geometry.surface.sample_surface` with ``given`` and ``edges``), on the lattice
         of the whole shape: one lattice for every material's part, so that their faces meet."""
         lower = self.mesh().bounds[0]
         boundary = sample_surface(mesh, *(owned or self._owned(mesh)), dx, lower, given=given, edges=edges)
