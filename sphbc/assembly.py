@@ -1,8 +1,10 @@
 """The discrete system of a problem under a discretisation, built explicitly: on one process or, when mpiexec
 started several ranks, this rank's part of the distributed one."""
 from .communicator import world
+from .discretisation import Discretisation
 from .distributed import DistributedSystem
 from .newton import serial_system
+from .problem import HeatProblem
 
 
 def assemble(problem, discretisation=None, comm=None):
@@ -11,6 +13,11 @@ def assemble(problem, discretisation=None, comm=None):
     :class:`~sphbc.system.LinearSystem` or :class:`~sphbc.newton.NonlinearSystem` on one process, this rank's
     :class:`~sphbc.distributed.DistributedSystem` on several (``comm``, default :func:`sphbc.communicator.world`).
     It owns its caches; problem and discretisation are immutable, so they cannot go stale."""
+    if not isinstance(problem, HeatProblem):
+        raise ValueError(f"problem must be a sphbc.HeatProblem; got {type(problem).__name__}")
+    if not (discretisation is None or isinstance(discretisation, Discretisation)):
+        raise ValueError(f"discretisation must be a sphbc.Discretisation (e.g. sphbc.Discretisation(closure="
+                         f"'esmaili')); got {type(discretisation).__name__}")
     if discretisation is None or discretisation is problem.discretisation:
         discretisation = problem.discretisation                # checked when the problem was made
     else:

@@ -15,9 +15,10 @@ import numpy as np
 
 from .messages import plain
 from .polynomials import exponents, monomials
-from .registry import register
+from .registry import plugin_base, register
 
 
+@plugin_base("closure")
 class Closure(abc.ABC):
     """Plug-in base: rows T_b = sum_j P_bj T_j + sum_f G_bf g_bf over interior neighbours.
 
@@ -26,8 +27,6 @@ class Closure(abc.ABC):
     the rows whose local problem was well posed. The base tries ``attempts`` in turn (a support ``factor`` and the options for
     ``fit``) on the rows still failing, so a particle with too few neighbours gets a wider support.
     """
-
-    plugin_kind = "closure"     # the kind its subclasses register as
 
     name = None
     planar_only = False

@@ -8,7 +8,6 @@ import sys
 
 import numpy as np
 
-from .linear_solvers import MPI_EXTRA, MissingExtra, petsc
 from .parallel import from_launcher
 
 LAUNCHER_SIZE = ("OMPI_COMM_WORLD_SIZE", "PMI_SIZE")     # Open MPI, MPICH (hydra)
@@ -122,6 +121,7 @@ def world():
     started = sys.modules.get("mpi4py.MPI")
     if launched_ranks() <= 1 and (started is None or started.COMM_WORLD.size == 1):
         return SERIAL
+    from .linear_solvers import MPI_EXTRA, MissingExtra, petsc      # the PETSc layer, for runs on several ranks
     try:
         from mpi4py import MPI
     except ImportError:

@@ -13,7 +13,7 @@ import numpy as np
 from .callables import Function, varies_in_time
 from .frozen import Immutable
 from .messages import plain
-from .registry import register
+from .registry import plugin_base, register
 
 
 def field(value, x, t, index, name):
@@ -51,6 +51,7 @@ def _check_data(value, name, minimum=None):
     return arr
 
 
+@plugin_base("boundary_condition")
 class BoundaryCondition(Immutable):
     r"""Plug-in base: :math:`\alpha T + \beta\, n\cdot\nabla T = \gamma` on a boundary tag.
 
@@ -67,8 +68,6 @@ class BoundaryCondition(Immutable):
     is the condition, e.g. the secant form of :class:`Radiation`). The problem is then solved by
     Newton's method, which linearises the condition at each iterate.
     """
-
-    plugin_kind = "boundary_condition"     # the kind its subclasses register as
 
     name = None
     time_dependent = True

@@ -6,26 +6,20 @@ serves any problem (``sphbc.solve(problem, t_end, discretisation=...)``); the di
 pair (:func:`sphbc.assembly.assemble`), which also checks that they fit (:meth:`Discretisation.check`).
 """
 import math
+import numbers
 import warnings
 
 import numpy as np
 
 from .frozen import Immutable
-from .messages import plain
+from .messages import plain, user_level
 from .parallel import resolve_threads
-from .registry import get, lookup
+from .registry import checked, get, plugin_name
 
+DEFAULTS = {"kernel": "cubic_spline", "hdx": None, "laplacian": None, "closure": None, "order": 2,
+            "linear_solver": "auto", "n_threads": None}       # the keywords and their defaults
 ORDERS = {2: {"laplacian": "consistent", "closure": "lsq2", "hdx": 1.2},
           4: {"laplacian": "consistent4", "closure": "lsq4", "hdx": 1.75}}
-
-
-def _plugin(kind, spec):
-    """``spec`` as given (a name, a class or an instance), after checking that a name is registered."""
-    if isinstance(spec, str):
-        lookup(kind, spec)                              # an unknown name is refused here, with the names there are
-    elif spec is None:
-        raise ValueError(f"a {kind} is required")
-    return spec
 
 
 class Discretisation(Immutable):
@@ -46,27 +40,36 @@ class Discretisation(Immutable):
     """
 
     def __init__(self, kernel="cubic_spline", hdx=None, laplacian=None, closure=None, order=2, linear_solver="auto",
-                 n_threads=None):
-        if order not in ORDERS:
+                 n_threads=None):                           # as DEFAULTS
+        if isinstance(order, bool) or order not in ORDERS:
             raise ValueError(f"order={plain(order)} is not available; use 2 or 4")
         defaults = ORDERS[order]
         hdx = defaults["hdx"] if hdx is None else hdx
-        if not (isinstance(hdx, (int, float)) and not isinstance(hdx, bool) and math.isfinite(hdx)
+        if not (isinstance(hdx, numbers.Real) and not isinstance(hdx, bool) and math.isfinite(hdx)
                 and 0.5 <= hdx <= 5):
             raise ValueError(f"hdx={plain(hdx)} must be a number between 0.5 and 5 (typically 1.2 to 2)")
-        self.order = order
+        self.order = int(order)
         self.hdx = float(hdx)
-        self.kernel = _plugin("kernel", kernel)
-        self.laplacian = get("laplacian", _plugin("laplacian", defaults["laplacian"] if laplacian is None
-                                                  else laplacian))
-        self.closure = _plugin("closure", defaults["closure"] if closure is None else closure)
-        self.linear_solver = _plugin("linear_solver", linear_solver)
+        self.kernel = checked("kernel", kernel)            # unknown names and wrong kinds are refused here
+        self.laplacian = get("laplacian", defaults["laplacian"] if laplacian is None else laplacian)
+        self.closure = checked("closure", defaults["closure"] if closure is None else closure)
+        self.linear_solver = checked("linear_solver", linear_solver)
         self.n_threads = resolve_threads(n_threads)
 
     def __repr__(self):
-        name = lambda spec: spec if isinstance(spec, str) else getattr(spec, "name", type(spec).__name__)
-        return (f"Discretisation(kernel={name(self.kernel)!r}, hdx={self.hdx}, laplacian={self.laplacian.name!r}, "
-                f"closure={name(self.closure)!r}, order={self.order}, linear_solver={name(self.linear_solver)!r})")
+        return (f"Discretisation(kernel={plugin_name(self.kernel)!r}, hdx={self.hdx}, "
+                f"laplacian={self.laplacian.name!r}, closure={plugin_name(self.closure)!r}, order={self.order}, "
+                f"linear_solver={plugin_name(self.linear_solver)!r})")
+
+    @classmethod
+    def refuse_keywords(cls, options, where):
+        """ValueError if ``options`` (keyword arguments given to ``where``) hold keywords of a discretisation."""
+        mine = sorted(set(options) & set(DEFAULTS))
+        if mine:
+            given = ", ".join(f"{name}={options[name]!r}" for name in mine)
+            raise ValueError(f"{', '.join(mine)} {'belongs' if len(mine) == 1 else 'belong'} to the numerical method, "
+                             f"not to {where}: pass "
+                             f"discretisation=sphbc.Discretisation({given}), or give them to HeatProblem")
 
     def kernel_for(self, dim):
         """The kernel instance for ``dim`` dimensions."""
@@ -80,7 +83,7 @@ class Discretisation(Immutable):
         """Smoothing length of each particle, hdx * dx (not the heat-transfer coefficient of a Robin face)."""
         return np.full(particles.n, self.hdx * particles.dx)
 
-    def check(self, problem, stacklevel=3):
+    def check(self, problem):
         """Refuse a discretisation that does not fit ``problem``: a kernel of another dimension, a conductivity of
         T with a Laplacian that has no product-rule form, normals that do not point out of the particles within
         the support; warn for the Brookshaw Laplacian beside boundary particles."""
@@ -94,4 +97,4 @@ class Discretisation(Immutable):
         if self.laplacian.name == "brookshaw" and ps.is_boundary.any():
             warnings.warn("the brookshaw Laplacian does not converge next to walls with boundary particles and no "
                           "ghosts (errors of 2-23 % that do not shrink with dx); use laplacian='consistent'",
-                          stacklevel=stacklevel)
+                          stacklevel=user_level())

@@ -14,7 +14,7 @@ import time
 import numpy as np
 from scipy import sparse
 
-from .integrators import LinearODE, leading_eigenvalues
+from .ode import LinearODE, leading_eigenvalues
 from .linear_solvers import Petsc, petsc
 from .neighbours import query_neighbours
 from .newton import serial_system

@@ -11,8 +11,8 @@ import numpy as np
 from scipy import sparse
 
 from .materials import difference_step
-from .messages import plain
-from .registry import get
+from .messages import plain, user_level
+from .registry import get, plugin_name
 from .stencils import Faces, StencilBuilder
 
 
@@ -52,8 +52,11 @@ class FaceClosures:
         self._interface_setup()
         chosen = self._closure_per_particle(ps.face_tag[self.flux_faces], closure)
         self.groups = {name: np.flatnonzero(chosen == name) for name in sorted(set(chosen))}
-        specs = {_closure_name(closure): closure}
-        specs.update({_closure_name(bc.closure): bc.closure for bc in pb.boundary.values() if bc.closure is not None})
+        specs = {}
+        for spec in [closure] + [bc.closure for bc in pb.boundary.values() if bc.closure is not None]:
+            if specs.setdefault(plugin_name(spec), spec) is not spec and spec != specs[plugin_name(spec)]:
+                raise ValueError(f"two different closures are named {plugin_name(spec)!r} (the discretisation's "
+                                 f"and a condition's): give the same one, or register the other under its own name")
         self.closures = {name: get("closure", specs[name]) for name in self.groups}
         for name, closure in self.closures.items():
             if closure.planar_only:
@@ -64,7 +67,7 @@ class FaceClosures:
             elif pb.anisotropic and not closure.exact_for_linear_fields:
                 warnings.warn(f"closure {name!r} takes the derivative along the co-normal K n from a stencil made for "
                               f"the normal: with this conductivity tensor it converges slowly (below first order); "
-                              f"use lsq2 (second order) or esmaili_corrected (first order)", stacklevel=2)
+                              f"use lsq2 (second order) or esmaili_corrected (first order)", stacklevel=user_level())
 
     def _interface_setup(self):
         """For every interface pair (a, b): the flux slot (row, column) of each side's interface face."""
@@ -122,10 +125,10 @@ class FaceClosures:
         default, also at the corners and edges that face shares; two different named closures meeting
         at one particle are an error."""
         pb = self.problem
-        chosen = np.full(len(self.flux), _closure_name(default), dtype=object)
+        chosen = np.full(len(self.flux), plugin_name(default), dtype=object)
         named = np.array([tag in pb.boundary and pb.boundary[tag].closure is not None for tag in face_tags], dtype=bool)
         if named.any():
-            names = np.array([_closure_name(pb.boundary[tag].closure) for tag in face_tags[named]], dtype=object)
+            names = np.array([plugin_name(pb.boundary[tag].closure) for tag in face_tags[named]], dtype=object)
             labels, code = np.unique(names, return_inverse=True)
             rows = self.flux_row[named]
             pairs = np.unique(rows * len(labels) + code)
@@ -234,8 +237,3 @@ class FaceClosures:
         is at least a fifth of its largest."""
         P = sparse.csc_array(P)[:, np.flatnonzero(weight >= 0.2 * weight.max())]
         return np.intersect1d(P.tocoo().row, self.flux)
-
-
-def _closure_name(spec):
-    return spec if isinstance(spec, str) else getattr(spec, "name", repr(spec))
-

@@ -18,9 +18,9 @@ class Immutable(metaclass=Frozen):
 
     def __setattr__(self, key, value):
         if getattr(self, "_frozen", False):
-            raise AttributeError(f"{type(self).__name__} is immutable: make a new one (e.g. "
-                                 f"sphbc.Robin(h=10.0, T_inf=0.0)) and a problem with it, "
-                                 f"problem.replace(boundary={{...}})")
+            raise AttributeError(f"{type(self).__name__} is immutable: make a new one, and a variant of the problem "
+                                 f"with it, e.g. problem.replace(boundary={{..., 'xmax': sphbc.Robin(h=10.0, "
+                                 f"T_inf=0.0)}})")
         object.__setattr__(self, key, value)
 
     def data(self):

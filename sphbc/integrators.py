@@ -1,4 +1,4 @@
-"""Time integrators for the semi-discrete system dy/dt = K(t) y + f(t) (METHOD.md section 6).
+"""Time integrators for the semi-discrete system dy/dt = F(t, y) (:class:`sphbc.ode.System`; METHOD.md section 6).
 
 The public ``step`` does the bookkeeping (time, counters, finiteness check) and calls the one hook
 ``_step_impl``, as in scipy's ``OdeSolver``. Explicit Runge-Kutta schemes keep their Butcher tables as
@@ -8,11 +8,10 @@ import abc
 
 import numpy as np
 from scipy import sparse
-from scipy.sparse.linalg import ArpackError, ArpackNoConvergence, eigs, expm_multiply
+from scipy.sparse.linalg import expm_multiply
 
-from .communicator import SERIAL
 from .messages import plain
-from .registry import get, register
+from .registry import plugin_base, register
 
 
 class StabilityError(FloatingPointError, ValueError):
@@ -23,91 +22,14 @@ class StabilityError(FloatingPointError, ValueError):
     """
 
 
-class System(abc.ABC):
-    """What the integrators need of the semi-discrete system dy/dt = F(t, y) of some unknowns y.
-
-    Contract for system authors:
-
-    1. ``rhs(t, y)``: F(t, y);
-    2. ``matrix(t)``: K(t) = dF/dy (for a nonlinear system at the last state), a scipy sparse matrix with the rows
-       of the unknowns and, first among its columns, the same unknowns (so ``matrix(t).diagonal()`` is theirs);
-    3. ``solve_shifted(t, c, b, y, keep)``: the x with x - c F(t, x) = b, from y (a nonlinear solve's start);
-       ``keep``: whether what the solve prepares (a factorisation) may be kept for the next one;
-    4. the attributes ``comm`` (:mod:`sphbc.communicator`: the reductions of a run on several ranks, trivial on
-       one), ``interior`` (the particle of each unknown, for messages), ``nonlinear``,
-       ``time_dependent_matrix`` and ``time_dependent_forcing``.
-
-    ``spectrum(t)`` (the leading eigenvalues of K, for the explicit schemes' step) follows from ``matrix``.
-    """
-
-    comm = SERIAL
-    nonlinear = False
-
-    @abc.abstractmethod
-    def rhs(self, t, y):
-        """F(t, y)."""
-
-    @abc.abstractmethod
-    def matrix(self, t):
-        """K(t) = dF/dy, sparse."""
-
-    @abc.abstractmethod
-    def solve_shifted(self, t, c, b, y, keep=True):
-        """The x with x - c F(t, x) = b."""
-
-    def spectrum(self, t):
-        """Eigenvalues of largest magnitude of K(t) (the stability limit of explicit steps)."""
-        return leading_eigenvalues(self.matrix(t))
-
-
-class LinearODE(System):
-    """dy/dt = K(t) y + f(t): a subclass gives ``matrix(t)``, ``forcing(t)``, ``time_dependent_matrix`` and
-    ``time_dependent_forcing``, and may set ``linear_solver`` (a plug-in spec, default direct). The shifted solves
-    (I - c K(t)) x = b + c f(t) keep what the solver prepares for the ``cache_size`` most recent (c, t) (t only
-    where K varies in time); ``n_prepared`` counts the matrices prepared."""
-
-    linear_solver = "direct"
-    cache_size = 2
-    n_prepared = 0
-
-    def rhs(self, t, y):
-        """K(t) y + f(t)."""
-        return self.matrix(t) @ y + self.forcing(t)
-
-    def assembled(self, t):
-        """K(t) in the form the linear solver takes (the sparse matrix itself here)."""
-        return self.matrix(t)
-
-    def steady(self, t):
-        """The y with K(t) y + f(t) = 0."""
-        return get("linear_solver", self.linear_solver).prepare(self.assembled(t))(-self.forcing(t))
-
-    def shifted(self, c, t):
-        """I - c K(t), the matrix of an implicit step."""
-        K = self.matrix(t)
-        return sparse.identity(K.shape[0], format="csr") - c * K
-
-    def solve_shifted(self, t, c, b, y=None, keep=True):
-        prepared = self.__dict__.setdefault("_prepared", {})
-        key = (c, t if self.time_dependent_matrix else None)
-        solve = prepared.get(key)
-        if solve is None:
-            solve = get("linear_solver", self.linear_solver).prepare(self.shifted(c, t))
-            self.n_prepared += 1
-            if keep:
-                while len(prepared) >= self.cache_size:
-                    del prepared[next(iter(prepared))]      # the oldest goes first
-                prepared[key] = solve
-        return solve(b + c * self.forcing(t))
-
-
+@plugin_base("integrator")
 class Integrator(abc.ABC):
     """Plug-in base for time integrators.
 
     Contract for subclass authors:
 
     1. set the class attributes ``name``, ``order`` (nominal order) and ``explicit``;
-    2. implement ``_step_impl(t, y, dt) -> y_new`` using ``self.system`` (a :class:`System`: ``rhs(t, y)``;
+    2. implement ``_step_impl(t, y, dt) -> y_new`` using ``self.system`` (a :class:`~sphbc.ode.System`: ``rhs(t, y)``;
        implicit schemes ``ImplicitScheme.solve``, which calls its ``solve_shifted``; K only through ``matrix``
        and ``spectrum``, reductions over ranks through ``system.comm``, so that the scheme also runs on several
        ranks); ``step`` rejects a non-finite result with :class:`StabilityError`;
@@ -119,13 +41,11 @@ class Integrator(abc.ABC):
 
     Parameters
     ----------
-    system : System
+    system : sphbc.ode.System
     y0 : (n,) array, initial interior temperatures
     t0 : float
     dt : float, the step (``step`` may be given another)
     """
-
-    plugin_kind = "integrator"     # the kind its subclasses register as
 
     name = None
     order = None
@@ -188,22 +108,6 @@ class Integrator(abc.ABC):
         """Continue from a :meth:`state`."""
         self.t, self.y = float(state["t"]), np.array(state["y"], dtype=float)
         self.n_steps, self.dt = int(state["n_steps"]), float(state["dt"])
-
-
-def leading_eigenvalues(K, count=6):
-    """Eigenvalues of largest magnitude of the sparse matrix K (dense for small K)."""
-    n = K.shape[0]
-    if n <= 400:
-        return np.linalg.eigvals(K.toarray())
-    try:
-        start = np.cos(np.arange(n) * 0.7) + 1.5     # fixed start vector: the same dt on every run
-        return eigs(K, k=min(count, n - 2), which="LM", tol=1e-4, maxiter=5000, v0=start,
-                    return_eigenvectors=False)
-    except (ArpackNoConvergence, ArpackError):
-        if n <= 4000:
-            return np.linalg.eigvals(K.toarray())
-        raise ValueError("could not estimate the spectrum of the operator for an explicit time step; "
-                         "pass dt, or use an implicit integrator") from None
 
 
 class ExplicitRungeKutta(Integrator):
@@ -284,7 +188,7 @@ class RK4(ExplicitRungeKutta):
 
 class ImplicitScheme(Integrator):
     """Implicit scheme solving y1 - c F(t, y1) = rhs (c = dt for backward Euler) by the system's shifted solve
-    (:meth:`System.solve_shifted`: a linear solve whose preparation the system keeps, or Newton's method); a side
+    (:meth:`sphbc.ode.System.solve_shifted`: a linear solve whose preparation the system keeps, or Newton's method); a side
     step (:meth:`peek`) keeps nothing."""
 
     explicit = False

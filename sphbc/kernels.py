@@ -11,17 +11,16 @@ import numpy as np
 
 from ._core import _kernels
 from .messages import plain
-from .registry import register
+from .registry import plugin_base, register
 
 
+@plugin_base("kernel")
 class Kernel(abc.ABC):
     """Radial kernel with compact support ``radius_scale * h``.
 
     Subclasses set ``name``, ``radius_scale`` and ``sigma = {1: ., 2: ., 3: .}`` and implement the
     dimensionless ``w(q)`` and ``dw_dq(q)`` on numpy arrays.
     """
-
-    plugin_kind = "kernel"     # the kind its subclasses register as
 
     name = None
     radius_scale = None

@@ -16,7 +16,7 @@ from scipy import sparse
 from scipy.sparse.linalg import LinearOperator, gmres, spilu, splu
 
 from .messages import plain
-from .registry import get, register
+from .registry import get, plugin_base, register
 
 
 class LinearSolverError(ValueError):
@@ -35,6 +35,7 @@ class _Stop(Exception):
         self.x, self.reason = x.copy(), reason
 
 
+@plugin_base("linear_solver")
 class LinearSolver(abc.ABC):
     """Plug-in base: ``prepare(A)`` returns ``solve(b) -> x`` for the sparse square matrix A.
 
@@ -53,8 +54,6 @@ class LinearSolver(abc.ABC):
         Wall-clock time allowed to one iterative solve (checked at each GMRES restart) before it raises
         :class:`NotConverged`.
     """
-
-    plugin_kind = "linear_solver"     # the kind its subclasses register as
 
     name = None
 

@@ -4,13 +4,15 @@ A property is a number, one number per particle, or a function of some of x, t a
 the names of its parameters (:mod:`sphbc.callables`). A conductivity may also be a symmetric positive
 definite tensor: one (d, d) for all particles, (N, d, d), or a function returning those; and any property a
 dict {material: value}. Properties of t make the operator change in time (it is rebuilt at every time
-it is needed); properties of T make the problem nonlinear (solved by Newton's method, :mod:`sphbc.system`).
+it is needed); properties of T make the problem nonlinear (solved by Newton's method, :mod:`sphbc.newton`).
+Properties are immutable once made (:class:`~sphbc.frozen.Immutable`), their arrays read-only.
 """
 import copy
 
 import numpy as np
 
 from .callables import Function
+from .frozen import Immutable
 from .messages import plain
 
 
@@ -20,7 +22,7 @@ def difference_step(scale):
     return 1e-6 * scale
 
 
-class Property:
+class Property(Immutable):
     """A property (or the source) of every particle: a number, an (N,) array or a callable.
 
     Parameters
@@ -40,6 +42,7 @@ class Property:
             given = value if self.function is None else self.function(x)
             values = self._array(given).copy()                      # the caller's array stays theirs
             self.value = self._checked(values, None, None)
+            self.value.flags.writeable = False
             self.function, self.variables = None, ()
 
     @property
@@ -103,9 +106,11 @@ class Property:
     def restricted(self, index, x):
         """The property of the particles ``index``, at positions ``x`` (a subdomain of a distributed run)."""
         out = copy.copy(self)
-        out.x = x
+        object.__setattr__(out, "x", x)
         if self.function is None:
-            out.value = self.value[index]
+            value = self.value[index]
+            value.flags.writeable = False
+            object.__setattr__(out, "value", value)
         return out
 
     def __call__(self, t=0.0, T=None):
@@ -125,7 +130,7 @@ class Property:
         return (above - below) / (2 * step)
 
 
-class PerMaterial:
+class PerMaterial(Immutable):
     """A property given per material, {material: value}, each value as :class:`Property` takes it."""
 
     def __init__(self, values, x, material, name, positive=True, tensor=False):
@@ -136,8 +141,8 @@ class PerMaterial:
                              f"{sorted(present)}" + (f"; missing {missing}" if missing else "")
                              + (f"; no particle is of {unknown}" if unknown else ""))
         self.x, self.tensor = x, tensor
-        self.parts = [(np.flatnonzero(material == m), Property(values[m], x[material == m], f"{name}[{m!r}]",
-                                                               positive, tensor)) for m in sorted(present)]
+        self.parts = tuple((np.flatnonzero(material == m), Property(values[m], x[material == m], f"{name}[{m!r}]",
+                                                                    positive, tensor)) for m in sorted(present))
         self.variables = tuple(sorted({v for _, part in self.parts for v in part.variables}))
 
     time_dependent = Property.time_dependent
@@ -154,11 +159,12 @@ class PerMaterial:
 
     def restricted(self, index, x):
         """The property of the particles ``index`` (sorted), at positions ``x`` (:meth:`Property.restricted`)."""
-        out = copy.copy(self)
-        out.x, out.parts = x, []
+        out, parts = copy.copy(self), []
         for rows, part in self.parts:
             mine = np.flatnonzero(np.isin(index, rows))
-            out.parts.append((mine, part.restricted(np.searchsorted(rows, index[mine]), x[mine])))
+            parts.append((mine, part.restricted(np.searchsorted(rows, index[mine]), x[mine])))
+        object.__setattr__(out, "x", x)
+        object.__setattr__(out, "parts", tuple(parts))
         return out
 
     def __call__(self, t=0.0, T=None):

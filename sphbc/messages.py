@@ -1,5 +1,11 @@
-"""How values appear in error messages: plain Python numbers and lists, never numpy reprs."""
+"""How values appear in error messages and warnings: plain Python numbers and lists, never numpy reprs; warnings
+at the user's line."""
+import pathlib
+import sys
+
 import numpy as np
+
+PACKAGE = str(pathlib.Path(__file__).resolve().parent)
 
 
 def plain(value):
@@ -8,6 +14,15 @@ def plain(value):
     if isinstance(value, (np.generic, np.ndarray)):
         value = value.tolist()
     return repr(value)
+
+
+def user_level():
+    """The ``stacklevel`` of a ``warnings.warn`` in the caller of this function that names the first line outside
+    sphbc (the user's code), however deep in sphbc the warning is raised."""
+    frame, level = sys._getframe(1), 1
+    while frame is not None and str(pathlib.Path(frame.f_code.co_filename).resolve()).startswith(PACKAGE):
+        frame, level = frame.f_back, level + 1
+    return level
 
 
 def rounded_down(value, digits=2):

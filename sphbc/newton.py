@@ -120,7 +120,7 @@ class NonlinearSystem(LinearSystem):
         T = self.close(y, t)[0]
         return T if rows is None else T[rows]
 
-    def closure_rows_at_start(self):
+    def _closure_rows_at_start(self):
         """P (N, n_int) at t = 0 at the initial field."""
         return self.close(self._guess[self.interior], 0.0)[1]
 

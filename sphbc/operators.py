@@ -18,7 +18,7 @@ from .messages import plain
 from .neighbours import as_positions, as_radius, find_neighbours, query_neighbours, within_group
 from .parallel import resolve_threads
 from .polynomials import hessian_of_monomials, monomials
-from .registry import get, register
+from .registry import get, plugin_base, register
 
 
 @dataclass(frozen=True)
@@ -124,14 +124,13 @@ def apply_in_blocks(op, x, volume, h, kernel, T, conductivity=None, n_threads=No
     return out
 
 
+@plugin_base("laplacian")
 class Laplacian(abc.ABC):
     """Plug-in base: row weights w_ij of div(k grad T) on :class:`Pairs`.
 
     Subclasses implement ``assemble(pairs) -> scipy.sparse.csr_array (n_rows, N)``; ``apply`` is
     ``assemble(pairs) @ T`` unless a subclass provides a matrix-free loop.
     """
-
-    plugin_kind = "laplacian"     # the kind its subclasses register as
 
     name = None
     product_rule = False     # the weights are k_i (Laplacian) + grad k . (gradient), neither depending on k

@@ -26,8 +26,14 @@ def available_cpus():
 def resolve_threads(n_threads=None):
     """``n_threads`` if given, else $SPHBC_NUM_THREADS, else the available CPUs shared by the MPI ranks on this
     node (so that P ranks on a node of C CPUs take C // P threads each, not C); at least 1."""
+    where = "n_threads"
     if n_threads is None:
-        n_threads = int(os.environ.get("SPHBC_NUM_THREADS", max(1, available_cpus() // local_ranks())))
-    if int(n_threads) != n_threads or n_threads < 1:
-        raise ValueError(f"n_threads={plain(n_threads)} must be a positive integer")
-    return int(n_threads)
+        where, n_threads = "$SPHBC_NUM_THREADS", os.environ.get("SPHBC_NUM_THREADS",
+                                                              max(1, available_cpus() // local_ranks()))
+    try:
+        count = int(n_threads)
+    except (TypeError, ValueError):
+        count = None
+    if count is None or count != float(n_threads) or count < 1 or isinstance(n_threads, bool):
+        raise ValueError(f"{where}={plain(n_threads)} must be a positive whole number of threads (e.g. 2)")
+    return count

@@ -1,11 +1,12 @@
 """Particle sets: positions, volumes, and boundary particles lying on the boundary with their faces."""
 import numpy as np
 
+from .frozen import Immutable
 from .messages import plain
 from .neighbours import as_positions, find_neighbours, query_neighbours
 
 
-class ParticleSet:
+class ParticleSet(Immutable):
     """Interior and boundary particles (METHOD.md section 2).
 
     Parameters
@@ -79,7 +80,7 @@ class ParticleSet:
         self.interface_pairs = self._check_interfaces(interface_pairs)
         self._check_distinct()
         self.index = np.arange(n)        # the particles' numbers in the set they were taken from (:meth:`subset`)
-        for array in (self.x, self.volume, self.is_boundary, self.normal, self.tag, self.material,
+        for array in (self.x, self.volume, self.is_boundary, self.normal, self.tag, self.material, self.index,
                       self.face_particle, self.face_tag, self.face_normal, self.face_area, self.interface_pairs):
             array.flags.writeable = False            # a set is immutable: problems and systems are built from it
 
@@ -228,7 +229,9 @@ class ParticleSet:
                           faces=(local[self.face_particle[rows]], self.face_tag[rows], self.face_normal[rows],
                                  self.face_area[rows]),
                           material=self.material[index], interface_pairs=pairs[(pairs >= 0).all(axis=1)])
-        out.index = self.index[index]
+        numbers = self.index[index]
+        numbers.flags.writeable = False
+        object.__setattr__(out, "index", numbers)
         return out
 
     def check_normals(self, radius):

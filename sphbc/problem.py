@@ -8,7 +8,7 @@ import numpy as np
 
 from .callables import Function
 from .conditions import BoundaryCondition, ContactResistance
-from .discretisation import Discretisation
+from .discretisation import DEFAULTS as NUMERICS, Discretisation
 from .materials import conormal, property_of
 from .messages import plain
 from .particles import ParticleSet
@@ -44,6 +44,28 @@ def _check_lengths(condition, n, where):
                              f"one value per particle of the set ({n})")
 
 
+def _snapshot(value):
+    """``value`` as the problem keeps it: an array as a read-only copy (in a dict too), anything else as given."""
+    if isinstance(value, dict):
+        return {k: _snapshot(v) for k, v in value.items()}
+    if isinstance(value, np.ndarray):
+        value = value.copy()
+        value.flags.writeable = False
+    return value
+
+
+def _discretisation(given, numerics):
+    """The problem's discretisation: ``given``, or one made of the keywords ``numerics`` (not both)."""
+    if given is None:
+        return Discretisation(**numerics)
+    if not isinstance(given, Discretisation):
+        raise ValueError(f"discretisation must be a sphbc.Discretisation; got {type(given).__name__}")
+    changed = sorted(name for name, value in numerics.items() if value != NUMERICS[name])
+    if changed:
+        raise ValueError(f"give the numerical method once: discretisation= or the keywords {', '.join(changed)}")
+    return given
+
+
 def _tag_faces(ps):
     """{tag: rows of the face table on that tag} (read-only)."""
     return MappingProxyType({tag: np.flatnonzero(ps.face_tag == tag) for tag in ps.tag_names})
@@ -72,17 +94,24 @@ class HeatProblem:
     interfaces : dict (material a, material b) -> :class:`~sphbc.conditions.ContactResistance`, optional
         The conditions of the interfaces ``ps.interfaces`` (:func:`sphbc.geometry.bodies`); perfect
         contact where none is given.
+    discretisation : :class:`~sphbc.discretisation.Discretisation`, optional
     kernel, hdx, laplacian, closure, order, linear_solver, n_threads
-        A shortcut: the problem's default :class:`~sphbc.discretisation.Discretisation` (``discretisation``),
+        The problem's default numerical method (``discretisation``; the keywords are a shortcut that makes one),
         which ``sphbc.solve`` and ``sphbc.solve_steady`` take unless given another; checked against the problem
-        here.
+        here. It is not part of the physics: ``replace`` changes it without touching the data.
     """
 
     def __init__(self, particles, conductivity=1.0, density=1.0, heat_capacity=1.0, initial=0.0, source=None,
                  boundary=None, kernel="cubic_spline", hdx=None, laplacian=None, closure=None,
-                 n_threads=None, linear_solver="auto", order=2, interfaces=None):
-        self._arguments = {name: value for name, value in locals().items() if name not in ("self", "__class__")}
-        self._arguments.update(boundary=dict(boundary or {}), interfaces=dict(interfaces or {}))
+                 n_threads=None, linear_solver="auto", order=2, interfaces=None, discretisation=None):
+        arguments = {name: _snapshot(value) for name, value in locals().items() if name not in ("self", "__class__")}
+        self._arguments = arguments           # what replace() varies: the data as this problem holds them
+        data = {name: value for name, value in arguments.items() if name not in NUMERICS and name != "discretisation"}
+        self._setup(discretisation=_discretisation(discretisation, {name: arguments[name] for name in NUMERICS}),
+                    **data)
+
+    def _setup(self, particles, conductivity, density, heat_capacity, initial, source, boundary, interfaces,
+               discretisation):
         if not isinstance(particles, ParticleSet):
             raise ValueError(f"particles must be a sphbc.ParticleSet; got {type(particles).__name__}")
         ps = self.particles = particles
@@ -106,9 +135,8 @@ class HeatProblem:
         if not (~ps.is_boundary).any():
             raise ValueError("the particle set has no interior particles")
         self.tag_faces = _tag_faces(ps)
-        self.discretisation = Discretisation(kernel=kernel, hdx=hdx, laplacian=laplacian, closure=closure,
-                                             order=order, linear_solver=linear_solver, n_threads=n_threads)
-        self.discretisation.check(self)
+        self.discretisation = discretisation
+        discretisation.check(self)
         self.temperature_scale = self._temperature_scale()
         self._frozen = True
 
@@ -120,12 +148,21 @@ class HeatProblem:
 
     def replace(self, **changes):
         """A new problem with the constructor arguments ``changes`` replaced, e.g.
-        ``problem.replace(boundary={**problem.boundary, "xmax": sphbc.Robin(h=10.0, T_inf=0.0)})``."""
+        ``problem.replace(boundary={**problem.boundary, "xmax": sphbc.Robin(h=10.0, T_inf=0.0)})``; the numerical
+        method by ``discretisation=`` or by its keywords (``hdx=1.5``: the others as this problem has them)."""
+        if self._arguments is None:
+            raise ValueError("this is a rank's part of a problem (restricted); vary the whole problem instead")
         unknown = sorted(set(changes) - set(self._arguments))
         if unknown:
             raise ValueError(f"replace() takes the arguments of HeatProblem ({', '.join(self._arguments)}); got "
                              f"{unknown}")
-        return HeatProblem(**{**self._arguments, **changes})
+        arguments = {**self._arguments, **changes}
+        if "discretisation" in changes:                       # a method given whole replaces the keywords
+            arguments.update({name: changes.get(name, default) for name, default in NUMERICS.items()})
+        elif set(changes) & set(NUMERICS):                    # some keywords: the others as this problem's
+            arguments.update({name: changes.get(name, getattr(self.discretisation, name)) for name in NUMERICS},
+                             discretisation=None)
+        return HeatProblem(**arguments)
 
     def _check_boundary(self, boundary):
         ps = self.particles
@@ -220,7 +257,7 @@ class HeatProblem:
             conductivity=properties["conductivity"](0.0, initial), density=properties["density"](0.0, initial),
             heat_capacity=properties["heat_capacity"](0.0, initial),
             source=None if self.source is None else self.source.restricted(index, ps.x),
-            tag_faces=_tag_faces(ps))
+            tag_faces=_tag_faces(ps), _arguments=None)
         return local
 
     def condition_coefficients(self, t, T=None):

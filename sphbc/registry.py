@@ -17,12 +17,48 @@ GROUPS = MappingProxyType({
 BASES = MappingProxyType({                  # the public name of the class every plug-in of a kind derives from
     "kernel": "Kernel", "laplacian": "Laplacian", "closure": "Closure", "boundary_condition": "BoundaryCondition",
     "integrator": "Integrator", "linear_solver": "LinearSolver"})
+_bases = {}                                 # kind -> that class, as it declares itself (:func:`plugin_base`)
 _registry = {kind: {} for kind in GROUPS}
 
 
 def _check_kind(kind):
     if kind not in GROUPS:
         raise ValueError(f"kind={kind!r} is not a plug-in kind; use one of {', '.join(GROUPS)}")
+
+
+def plugin_base(kind):
+    """Class decorator of the base class of a plug-in kind (``@plugin_base("kernel") class Kernel``)."""
+    _check_kind(kind)
+
+    def decorator(cls):
+        _bases[kind] = cls
+        return cls
+
+    return decorator
+
+
+def is_plugin(kind, spec):
+    """Whether ``spec`` is a subclass or an instance of the base class of ``kind``."""
+    base = _bases[kind]
+    return issubclass(spec, base) if isinstance(spec, type) else isinstance(spec, base)
+
+
+def checked(kind, spec):
+    """``spec`` itself if it can give a plug-in of ``kind``: a registered name (or an entry point's), a subclass
+    of the kind's base class or an instance of one; ValueError saying what it must be otherwise."""
+    _check_kind(kind)
+    if isinstance(spec, str):
+        lookup(kind, spec)
+    elif spec is None or not is_plugin(kind, spec):
+        raise ValueError(f"the {kind} must be a name ({', '.join(available(kind))}), a subclass of "
+                         f"sphbc.{BASES[kind]} or an instance of one; got "
+                         + ("nothing" if spec is None else type(spec).__name__))
+    return spec
+
+
+def plugin_name(spec):
+    """The name of a plug-in spec: the name itself, or the ``name`` of its class or instance."""
+    return spec if isinstance(spec, str) else getattr(spec, "name", None) or getattr(spec, "__name__", repr(spec))
 
 
 def register(kind, *, replace=False):
@@ -50,10 +86,9 @@ def register(kind, *, replace=False):
 
 
 def _check_plugin(kind, cls):
-    """A plug-in must be a concrete subclass of its kind's base class (which says its kind in ``plugin_kind``):
-    what would fail later fails here."""
+    """A plug-in must be a concrete subclass of its kind's base class: what would fail later fails here."""
     base_name = BASES[kind]
-    if not (isinstance(cls, type) and getattr(cls, "plugin_kind", None) == kind):
+    if not (isinstance(cls, type) and is_plugin(kind, cls)):
         raise ValueError(f"{getattr(cls, '__qualname__', cls)!s} cannot be registered as a {kind}: it must subclass "
                          f"sphbc.{base_name} (write `class {getattr(cls, '__name__', 'Mine')}(sphbc.{base_name})`), "
                          f"which supplies what the solver calls on top of the methods you write")
@@ -103,13 +138,11 @@ def get(kind, spec, **kwargs):
     An instance made for another space dimension than the ``dim`` asked for (a 2D kernel given to 3D
     particles) is refused: its normalisation sigma_d / h^d would be wrong.
     """
-    _check_kind(kind)
+    checked(kind, spec)
     if isinstance(spec, str):
         return lookup(kind, spec)(**kwargs)
     if isinstance(spec, type):
         return spec(**kwargs)
-    if spec is None:
-        raise ValueError(f"a {kind} is required; available: {', '.join(available(kind))}")
     made_for, asked = getattr(spec, "dim", None), kwargs.get("dim")
     if made_for is not None and asked is not None and made_for != asked:
         raise ValueError(f"the {kind} {type(spec).__name__}(dim={made_for}) was made for {made_for}D, but the "

@@ -10,10 +10,11 @@ from .heat_flow import HeatMeter
 from .particles import ParticleSet
 
 
-@dataclass
+@dataclass(frozen=True)
 class Result:
     """Temperatures ``T`` (n_out, N) of all particles at ``times`` of ``problem`` solved under ``discretisation``
-    (default the problem's), and the heat flows they carry (:mod:`sphbc.heat_flow`)."""
+    (default the problem's), and the heat flows they carry (:mod:`sphbc.heat_flow`). Frozen: its heat meter is
+    made once for the problem and discretisation it holds."""
     times: np.ndarray
     T: np.ndarray
     particles: ParticleSet
@@ -25,8 +26,8 @@ class Result:
 
     def __post_init__(self):
         if self.discretisation is None:
-            self.discretisation = self.problem.discretisation
-        self._meter = None
+            object.__setattr__(self, "discretisation", self.problem.discretisation)
+        object.__setattr__(self, "_meter", None)
 
     def gather(self):
         """On rank 0 of a run on several ranks, the Result of all particles in their order; None on the other
@@ -43,7 +44,7 @@ class Result:
             raise ValueError("this Result holds one rank's particles; call gather() and use the Result it returns "
                              "on rank 0")
         if self._meter is None:
-            self._meter = HeatMeter(self.problem, self.discretisation)
+            object.__setattr__(self, "_meter", HeatMeter(self.problem, self.discretisation))
         return self._meter
 
     def heat_flux(self):

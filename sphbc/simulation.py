@@ -6,6 +6,7 @@ import time
 import numpy as np
 
 from .assembly import assemble
+from .discretisation import Discretisation
 from .integrators import StabilityError
 from .messages import plain
 from .registry import get
@@ -14,8 +15,9 @@ from .step_control import StepControl
 
 
 def _output_times(t_end, output_times):
-    if not (isinstance(t_end, (int, float)) and math.isfinite(t_end) and t_end > 0):
-        raise ValueError(f"t_end={plain(t_end)} must be a positive finite time")
+    if not (isinstance(t_end, numbers.Real) and math.isfinite(t_end) and t_end > 0):
+        raise ValueError(f"t_end={plain(t_end)} must be a positive finite time" + (
+            "; a Discretisation goes in discretisation=" if isinstance(t_end, Discretisation) else ""))
     times = np.array([t_end] if output_times is None else output_times, dtype=float).ravel()
     if not (np.isfinite(times).all() and (times >= 0).all() and (times <= t_end * (1 + 1e-12)).all()
             and (np.diff(times) > 0).all()):
@@ -54,6 +56,7 @@ class Simulation:
         self.times = _output_times(t_end, output_times)
         if dt is not None and not (isinstance(dt, numbers.Real) and dt > 0):
             raise ValueError(f"dt={plain(dt)} must be a positive number of time units, or None for the default")
+        Discretisation.refuse_keywords(options, "solve")
         self.system = assemble(problem, discretisation)
         if integrator == "exponential" and self.system.comm.size > 1:
             raise ValueError("the exponential integrator runs on one rank; use bdf2 on several ranks")

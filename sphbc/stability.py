@@ -1,41 +1,8 @@
-"""Growing modes of a discrete operator: found at set-up, repaired by wider closures or refused (METHOD.md
-section 5)."""
+"""Growing modes of a discrete operator (eigenvalues with a positive real part), which the set-up of a system
+repairs or refuses (:meth:`sphbc.system.LinearSystem._repair_growing_modes`)."""
 import numpy as np
 from scipy import sparse
 from scipy.sparse.linalg import ArpackError, ArpackNoConvergence, eigs
-
-from .messages import plain
-
-
-def repair_growing_modes(system):
-    """Repair or refuse K(0) of ``system`` (:class:`~sphbc.system.LinearSystem`) with a growing mode
-    (:func:`growing_mode`), for a nonlinear problem its Jacobian at the initial field: the boundary particles whose
-    closures take the mode's particles get a support ``system.repair_factors`` times wider (cumulated), as the
-    closures give particles with too few neighbours; a mode that survives is a ValueError naming where. Skipped
-    above ``system.stability_check_limit`` unknowns, and where a flux condition feeds heat back (n.grad T = a T + g
-    with a > 0): the problem itself may grow then, and the run's bounds check stops it. A source with dQ/dT > 0 lets
-    the problem grow at most at the rate max (dQ/dT)/(rho c) (energy estimate), so only modes growing faster
-    count."""
-    pb, interior = system.problem, system.interior
-    T = pb.initial if system.nonlinear else None
-    if len(interior) > system.stability_check_limit or (system.faces.coefficients(0.0, T)[0] > 0).any():
-        return
-    physical = 0.0
-    if system.nonlinear and pb.source is not None:
-        rate = pb.source.derivative(0.0, T, pb.temperature_scale) / pb.heat_capacity_per_volume(0.0, T)
-        physical = rate[interior].max(initial=0.0)
-    for factor in system.repair_factors + (None,):
-        mode = growing_mode(system.matrix(0.0), above=physical)
-        if mode is None:
-            return
-        if factor is not None:
-            system.faces.widen(system.faces.closing(system.closure_rows_at_start(), mode[1]), factor)
-            system.rebuild()
-    x = pb.particles.x[interior[np.argsort(-mode[1])[:3]]]
-    raise ValueError(f"the discrete operator is unstable: it has an eigenvalue {mode[0].real:.4g} 1/s with a "
-                     f"positive real part (a transient run grows without bound), concentrated on the particles at "
-                     f"{plain(np.round(x, 12))}; wider closure supports there did not help: use a larger hdx "
-                     f"(e.g. 1.5), relax=True when making the particles, a smaller dx, or another closure")
 
 
 def growing_mode(K, above=0.0, count=2, restarts=15, basis=40):

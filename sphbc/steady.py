@@ -1,11 +1,16 @@
 """Steady states: K T = -f, or F(t, T) = 0 by Newton's method and pseudo-transient continuation, and their heat
 balance."""
+import math
+import numbers
+
 import numpy as np
 
 from .assembly import assemble
+from .discretisation import Discretisation
 from .heat_flow import balance
 from .integrators import StabilityError
 from .linear_solvers import LinearSolverError, NotConverged
+from .messages import plain
 from .result import Result
 
 
@@ -17,6 +22,9 @@ def solve_steady(problem, t=0.0, discretisation=None):
     A nonlinear problem solves F(t, T) = 0 by Newton's method from the initial temperatures, and where that
     fails (an iterate a condition or property refuses, or no convergence) by pseudo-transient continuation from
     them (:func:`steady_newton`); ``stats["continuation_steps"]`` counts its steps (0: Newton alone)."""
+    if not (isinstance(t, numbers.Real) and math.isfinite(t)):
+        raise ValueError(f"t={plain(t)} must be the time the data are frozen at (a number)" + (
+            "; a Discretisation goes in discretisation=" if isinstance(t, Discretisation) else ""))
     system = assemble(problem, discretisation)
     singular = ("the steady problem is singular (e.g. insulated everywhere with no fixed temperature); add a "
                 "Dirichlet or Robin condition")

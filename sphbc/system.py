@@ -8,13 +8,15 @@ its caches, keyed on time only: problem and discretisation are immutable.
 import dataclasses
 import time
 
+import numpy as np
 from scipy import sparse
 
 from . import operators
 from .faces import FaceClosures
-from .integrators import LinearODE
+from .ode import LinearODE
 from .linear_solvers import narrow
-from .stability import repair_growing_modes
+from .messages import plain
+from .stability import growing_mode
 
 
 class LinearSystem(LinearODE):
@@ -24,7 +26,7 @@ class LinearSystem(LinearODE):
     Properties of (x, t) are honoured at every time: L(t), the closures and K(t) are rebuilt there. ``rows``
     (interior particles, sorted) limits the rows of K and f to theirs (a rank's own, in a distributed run);
     by default all interior particles have theirs (K square), and the set-up repairs or refuses growing modes
-    (:func:`sphbc.stability.repair_growing_modes`). ``closure_support`` (N,) multiplies the closures' supports per
+    (:meth:`_repair_growing_modes`). ``closure_support`` (N,) multiplies the closures' supports per
     particle: a distributed rank takes those of the whole set's check (:func:`sphbc.distributed.closure_support`)."""
 
     index, n_ranks = None, 1                 # the particles expand gives (all) and the ranks (a distributed run)
@@ -58,20 +60,45 @@ class LinearSystem(LinearODE):
         self._constant = {}           # offsets and forcing, where they do not change in time
         self.matrix(0.0)
         if rows is None:
-            repair_growing_modes(self)
+            self._repair_growing_modes()
         if not (self.nonlinear or self.time_dependent_forcing):
             self.forcing(0.0)
             self._drop_conduction()
         self.setup_seconds = time.perf_counter() - start
 
-    def closure_rows_at_start(self):
+    def _repair_growing_modes(self):
+        """Repair or refuse K(0) with a growing mode (:func:`sphbc.stability.growing_mode`), for a nonlinear problem
+        its Jacobian at the initial field: the boundary particles whose closures take the mode's particles get a
+        support ``repair_factors`` times wider (cumulated), as the closures give particles with too few neighbours;
+        a mode that survives is a ValueError naming where. Skipped above ``stability_check_limit`` unknowns, and
+        where a flux condition feeds heat back (n.grad T = a T + g with a > 0): the problem itself may grow then, and
+        the run's bounds check stops it. A source with dQ/dT > 0 lets the problem grow at most at the rate
+        max (dQ/dT)/(rho c) (energy estimate), so only modes growing faster count."""
+        pb, interior = self.problem, self.interior
+        T = pb.initial if self.nonlinear else None
+        if len(interior) > self.stability_check_limit or (self.faces.coefficients(0.0, T)[0] > 0).any():
+            return
+        physical = 0.0
+        if self.nonlinear and pb.source is not None:
+            rate = pb.source.derivative(0.0, T, pb.temperature_scale) / pb.heat_capacity_per_volume(0.0, T)
+            physical = rate[interior].max(initial=0.0)
+        for factor in self.repair_factors + (None,):
+            mode = growing_mode(self.matrix(0.0), above=physical)
+            if mode is None:
+                return
+            if factor is not None:
+                self.faces.widen(self.faces.closing(self._closure_rows_at_start(), mode[1]), factor)
+                self._cache.clear()
+                self._constant.clear()
+        x = pb.particles.x[interior[np.argsort(-mode[1])[:3]]]
+        raise ValueError(f"the discrete operator is unstable: it has an eigenvalue {mode[0].real:.4g} 1/s with a "
+                         f"positive real part (a transient run grows without bound), concentrated on the particles at "
+                         f"{plain(np.round(x, 12))}; wider closure supports there did not help: use a larger hdx "
+                         f"(e.g. 1.5), relax=True when making the particles, a smaller dx, or another closure")
+
+    def _closure_rows_at_start(self):
         """P (N, n_int) at t = 0 (at the initial field for a nonlinear system)."""
         return self._at(0.0)[0]
-
-    def rebuild(self):
-        """Forget what was built from the closures (after :meth:`FaceClosures.widen`)."""
-        self._cache.clear()
-        self._constant.clear()
 
     def _setup(self, pairs):
         self._pairs = pairs

@@ -64,3 +64,90 @@ def test_a_discretisation_is_immutable_and_checked_against_the_problem():
     nonlinear = problem.replace(conductivity=lambda T: 1.0 + 0.1 * T)
     with pytest.raises(ValueError, match="needs a Laplacian of the form"):
         sphbc.assemble(nonlinear, sphbc.Discretisation(laplacian="brookshaw"))
+
+
+def test_a_solve_leaves_nothing_behind_for_the_next():
+    """A nonlinear transient gives the same bits whether or not a steady solve of the problem ran before (the
+    system was once cached on the problem with the boundary temperatures of its last Newton iterate)."""
+    ps = sphbc.geometry.box([0, 0], [1, 1], dx=0.1).perturbed(eps=0.2, seed=1)
+    hot = sphbc.HeatProblem(ps, conductivity=lambda T: 1 + 1e-3 * T, initial=300.0, source=1e3,
+                            boundary={t: sphbc.Radiation(emissivity=0.8, T_env=300.0) for t in ps.tag_names})
+    alone = sphbc.solve(hot, 0.05, dt=0.01).T
+    sphbc.solve_steady(hot)
+    np.testing.assert_array_equal(sphbc.solve(hot, 0.05, dt=0.01).T, alone)
+
+
+def test_the_problem_keeps_its_own_copies_and_they_cannot_change():
+    ps = sphbc.geometry.line(0.0, 1.0, 0.1)
+    start, k = np.zeros(ps.n), np.ones(ps.n)
+    problem = sphbc.HeatProblem(ps, initial=start, conductivity=k, source=np.ones(ps.n), closure="esmaili",
+                                boundary={"xmin": sphbc.Dirichlet(0.0), "xmax": sphbc.Robin(h=1.0, T_inf=0.0)})
+    start[:], k[:] = 9.0, 5.0                                        # the caller's arrays stay theirs
+    variant = problem.replace(density=2.0)
+    assert variant.initial.max() == 0.0 and variant.conductivity.max() == 1.0
+    assert sphbc.registry.plugin_name(variant.discretisation.closure) == "esmaili"
+    for change in (lambda: problem.properties["conductivity"].value.__setitem__(0, 3.0),
+                   lambda: problem.source.value.__setitem__(0, 3.0),
+                   lambda: problem.particles.index.__setitem__(0, 3)):
+        with pytest.raises(ValueError, match="read-only"):
+            change()
+    for obj, name in ((problem.properties["conductivity"], "value"), (problem.particles, "dx"),
+                      (sphbc.solve_steady(problem), "T")):
+        with pytest.raises(AttributeError):
+            setattr(obj, name, 3.0)
+
+
+def test_replace_varies_the_numerical_method_apart_from_the_data():
+    problem, exact = slab(closure="esmaili", hdx=1.5)
+    assert problem.replace(hdx=1.3).discretisation.closure == "esmaili"            # the others as they were
+    fourth = sphbc.Discretisation(order=4)
+    assert problem.replace(discretisation=fourth).discretisation is fourth
+    np.testing.assert_allclose(sphbc.solve_steady(problem.replace(closure="lsq2")).T[0], exact, atol=1e-11)
+    with pytest.raises(ValueError, match="give the numerical method once: discretisation= or the keywords closure"):
+        sphbc.HeatProblem(problem.particles, boundary=problem.boundary, closure="lsq2", discretisation=fourth)
+
+
+@pytest.mark.parametrize("option, value, message", [
+    ("kernel", sphbc.get("closure", "lsq2"), "the kernel must be a name .* sphbc.Kernel .*; got LSQ2"),
+    ("closure", 42, "the closure must be a name .* sphbc.Closure .*; got int"),
+    ("linear_solver", object(), "the linear_solver must be a name .* sphbc.LinearSolver .*; got object"),
+    ("n_threads", "x", "n_threads='x' must be a positive whole number of threads"),
+])
+def test_plugins_of_the_wrong_kind_are_refused_when_made(option, value, message):
+    with pytest.raises(ValueError, match=message):
+        sphbc.Discretisation(**{option: value})
+
+
+def test_numbers_of_numpy_are_numbers():
+    assert sphbc.Discretisation(hdx=np.float64(1.5), order=np.int64(4)).hdx == 1.5
+    assert type(sphbc.Discretisation(order=4.0).order) is int
+
+
+def test_arguments_in_the_wrong_place_are_refused_with_the_fix():
+    problem, _ = slab()
+    paper = sphbc.Discretisation(closure="esmaili")
+    for call, message in ((lambda: sphbc.solve_steady(problem, paper), "a Discretisation goes in discretisation="),
+                          (lambda: sphbc.solve(problem, paper), "a Discretisation goes in discretisation="),
+                          (lambda: sphbc.solve(problem, 0.1, paper), "the integrator must be a name"),
+                          (lambda: sphbc.assemble(problem, "esmaili"), "discretisation must be a sphbc.Discretisation"),
+                          (lambda: sphbc.assemble(paper, problem), "problem must be a sphbc.HeatProblem"),
+                          (lambda: sphbc.solve(problem, 0.1, closure="esmaili"),
+                           r"closure belongs to the numerical method.*Discretisation\(closure='esmaili'\)")):
+        with pytest.raises(ValueError, match=message):
+            call()
+
+
+def test_two_different_closures_of_one_name_are_refused():
+    problem, _ = slab()
+    mine = sphbc.closures.LSQ2()
+    clash = problem.replace(boundary={"xmin": sphbc.Dirichlet(0.0),
+                                      "xmax": sphbc.Robin(h=1.0, T_inf=0.0, closure="lsq2")})
+    with pytest.raises(ValueError, match="two different closures are named 'lsq2'"):
+        sphbc.assemble(clash, sphbc.Discretisation(closure=mine))
+
+
+def test_a_warning_names_the_line_of_the_caller():
+    problem, _ = slab()
+    with pytest.warns(UserWarning, match="brookshaw") as caught:
+        sphbc.solve_steady(problem, discretisation=sphbc.Discretisation(laplacian="brookshaw"))
+    assert caught[0].filename == __file__

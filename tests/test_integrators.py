@@ -7,7 +7,7 @@ import sphbc
 from sphbc import analytic, registry
 
 
-class SmallSystem(sphbc.integrators.LinearODE):
+class SmallSystem(sphbc.ode.LinearODE):
     """dy/dt = K y + f(t) with a non-symmetric K (complex eigenvalues, like the corrected operators)."""
 
     time_dependent_matrix = False

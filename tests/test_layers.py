@@ -1,4 +1,4 @@
-"""The modules of sphbc import one way: each from its own floor or a lower one (README "Layout"), with no circles."""
+"""The modules of sphbc import one way: each from its own floor or a lower one (README "Layout"), with no\ncircles."""
 import ast
 import functools
 import pathlib
@@ -6,22 +6,16 @@ import pathlib
 import sphbc
 
 ROOT = pathlib.Path(sphbc.__file__).parent
-FLOORS = [                                       # top to bottom; a module is named by its first part
-    {"__main__"},
-    {"cli"},
-    {"verify"},
-    {"case"},
-    {"simulation", "steady"},
-    {"result", "step_control", "assembly"},
-    {"distributed"},
-    {"newton"},
-    {"system"},
-    {"faces", "stability", "heat_flow"},
-    {"problem"},
-    {"discretisation", "closures", "conditions", "stencils", "operators", "integrators", "materials", "geometry",
-     "particles", "references"},
-    {"communicator", "linear_solvers", "kernels", "neighbours", "callables", "analytic"},
-    {"registry", "io", "expressions", "messages", "frozen", "parallel", "polynomials", "_core"},
+FLOORS = [                                       # top to bottom, as the README's table; a module by its first part
+    {"__main__", "cli", "verify"},                                                          # command line
+    {"case"},                                                                               # case files
+    {"simulation", "steady", "step_control", "result"},                                     # running
+    {"assembly", "distributed", "newton", "system", "faces", "stability", "heat_flow"},     # the system
+    {"problem", "discretisation"},                                                          # the problem
+    {"operators", "closures", "conditions", "stencils", "integrators", "ode", "materials", "particles", "geometry",
+     "references"},                                                                         # the pieces
+    {"communicator", "linear_solvers", "kernels", "neighbours", "callables", "analytic", "registry", "io",
+     "expressions", "messages", "frozen", "parallel", "polynomials", "_core"},               # foundations
 ]
 FLOOR = {name: level for level, names in enumerate(FLOORS) for name in names}
 

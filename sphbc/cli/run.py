@@ -14,6 +14,7 @@ from ..case import CaseError
 from ..heat_flow import HeatMeter, balance
 from ..integrators import StabilityError
 from ..simulation import Simulation
+from ..registry import plugin_name
 from ..steady import solve_steady
 
 log = logging.getLogger("sphbc")
@@ -102,7 +103,7 @@ class Steady(Outputs):
         return self.piece
 
     def heat_balance(self):
-        """:func:`sphbc.simulation.steady_balance` of the solution (rank 0)."""
+        """:func:`sphbc.steady.steady_balance` of the solution (rank 0)."""
         return self.piece.stats["heat_balance"]
 
 
@@ -207,8 +208,7 @@ def report(case, run, folder, quiet):
     res, errors = run.write_outputs()
     if not quiet and run.main:
         print(f"{'case':<24} {'N':>8} {'dx':>9} {'closure':<18} {'max error':>10} {'L2 error':>10} {'run s':>7}")
-        spec = case.problem.discretisation.closure
-        closure = spec if isinstance(spec, str) else spec.name
+        closure = plugin_name(case.problem.discretisation.closure)
         err = ("%10.3e %10.3e" % errors) if errors else f"{'-':>10} {'-':>10}"
         seconds = res.stats.get("setup_seconds", 0.0) + res.stats["run_seconds"]
         print(f"{case.name:<24} {case.particles.n:>8} {case.particles.dx:>9.4g} {closure:<18} {err} {seconds:>7.2f}")
