@@ -24,8 +24,8 @@ class Closure(abc.ABC):
 
     Subclasses implement ``fit(stencil, faces, **options) -> (data (nnz,), G (nb, F), ok (nb,))`` for the
     :class:`~sphbc.stencils.Stencil` and :class:`~sphbc.stencils.Faces` of some boundary particles; ``ok`` marks
-    the rows whose local problem was well posed. The base tries ``attempts`` in turn (a support ``factor`` and the options for
-    ``fit``) on the rows still failing, so a particle with too few neighbours gets a wider support.
+    the rows whose local problem was well posed. The base tries ``attempts`` in turn (a support ``factor`` and the
+    options for ``fit``) on the rows still failing, so a particle with too few neighbours gets a wider support.
     """
 
     name = None

@@ -188,8 +188,8 @@ class RK4(ExplicitRungeKutta):
 
 class ImplicitScheme(Integrator):
     """Implicit scheme solving y1 - c F(t, y1) = rhs (c = dt for backward Euler) by the system's shifted solve
-    (:meth:`sphbc.ode.System.solve_shifted`: a linear solve whose preparation the system keeps, or Newton's method); a side
-    step (:meth:`peek`) keeps nothing."""
+    (:meth:`sphbc.ode.System.solve_shifted`: a linear solve whose preparation the system keeps, or Newton's
+    method); a side step (:meth:`peek`) keeps nothing."""
 
     explicit = False
     error_constant = None     # C of the local error C dt^(p+1) y^(p+1), for adaptive steps
