@@ -13,161 +13,261 @@ walls, or "mixed" (xmin Dirichlet, xmax and ymax Robin h = 2, ymin Neumann, data
 error of T and its observed order, the heat rate through xmin against the exact integral (relative error), the
 heat balance (|out - released| / released), the build and solve times, CG iterations with smoothed-aggregation
 AMG, the share of negative weights, and the largest real part and imaginary part of the eigenvalues (n = 20).
-Only boxes here: the clipping is by the box's walls (a prototype of the candidate, not a general builder).
+Cells are clipped to boxes by mirror images across the walls (2D and 3D), and to any 2D shape by shapely (a disc
+with Robin walls, an L with its reentrant corner): a prototype of the candidate, not yet a builder of sphbc.
 
 Run: python benchmarks/conservative_candidates.py [--sizes 20 40 80 160] [--scale 100 316 1000]
 """
 import argparse
+import itertools
 import math
 import time
 
 import numpy as np
 from scipy import sparse
-from scipy.integrate import quad
 from scipy.sparse.linalg import spsolve
 from scipy.spatial import Voronoi
 
 import sphbc
 
 PI = math.pi
-SIDES = ("xmin", "xmax", "ymin", "ymax")
 
 
 def exact(x):
-    return np.sin(PI * x[:, 0]) * np.sin(PI * x[:, 1]) + x[:, 0] ** 2
+    return np.prod(np.sin(PI * x), axis=1) + x[:, 0] ** 2
 
 
 def gradient(x):
-    return np.stack([PI * np.cos(PI * x[:, 0]) * np.sin(PI * x[:, 1]) + 2 * x[:, 0],
-                     PI * np.sin(PI * x[:, 0]) * np.cos(PI * x[:, 1])], axis=1)
+    s, c = np.sin(PI * x), np.cos(PI * x)
+    g = np.stack([PI * c[:, k] * np.prod(np.delete(s, k, axis=1), axis=1) for k in range(x.shape[1])], axis=1)
+    g[:, 0] += 2 * x[:, 0]
+    return g
 
 
 def source(x):
-    return 2 * PI ** 2 * np.sin(PI * x[:, 0]) * np.sin(PI * x[:, 1]) - 2.0
+    return x.shape[1] * PI ** 2 * np.prod(np.sin(PI * x), axis=1) - 2.0
 
 
-NORMALS = {"xmin": (-1.0, 0.0), "xmax": (1.0, 0.0), "ymin": (0.0, -1.0), "ymax": (0.0, 1.0)}
-KINDS = {"dirichlet": dict.fromkeys(SIDES, "dirichlet"),
-         "mixed": {"xmin": "dirichlet", "xmax": "robin", "ymin": "neumann", "ymax": "robin"}}
+def sides(dim):
+    return tuple(f"{axis}{end}" for axis in "xyz"[:dim] for end in ("min", "max"))
+
+
+def normal(side, dim):
+    out = np.zeros(dim)
+    out["xyz".index(side[0])] = -1.0 if side.endswith("min") else 1.0
+    return out
+
+
+def kinds(dim):
+    """The walls' conditions: all Dirichlet, or mixed (xmin Dirichlet, the other min walls Neumann, max walls Robin)."""
+    mixed = {side: "robin" if side.endswith("max") else "neumann" for side in sides(dim)}
+    return {"dirichlet": dict.fromkeys(sides(dim), "dirichlet"), "mixed": {**mixed, "xmin": "dirichlet"}}
+
+
 H = 2.0
 
 
 def outflux(x, side):
-    """-k grad T . n on a side (W/m^2), from the exact field."""
-    return -gradient(x) @ np.array(NORMALS[side])
+    """-k grad T . n on a wall (W/m^2), from the exact field."""
+    return -gradient(x) @ normal(side, x.shape[1])
 
 
 def t_inf(x, side):
-    """T_inf of a Robin side such that -dT/dn = H (T - T_inf) holds for the exact field."""
+    """T_inf of a Robin wall such that -dT/dn = H (T - T_inf) holds for the exact field."""
     return exact(x) - outflux(x, side) / H
 
 
-def exact_rate(side):
-    """Heat leaving through ``side`` (W/m), the integral of -k dT/dn along it."""
-    def point(s):
-        return {"xmin": (0.0, s), "xmax": (1.0, s), "ymin": (s, 0.0), "ymax": (s, 1.0)}[side]
-    return quad(lambda s: float(outflux(np.array([point(s)]), side)[0]), 0.0, 1.0, epsabs=1e-13)[0]
+def exact_rate(dim):
+    """Heat leaving through xmin: the integral of dT/dx at x = 0, pi (2 / pi)^(dim - 1)."""
+    return PI * (2 / PI) ** (dim - 1)
 
 
-def particles(n):
-    return sphbc.geometry.box([0.0, 0.0], [1.0, 1.0], 1.0 / n).perturbed(eps=0.2, seed=1)
+def particles(n, dim=2):
+    return sphbc.geometry.box([0.0] * dim, [1.0] * dim, 1.0 / n).perturbed(eps=0.2, seed=1)
 
 
-def clip(polygon, lower, upper):
-    """Sutherland-Hodgman: the convex ``polygon`` (m, 2), counter-clockwise, clipped to the box."""
-    for axis in (0, 1):
-        for bound, sign in ((lower[axis], 1.0), (upper[axis], -1.0)):
-            inside = sign * (polygon[:, axis] - bound) >= -1e-15
-            out = []
-            for k in range(len(polygon)):
-                p, q = polygon[k], polygon[(k + 1) % len(polygon)]
-                if inside[k]:
-                    out.append(p)
-                if inside[k] != inside[(k + 1) % len(polygon)]:
-                    s = (bound - p[axis]) / (q[axis] - p[axis])
-                    out.append(p + s * (q - p))
-            polygon = np.array(out)
-    return polygon
-
-
-def area(polygon):
-    x, y = polygon[:, 0], polygon[:, 1]
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
-
-
-def voronoi_cells(x, lower=(0.0, 0.0), upper=(1.0, 1.0)):
-    """(pairs (M, 2), A (M,), V (N,), walls (N, 4) edge lengths on xmin, xmax, ymin, ymax) of the Voronoi cells of
-    the points x clipped to the box."""
+def voronoi_box(x, lower, upper, margin):
+    """(pairs (M, 2), A (M,), V (N,), walls (N, 2d)) of the Voronoi cells of x clipped to the box [lower, upper]:
+    the cells of x and its mirror images across the walls near it (within ``margin``), whose cells are symmetric
+    about the walls; a face between two particles on k common walls is cut to 1/2^k of its area, a wall face
+    follows from the closure of its cell, sum_j A_ij n_ij + sum_w A_w n_w = 0, and the volume from the cell's
+    pyramids on its faces, V_i = (1/d) sum_f A_f h_f (h_f the distance of x_i to the face's plane)."""
+    n, d = x.shape
     lower, upper = np.asarray(lower, float), np.asarray(upper, float)
+    tol = 1e-12 * float((upper - lower).max())
+    on_low, on_high = np.abs(x - lower) < tol, np.abs(x - upper) < tol
+    near_low, near_high = (x - lower < margin) & ~on_low, (upper - x < margin) & ~on_high
+    images = []
+    for choice in itertools.product((0, 1, 2), repeat=d):           # per axis: no mirror, the lower, the upper wall
+        if not any(choice):
+            continue
+        take = np.ones(n, bool)
+        y = x.copy()
+        for axis, c in enumerate(choice):
+            if c == 1:
+                take &= near_low[:, axis]
+                y[:, axis] = 2 * lower[axis] - y[:, axis]
+            elif c == 2:
+                take &= near_high[:, axis]
+                y[:, axis] = 2 * upper[axis] - y[:, axis]
+        images.append(y[take])
+    vor = Voronoi(np.vstack([x] + images))
+    keep = (vor.ridge_points < n).all(axis=1)
+    pairs = vor.ridge_points[keep]
+    rv = [vor.ridge_vertices[k] for k in np.flatnonzero(keep)]
+    counts = np.array([len(r) for r in rv])
+    flat = np.concatenate(rv)
+    verts = vor.vertices[flat]
+    ridge = np.repeat(np.arange(len(rv)), counts)
+    i, j = pairs[:, 0], pairs[:, 1]
+    r = x[j] - x[i]
+    dist = np.linalg.norm(r, axis=1)
+    if d == 2:
+        starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+        A = np.linalg.norm(verts[starts + 1] - verts[starts], axis=1)
+    else:
+        centre = np.zeros((len(rv), 3))
+        np.add.at(centre, ridge, verts)
+        centre /= counts[:, None]
+        normal = r / dist[:, None]
+        e1 = np.cross(normal, np.where(np.abs(normal[:, :1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]]))
+        e1 /= np.linalg.norm(e1, axis=1)[:, None]
+        e2 = np.cross(normal, e1)
+        rel = verts - centre[ridge]
+        angle = np.arctan2(np.einsum("kd,kd->k", rel, e2[ridge]), np.einsum("kd,kd->k", rel, e1[ridge]))
+        order = np.lexsort((angle, ridge))
+        rel, ridge_sorted = rel[order], ridge[order]
+        starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+        following = np.arange(len(rel)) + 1
+        following[np.cumsum(counts) - 1] = starts
+        cross = np.cross(rel, rel[following])
+        A = 0.5 * np.abs(np.bincount(ridge_sorted, weights=np.einsum("kd,kd->k", cross, normal[ridge_sorted]),
+                                     minlength=len(rv)))
+    on = np.concatenate([on_low, on_high], axis=1)                  # the walls a particle lies on
+    shared = (on[i] & on[j]).sum(axis=1)
+    A = A / 2.0 ** shared
+    closure = np.zeros((n, d))
+    np.add.at(closure, i, A[:, None] * r / dist[:, None])
+    np.add.at(closure, j, -A[:, None] * r / dist[:, None])
+    walls = np.stack([np.where(on_low, closure, 0.0), np.where(on_high, -closure, 0.0)], axis=2).reshape(n, 2 * d)
+    walls = np.maximum(walls, 0.0)                                  # xmin, xmax, ymin, ymax (, zmin, zmax)
+    V = np.zeros(n)
+    np.add.at(V, i, A * dist / 2)
+    np.add.at(V, j, A * dist / 2)
+    V /= d
+    good = A > 0
+    return pairs[good], A[good], V, walls
+
+
+def voronoi_shape(x, shape):
+    """(pairs (M, 2), A (M,), V (N,), walls (N,)) of the Voronoi cells of the 2D points x clipped to the shapely
+    geometry ``shape`` (any polygon, holes included): cells and their shared edges cut by the shape, a particle's
+    wall length its clipped perimeter less its shared edges."""
+    import shapely
     n = len(x)
-    centre, size = (lower + upper) / 2, float((upper - lower).max())
-    far = centre + 10 * size * np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]], float)
+    (x0, y0, x1, y1), centre = shape.bounds, x.mean(axis=0)
+    far = centre + 10 * max(x1 - x0, y1 - y0) * np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]], float)
     vor = Voronoi(np.vstack([x, far]))
-    verts = vor.vertices
-    outside_vertex = ((verts < lower - 1e-12) | (verts > upper + 1e-12)).any(axis=1)
     regions = [vor.regions[r] for r in vor.point_region[:n]]
-    counts = np.array([len(r) for r in regions])
-    flat = np.concatenate(regions)
-    cell = np.repeat(np.arange(n), counts)
-    angle = np.arctan2(verts[flat, 1] - x[cell, 1], verts[flat, 0] - x[cell, 0])
+    flat, cell = np.concatenate(regions), np.repeat(np.arange(n), [len(r) for r in regions])
+    angle = np.arctan2(vor.vertices[flat, 1] - x[cell, 1], vor.vertices[flat, 0] - x[cell, 0])
     order = np.lexsort((angle, cell))
-    flat, cell = flat[order], cell[order]
-    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
-    following = np.arange(len(flat)) + 1
-    following[np.cumsum(counts) - 1] = starts
-    p, q = verts[flat], verts[flat[following]]
-    V = 0.5 * np.bincount(cell, weights=p[:, 0] * q[:, 1] - p[:, 1] * q[:, 0], minlength=n)
-    walls = np.zeros((n, 4))
-    cut = np.unique(cell[outside_vertex[flat]])
-    for i in cut:
-        polygon = clip(verts[flat[cell == i]], lower, upper)
-        V[i] = area(polygon)
-        for k in range(len(polygon)):
-            a, b = polygon[k], polygon[(k + 1) % len(polygon)]
-            for side, (axis, bound) in enumerate(((0, lower[0]), (0, upper[0]), (1, lower[1]), (1, upper[1]))):
-                if abs(a[axis] - bound) < 1e-12 and abs(b[axis] - bound) < 1e-12:
-                    walls[i, side] += float(np.linalg.norm(b - a))
+    cells = shapely.polygons(shapely.linearrings(vor.vertices[flat[order]], indices=cell[order]))
+    clipped = shapely.intersection(cells, shape)
+    V = shapely.area(clipped)
     keep = (vor.ridge_points < n).all(axis=1)
     pairs = vor.ridge_points[keep]
     ends = np.array([vor.ridge_vertices[k] for k in np.flatnonzero(keep)])
-    a, b = verts[ends[:, 0]], verts[ends[:, 1]]
-    A = np.linalg.norm(b - a, axis=1)
-    crossing = np.flatnonzero(outside_vertex[ends].any(axis=1))
-    for k in crossing:                                   # Liang-Barsky on the box
-        d, t0, t1 = b[k] - a[k], 0.0, 1.0
-        for axis in (0, 1):
-            for bound, sign in ((lower[axis], -1.0), (upper[axis], 1.0)):
-                p_, q_ = sign * d[axis], sign * (bound - a[k, axis])
-                if abs(p_) < 1e-300:
-                    t0, t1 = (t0, t1) if q_ >= 0 else (1.0, 0.0)
-                elif p_ < 0:
-                    t0 = max(t0, q_ / p_)
-                else:
-                    t1 = min(t1, q_ / p_)
-        A[k] = max(t1 - t0, 0.0) * float(np.linalg.norm(d))
-    return pairs[A > 0], A[A > 0], V, walls
+    segments = shapely.linestrings(vor.vertices[ends.ravel()], indices=np.repeat(np.arange(len(ends)), 2))
+    A = shapely.length(shapely.intersection(segments, shape))
+    shared = np.bincount(pairs[:, 0], weights=A, minlength=n) + np.bincount(pairs[:, 1], weights=A, minlength=n)
+    walls = np.maximum(shapely.length(shapely.boundary(clipped)) - shared, 0.0)
+    good = A > 1e-14 * np.sqrt(V.mean())
+    return pairs[good], A[good], V, walls
+
+
+def solve_on_shape(ps, shape, condition):
+    """Voronoi two-point fluxes on ``shape`` with one condition on its whole boundary: "dirichlet", or "robin"
+    (H, T_inf from the exact field with the particles' own face normals)."""
+    x, n = ps.x, ps.n
+    pairs, A, V, walls = voronoi_shape(x, shape)
+    i, j = pairs[:, 0], pairs[:, 1]
+    w = A / np.linalg.norm(x[j] - x[i], axis=1)
+    L = sparse.csr_array((np.concatenate([w, w]), (np.concatenate([i, j]), np.concatenate([j, i]))), shape=(n, n))
+    L = L - sparse.diags_array(L.sum(axis=1))
+    rhs, robin = V * source(x), np.zeros(n)
+    fixed = (walls > 0) if condition == "dirichlet" else np.zeros(n, bool)
+    if condition == "robin":
+        normal = np.zeros((n, 2))
+        np.add.at(normal, ps.face_particle, ps.face_normal)
+        normal /= np.maximum(np.linalg.norm(normal, axis=1), 1e-300)[:, None]
+        ambient = exact(x) + np.einsum("nd,nd->n", gradient(x), normal) / H
+        robin, rhs = H * walls, rhs + H * walls * ambient
+    T = np.where(fixed, exact(x), 0.0)
+    K = (-L + sparse.diags_array(robin)).tocsr()
+    free = ~fixed
+    T[free] = spsolve(K[free][:, free].tocsc(), rhs[free] - K[free][:, fixed] @ T[fixed])
+    released = float(np.sum(V * source(x)))
+    out = float(np.sum(L @ T + V * source(x)))
+    return T, abs(out - released) / abs(released)
+
+
+def lsq2_on_shape(ps, condition):
+    tag = ps.tag_names[0]
+    if condition == "dirichlet":
+        bc = sphbc.Dirichlet(lambda x: exact(x))
+    else:
+        bc = sphbc.Robin(h=H, T_inf=lambda x: exact(x) + np.einsum("nd,nd->n", gradient(x), x - 0.5)
+                         / np.linalg.norm(x - 0.5, axis=1) / H)
+    res = sphbc.solve_steady(sphbc.HeatProblem(ps, source=lambda x: source(x), boundary={tag: bc}))
+    released = float(ps.volume @ source(ps.x))
+    return res.T[0], abs(sum(float(r[0]) for r in res.heat_rates().values()) - released) / abs(released)
+
+
+def shapes(sizes):
+    """A disc of radius 0.4 about (0.5, 0.5) with Robin walls (curved), and an L (reentrant corner, Dirichlet)."""
+    import shapely
+    disc = shapely.Point(0.5, 0.5).buffer(0.4, quad_segs=4096)
+    corners = [(0, 0), (1, 0), (1, 0.5), (0.5, 0.5), (0.5, 1), (0, 1)]
+    for name, make, shape, condition in (
+            ("disc, Robin", lambda dx: sphbc.geometry.disc((0.5, 0.5), 0.4, dx), disc, "robin"),
+            ("L-shape, Dirichlet", lambda dx: sphbc.geometry.polygon(corners, dx), shapely.Polygon(corners),
+             "dirichlet")):
+        print(f"\n{name}, 20 % disorder: max |T - T_exact| (order) and balance")
+        print(f"{'n':>5} {'N':>7} | {'voronoi err':>11} {'ord':>5} {'balance':>8} | {'lsq2 err':>9} {'ord':>5} "
+              f"{'balance':>8}")
+        last = None
+        for n in sizes:
+            ps = make(1.0 / n).perturbed(eps=0.2, seed=1)
+            Tv, bv = solve_on_shape(ps, shape, condition)
+            Tl, bl = lsq2_on_shape(ps, condition)
+            ev, el = np.abs(Tv - exact(ps.x)).max(), np.abs(Tl - exact(ps.x)).max()
+            orders = ("", "") if last is None else tuple(f"{math.log(a / b) / math.log(n / last[0]):.2f}"
+                                                         for a, b in zip(last[1:], (ev, el)))
+            last = (n, ev, el)
+            print(f"{n:>5} {ps.n:>7} | {ev:>11.3e} {orders[0]:>5} {bv:>8.1e} | {el:>9.3e} {orders[1]:>5} {bl:>8.1e}")
 
 
 def solve_voronoi(ps, kind, amg=False):
     """The two-point-flux steady state: T (N,), the heat rates per side, the balance, seconds and iterations."""
-    x = ps.x
+    x, dim = ps.x, ps.dim
     start = time.perf_counter()
-    pairs, A, V, walls = voronoi_cells(x)
+    pairs, A, V, walls = voronoi_box(x, [0.0] * dim, [1.0] * dim, 1.5 * ps.dx)   # mirrors 1.5 dx deep bound the cells
     built = time.perf_counter() - start
     i, j = pairs[:, 0], pairs[:, 1]
     w = A / np.linalg.norm(x[j] - x[i], axis=1)
     n = len(x)
     L = sparse.csr_array((np.concatenate([w, w]), (np.concatenate([i, j]), np.concatenate([j, i]))), shape=(n, n))
     L = L - sparse.diags_array(L.sum(axis=1))            # sum_j w_ij (T_j - T_i)
-    sides = KINDS[kind]
+    conditions = kinds(dim)[kind]
     fixed = np.zeros(n, bool)
     rhs = V * source(x)                                   # released in the cell
     robin = np.zeros(n)
-    for s, side in enumerate(SIDES):
+    for s, side in enumerate(sides(dim)):
         on = walls[:, s] > 0
-        if sides[side] == "dirichlet":
+        if conditions[side] == "dirichlet":
             fixed |= on
-        elif sides[side] == "neumann":
+        elif conditions[side] == "neumann":
             rhs[on] -= walls[on, s] * outflux(x[on], side)
         else:
             robin[on] += H * walls[on, s]
@@ -189,7 +289,7 @@ def solve_voronoi(ps, kind, amg=False):
     solved = time.perf_counter() - start
     out = L @ T + V * source(x)                          # heat leaving each cell through its wall edges
     rates = {}
-    for s, side in enumerate(SIDES):                      # a corner's heat shared by its sides by edge length
+    for s, side in enumerate(sides(dim)):                 # a corner's heat shared by its walls by face area
         share = np.divide(walls[:, s], walls.sum(axis=1), out=np.zeros(n), where=walls.sum(axis=1) > 0)
         rates[side] = float(np.sum(out * share))
     released = float(np.sum(V * source(x)))
@@ -200,12 +300,12 @@ def solve_voronoi(ps, kind, amg=False):
 
 def solve_lsq2(ps, kind):
     """Today's default (consistent + lsq2) through sphbc: T, heat rates per side, balance, build and solve times."""
-    sides = KINDS[kind]
+    conditions = kinds(ps.dim)[kind]
     boundary = {}
-    for side in SIDES:
-        if sides[side] == "dirichlet":
+    for side in sides(ps.dim):
+        if conditions[side] == "dirichlet":
             boundary[side] = sphbc.Dirichlet(lambda x: exact(x))
-        elif sides[side] == "neumann":
+        elif conditions[side] == "neumann":
             boundary[side] = sphbc.Neumann(q=lambda x, side=side: outflux(x, side))
         else:
             boundary[side] = sphbc.Robin(h=H, T_inf=lambda x, side=side: t_inf(x, side))
@@ -221,21 +321,22 @@ def solve_lsq2(ps, kind):
     return res.T[0], rates, abs(sum(rates.values()) - released) / abs(released), built, solved, system
 
 
-def accuracy(sizes):
-    for kind in KINDS:
-        reference = exact_rate("xmin")
-        print(f"\n{kind} walls: max |T - T_exact| (order), heat rate through xmin (exact {reference:.6f} W/m), "
+def accuracy(sizes, dim):
+    for kind in kinds(dim):
+        reference = exact_rate(dim)
+        print(f"\n{dim}D, {kind} walls: max |T - T_exact| (order), heat rate through xmin (exact {reference:.6f}), "
               f"balance |out - released| / released")
         print(f"{'n':>5} {'N':>7} | {'voronoi err':>11} {'ord':>5} {'rate err':>9} {'balance':>8} {'neg w':>6} | "
               f"{'lsq2 err':>9} {'ord':>5} {'rate err':>9} {'balance':>8}")
         last = None
         for n in sizes:
-            ps = particles(n)
+            ps = particles(n, dim)
             v = solve_voronoi(ps, kind)
             Tl, rl, bl, *_ = solve_lsq2(ps, kind)
             ev, el = np.abs(v["T"] - exact(ps.x)).max(), np.abs(Tl - exact(ps.x)).max()
-            orders = ("", "") if last is None else tuple(f"{math.log(a / b, 2):.2f}" for a, b in zip(last, (ev, el)))
-            last = (ev, el)
+            orders = ("", "") if last is None else tuple(f"{math.log(a / b) / math.log(n / last[0]):.2f}"
+                                                         for a, b in zip(last[1:], (ev, el)))
+            last = (n, ev, el)
             rate_v = abs(v["rates"]["xmin"] - reference) / abs(reference)
             rate_l = abs(rl["xmin"] - reference) / abs(reference)
             print(f"{n:>5} {ps.n:>7} | {ev:>11.3e} {orders[0]:>5} {rate_v:>9.2e} {v['balance']:>8.1e} "
@@ -243,26 +344,26 @@ def accuracy(sizes):
                   f"{el:>9.3e} {orders[1]:>5} {rate_l:>9.2e} {bl:>8.1e}")
 
 
-def spectra():
-    ps = particles(20)
+def spectra(n, dim):
+    ps = particles(n, dim)
     v = solve_voronoi(ps, "mixed")
     free = ~v["fixed"]
     K = (sparse.diags_array(1.0 / v["V"]) @ v["L"]).toarray()[np.ix_(free, free)]
     lam = np.linalg.eigvals(K)
     _, _, _, _, _, system = solve_lsq2(ps, "mixed")
     mu = np.linalg.eigvals(system.matrix(0.0).toarray())
-    print(f"\neigenvalues (n = 20, mixed walls): voronoi max Re {lam.real.max():.3g}, max |Im| "
+    print(f"\neigenvalues ({dim}D, n = {n}, mixed walls): voronoi max Re {lam.real.max():.3g}, max |Im| "
           f"{np.abs(lam.imag).max():.2g}; lsq2 max Re {mu.real.max():.3g}, max |Im| {np.abs(mu.imag).max():.3g}")
 
 
-def scaling(sides):
-    print("\nbuild and steady solve (mixed walls) against today's default in the same run; voronoi solved by CG + "
-          "smoothed-aggregation AMG to 1e-10")
+def scaling(sizes, dim):
+    print(f"\n{dim}D build and steady solve (mixed walls) against today's default in the same run; voronoi solved by "
+          f"CG + smoothed-aggregation AMG to 1e-10")
     print(f"{'N':>8} | {'voronoi build s':>15} {'AMG s':>7} {'CG it':>6} | {'lsq2 build s':>12} {'solve s':>8} | "
           f"{'build ratio':>11}")
     base = None
-    for n in sides:
-        ps = particles(n)
+    for n in sizes:
+        ps = particles(n, dim)
         v = solve_voronoi(ps, "mixed", amg=True)
         built_v, solved_v, iterations = v["built"], v["solved"], v["iterations"]
         if ps.n <= 2.6e5:
@@ -277,12 +378,18 @@ def scaling(sides):
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--sizes", type=int, nargs="+", default=[20, 40, 80, 160])
-    parser.add_argument("--scale", type=int, nargs="+", default=[100, 316, 1000])
+    parser.add_argument("--sizes", type=int, nargs="+", default=[20, 40, 80, 160], help="n a side, 2D accuracy")
+    parser.add_argument("--sizes3", type=int, nargs="+", default=[8, 12, 16, 24], help="n a side, 3D accuracy")
+    parser.add_argument("--scale", type=int, nargs="+", default=[100, 316, 1000], help="n a side, 2D scaling")
+    parser.add_argument("--scale3", type=int, nargs="+", default=[20, 46, 100], help="n a side, 3D scaling")
     args = parser.parse_args()
-    accuracy(args.sizes)
-    spectra()
-    scaling(args.scale)
+    for dim, sizes in ((2, args.sizes), (3, args.sizes3)):
+        accuracy(sizes, dim)
+    shapes(args.sizes)
+    spectra(20, 2)
+    spectra(8, 3)
+    for dim, sizes in ((2, args.scale), (3, args.scale3)):
+        scaling(sizes, dim)
 
 
 if __name__ == "__main__":
