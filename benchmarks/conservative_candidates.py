@@ -8,15 +8,18 @@ positive and symmetric, so the matrix is an M-matrix (maximum principle, real ne
 every pair's flux cancels in the sum over particles: heat in equals heat out to round-off. Today's default is the
 consistent Laplacian with the lsq2 closures (``sphbc.solve_steady``).
 
-Case: the unit square, 20 % disorder, k = 1, T = sin(pi x) sin(pi y) + x^2 with its source; "dirichlet" on all
-walls, or "mixed" (xmin Dirichlet, xmax and ymax Robin h = 2, ymin Neumann, data from T). Printed per size: max
-error of T and its observed order, the heat rate through xmin against the exact integral (relative error), the
-heat balance (|out - released| / released), the build and solve times, CG iterations with smoothed-aggregation
-AMG, the share of negative weights, and the largest real part and imaginary part of the eigenvalues (n = 20).
-Cells are clipped to boxes by mirror images across the walls (2D and 3D), and to any 2D shape by shapely (a disc
-with Robin walls, an L with its reentrant corner): a prototype of the candidate, not yet a builder of sphbc.
+Cases, 20 % disorder, k = 1, T = prod_k sin(pi x_k) + x^2 with its source: the unit square and cube, all walls
+Dirichlet or "mixed" (xmin Dirichlet, the other min walls Neumann, the max walls Robin h = 2, data from T); a disc
+with Robin walls and an L (a reentrant corner); a ball with Robin walls and an L-block (a reentrant edge).
+Printed per size: max error of T and its observed order, the heat rate through xmin against the exact integral
+(relative), the heat balance |out - released| / released, the share of negative weights; the eigenvalues' largest
+real and imaginary parts; build and solve seconds with CG iterations (smoothed-aggregation AMG) as N grows.
+The cells are made three ways: clipped to boxes by mirror images across their walls (exact), clipped to a 2D shape
+by shapely (exact), and from the particle set alone by mirror images across each boundary face's tangent plane
+("mirrored": no shape needed, 2D and 3D). A prototype of the candidate, not yet a discretisation of sphbc.
 
-Run: python benchmarks/conservative_candidates.py [--sizes 20 40 80 160] [--scale 100 316 1000]
+Run: python benchmarks/conservative_candidates.py [--sizes 20 40 80 160] [--sizes3 8 12 16 24 32]
+     [--shapes3 10 16 20 26] [--scale 100 316 1000] [--scale3 20 46]
 """
 import argparse
 import itertools
@@ -86,12 +89,62 @@ def particles(n, dim=2):
     return sphbc.geometry.box([0.0] * dim, [1.0] * dim, 1.0 / n).perturbed(eps=0.2, seed=1)
 
 
+def ridges(vor, n):
+    """(pairs (M, 2), A (M,)) of the bounded Voronoi faces between the first n points: lengths in 2D, polygon areas
+    in 3D (vertices ordered by angle about their centre in the face's plane)."""
+    keep = np.flatnonzero((vor.ridge_points < n).all(axis=1))
+    rv = [vor.ridge_vertices[k] for k in keep]
+    bounded = np.array([-1 not in r for r in rv], dtype=bool)
+    keep, rv = keep[bounded], [r for r, ok in zip(rv, bounded) if ok]
+    pairs = vor.ridge_points[keep]
+    counts = np.array([len(r) for r in rv])
+    verts = vor.vertices[np.concatenate(rv)]
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    if vor.points.shape[1] == 2:
+        return pairs, np.linalg.norm(verts[starts + 1] - verts[starts], axis=1)
+    ridge = np.repeat(np.arange(len(rv)), counts)
+    centre = np.zeros((len(rv), 3))
+    np.add.at(centre, ridge, verts)
+    centre /= counts[:, None]
+    normal = vor.points[pairs[:, 1]] - vor.points[pairs[:, 0]]
+    normal /= np.linalg.norm(normal, axis=1)[:, None]
+    e1 = np.cross(normal, np.where(np.abs(normal[:, :1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]]))
+    e1 /= np.linalg.norm(e1, axis=1)[:, None]
+    e2 = np.cross(normal, e1)
+    rel = verts - centre[ridge]
+    angle = np.arctan2(np.einsum("kd,kd->k", rel, e2[ridge]), np.einsum("kd,kd->k", rel, e1[ridge]))
+    order = np.lexsort((angle, ridge))
+    rel, ridge = rel[order], ridge[order]
+    following = np.arange(len(rel)) + 1
+    following[np.cumsum(counts) - 1] = starts
+    cross = np.einsum("kd,kd->k", np.cross(rel, rel[following]), normal[ridge])
+    return pairs, 0.5 * np.abs(np.bincount(ridge, weights=cross, minlength=len(rv)))
+
+
+def cells_from_faces(x, pairs, A, faces):
+    """(walls, V) of cells from their shared faces: a particle's wall faces by the closure of its cell,
+    sum_j A_ij n_ij + sum_f A_f n_f = 0, over its face normals ``faces`` {particle: (F, d)} (least squares, F <= d),
+    and its volume from the pyramids on the shared faces, V_i = (1/d) sum_j A_ij |x_j - x_i| / 2 (its walls pass
+    through x_i)."""
+    n, d = x.shape
+    i, j = pairs[:, 0], pairs[:, 1]
+    r = x[j] - x[i]
+    dist = np.linalg.norm(r, axis=1)
+    closure = np.zeros((n, d))
+    np.add.at(closure, i, A[:, None] * r / dist[:, None])
+    np.add.at(closure, j, -A[:, None] * r / dist[:, None])
+    walls = {b: np.linalg.lstsq(normals.T, -closure[b], rcond=None)[0].clip(min=0) for b, normals in faces.items()}
+    V = np.zeros(n)
+    np.add.at(V, i, A * dist / (2 * d))
+    np.add.at(V, j, A * dist / (2 * d))
+    return walls, V
+
+
 def voronoi_box(x, lower, upper, margin):
     """(pairs (M, 2), A (M,), V (N,), walls (N, 2d)) of the Voronoi cells of x clipped to the box [lower, upper]:
     the cells of x and its mirror images across the walls near it (within ``margin``), whose cells are symmetric
-    about the walls; a face between two particles on k common walls is cut to 1/2^k of its area, a wall face
-    follows from the closure of its cell, sum_j A_ij n_ij + sum_w A_w n_w = 0, and the volume from the cell's
-    pyramids on its faces, V_i = (1/d) sum_f A_f h_f (h_f the distance of x_i to the face's plane)."""
+    about the walls; a face between two particles on k common walls is cut to 1/2^k of its area, and the walls and
+    volumes follow from the shared faces (:func:`cells_from_faces`). Columns of walls: xmin, xmax, ymin, ...."""
     n, d = x.shape
     lower, upper = np.asarray(lower, float), np.asarray(upper, float)
     tol = 1e-12 * float((upper - lower).max())
@@ -101,62 +154,22 @@ def voronoi_box(x, lower, upper, margin):
     for choice in itertools.product((0, 1, 2), repeat=d):           # per axis: no mirror, the lower, the upper wall
         if not any(choice):
             continue
-        take = np.ones(n, bool)
-        y = x.copy()
+        take, y = np.ones(n, bool), x.copy()
         for axis, c in enumerate(choice):
-            if c == 1:
-                take &= near_low[:, axis]
-                y[:, axis] = 2 * lower[axis] - y[:, axis]
-            elif c == 2:
-                take &= near_high[:, axis]
-                y[:, axis] = 2 * upper[axis] - y[:, axis]
+            if c:
+                take &= (near_low if c == 1 else near_high)[:, axis]
+                y[:, axis] = 2 * (lower if c == 1 else upper)[axis] - y[:, axis]
         images.append(y[take])
-    vor = Voronoi(np.vstack([x] + images))
-    keep = (vor.ridge_points < n).all(axis=1)
-    pairs = vor.ridge_points[keep]
-    rv = [vor.ridge_vertices[k] for k in np.flatnonzero(keep)]
-    counts = np.array([len(r) for r in rv])
-    flat = np.concatenate(rv)
-    verts = vor.vertices[flat]
-    ridge = np.repeat(np.arange(len(rv)), counts)
-    i, j = pairs[:, 0], pairs[:, 1]
-    r = x[j] - x[i]
-    dist = np.linalg.norm(r, axis=1)
-    if d == 2:
-        starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
-        A = np.linalg.norm(verts[starts + 1] - verts[starts], axis=1)
-    else:
-        centre = np.zeros((len(rv), 3))
-        np.add.at(centre, ridge, verts)
-        centre /= counts[:, None]
-        normal = r / dist[:, None]
-        e1 = np.cross(normal, np.where(np.abs(normal[:, :1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]]))
-        e1 /= np.linalg.norm(e1, axis=1)[:, None]
-        e2 = np.cross(normal, e1)
-        rel = verts - centre[ridge]
-        angle = np.arctan2(np.einsum("kd,kd->k", rel, e2[ridge]), np.einsum("kd,kd->k", rel, e1[ridge]))
-        order = np.lexsort((angle, ridge))
-        rel, ridge_sorted = rel[order], ridge[order]
-        starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
-        following = np.arange(len(rel)) + 1
-        following[np.cumsum(counts) - 1] = starts
-        cross = np.cross(rel, rel[following])
-        A = 0.5 * np.abs(np.bincount(ridge_sorted, weights=np.einsum("kd,kd->k", cross, normal[ridge_sorted]),
-                                     minlength=len(rv)))
-    on = np.concatenate([on_low, on_high], axis=1)                  # the walls a particle lies on
-    shared = (on[i] & on[j]).sum(axis=1)
-    A = A / 2.0 ** shared
-    closure = np.zeros((n, d))
-    np.add.at(closure, i, A[:, None] * r / dist[:, None])
-    np.add.at(closure, j, -A[:, None] * r / dist[:, None])
-    walls = np.stack([np.where(on_low, closure, 0.0), np.where(on_high, -closure, 0.0)], axis=2).reshape(n, 2 * d)
-    walls = np.maximum(walls, 0.0)                                  # xmin, xmax, ymin, ymax (, zmin, zmax)
-    V = np.zeros(n)
-    np.add.at(V, i, A * dist / 2)
-    np.add.at(V, j, A * dist / 2)
-    V /= d
-    good = A > 0
-    return pairs[good], A[good], V, walls
+    pairs, A = ridges(Voronoi(np.vstack([x] + images)), n)
+    on = np.stack([on_low, on_high], axis=2).reshape(n, 2 * d)       # the walls a particle lies on, as the columns
+    A = A / 2.0 ** (on[pairs[:, 0]] & on[pairs[:, 1]]).sum(axis=1)
+    axes = np.repeat(np.eye(d), 2, axis=0) * np.tile([-1.0, 1.0], d)[:, None]     # the walls' outward normals
+    faces = {b: axes[on[b]] for b in np.flatnonzero(on.any(axis=1))}
+    areas, V = cells_from_faces(x, pairs, A, faces)
+    walls = np.zeros((n, 2 * d))
+    for b, a in areas.items():
+        walls[b, on[b]] = a
+    return pairs, A, V, walls
 
 
 def voronoi_shape(x, shape):
@@ -186,19 +199,49 @@ def voronoi_shape(x, shape):
     return pairs[good], A[good], V, walls
 
 
+def voronoi_mirrored(ps, depth=2.0, landed=0.75):
+    """(pairs, A, V, walls) of Voronoi cells bounded by mirror images, from the particle set alone (no shape): the
+    particles within ``depth`` dx of each boundary face are mirrored across the face's tangent plane, except
+    images that land within ``landed`` dx of a particle (inside the body, beside a reentrant corner); a shared
+    face of two particles on one wall counts half (the images make the diagram symmetric about the wall), and the
+    walls and volumes follow from the shared faces (:func:`cells_from_faces`)."""
+    from scipy.spatial import cKDTree
+    x, n, dx = ps.x, ps.n, ps.dx
+    tree = cKDTree(x)
+    images = []
+    for b, normal in zip(ps.face_particle, ps.face_normal):
+        near = np.array(tree.query_ball_point(x[b], depth * dx), dtype=int)
+        near = near[(x[near] - x[b]) @ normal < -1e-9 * dx]
+        images.append(x[near] - 2 * np.outer((x[near] - x[b]) @ normal, normal))
+    images = np.unique(np.round(np.concatenate(images) / (1e-9 * dx)), axis=0) * (1e-9 * dx)
+    images = images[tree.query(images)[0] > landed * dx]
+    pairs, A = ridges(Voronoi(np.vstack([x, images])), n)
+    tags = [set() for _ in range(n)]
+    for b, tag in zip(ps.face_particle.tolist(), ps.face_tag.tolist()):
+        tags[b].add(tag)
+    A = np.where([bool(tags[a] & tags[c]) for a, c in pairs.tolist()], A / 2, A)
+    faces = {b: ps.face_normal[ps.face_particle == b] for b in np.unique(ps.face_particle)}
+    areas, V = cells_from_faces(x, pairs, A, faces)
+    walls = np.zeros(n)
+    for b, a in areas.items():
+        walls[b] = a.sum()
+    return pairs, A, V, walls
+
+
 def solve_on_shape(ps, shape, condition):
-    """Voronoi two-point fluxes on ``shape`` with one condition on its whole boundary: "dirichlet", or "robin"
-    (H, T_inf from the exact field with the particles' own face normals)."""
+    """Voronoi two-point fluxes with one condition on the whole boundary: "dirichlet", or "robin" (H, T_inf from the
+    exact field with the particles' own face normals); cells clipped to the shapely ``shape``, or bounded by mirror
+    images (``shape`` None, :func:`voronoi_mirrored`)."""
     x, n = ps.x, ps.n
-    pairs, A, V, walls = voronoi_shape(x, shape)
+    pairs, A, V, walls = voronoi_mirrored(ps) if shape is None else voronoi_shape(x, shape)
+    w = A / np.linalg.norm(x[pairs[:, 1]] - x[pairs[:, 0]], axis=1)
     i, j = pairs[:, 0], pairs[:, 1]
-    w = A / np.linalg.norm(x[j] - x[i], axis=1)
     L = sparse.csr_array((np.concatenate([w, w]), (np.concatenate([i, j]), np.concatenate([j, i]))), shape=(n, n))
     L = L - sparse.diags_array(L.sum(axis=1))
     rhs, robin = V * source(x), np.zeros(n)
     fixed = (walls > 0) if condition == "dirichlet" else np.zeros(n, bool)
     if condition == "robin":
-        normal = np.zeros((n, 2))
+        normal = np.zeros((n, ps.dim))
         np.add.at(normal, ps.face_particle, ps.face_normal)
         normal /= np.maximum(np.linalg.norm(normal, axis=1), 1e-300)[:, None]
         ambient = exact(x) + np.einsum("nd,nd->n", gradient(x), normal) / H
@@ -213,13 +256,13 @@ def solve_on_shape(ps, shape, condition):
 
 
 def lsq2_on_shape(ps, condition):
-    tag = ps.tag_names[0]
     if condition == "dirichlet":
         bc = sphbc.Dirichlet(lambda x: exact(x))
     else:
         bc = sphbc.Robin(h=H, T_inf=lambda x: exact(x) + np.einsum("nd,nd->n", gradient(x), x - 0.5)
-                         / np.linalg.norm(x - 0.5, axis=1) / H)
-    res = sphbc.solve_steady(sphbc.HeatProblem(ps, source=lambda x: source(x), boundary={tag: bc}))
+                         / np.linalg.norm(x - 0.5, axis=1) / H)          # a sphere about 0.5: radial normals
+    res = sphbc.solve_steady(sphbc.HeatProblem(ps, source=lambda x: source(x),
+                                               boundary=dict.fromkeys(ps.tag_names, bc)))
     released = float(ps.volume @ source(ps.x))
     return res.T[0], abs(sum(float(r[0]) for r in res.heat_rates().values()) - released) / abs(released)
 
@@ -234,18 +277,44 @@ def shapes(sizes):
             ("L-shape, Dirichlet", lambda dx: sphbc.geometry.polygon(corners, dx), shapely.Polygon(corners),
              "dirichlet")):
         print(f"\n{name}, 20 % disorder: max |T - T_exact| (order) and balance")
-        print(f"{'n':>5} {'N':>7} | {'voronoi err':>11} {'ord':>5} {'balance':>8} | {'lsq2 err':>9} {'ord':>5} "
-              f"{'balance':>8}")
+        print(f"{'n':>5} {'N':>7} | {'clipped err':>11} {'ord':>5} {'balance':>8} | {'mirrored err':>12} {'ord':>5} "
+              f"{'balance':>8} | {'lsq2 err':>9} {'ord':>5} {'balance':>8}")
         last = None
         for n in sizes:
             ps = make(1.0 / n).perturbed(eps=0.2, seed=1)
             Tv, bv = solve_on_shape(ps, shape, condition)
+            Tm, bm = solve_on_shape(ps, None, condition)
             Tl, bl = lsq2_on_shape(ps, condition)
-            ev, el = np.abs(Tv - exact(ps.x)).max(), np.abs(Tl - exact(ps.x)).max()
-            orders = ("", "") if last is None else tuple(f"{math.log(a / b) / math.log(n / last[0]):.2f}"
-                                                         for a, b in zip(last[1:], (ev, el)))
-            last = (n, ev, el)
-            print(f"{n:>5} {ps.n:>7} | {ev:>11.3e} {orders[0]:>5} {bv:>8.1e} | {el:>9.3e} {orders[1]:>5} {bl:>8.1e}")
+            errors = [np.abs(T - exact(ps.x)).max() for T in (Tv, Tm, Tl)]
+            orders = ("",) * 3 if last is None else tuple(f"{math.log(a / b) / math.log(n / last[0]):.2f}"
+                                                          for a, b in zip(last[1:], errors))
+            last = (n, *errors)
+            print(f"{n:>5} {ps.n:>7} | {errors[0]:>11.3e} {orders[0]:>5} {bv:>8.1e} | {errors[1]:>12.3e} {orders[1]:>5} "
+                  f"{bm:>8.1e} | {errors[2]:>9.3e} {orders[2]:>5} {bl:>8.1e}")
+
+
+def shapes3(sizes):
+    """3D, shape-free cells only (mirror images): a ball of radius 0.4 about (0.5, 0.5, 0.5) with Robin walls, and
+    an L-block (the unit cube less a quarter: reentrant edge), Dirichlet."""
+    from sphbc.geometry import csg
+    block = csg.Box([0, 0, 0], [1, 1, 1]) - csg.Box([0.5, 0.5, -1], [2, 2, 2])
+    for name, make, condition in (
+            ("ball, Robin", lambda dx: sphbc.geometry.ball((0.5, 0.5, 0.5), 0.4, dx), "robin"),
+            ("L-block, Dirichlet", lambda dx: block.particles(dx), "dirichlet")):
+        print(f"\n3D {name}, 20 % disorder: max |T - T_exact| (order) and balance")
+        print(f"{'n':>5} {'N':>7} | {'mirrored err':>12} {'ord':>5} {'balance':>8} | {'lsq2 err':>9} {'ord':>5} "
+              f"{'balance':>8}")
+        last = None
+        for n in sizes:
+            ps = make(1.0 / n).perturbed(eps=0.2, seed=1)
+            Tm, bm = solve_on_shape(ps, None, condition)
+            Tl, bl = lsq2_on_shape(ps, condition)
+            errors = [np.abs(T - exact(ps.x)).max() for T in (Tm, Tl)]
+            orders = ("",) * 2 if last is None else tuple(f"{math.log(a / b) / math.log(n / last[0]):.2f}"
+                                                          for a, b in zip(last[1:], errors))
+            last = (n, *errors)
+            print(f"{n:>5} {ps.n:>7} | {errors[0]:>12.3e} {orders[0]:>5} {bm:>8.1e} | {errors[1]:>9.3e} {orders[1]:>5} "
+                  f"{bl:>8.1e}")
 
 
 def solve_voronoi(ps, kind, amg=False):
@@ -379,13 +448,15 @@ def scaling(sizes, dim):
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=[20, 40, 80, 160], help="n a side, 2D accuracy")
-    parser.add_argument("--sizes3", type=int, nargs="+", default=[8, 12, 16, 24], help="n a side, 3D accuracy")
+    parser.add_argument("--sizes3", type=int, nargs="+", default=[8, 12, 16, 24, 32], help="n a side, 3D accuracy")
+    parser.add_argument("--shapes3", type=int, nargs="+", default=[10, 16, 20, 26], help="n a side, 3D shapes")
     parser.add_argument("--scale", type=int, nargs="+", default=[100, 316, 1000], help="n a side, 2D scaling")
-    parser.add_argument("--scale3", type=int, nargs="+", default=[20, 46, 100], help="n a side, 3D scaling")
+    parser.add_argument("--scale3", type=int, nargs="+", default=[20, 46], help="n a side, 3D scaling")
     args = parser.parse_args()
     for dim, sizes in ((2, args.sizes), (3, args.sizes3)):
         accuracy(sizes, dim)
     shapes(args.sizes)
+    shapes3(args.shapes3)
     spectra(20, 2)
     spectra(8, 3)
     for dim, sizes in ((2, args.scale), (3, args.scale3)):
