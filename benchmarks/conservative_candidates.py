@@ -289,8 +289,8 @@ def shapes(sizes):
             orders = ("",) * 3 if last is None else tuple(f"{math.log(a / b) / math.log(n / last[0]):.2f}"
                                                           for a, b in zip(last[1:], errors))
             last = (n, *errors)
-            print(f"{n:>5} {ps.n:>7} | {errors[0]:>11.3e} {orders[0]:>5} {bv:>8.1e} | {errors[1]:>12.3e} {orders[1]:>5} "
-                  f"{bm:>8.1e} | {errors[2]:>9.3e} {orders[2]:>5} {bl:>8.1e}")
+            print(f"{n:>5} {ps.n:>7} | {errors[0]:>11.3e} {orders[0]:>5} {bv:>8.1e} | {errors[1]:>12.3e} "
+                  f"{orders[1]:>5} {bm:>8.1e} | {errors[2]:>9.3e} {orders[2]:>5} {bl:>8.1e}")
 
 
 def shapes3(sizes):
