@@ -10,7 +10,8 @@ consistent Laplacian with the lsq2 closures (``sphbc.solve_steady``).
 
 Cases, 20 % disorder, k = 1, T = prod_k sin(pi x_k) + x^2 with its source: the unit square and cube, all walls
 Dirichlet or "mixed" (xmin Dirichlet, the other min walls Neumann, the max walls Robin h = 2, data from T); a disc
-with Robin walls and an L (a reentrant corner); a ball with Robin walls and an L-block (a reentrant edge).
+with Robin walls and an L (a reentrant corner); a ball with Robin walls and an L-block (a reentrant edge); three
+materials meeting at a point (a T-junction, k 1 | 10 | 0.1) against an extrapolated finite-volume heat flow.
 Printed per size: max error of T and its observed order, the heat rate through xmin against the exact integral
 (relative), the heat balance |out - released| / released, the share of negative weights; the eigenvalues' largest
 real and imaginary parts; build and solve seconds with CG iterations (smoothed-aggregation AMG) as N grows.
@@ -317,6 +318,106 @@ def shapes3(sizes):
                   f"{bl:>8.1e}")
 
 
+K_T = {"a": 1.0, "b": 10.0, "c": 0.1}         # the T-junction: a below y = 1/2, b (x < 1/2) and c above
+
+
+def t_materials(x, tol):
+    """The materials each point of the T-junction lies in (two or three on the interfaces)."""
+    below, left = x[:, 1] <= 0.5 + tol, x[:, 0] <= 0.5 + tol
+    above, right = x[:, 1] >= 0.5 - tol, x[:, 0] >= 0.5 - tol
+    return [{m for m, inside in (("a", lo), ("b", hi and le), ("c", hi and ri)) if inside}
+            for lo, hi, le, ri in zip(below, above, left, right)]
+
+
+def tjunction_voronoi(n, seed=1):
+    """Heat flow through the T-junction (T = 0 at y = 0, 1 at y = 1, insulated sides) by two-point fluxes on
+    mirrored cells, with ONE particle at each interface point (its cell in parts of the materials there): a face to
+    a particle of material m takes k_m, a face between two interface particles the mean k of the materials they
+    share, a face between two materials (no interface particle between) the harmonic mean. Returns the heat in
+    through y = 1, out through y = 0, and N."""
+    from types import SimpleNamespace
+    box = sphbc.geometry.box([0.0, 0.0], [1.0, 1.0], 1.0 / n)
+    x, dx, tol = box.x.copy(), box.dx, 1e-9 * box.dx
+    materials = t_materials(x, tol)
+    jitter = ~box.is_boundary & np.array([len(m) == 1 for m in materials])
+    x[jitter] += np.random.default_rng(seed).uniform(-0.2, 0.2, (jitter.sum(), 2)) * dx
+    materials = t_materials(x, tol)
+    ps = SimpleNamespace(x=x, n=len(x), dx=dx, face_particle=box.face_particle, face_normal=box.face_normal,
+                         face_tag=box.face_tag)
+    pairs, A, V, walls = voronoi_mirrored(ps)
+    k = np.empty(len(pairs))
+    for e, (i, j) in enumerate(pairs.tolist()):
+        mi, mj = materials[i], materials[j]
+        shared = mi & mj
+        if len(mi) == 1 or len(mj) == 1:
+            k[e] = K_T[next(iter(shared))] if shared else 2 / sum(1 / K_T[m] for m in mi | mj)
+        else:
+            k[e] = np.mean([K_T[m] for m in shared])
+    i, j = pairs[:, 0], pairs[:, 1]
+    w = k * A / np.linalg.norm(x[j] - x[i], axis=1)
+    L = sparse.csr_array((np.concatenate([w, w]), (np.concatenate([i, j]), np.concatenate([j, i]))),
+                         shape=(ps.n, ps.n))
+    L = L - sparse.diags_array(L.sum(axis=1))
+    top, bottom = np.abs(x[:, 1] - 1) < tol, np.abs(x[:, 1]) < tol
+    fixed = top | bottom
+    T = np.where(top, 1.0, 0.0)
+    free = ~fixed
+    A_free = (-L)[free][:, free].tocsc()
+    T[free] = spsolve(A_free, -(-L)[free][:, fixed] @ T[fixed])
+    out = L @ T                                              # heat leaving each Dirichlet particle's cell
+    return -float(out[top].sum()), float(out[bottom].sum()), ps.n
+
+
+def tjunction_reference(m):
+    """Heat flow through the T-junction by cell-centred finite volumes on an m x m grid whose cell edges lie on
+    the interfaces (harmonic face conductivities, the walls' values half a cell from the centres)."""
+    import pyamg
+    h = 1.0 / m
+    c = (np.arange(m) + 0.5) * h
+    X, Y = np.meshgrid(c, c, indexing="ij")
+    kc = np.where(Y < 0.5, K_T["a"], np.where(X < 0.5, K_T["b"], K_T["c"]))
+    index = np.arange(m * m).reshape(m, m)
+    rows, cols, vals = [], [], []
+    for axis in (0, 1):
+        a = np.take(kc, range(m - 1), axis=axis)
+        b = np.take(kc, range(1, m), axis=axis)
+        g = (2 / (1 / a + 1 / b)).ravel()
+        p, q = np.take(index, range(m - 1), axis=axis).ravel(), np.take(index, range(1, m), axis=axis).ravel()
+        rows += [p, q, p, q]
+        cols += [q, p, p, q]
+        vals += [-g, -g, g, g]
+    top, bottom = index[:, -1], index[:, 0]
+    g_top, g_bottom = 2 * kc[:, -1], 2 * kc[:, 0]
+    rows += [top, bottom]
+    cols += [top, bottom]
+    vals += [g_top, g_bottom]
+    K = sparse.csr_array((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(m * m,) * 2)
+    b = np.zeros(m * m)
+    b[top] = g_top * 1.0
+    T = pyamg.smoothed_aggregation_solver(K).solve(b, tol=1e-12, accel="cg")
+    return float(np.sum(g_top * (1.0 - T[top])))
+
+
+def tjunction(sizes, grids=(256, 512, 1024, 2048)):
+    """Three materials meeting at a point (k 1 | 10 | 0.1): the heat flow by two-point fluxes against a finite-volume
+    reference extrapolated from ``grids`` (its observed order printed); today's operator refuses this set."""
+    flows = [tjunction_reference(m) for m in grids]
+    p = math.log(abs(flows[-3] - flows[-2]) / abs(flows[-2] - flows[-1]), 2)
+    reference = flows[-1] + (flows[-1] - flows[-2]) / (2 ** p - 1)
+    print(f"\nT-junction (k = 1 below, 10 | 0.1 above; T = 0 at y = 0, 1 at y = 1): finite volumes on "
+          f"{'/'.join(map(str, grids))}^2 cells {' / '.join(f'{q:.6f}' for q in flows)} W/m, order {p:.2f}, "
+          f"extrapolated {reference:.6f} W/m")
+    print(f"{'n':>5} {'N':>7} | {'heat in':>10} {'heat out':>10} {'in - out':>9} | {'error':>9} {'ord':>5}")
+    last = None
+    for n in sizes:
+        heat_in, heat_out, N = tjunction_voronoi(n)
+        error = abs(heat_in - reference) / reference
+        order = "" if last is None else f"{math.log(last[1] / error) / math.log(n / last[0]):.2f}"
+        last = (n, error)
+        print(f"{n:>5} {N:>7} | {heat_in:>10.6f} {heat_out:>10.6f} {heat_in - heat_out:>9.1e} | {error:>9.2e} "
+              f"{order:>5}")
+
+
 def solve_voronoi(ps, kind, amg=False):
     """The two-point-flux steady state: T (N,), the heat rates per side, the balance, seconds and iterations."""
     x, dim = ps.x, ps.dim
@@ -457,6 +558,7 @@ def main():
         accuracy(sizes, dim)
     shapes(args.sizes)
     shapes3(args.shapes3)
+    tjunction(args.sizes)
     spectra(20, 2)
     spectra(8, 3)
     for dim, sizes in ((2, args.scale), (3, args.scale3)):
