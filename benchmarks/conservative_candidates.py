@@ -268,30 +268,41 @@ def lsq2_on_shape(ps, condition):
     return res.T[0], abs(sum(float(r[0]) for r in res.heat_rates().values()) - released) / abs(released)
 
 
+def orders(last, n, errors):
+    """Observed orders from the errors at the last size (``last`` = (n, *errors), or None) to these at n."""
+    if last is None:
+        return ("",) * len(errors)
+    return tuple(f"{math.log(a / b) / math.log(n / last[0]):.2f}" for a, b in zip(last[1:], errors))
+
+
+def compare(title, make, solvers, sizes):
+    """Max error of T (order) and balance of each of ``solvers`` {label: solve(ps) -> (T, balance)} on the sets
+    ``make(dx)`` with 20 % disorder."""
+    print(f"\n{title}, 20 % disorder: max |T - T_exact| (order) and balance")
+    print(f"{'n':>5} {'N':>7} | " + " | ".join(f"{label + ' err':>12} {'ord':>5} {'balance':>8}" for label in solvers))
+    last = None
+    for n in sizes:
+        ps = make(1.0 / n).perturbed(eps=0.2, seed=1)
+        results = [solve(ps) for solve in solvers.values()]
+        errors = [np.abs(T - exact(ps.x)).max() for T, _ in results]
+        order = orders(last, n, errors)
+        last = (n, *errors)
+        print(f"{n:>5} {ps.n:>7} | " + " | ".join(f"{e:>12.3e} {o:>5} {b:>8.1e}"
+                                                  for e, o, (_, b) in zip(errors, order, results)))
+
+
 def shapes(sizes):
     """A disc of radius 0.4 about (0.5, 0.5) with Robin walls (curved), and an L (reentrant corner, Dirichlet)."""
     import shapely
     disc = shapely.Point(0.5, 0.5).buffer(0.4, quad_segs=4096)
     corners = [(0, 0), (1, 0), (1, 0.5), (0.5, 0.5), (0.5, 1), (0, 1)]
-    for name, make, shape, condition in (
+    for title, make, shape, condition in (
             ("disc, Robin", lambda dx: sphbc.geometry.disc((0.5, 0.5), 0.4, dx), disc, "robin"),
             ("L-shape, Dirichlet", lambda dx: sphbc.geometry.polygon(corners, dx), shapely.Polygon(corners),
              "dirichlet")):
-        print(f"\n{name}, 20 % disorder: max |T - T_exact| (order) and balance")
-        print(f"{'n':>5} {'N':>7} | {'clipped err':>11} {'ord':>5} {'balance':>8} | {'mirrored err':>12} {'ord':>5} "
-              f"{'balance':>8} | {'lsq2 err':>9} {'ord':>5} {'balance':>8}")
-        last = None
-        for n in sizes:
-            ps = make(1.0 / n).perturbed(eps=0.2, seed=1)
-            Tv, bv = solve_on_shape(ps, shape, condition)
-            Tm, bm = solve_on_shape(ps, None, condition)
-            Tl, bl = lsq2_on_shape(ps, condition)
-            errors = [np.abs(T - exact(ps.x)).max() for T in (Tv, Tm, Tl)]
-            orders = ("",) * 3 if last is None else tuple(f"{math.log(a / b) / math.log(n / last[0]):.2f}"
-                                                          for a, b in zip(last[1:], errors))
-            last = (n, *errors)
-            print(f"{n:>5} {ps.n:>7} | {errors[0]:>11.3e} {orders[0]:>5} {bv:>8.1e} | {errors[1]:>12.3e} "
-                  f"{orders[1]:>5} {bm:>8.1e} | {errors[2]:>9.3e} {orders[2]:>5} {bl:>8.1e}")
+        compare(title, make, {"clipped": lambda ps: solve_on_shape(ps, shape, condition),
+                              "mirrored": lambda ps: solve_on_shape(ps, None, condition),
+                              "lsq2": lambda ps: lsq2_on_shape(ps, condition)}, sizes)
 
 
 def shapes3(sizes):
@@ -299,23 +310,11 @@ def shapes3(sizes):
     an L-block (the unit cube less a quarter: reentrant edge), Dirichlet."""
     from sphbc.geometry import csg
     block = csg.Box([0, 0, 0], [1, 1, 1]) - csg.Box([0.5, 0.5, -1], [2, 2, 2])
-    for name, make, condition in (
-            ("ball, Robin", lambda dx: sphbc.geometry.ball((0.5, 0.5, 0.5), 0.4, dx), "robin"),
-            ("L-block, Dirichlet", lambda dx: block.particles(dx), "dirichlet")):
-        print(f"\n3D {name}, 20 % disorder: max |T - T_exact| (order) and balance")
-        print(f"{'n':>5} {'N':>7} | {'mirrored err':>12} {'ord':>5} {'balance':>8} | {'lsq2 err':>9} {'ord':>5} "
-              f"{'balance':>8}")
-        last = None
-        for n in sizes:
-            ps = make(1.0 / n).perturbed(eps=0.2, seed=1)
-            Tm, bm = solve_on_shape(ps, None, condition)
-            Tl, bl = lsq2_on_shape(ps, condition)
-            errors = [np.abs(T - exact(ps.x)).max() for T in (Tm, Tl)]
-            orders = ("",) * 2 if last is None else tuple(f"{math.log(a / b) / math.log(n / last[0]):.2f}"
-                                                          for a, b in zip(last[1:], errors))
-            last = (n, *errors)
-            print(f"{n:>5} {ps.n:>7} | {errors[0]:>12.3e} {orders[0]:>5} {bm:>8.1e} | {errors[1]:>9.3e} {orders[1]:>5} "
-                  f"{bl:>8.1e}")
+    for title, make, condition in (
+            ("3D ball, Robin", lambda dx: sphbc.geometry.ball((0.5, 0.5, 0.5), 0.4, dx), "robin"),
+            ("3D L-block, Dirichlet", lambda dx: block.particles(dx), "dirichlet")):
+        compare(title, make, {"mirrored": lambda ps: solve_on_shape(ps, None, condition),
+                              "lsq2": lambda ps: lsq2_on_shape(ps, condition)}, sizes)
 
 
 K_T = {"a": 1.0, "b": 10.0, "c": 0.1}         # the T-junction: a below y = 1/2, b (x < 1/2) and c above
@@ -412,7 +411,7 @@ def tjunction(sizes, grids=(256, 512, 1024, 2048)):
     for n in sizes:
         heat_in, heat_out, N = tjunction_voronoi(n)
         error = abs(heat_in - reference) / reference
-        order = "" if last is None else f"{math.log(last[1] / error) / math.log(n / last[0]):.2f}"
+        order = orders(last, n, [error])[0]
         last = (n, error)
         print(f"{n:>5} {N:>7} | {heat_in:>10.6f} {heat_out:>10.6f} {heat_in - heat_out:>9.1e} | {error:>9.2e} "
               f"{order:>5}")
@@ -504,14 +503,12 @@ def accuracy(sizes, dim):
             v = solve_voronoi(ps, kind)
             Tl, rl, bl, *_ = solve_lsq2(ps, kind)
             ev, el = np.abs(v["T"] - exact(ps.x)).max(), np.abs(Tl - exact(ps.x)).max()
-            orders = ("", "") if last is None else tuple(f"{math.log(a / b) / math.log(n / last[0]):.2f}"
-                                                         for a, b in zip(last[1:], (ev, el)))
+            order = orders(last, n, (ev, el))
             last = (n, ev, el)
             rate_v = abs(v["rates"]["xmin"] - reference) / abs(reference)
             rate_l = abs(rl["xmin"] - reference) / abs(reference)
-            print(f"{n:>5} {ps.n:>7} | {ev:>11.3e} {orders[0]:>5} {rate_v:>9.2e} {v['balance']:>8.1e} "
-                  f"{v['negative']:>6.1%} | "
-                  f"{el:>9.3e} {orders[1]:>5} {rate_l:>9.2e} {bl:>8.1e}")
+            print(f"{n:>5} {ps.n:>7} | {ev:>11.3e} {order[0]:>5} {rate_v:>9.2e} {v['balance']:>8.1e} "
+                  f"{v['negative']:>6.1%} | {el:>9.3e} {order[1]:>5} {rate_l:>9.2e} {bl:>8.1e}")
 
 
 def spectra(n, dim):
