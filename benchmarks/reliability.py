@@ -67,7 +67,8 @@ def main():
     collect = Collect()
     start = time.perf_counter()
     code = pytest.main([str(ROOT / "tests" / "test_properties.py"), str(ROOT / "tests" / "test_fuzz.py"), "-q",
-                        "-p", "no:warnings", "-p", "no:cacheprovider", "-p", "no:xdist"], plugins=[collect])
+                        "-p", "no:warnings", "-p", "no:cacheprovider", "-n", "0"],   # in this process: Collect sees
+                       plugins=[collect])
     seconds = time.perf_counter() - start
     props = next(m for n, m in collect.modules.items() if n.endswith("test_properties"))
     fuzz = next(m for n, m in collect.modules.items() if n.endswith("test_fuzz"))
