@@ -9,7 +9,7 @@ ROOT = pathlib.Path(sphbc.__file__).parent
 FLOORS = [                                       # top to bottom, as the README's table; a module by its first part
     {"__main__", "cli", "verify"},                                                          # command line
     {"case"},                                                                               # case files
-    {"simulation", "steady", "step_control", "result"},                                     # running
+    {"simulation", "steady", "step_control", "result", "quantities"},                       # running
     {"assembly", "distributed", "newton", "system", "faces", "stability", "heat_flow"},     # the system
     {"problem", "discretisation"},                                                          # the problem
     {"operators", "closures", "conditions", "stencils", "integrators", "ode", "materials", "particles", "geometry",

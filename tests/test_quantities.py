@@ -1,0 +1,67 @@
+"""The standards' quantities (ISO 10211) against plane walls, where they are known in closed form."""
+import numpy as np
+import pytest
+
+import sphbc
+from sphbc import quantities
+
+R_SI, R_SE, K, D = 0.13, 0.04, 0.5, 0.2          # surface resistances (m^2 K/W), conductivity, wall thickness
+U = 1.0 / (R_SI + D / K + R_SE)                    # the wall's thermal transmittance (W/(m^2 K))
+
+
+def wall(dim, inside=20.0, outside=0.0, dx=0.025):
+    """A plane wall: x across it (inside at x = 0, outside at x = D), the other faces adiabatic cut planes."""
+    ps = sphbc.geometry.box([0.0] * dim, [D] + [1.0] * (dim - 1), dx).perturbed(eps=0.2, seed=2)
+    boundary = {t: sphbc.Neumann(q=0.0) for t in ps.tag_names}
+    boundary.update(xmin=sphbc.Robin(h=1 / R_SI, T_inf=inside), xmax=sphbc.Robin(h=1 / R_SE, T_inf=outside))
+    return sphbc.solve_steady(sphbc.HeatProblem(ps, conductivity=K, boundary=boundary))
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_a_plane_wall_has_its_transmittance_and_no_bridge(dim):
+    res = wall(dim)
+    assert quantities.heat_flow(res, "xmin", "xmax") == pytest.approx(U * 20.0, rel=1e-10)   # per m (2D), m^2 (3D)
+    L = quantities.coupling_coefficient(res, "xmin", "xmax")
+    assert L == pytest.approx(U, rel=1e-10)
+    if dim == 2:
+        assert abs(quantities.linear_transmittance(L, [(U, 1.0)])) < 1e-10
+    else:
+        assert abs(quantities.point_transmittance(L, [(U, 1.0)])) < 1e-10
+    assert quantities.temperature_factor(res, "xmin", "xmin", "xmax") == pytest.approx(1 - R_SI * U, rel=1e-10)
+    T, x = quantities.surface_minimum(res, "xmin")
+    assert T == pytest.approx(20.0 - 20.0 * R_SI * U, rel=1e-10) and x[0] == 0.0
+
+
+def test_the_quantities_do_not_depend_on_the_offset_and_unit_of_temperature():
+    celsius, kelvin = wall(2), wall(2, inside=293.15, outside=273.15)
+    fahrenheit = wall(2, inside=68.0, outside=32.0)          # 1.8 degrees a kelvin
+    for name in ("coupling_coefficient",):
+        values = [getattr(quantities, name)(r, "xmin", "xmax") for r in (celsius, kelvin, fahrenheit)]
+        np.testing.assert_allclose(values, values[0], rtol=1e-9)
+    factors = [quantities.temperature_factor(r, "xmin", "xmin", "xmax") for r in (celsius, kelvin, fahrenheit)]
+    np.testing.assert_allclose(factors, factors[0], rtol=1e-9)
+
+
+def test_the_transmittances_subtract_the_one_dimensional_parts():
+    assert quantities.linear_transmittance(1.0, [(0.3, 2.0), (0.2, 1.0)]) == pytest.approx(0.2)
+    assert quantities.point_transmittance(2.0, [(0.3, 4.0)], [(0.1, 3.0)]) == pytest.approx(0.5)
+
+
+def test_bad_environments_are_refused_with_what_to_do():
+    res = wall(2)
+    with pytest.raises(ValueError, match="must name boundary tags of the particle set"):
+        quantities.heat_flow(res, "inside", "xmax")
+    with pytest.raises(ValueError, match="share the tags"):
+        quantities.heat_flow(res, ["xmin", "xmax"], "xmax")
+    with pytest.raises(ValueError, match="convective conditions .* of one constant T_inf"):
+        quantities.coupling_coefficient(res, "ymin", "xmax")
+    warmer = sphbc.solve_steady(res.problem.replace(boundary={**res.problem.boundary,
+                                                              "ymin": sphbc.Robin(h=1.0, T_inf=5.0)}))
+    with pytest.raises(ValueError, match="different T_inf"):
+        quantities.ambient(warmer, ["xmin", "ymin"])
+    same = wall(2, inside=10.0, outside=10.0)
+    with pytest.raises(ValueError, match="same temperature"):
+        quantities.coupling_coefficient(same, "xmin", "xmax")
+    transient = sphbc.solve(res.problem, 0.01, dt=0.005)
+    with pytest.raises(ValueError, match="steady states: pass the result of sphbc.solve_steady"):
+        quantities.coupling_coefficient(transient, "xmin", "xmax")
