@@ -1,8 +1,12 @@
 """The standards' quantities (ISO 10211) against plane walls, where they are known in closed form."""
+import re
+
 import numpy as np
 import pytest
 
 import sphbc
+import sphbc.case
+import sphbc.cli
 from sphbc import quantities
 
 R_SI, R_SE, K, D = 0.13, 0.04, 0.5, 0.2          # surface resistances (m^2 K/W), conductivity, wall thickness
@@ -65,3 +69,70 @@ def test_bad_environments_are_refused_with_what_to_do():
     transient = sphbc.solve(res.problem, 0.01, dt=0.005)
     with pytest.raises(ValueError, match="steady states: pass the result of sphbc.solve_steady"):
         quantities.coupling_coefficient(transient, "xmin", "xmax")
+
+
+WALL_CASE = """
+name = "wall"
+[geometry]
+type = "box"
+lower = [0.0, 0.0]
+upper = [0.2, 1.0]
+dx = 0.025
+[material]
+conductivity = 0.5
+density = 1.0
+heat_capacity = 1.0
+[boundary.xmin]
+type = "robin"
+h = 7.6923076923076925
+T_inf = 20.0
+[boundary.xmax]
+type = "robin"
+h = 25.0
+T_inf = 0.0
+[boundary.ymin]
+type = "neumann"
+q = 0.0
+[boundary.ymax]
+type = "neumann"
+q = 0.0
+[time]
+steady = true
+[output]
+vtu = false
+png = false
+[quantities]
+inside = "xmin"
+outside = ["xmax"]
+surface = "xmin"
+parts = [[1.7543859649122806, 1.0]]
+"""
+
+
+def test_sphbc_run_prints_the_quantities_of_a_case(tmp_path, capsys):
+    path = tmp_path / "wall.toml"
+    path.write_text(WALL_CASE)
+    assert sphbc.cli.main(["run", str(path), "-o", str(tmp_path / "out")]) == 0
+    rows = re.findall(r"^  (\S.*?) +(-?[0-9][0-9.e+-]*)(?: .*)?$", capsys.readouterr().out, flags=re.M)
+    value = {name: float(number) for name, number in rows}
+    assert value["thermal coupling coefficient L2D"] == pytest.approx(U, rel=1e-5)
+    assert abs(value["linear thermal transmittance psi"]) < 1e-5
+    assert value["temperature factor f_Rsi"] == pytest.approx(1 - R_SI * U, rel=1e-5)
+
+
+@pytest.mark.parametrize("old, new, message", [
+    ('inside = "xmin"', 'inside = "inner"', "quantities.inside: the geometry has no tag 'inner'"),
+    ("parts = [[1.7543859649122806, 1.0]]", "areas = [[1.0, 1.0]]", "quantities.areas is for 3D"),
+    ('surface = "xmin"', 'surface = ["xmin", "xmax"]', "quantities.surface names one tag"),
+])
+def test_bad_quantities_in_a_case_are_refused(old, new, message):
+    assert old in WALL_CASE
+    with pytest.raises(sphbc.case.CaseError, match=message):
+        sphbc.case.Case(sphbc.case.read(text=WALL_CASE.replace(old, new)))
+
+
+def test_the_quantities_need_a_steady_case():
+    transient = WALL_CASE.replace('name = "wall"', 'name = "wall"\ninitial = 0.0').replace("steady = true",
+                                                                                          "t_end = 1.0")
+    with pytest.raises(sphbc.case.CaseError, match="add steady = true to"):
+        sphbc.case.Case(sphbc.case.read(text=transient))

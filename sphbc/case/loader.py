@@ -6,7 +6,8 @@ import numpy as np
 from ..problem import HeatProblem
 from ..registry import available
 from .geometry import build_particles
-from .physics import build_conditions, build_interfaces, build_material, build_reference, build_source, needed
+from .physics import (build_conditions, build_interfaces, build_material, build_quantities, build_reference,
+                      build_source, needed)
 from .schema import CaseError, check_keys, choice, flag, number, value, vector
 
 
@@ -71,6 +72,7 @@ class Case:
             raise CaseError("output.probes must be a list of points, e.g. [[0.5, 0.5]]")
         self.probes = np.array([vector(p, f"output.probes[{i}]", dim) for i, p in enumerate(probes)]).reshape(-1, dim)
         self.reference = build_reference(case.get("reference"), dim)
+        self.quantities = build_quantities(case.get("quantities"), ps, self.steady)
 
     def _times(self, timing, numerics):
         """t_end and the output times of a transient [time] (t = 0 first); a steady one takes no times."""

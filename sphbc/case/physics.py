@@ -1,5 +1,5 @@
 """The physics of a case file: the [material] properties, the [source], the [boundary] conditions per tag, the
-[interfaces] contact resistances and the [reference] solution."""
+[interfaces] contact resistances, the [reference] solution and the standards' [quantities] to report."""
 import difflib
 
 import numpy as np
@@ -8,7 +8,7 @@ from ..conditions import ContactResistance
 from ..particles import ParticleSet
 from ..references import REFERENCES
 from ..registry import available, get
-from .schema import CaseError, check_keys, choice, expression, value, vector
+from .schema import CaseError, check_keys, choice, expression, number, value, vector
 
 BUILT_IN_CONDITIONS = {"dirichlet": (("value",), ()), "neumann": (("q",), ()), "robin": (("h", "T_inf"), ()),
                        "radiation": (("emissivity", "T_env"), ("sigma", "h", "T_inf"))}   # (required, optional)
@@ -132,3 +132,38 @@ def build_reference(table, dim):
     kwargs = {k: (v if isinstance(v, (int, float)) else vector(v, f"reference.{k}")) for k, v in table.items()
               if k != "solution"}
     return lambda x, t: fn(x, t, **kwargs)
+
+
+def build_quantities(table, ps, steady):
+    """[quantities] of a steady case, or None: the tags of the environments ``inside`` and ``outside``, an optional
+    ``surface`` tag (its minimum temperature and f_Rsi), and the one-dimensional parts that psi subtracts in 2D
+    (``parts`` = [[U, length], ...]) or chi in 3D (``areas`` = [[U, A], ...], ``lines`` = [[psi, length], ...])."""
+    if table is None:
+        return None
+    if not steady:
+        raise CaseError("[quantities] are those of steady states (ISO 10211): add steady = true to [time]")
+    check_keys(table, {"inside", "outside", "surface", "parts", "areas", "lines"}, "quantities",
+               required=("inside", "outside"))
+    out = {}
+    for key in ("inside", "outside") + (("surface",) if "surface" in table else ()):
+        tags = [table[key]] if isinstance(table[key], str) else table[key]
+        if not (isinstance(tags, list) and tags and all(isinstance(t, str) for t in tags)):
+            raise CaseError(f"quantities.{key} must be a tag or a list of tags, e.g. [\"xmin\"]")
+        for tag in tags:
+            if tag not in ps.tag_names:
+                raise CaseError(f"quantities.{key}: the geometry has no tag {tag!r} (tags: {', '.join(ps.tag_names)})")
+        out[key] = tags
+    if "surface" in out and len(out["surface"]) != 1:
+        raise CaseError("quantities.surface names one tag (the internal surface of f_Rsi)")
+    allowed = ("parts",) if ps.dim == 2 else ("areas", "lines")
+    for key in ("parts", "areas", "lines"):
+        if key in table and key not in allowed:
+            raise CaseError(f"quantities.{key} is for {'3D (chi)' if ps.dim == 2 else '2D (psi)'} cases; this case "
+                            f"is {ps.dim}D: use {' and '.join(allowed)}")
+        rows = table.get(key, [])
+        if not isinstance(rows, list):
+            raise CaseError(f"quantities.{key} must be a list of pairs, e.g. [[1.75, 1.0]]")
+        out[key] = [tuple(number(v, f"quantities.{key}[{i}]") for v in vector(row, f"quantities.{key}[{i}]", 2))
+                    for i, row in enumerate(rows)]
+    return out
+

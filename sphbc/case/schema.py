@@ -86,6 +86,7 @@ def flag(value, key):
 
 
 SECTIONS = {"name", "geometry", "material", "initial", "source", "boundary", "interfaces", "numerics", "time",
+            "quantities",
             "output", "reference"}
 
 

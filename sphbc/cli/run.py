@@ -9,7 +9,7 @@ import time
 
 import numpy as np
 
-from .. import __version__, io
+from .. import __version__, io, quantities
 from ..case import CaseError
 from ..heat_flow import HeatMeter, balance
 from ..integrators import StabilityError
@@ -213,8 +213,35 @@ def report(case, run, folder, quiet):
         seconds = res.stats.get("setup_seconds", 0.0) + res.stats["run_seconds"]
         print(f"{case.name:<24} {case.particles.n:>8} {case.particles.dx:>9.4g} {closure:<18} {err} {seconds:>7.2f}")
         print(balance_table(run.heat_balance(), case.particles.dim, None if case.steady else case.t_end))
+        if case.quantities:
+            print(quantities_table(res, case.quantities, case.output["temperature_unit"]))
         print(f"outputs in {folder}/")
     return 0
+
+
+def quantities_table(res, asked, unit):
+    """The standards' quantities (:mod:`sphbc.quantities`) of a steady result, as [quantities] asks for them."""
+    dim = res.particles.dim
+    per = {2: "m", 3: ""}.get(dim, "m^2")
+    inside, outside = asked["inside"], asked["outside"]
+    L = quantities.coupling_coefficient(res, inside, outside)
+    flow = quantities.heat_flow(res, inside, outside)
+    rows = [("heat flow, inside to outside", flow, "W" + (f"/{per}" if per else "")),
+            (f"thermal coupling coefficient L{dim}D", L, f"W/({per} K)" if per else "W/K")]
+    if dim == 2:
+        rows.append(("linear thermal transmittance psi", quantities.linear_transmittance(L, asked["parts"]),
+                     "W/(m K)"))
+    elif dim == 3:
+        rows.append(("point thermal transmittance chi", quantities.point_transmittance(L, asked["areas"],
+                                                                                      asked["lines"]), "W/K"))
+    if "surface" in asked:
+        (surface,) = asked["surface"]
+        T, x = quantities.surface_minimum(res, surface)
+        rows += [(f"minimum temperature on {surface} at {', '.join(f'{v:.6g}' for v in x)} m", T, unit),
+                 ("temperature factor f_Rsi", quantities.temperature_factor(res, surface, inside, outside), "")]
+    lines = [f"quantities (ISO 10211), inside {', '.join(inside)}, outside {', '.join(outside)}:"]
+    lines += [f"  {name:<52} {value:>12.6g} {unit_}" for name, value, unit_ in rows]
+    return "\n".join(lines)
 
 
 def header(case):
