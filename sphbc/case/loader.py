@@ -72,7 +72,7 @@ class Case:
             raise CaseError("output.probes must be a list of points, e.g. [[0.5, 0.5]]")
         self.probes = np.array([vector(p, f"output.probes[{i}]", dim) for i, p in enumerate(probes)]).reshape(-1, dim)
         self.reference = build_reference(case.get("reference"), dim)
-        self.quantities = build_quantities(case.get("quantities"), ps, self.steady)
+        self.quantities = build_quantities(case.get("quantities"), self.problem, self.steady)
 
     def _times(self, timing, numerics):
         """t_end and the output times of a transient [time] (t = 0 first); a steady one takes no times."""

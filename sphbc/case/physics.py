@@ -4,6 +4,7 @@ import difflib
 
 import numpy as np
 
+from .. import quantities
 from ..conditions import ContactResistance
 from ..particles import ParticleSet
 from ..references import REFERENCES
@@ -134,9 +135,10 @@ def build_reference(table, dim):
     return lambda x, t: fn(x, t, **kwargs)
 
 
-def build_quantities(table, ps, steady):
-    """[quantities] of a steady case, or None: the tags of the environments ``inside`` and ``outside``, an optional
-    ``surface`` tag (its minimum temperature and f_Rsi), and the one-dimensional parts that psi subtracts in 2D
+def build_quantities(table, problem, steady):
+    """[quantities] of a steady case, or None: the tags of the environments ``inside`` and ``outside``
+    (:func:`sphbc.quantities.environments`, checked here, before the solve), an optional ``surface`` (a tag of
+    ``inside``: its minimum temperature and f_Rsi), and the one-dimensional parts that psi subtracts in 2D
     (``parts`` = [[U, length], ...]) or chi in 3D (``areas`` = [[U, A], ...], ``lines`` = [[psi, length], ...])."""
     if table is None:
         return None
@@ -144,26 +146,27 @@ def build_quantities(table, ps, steady):
         raise CaseError("[quantities] are those of steady states (ISO 10211): add steady = true to [time]")
     check_keys(table, {"inside", "outside", "surface", "parts", "areas", "lines"}, "quantities",
                required=("inside", "outside"))
-    out = {}
-    for key in ("inside", "outside") + (("surface",) if "surface" in table else ()):
-        tags = [table[key]] if isinstance(table[key], str) else table[key]
-        if not (isinstance(tags, list) and tags and all(isinstance(t, str) for t in tags)):
-            raise CaseError(f"quantities.{key} must be a tag or a list of tags, e.g. [\"xmin\"]")
-        for tag in tags:
-            if tag not in ps.tag_names:
-                raise CaseError(f"quantities.{key}: the geometry has no tag {tag!r} (tags: {', '.join(ps.tag_names)})")
-        out[key] = tags
-    if "surface" in out and len(out["surface"]) != 1:
-        raise CaseError("quantities.surface names one tag (the internal surface of f_Rsi)")
-    allowed = ("parts",) if ps.dim == 2 else ("areas", "lines")
+    dim = problem.particles.dim
+    try:
+        inside, outside, _, _ = quantities.environments(problem, table["inside"], table["outside"])
+    except ValueError as exc:
+        raise CaseError(f"[quantities]: {exc}") from None
+    out = {"inside": inside, "outside": outside}
+    if "surface" in table:
+        if table["surface"] not in inside:
+            raise CaseError(f"quantities.surface must be one tag of inside {list(inside)} (the internal surface of "
+                            f"f_Rsi); got {table['surface']!r}")
+        out["surface"] = table["surface"]
+    allowed = ("parts",) if dim == 2 else ("areas", "lines")
     for key in ("parts", "areas", "lines"):
         if key in table and key not in allowed:
-            raise CaseError(f"quantities.{key} is for {'3D (chi)' if ps.dim == 2 else '2D (psi)'} cases; this case "
-                            f"is {ps.dim}D: use {' and '.join(allowed)}")
+            raise CaseError(f"quantities.{key} is for {'3D (chi)' if dim == 2 else '2D (psi)'} cases; this case "
+                            f"is {dim}D: use {' and '.join(allowed)}")
         rows = table.get(key, [])
         if not isinstance(rows, list):
             raise CaseError(f"quantities.{key} must be a list of pairs, e.g. [[1.75, 1.0]]")
-        out[key] = [tuple(number(v, f"quantities.{key}[{i}]") for v in vector(row, f"quantities.{key}[{i}]", 2))
-                    for i, row in enumerate(rows)]
+        out[key] = []
+        for i, row in enumerate(rows):
+            value, extent = vector(row, f"quantities.{key}[{i}]", 2)
+            out[key].append((value, number(extent, f"quantities.{key}[{i}] (its length or area)", positive=True)))
     return out
-

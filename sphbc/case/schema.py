@@ -86,8 +86,7 @@ def flag(value, key):
 
 
 SECTIONS = {"name", "geometry", "material", "initial", "source", "boundary", "interfaces", "numerics", "time",
-            "quantities",
-            "output", "reference"}
+            "output", "reference", "quantities"}
 
 
 def read(path=None, text=None):

@@ -219,28 +219,31 @@ def report(case, run, folder, quiet):
     return 0
 
 
+UNITS = {2: ("W/m", "W/(m K)", "L2D"), 3: ("W", "W/K", "L3D")}     # heat flow, coupling coefficient, its name
+
+
 def quantities_table(res, asked, unit):
-    """The standards' quantities (:mod:`sphbc.quantities`) of a steady result, as [quantities] asks for them."""
-    dim = res.particles.dim
-    per = {2: "m", 3: ""}.get(dim, "m^2")
+    """The standards' quantities (:mod:`sphbc.quantities`) of a steady result, as [quantities] asks for them; psi and
+    chi only where the case gives the one-dimensional parts."""
+    flow_unit, coefficient_unit, name = UNITS[res.particles.dim]
     inside, outside = asked["inside"], asked["outside"]
     L = quantities.coupling_coefficient(res, inside, outside)
-    flow = quantities.heat_flow(res, inside, outside)
-    rows = [("heat flow, inside to outside", flow, "W" + (f"/{per}" if per else "")),
-            (f"thermal coupling coefficient L{dim}D", L, f"W/({per} K)" if per else "W/K")]
-    if dim == 2:
+    _, _, theta_i, theta_e = quantities.environments(res.problem, inside, outside)
+    rows = [("heat flow, inside to outside", L * (theta_i - theta_e), flow_unit),
+            (f"thermal coupling coefficient {name}", L, coefficient_unit)]
+    if asked.get("parts"):
         rows.append(("linear thermal transmittance psi", quantities.linear_transmittance(L, asked["parts"]),
                      "W/(m K)"))
-    elif dim == 3:
-        rows.append(("point thermal transmittance chi", quantities.point_transmittance(L, asked["areas"],
-                                                                                      asked["lines"]), "W/K"))
+    if asked.get("areas") or asked.get("lines"):
+        rows.append(("point thermal transmittance chi",
+                     quantities.point_transmittance(L, asked.get("areas", []), asked.get("lines", [])), "W/K"))
     if "surface" in asked:
-        (surface,) = asked["surface"]
-        T, x = quantities.surface_minimum(res, surface)
-        rows += [(f"minimum temperature on {surface} at {', '.join(f'{v:.6g}' for v in x)} m", T, unit),
-                 ("temperature factor f_Rsi", quantities.temperature_factor(res, surface, inside, outside), "")]
+        T, x = quantities.surface_minimum(res, asked["surface"])
+        rows += [(f"minimum temperature on {asked['surface']}", T, f"{unit} at ({', '.join(f'{v:.6g}' for v in x)}) m"),
+                 ("temperature factor f_Rsi", (T - theta_e) / (theta_i - theta_e), "")]
+    width = max(len(row[0]) for row in rows)
     lines = [f"quantities (ISO 10211), inside {', '.join(inside)}, outside {', '.join(outside)}:"]
-    lines += [f"  {name:<52} {value:>12.6g} {unit_}" for name, value, unit_ in rows]
+    lines += [f"  {row:<{width}}  {value:>12.6g} {unit_}".rstrip() for row, value, unit_ in rows]
     return "\n".join(lines)
 
 
