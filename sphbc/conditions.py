@@ -7,6 +7,7 @@ Dirichlet (:math:`\beta = 0`), Neumann :math:`-k\,\partial_n T = q`, Robin
 (:mod:`sphbc.closures`) turn it into rows of the boundary temperatures.
 """
 import abc
+import inspect
 
 import numpy as np
 
@@ -85,7 +86,9 @@ class BoundaryCondition(Immutable):
         """
 
     def __repr__(self):
-        args = ", ".join(f"{k}={v!r}" for k, v in self.data().items() if v is not None)
+        """The condition as it would be made: its constructor's arguments, numbers as plain Python numbers."""
+        names = [n for n in inspect.signature(type(self).__init__).parameters if n != "self"]
+        args = ", ".join(f"{n}={plain(getattr(self, n))}" for n in names if getattr(self, n, None) is not None)
         return f"{type(self).__name__}({args})"
 
 
@@ -166,7 +169,7 @@ class ContactResistance(Immutable):
         return R
 
     def __repr__(self):
-        return f"ContactResistance(R={self.R!r})"
+        return f"ContactResistance(R={plain(self.R)})"
 
 
 STEFAN_BOLTZMANN = 5.670374419e-8     # W m^-2 K^-4 (CODATA 2018, exact in the 2019 SI)

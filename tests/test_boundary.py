@@ -403,3 +403,12 @@ def test_interface_messages_give_positions():
     with pytest.raises(ValueError, match=r"materials 'a', 'b', 'c' meet at one point, \[1.0, 1.0\] .*not supported "
                                          r"yet"):
         G.bodies(a, b, G.box([0, 1], [2, 2], 0.25, material="c"))
+
+
+def test_a_condition_shows_itself_as_it_would_be_made():
+    """Error messages name conditions by their repr: the constructor's arguments, plain numbers (no numpy reprs, no
+    internal attributes)."""
+    assert repr(sphbc.Robin(h=2.0, T_inf=0.0)) == "Robin(h=2.0, T_inf=0.0)"
+    assert repr(sphbc.Robin(h=np.ones(2), T_inf=1.0, closure="esmaili")) == \
+        "Robin(h=[1.0, 1.0], T_inf=1.0, closure='esmaili')"
+    assert repr(sphbc.ContactResistance(1e-3)) == "ContactResistance(R=0.001)"
