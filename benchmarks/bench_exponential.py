@@ -20,11 +20,11 @@ def main():
         ps = sphbc.geometry.box([0, 0], [1, 1], 1.0 / n)
         pb = sphbc.HeatProblem(ps, initial=1.0, closure="lsq2", linear_solver="direct",
                                boundary={t: sphbc.Robin(h=2.0, T_inf=0.0) for t in ps.tag_names})
-        sphbc.assemble(pb)
+        system = sphbc.assemble(pb)
         start = time.perf_counter()
-        sphbc.solve(pb, 0.1, integrator="exponential")
+        sphbc.solve(pb, 0.1, integrator="exponential", system=system)
         middle = time.perf_counter()
-        sphbc.solve(pb, 0.1, integrator="bdf2", dt=0.001)
+        sphbc.solve(pb, 0.1, integrator="bdf2", dt=0.001, system=system)
         end = time.perf_counter()
         print(f"{ps.n:>7} {middle - start:>14.2f} {end - middle:>18.2f} {(middle - start) / (end - middle):>6.2f}",
               flush=True)

@@ -71,9 +71,9 @@ def cube(n):
     print(f"\n3D Robin cube, {n}^3 lattice, 5 backward-Euler steps of dt = 0.005 (sphbc.solve, set-up excluded)")
     for name in ("direct", "auto"):
         problem = robin_box(3, n - 1, name)
-        sphbc.assemble(problem)
+        system = sphbc.assemble(problem)
         start = time.perf_counter()
-        res = sphbc.solve(problem, 0.025, dt=0.005)
+        res = sphbc.solve(problem, 0.025, dt=0.005, system=system)
         print(f"  linear_solver={name:<7} N = {problem.particles.n}: {time.perf_counter() - start:.2f} s, "
               f"T max {res.T[-1].max():.6f}", flush=True)
 

@@ -26,9 +26,10 @@ def child(dim, n, integrator, dt, steady):
     made = time.perf_counter()
     problem = sphbc.HeatProblem(ps, initial=0.0 if steady else 1.0, closure="lsq2", source=1.0 if steady else None,
                                 boundary={t: sphbc.Robin(h=2.0, T_inf=0.0) for t in ps.tag_names})
-    sphbc.assemble(problem)
+    system = sphbc.assemble(problem)
     built = time.perf_counter()
-    res = sphbc.solve_steady(problem) if steady else sphbc.solve(problem, 10 * dt, integrator=integrator, dt=dt)
+    res = (sphbc.solve_steady(problem, system=system) if steady else
+           sphbc.solve(problem, 10 * dt, integrator=integrator, dt=dt, system=system))
     done = time.perf_counter()
     print(json.dumps(dict(N=ps.n, particles=made - start, system=built - made, steps=done - built,
                           total=done - start, peak_gb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6,

@@ -483,8 +483,8 @@ def solve_lsq2(ps, kind):
     system = sphbc.assemble(problem)
     built = time.perf_counter() - start
     start = time.perf_counter()
-    res = sphbc.solve_steady(problem)
-    solved = time.perf_counter() - start - system.setup_seconds
+    res = sphbc.solve_steady(problem, system=system)
+    solved = time.perf_counter() - start
     rates = {side: float(r[0]) for side, r in res.heat_rates().items()}
     released = float(ps.volume @ source(ps.x))
     return res.T[0], rates, abs(sum(rates.values()) - released) / abs(released), built, solved, system

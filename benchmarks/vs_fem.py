@@ -77,9 +77,9 @@ def sphbc_run(dim, order, n, steps):
     ps = sphbc.geometry.box([0.0] * dim, [1.0] * dim, 1.0 / n)
     pb = sphbc.HeatProblem(ps, initial=1.0, order=order, closure="lsq2" if order == 2 else None,
                            linear_solver="auto", boundary={t: sphbc.Robin(h=H, T_inf=0.0) for t in ps.tag_names})
-    sphbc.assemble(pb)
+    system = sphbc.assemble(pb)
     setup = time.perf_counter() - start
-    T = sphbc.solve(pb, T_END, integrator="bdf2", dt=T_END / steps).T[-1]
+    T = sphbc.solve(pb, T_END, integrator="bdf2", dt=T_END / steps, system=system).T[-1]
     return np.abs(T - exact(ps.x)).max(), len(ps.interior), setup
 
 

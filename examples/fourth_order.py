@@ -33,9 +33,10 @@ def main(quick=False, eps=0.2):
                 start = time.perf_counter()
                 pb = sphbc.HeatProblem(ps, initial=1.0, order=order, closure="lsq2" if order == 2 else None,
                                        boundary={t: sphbc.Robin(h=h, T_inf=0.0) for t in ps.tag_names})
-                K = sphbc.assemble(pb).matrix(0.0)
+                system = sphbc.assemble(pb)
+                K = system.matrix(0.0)
                 setup = time.perf_counter() - start
-                T = sphbc.solve(pb, 0.1, integrator="exponential").T[-1]
+                T = sphbc.solve(pb, 0.1, integrator="exponential", system=system).T[-1]
                 error = np.abs(T - exact(ps.x, 0.1)).max()
                 observed = "" if previous is None else f"{np.log2(previous / error):.2f}"
                 errors[name, order, ps.n] = error

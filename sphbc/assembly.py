@@ -26,3 +26,16 @@ def assemble(problem, discretisation=None, comm=None):
     if comm.size > 1:
         return DistributedSystem(problem, discretisation, comm)
     return serial_system(problem, discretisation)
+
+
+def system_for(problem, discretisation=None, system=None):
+    """The system a run of ``problem`` takes: ``system``, one made by :func:`assemble` for this problem (and this
+    discretisation, if one is named), so that a set-up timed or built once is not built again; else a new one. A
+    system reused for a nonlinear problem starts its Newton iterations from its last boundary temperatures."""
+    if system is None:
+        return assemble(problem, discretisation)
+    if getattr(system, "problem", None) is not problem or discretisation not in (None, system.discretisation):
+        raise ValueError("system= must be sphbc.assemble(problem, discretisation) of this problem (and of the "
+                         "discretisation given); drop system= to build a new one")
+    return system
+

@@ -54,7 +54,8 @@ class FaceClosures:
         self.groups = {name: np.flatnonzero(chosen == name) for name in sorted(set(chosen))}
         specs = {}
         for spec in [closure] + [bc.closure for bc in pb.boundary.values() if bc.closure is not None]:
-            if specs.setdefault(plugin_name(spec), spec) is not spec and spec != specs[plugin_name(spec)]:
+            kept = specs.setdefault(plugin_name(spec), spec)
+            if kept is not spec and kept != spec:
                 raise ValueError(f"two different closures are named {plugin_name(spec)!r} (the discretisation's "
                                  f"and a condition's): give the same one, or register the other under its own name")
         self.closures = {name: get("closure", specs[name]) for name in self.groups}

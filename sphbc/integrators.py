@@ -306,7 +306,7 @@ class Exponential(Integrator):
     """Exact in time for constant K and f: y(t+dt) = exp(dt K) y + dt phi1(dt K) f (scipy expm_multiply).
 
     Its matrix-vector products grow with t ||K|| ~ 1/dx^2, so its cost grows like N^2 in 2D: as fast as
-    100 BDF2 steps at 1681 particles, 4.0-4.4x slower at 25921 (``python benchmarks/bench_exponential.py``).
+    100 BDF2 steps at 1681 particles, 2.8-3.4x slower at 25921 (``python benchmarks/bench_exponential.py``).
     Use it for verification and small sets; use bdf2 beyond about 1e4 particles.
     """
 

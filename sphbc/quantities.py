@@ -104,6 +104,11 @@ def heat_flow(result, inside, outside):
         a warning says when they differ by more than :data:`BALANCE` of it.
     """
     inside, outside, _, _ = environments(result.problem, inside, outside)
+    return _mean_flow(result, inside, outside)
+
+
+def _mean_flow(result, inside, outside):
+    """:func:`heat_flow` between environments already checked (:func:`environments`)."""
     _steady(result)
     rates = result.heat_rates()
     entering = -sum(float(rates[tag][0]) for tag in inside)
@@ -120,8 +125,8 @@ def heat_flow(result, inside, outside):
 def coupling_coefficient(result, inside, outside):
     r"""Thermal coupling coefficient :math:`L = \Phi / (\theta_i - \theta_e)` between two environments (ISO 10211):
     :math:`L_{2D}` in W/(m K) for a 2D section, :math:`L_{3D}` in W/K in 3D (:func:`heat_flow`)."""
-    _, _, theta_i, theta_e = environments(result.problem, inside, outside)
-    return heat_flow(result, inside, outside) / (theta_i - theta_e)
+    inside, outside, theta_i, theta_e = environments(result.problem, inside, outside)
+    return _mean_flow(result, inside, outside) / (theta_i - theta_e)
 
 
 def _pairs(pairs, name):

@@ -5,7 +5,7 @@ import time
 
 import numpy as np
 
-from .assembly import assemble
+from .assembly import system_for
 from .discretisation import Discretisation
 from .integrators import StabilityError
 from .messages import plain
@@ -46,18 +46,19 @@ class Simulation:
     The state (the integrator's, the step control's and the outputs so far) round-trips through
     :meth:`state` / :meth:`restore`, so a restarted run performs the same floating-point operations.
     ``options`` go to the integrator (e.g. ``rannacher_steps`` of crank_nicolson). The system is built from the
-    problem and ``discretisation`` (default the problem's, :func:`sphbc.assembly.assemble`).
+    problem and ``discretisation`` (default the problem's, :func:`sphbc.assembly.assemble`), or is ``system``, one
+    built so before (:func:`sphbc.assembly.system_for`).
     """
 
     def __init__(self, problem, t_end, integrator="backward_euler", dt=None, output_times=None, rtol=None,
-                 atol=None, discretisation=None, **options):
+                 atol=None, discretisation=None, system=None, **options):
         self.problem = problem
         self.t_end = t_end
         self.times = _output_times(t_end, output_times)
         if dt is not None and not (isinstance(dt, numbers.Real) and dt > 0):
             raise ValueError(f"dt={plain(dt)} must be a positive number of time units, or None for the default")
         Discretisation.refuse_keywords(options, "solve")
-        self.system = assemble(problem, discretisation)
+        self.system = system_for(problem, discretisation, system)
         if integrator == "exponential" and self.system.comm.size > 1:
             raise ValueError("the exponential integrator runs on one rank; use bdf2 on several ranks")
         self.integrator = get("integrator", integrator, system=self.system,
@@ -229,11 +230,11 @@ def temperature_bounds(problem, margin=0.05):
 
 
 def solve(problem, t_end, integrator="backward_euler", dt=None, output_times=None, rtol=None, atol=None,
-          discretisation=None, **options):
+          discretisation=None, system=None, **options):
     """Integrate ``problem`` from t = 0 to ``t_end``; returns a :class:`Result` (see :class:`Simulation`: dt=None
-    with an implicit integrator takes adaptive steps for ``rtol``/``atol``; ``discretisation`` default the problem's;
-    ``options`` go to the integrator)."""
-    run = Simulation(problem, t_end, integrator, dt, output_times, rtol, atol, discretisation, **options)
+    with an implicit integrator takes adaptive steps for ``rtol``/``atol``; ``discretisation`` default the problem's,
+    ``system`` one built before by :func:`sphbc.assemble`; ``options`` go to the integrator)."""
+    run = Simulation(problem, t_end, integrator, dt, output_times, rtol, atol, discretisation, system, **options)
     run.advance()
     return run.result()
 

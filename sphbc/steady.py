@@ -5,7 +5,7 @@ import numbers
 
 import numpy as np
 
-from .assembly import assemble
+from .assembly import system_for
 from .discretisation import Discretisation
 from .heat_flow import balance
 from .integrators import StabilityError
@@ -14,10 +14,10 @@ from .messages import plain
 from .result import Result
 
 
-def solve_steady(problem, t=0.0, discretisation=None):
+def solve_steady(problem, t=0.0, discretisation=None, system=None):
     """Steady state K T = -f with the data frozen at time ``t``, under ``discretisation`` (default the problem's:
-    :func:`sphbc.assembly.assemble`); a :class:`~sphbc.result.Result` with one time, whose
-    ``stats["heat_balance"]`` is :func:`steady_balance` (on rank 0 of a run on several ranks).
+    :func:`sphbc.assembly.assemble`; or ``system``, built so before); a :class:`~sphbc.result.Result` with one
+    time, whose ``stats["heat_balance"]`` is :func:`steady_balance` (on rank 0 of a run on several ranks).
 
     A nonlinear problem solves F(t, T) = 0 by Newton's method from the initial temperatures, and where that
     fails (an iterate a condition or property refuses, or no convergence) by pseudo-transient continuation from
@@ -25,7 +25,7 @@ def solve_steady(problem, t=0.0, discretisation=None):
     if not (isinstance(t, numbers.Real) and math.isfinite(t)):
         raise ValueError(f"t={plain(t)} must be the time the data are frozen at (a number)" + (
             "; a Discretisation goes in discretisation=" if isinstance(t, Discretisation) else ""))
-    system = assemble(problem, discretisation)
+    system = system_for(problem, discretisation, system)
     singular = ("the steady problem is singular (e.g. insulated everywhere with no fixed temperature); add a "
                 "Dirichlet or Robin condition")
     try:

@@ -151,3 +151,21 @@ def test_a_warning_names_the_line_of_the_caller():
     with pytest.warns(UserWarning, match="brookshaw") as caught:
         sphbc.solve_steady(problem, discretisation=sphbc.Discretisation(laplacian="brookshaw"))
     assert caught[0].filename == __file__
+
+
+def test_a_system_built_once_is_run_without_building_it_again(monkeypatch):
+    problem, exact = slab()
+    system = sphbc.assemble(problem)
+    built = []
+    original = sphbc.system.LinearSystem.__init__
+    monkeypatch.setattr(sphbc.system.LinearSystem, "__init__", lambda self, *a, **k: built.append(1) or
+                        original(self, *a, **k))
+    steady = sphbc.solve_steady(problem, system=system)
+    run = sphbc.solve(problem, 0.1, dt=0.01, system=system)
+    assert not built
+    np.testing.assert_allclose(steady.T[0], exact, atol=1e-11)
+    np.testing.assert_array_equal(run.T, sphbc.solve(problem, 0.1, dt=0.01).T)
+    with pytest.raises(ValueError, match="system= must be sphbc.assemble"):
+        sphbc.solve_steady(slab()[0], system=system)
+    with pytest.raises(ValueError, match="system= must be sphbc.assemble"):
+        sphbc.solve(problem, 0.1, system=system, discretisation=sphbc.Discretisation(closure="esmaili"))

@@ -238,9 +238,10 @@ def quantities_table(res, asked, unit):
         rows.append(("point thermal transmittance chi",
                      quantities.point_transmittance(L, asked.get("areas", []), asked.get("lines", [])), "W/K"))
     if "surface" in asked:
-        T, x = quantities.surface_minimum(res, asked["surface"])
-        rows += [(f"minimum temperature on {asked['surface']}", T, f"{unit} at ({', '.join(f'{v:.6g}' for v in x)}) m"),
-                 ("temperature factor f_Rsi", (T - theta_e) / (theta_i - theta_e), "")]
+        surface = asked["surface"]
+        T, x = quantities.surface_minimum(res, surface)
+        rows += [(f"minimum temperature on {surface}", T, f"{unit} at ({', '.join(f'{v:.6g}' for v in x)}) m"),
+                 ("temperature factor f_Rsi", quantities.temperature_factor(res, surface, inside, outside), "")]
     width = max(len(row[0]) for row in rows)
     lines = [f"quantities (ISO 10211), inside {', '.join(inside)}, outside {', '.join(outside)}:"]
     lines += [f"  {row:<{width}}  {value:>12.6g} {unit_}".rstrip() for row, value, unit_ in rows]
