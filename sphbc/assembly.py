@@ -1,6 +1,7 @@
 """The discrete system of a problem under a discretisation, built explicitly: on one process or, when mpiexec
 started several ranks, this rank's part of the distributed one."""
 from .communicator import world
+from .control_volume import ControlVolumeSystem
 from .discretisation import Discretisation
 from .distributed import DistributedSystem
 from .newton import serial_system
@@ -10,7 +11,8 @@ from .problem import HeatProblem
 def assemble(problem, discretisation=None, comm=None):
     """The system dT_int/dt = F(t, T_int) of ``problem`` under ``discretisation`` (default the problem's own,
     :attr:`HeatProblem.discretisation`), checked to fit it (:meth:`Discretisation.check`): a
-    :class:`~sphbc.system.LinearSystem` or :class:`~sphbc.newton.NonlinearSystem` on one process, this rank's
+    :class:`~sphbc.system.LinearSystem` or :class:`~sphbc.newton.NonlinearSystem` on one process (a
+    :class:`~sphbc.control_volume.ControlVolumeSystem` for a control-volume Laplacian), this rank's
     :class:`~sphbc.distributed.DistributedSystem` on several (``comm``, default :func:`sphbc.communicator.world`).
     It owns its caches; problem and discretisation are immutable, so they cannot go stale."""
     if not isinstance(problem, HeatProblem):
@@ -23,6 +25,11 @@ def assemble(problem, discretisation=None, comm=None):
     else:
         discretisation.check(problem)
     comm = world() if comm is None else comm
+    if discretisation.laplacian.control_volumes:
+        if comm.size > 1:
+            raise ValueError(f"laplacian={discretisation.laplacian.name!r} runs on one rank so far; run without "
+                             f"mpiexec, or use laplacian='consistent' on several ranks")
+        return ControlVolumeSystem(problem, discretisation)
     if comm.size > 1:
         return DistributedSystem(problem, discretisation, comm)
     return serial_system(problem, discretisation)

@@ -52,13 +52,17 @@ class Discretisation(Immutable):
         self.hdx = float(hdx)
         self.kernel = checked("kernel", kernel)            # unknown names and wrong kinds are refused here
         self.laplacian = get("laplacian", defaults["laplacian"] if laplacian is None else laplacian)
-        self.closure = checked("closure", defaults["closure"] if closure is None else closure)
+        if self.laplacian.control_volumes and closure is not None:
+            raise ValueError(f"laplacian={self.laplacian.name!r} carries the conditions on its cells' faces and takes "
+                             f"no closure; drop closure={plugin_name(closure)!r}")
+        self.closure = None if self.laplacian.control_volumes else checked(
+            "closure", defaults["closure"] if closure is None else closure)
         self.linear_solver = checked("linear_solver", linear_solver)
         self.n_threads = resolve_threads(n_threads)
 
     def __repr__(self):
         return (f"Discretisation(kernel={plugin_name(self.kernel)!r}, hdx={self.hdx}, "
-                f"laplacian={self.laplacian.name!r}, closure={plugin_name(self.closure)!r}, order={self.order}, "
+                f"laplacian={self.laplacian.name!r}, closure={self.closure and plugin_name(self.closure)!r}, order={self.order}, "
                 f"linear_solver={plugin_name(self.linear_solver)!r})")
 
     @classmethod
@@ -89,6 +93,11 @@ class Discretisation(Immutable):
         the support; warn for the Brookshaw Laplacian beside boundary particles."""
         ps = problem.particles
         kernel = self.kernel_for(ps.dim)
+        if self.laplacian.control_volumes and (problem.nonlinear or problem.anisotropic):
+            raise ValueError(f"laplacian={self.laplacian.name!r} takes linear problems with a scalar conductivity so "
+                             f"far; this one has " + ("a conductivity tensor" if problem.anisotropic else
+                                                      "properties, a source or conditions that depend on T")
+                             + ": use laplacian='consistent' (the default) for it")
         if problem.properties["conductivity"].temperature_dependent and not self.laplacian.product_rule:
             raise ValueError(f"a conductivity that depends on the temperature needs a Laplacian of the form "
                              f"k lap T + grad k . grad T (consistent, consistent4, fatehi_manzari); "

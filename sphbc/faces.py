@@ -83,8 +83,8 @@ class FaceClosures:
             tags = sorted(set(ps.face_tag[self.interface_faces[owner == i]]))
             raise ValueError(f"three or more materials meet at {plain(np.round(ps.x[i], 12))}: particle {int(i)} of "
                              f"material {ps.material[i]!r} lies on the interfaces {', '.join(map(repr, tags))}; a "
-                             f"particle on two interfaces is not supported yet: keep the materials' junctions apart "
-                             f"by at least 2 dx, or merge two of the materials there")
+                             f"particle on two interfaces needs laplacian='voronoi' (the closures take one interface "
+                             f"each), or keep the materials' junctions apart by at least 2 dx")
         side = {int(i): k for i, k in zip(owner, at)}
         self.interface_slots = np.array([[side[int(i)], side[int(j)]] for i, j in self.coupled_pairs],
                                         dtype=int).reshape(-1, 2)

@@ -32,6 +32,7 @@ class HeatMeter:
         self.discretisation = discretisation
         ps = pb.particles
         self.tags, self.interfaces = ps.tag_names, tuple(pb.interfaces)
+        self.volume = ps.volume              # of the particles (of the control volumes: sphbc.control_volume)
         beta = pb.condition_coefficients(0.0)[1]
         self.gradient_faces = np.flatnonzero((beta == 0) | np.isin(ps.face_tag, self.interfaces))
         self._gradient_rows = np.unique(ps.face_particle[self.gradient_faces])
@@ -74,11 +75,15 @@ class HeatMeter:
             flux[faces] = -np.einsum("fd,fd->f", times(K, grad[at]), ps.face_normal[faces])
         return flux
 
+    def face_heat(self, T, t):
+        """Heat leaving through every row of the face table, A_f q_f, of the field T (N,) at time t."""
+        return self.problem.particles.face_area * self.face_flux(T, t)
+
     def heat_rates(self, T, t, interfaces=False):
         """{tag: heat leaving through the faces of the tag} of the field T (N,) at time t; with
         ``interfaces`` also {"a|b": heat from a to b}."""
         names = self.tags + self.interfaces
-        weight = np.where(self._counted, self.problem.particles.face_area * self.face_flux(T, t), 0.0)
+        weight = np.where(self._counted, self.face_heat(T, t), 0.0)
         rates = dict(zip(names, np.bincount(self._tag_of_row, weights=weight, minlength=len(names)).tolist()))
         return rates if interfaces else {tag: rates[tag] for tag in self.tags}
 
@@ -89,17 +94,17 @@ class HeatMeter:
         < 2 * ENTHALPY_NODES)."""
         pb = self.problem
         if not any(pb.properties[name].temperature_dependent for name in ("density", "heat_capacity")):
-            return float(np.sum(pb.particles.volume * pb.heat_capacity_per_volume(t, T) * T))
+            return float(np.sum(self.volume * pb.heat_capacity_per_volume(t, T) * T))
         T0 = pb.initial
         nodes, weights = np.polynomial.legendre.leggauss(ENTHALPY_NODES)
         gained = sum(w * pb.heat_capacity_per_volume(t, T0 + (T - T0) * (1 + s) / 2)
                      for s, w in zip(nodes, weights)) * (T - T0) / 2
-        return float(np.sum(pb.particles.volume * (pb.heat_capacity_per_volume(t, T0) * T0 + gained)))
+        return float(np.sum(self.volume * (pb.heat_capacity_per_volume(t, T0) * T0 + gained)))
 
     def source_rate(self, T, t):
         """Heat released per unit time by the source, sum_i V_i Q_i (0 without a source)."""
         pb = self.problem
-        return 0.0 if pb.source is None else float(pb.particles.volume @ pb.source(t, T))
+        return 0.0 if pb.source is None else float(self.volume @ pb.source(t, T))
 
     def check_tag(self, tag):
         if tag not in self.tags + self.interfaces:

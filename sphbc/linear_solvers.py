@@ -3,7 +3,8 @@
 A solver prepares a matrix once (an LU factorisation, a preconditioner) and then solves with it for
 every right-hand side; the implicit integrators keep what a solver prepared for the two most recent
 matrices. ``direct`` (SuperLU), ``krylov`` (GMRES with ILU or Jacobi), ``amg`` (GMRES preconditioned by
-pyamg's smoothed or root-node aggregation, which handles the non-symmetric SPH matrices) and ``auto``
+pyamg's smoothed or root-node aggregation, which handles the non-symmetric SPH matrices; conjugate gradients
+for symmetric ones) and ``auto``
 (the default: by dimension and size, at the crossover ``benchmarks/bench_linear_solvers.py`` measures).
 """
 import abc
@@ -166,7 +167,9 @@ class Krylov(Iterative):
 class AMG(Iterative):
     """GMRES preconditioned by one V-cycle of pyamg's algebraic multigrid, built once per matrix.
 
-    ``aggregation="smoothed"`` (default) or ``"rootnode"``, both in their non-symmetric form. The hierarchy
+    ``aggregation="smoothed"`` (default) or ``"rootnode"``, both in their non-symmetric form; a symmetric matrix
+    (the control-volume systems, ``laplacian="voronoi"``) is solved by conjugate gradients with its symmetric
+    hierarchy instead. The non-symmetric hierarchy
     is built from :func:`lumped` ``(A, drop)``, the matrix without its weak off-diagonal entries (the outer
     shell of an SPH support); GMRES iterates with the whole A, so only the number of iterations depends on
     ``drop`` (0 keeps every entry). ``python benchmarks/bench_linear_solvers.py`` measures what it saves.
@@ -186,17 +189,43 @@ class AMG(Iterative):
             raise ValueError("linear_solver='amg' needs pyamg: pip install pyamg (or \"sphbc[amg]\"); or use "
                              "linear_solver='krylov' or 'direct'")
         self.aggregation = aggregation
+        self.solves = self.iterations = 0       # conjugate-gradient solves so far and their iterations
 
-    def preconditioner(self, A):
+    def hierarchy(self, A, symmetry):
+        """pyamg's multigrid hierarchy of A (``symmetry`` "symmetric" or "nonsymmetric"), the same every time."""
         import pyamg
         build = pyamg.smoothed_aggregation_solver if self.aggregation == "smoothed" else pyamg.rootnode_solver
-        A = narrow(lumped(A, self.drop))       # pyamg's kernels want the int32 indices its own products have
         saved = np.random.get_state()          # pyamg's spectral-radius estimates start from np.random.rand: a
         np.random.seed(0)                      # fixed start makes the hierarchy, so the run, the same every time
         try:
-            return build(A, symmetry="nonsymmetric").aspreconditioner(cycle="V")
+            return build(narrow(sparse.csr_matrix(A)), symmetry=symmetry)   # int32 indices, as pyamg's products
         finally:
             np.random.set_state(saved)         # the caller's random stream is left as it was
+
+    def preconditioner(self, A):
+        return self.hierarchy(lumped(A, self.drop), "nonsymmetric").aspreconditioner(cycle="V")
+
+    def prepare(self, A):
+        """GMRES with the V-cycle, or for a symmetric A (the control-volume systems) conjugate gradients with the
+        symmetric hierarchy of A itself (``solves`` and their ``iterations`` counted)."""
+        A = sparse.csr_matrix(A)
+        if abs(A - A.T).max() > 1e-14 * abs(A).max():
+            return super().prepare(A)
+        ml = self.hierarchy(A, "symmetric")
+
+        def solve(b):
+            residuals = []
+            x = ml.solve(b, tol=self.rtol, accel="cg", maxiter=self.maxiter, residuals=residuals)
+            self.solves, self.iterations = self.solves + 1, self.iterations + len(residuals) - 1
+            residual = np.linalg.norm(b - A @ x)
+            if np.isfinite(x).all() and residual <= max(10 * self.rtol * np.linalg.norm(b),
+                                                         10 * np.finfo(float).eps * np.linalg.norm(abs(A) @ abs(x))):
+                return x
+            raise NotConverged(f"linear solver {self.name!r} failed: conjugate gradients reached a relative residual "
+                               f"of {residual / max(np.linalg.norm(b), 1e-300):.3g} (asked {self.rtol:.3g}) after "
+                               f"{len(residuals) - 1} iterations; use linear_solver='direct' or raise maxiter")
+
+        return solve
 
 
 def narrow(M):

@@ -49,8 +49,8 @@ class System(abc.ABC):
 
 class LinearODE(System):
     """dy/dt = K(t) y + f(t): a subclass gives ``matrix(t)``, ``forcing(t)``, ``time_dependent_matrix`` and
-    ``time_dependent_forcing``, and may set ``linear_solver`` (a plug-in spec, default direct). The shifted solves
-    (I - c K(t)) x = b + c f(t) keep what the solver prepares for the ``cache_size`` most recent (c, t) (t only
+    ``time_dependent_forcing``, and may set ``linear_solver`` (a plug-in spec, default direct) and give
+    :meth:`symmetric_form`. The shifted solves (I - c K(t)) x = b + c f(t) (times diag(w) in the symmetric form) keep what the solver prepares for the ``cache_size`` most recent (c, t) (t only
     where K varies in time); ``n_prepared`` counts the matrices prepared."""
 
     linear_solver = "direct"
@@ -65,12 +65,25 @@ class LinearODE(System):
         """K(t) in the form the linear solver takes (the sparse matrix itself here)."""
         return self.matrix(t)
 
+    def symmetric_form(self, t):
+        """(w, S): weights w (n,) > 0 and S = diag(w) K(t) symmetric, where K is symmetric in the w-weighted
+        inner product (the solves are then symmetric positive definite: conjugate gradients); else None."""
+        return None
+
     def steady(self, t):
         """The y with K(t) y + f(t) = 0."""
-        return get("linear_solver", self.linear_solver).prepare(self.assembled(t))(-self.forcing(t))
+        form = self.symmetric_form(t)
+        if form is None:
+            return get("linear_solver", self.linear_solver).prepare(self.assembled(t))(-self.forcing(t))
+        w, S = form
+        return get("linear_solver", self.linear_solver).prepare(-S)(w * self.forcing(t))
 
     def shifted(self, c, t):
-        """I - c K(t), the matrix of an implicit step."""
+        """I - c K(t), the matrix of an implicit step (diag(w) - c S in the symmetric form)."""
+        form = self.symmetric_form(t)
+        if form is not None:
+            w, S = form
+            return (sparse.diags_array(w) - c * S).tocsr()
         K = self.matrix(t)
         return sparse.identity(K.shape[0], format="csr") - c * K
 
@@ -85,7 +98,8 @@ class LinearODE(System):
                 while len(prepared) >= self.cache_size:
                     del prepared[next(iter(prepared))]      # the oldest goes first
                 prepared[key] = solve
-        return solve(b + c * self.forcing(t))
+        form = self.symmetric_form(t)
+        return solve((b + c * self.forcing(t)) * (1.0 if form is None else form[0]))
 
 
 def leading_eigenvalues(K, count=6):

@@ -134,6 +134,7 @@ class Laplacian(abc.ABC):
 
     name = None
     product_rule = False     # the weights are k_i (Laplacian) + grad k . (gradient), neither depending on k
+    control_volumes = False  # a control-volume operator: the conditions act on its cells' faces (no closure)
 
     @abc.abstractmethod
     def assemble(self, pairs):
@@ -194,6 +195,21 @@ class CompiledLaplacian(Laplacian):
         out, status = _sums.apply(self._operator(pairs), T, pairs.n_threads)
         self._check(pairs, status)
         return out
+
+
+@register("laplacian")
+class Voronoi(Laplacian):
+    """Two-point fluxes between the particles' Voronoi cells (:mod:`sphbc.control_volume`): conservative, an
+    M-matrix, second order on disordered particles; its boundary particles are control volumes whose faces carry
+    the conditions, so it takes no closure. Its operator is built from the cells by ``sphbc.assemble``, not from
+    kernel pairs."""
+
+    name = "voronoi"
+    control_volumes = True
+
+    def assemble(self, pairs):
+        raise ValueError("the voronoi operator is made of the particles' cells, not of kernel pairs: build it with "
+                         "sphbc.assemble(problem, sphbc.Discretisation(laplacian='voronoi'))")
 
 
 @register("laplacian")

@@ -35,7 +35,9 @@ class ParticleSet(Immutable):
     interface_pairs : (M, 2) int array, optional
         Interfaces between materials: pairs (i, j) of boundary particles at one point, one of each
         material, each with a face row tagged ``"a|b"`` (the two materials, sorted; its outward normal
-        and area); :func:`sphbc.geometry.bodies` makes them. Interface tags are not boundary tags.
+        and area); :func:`sphbc.geometry.bodies` makes them. Where three or more materials meet, the
+        particles at the point (one of each) are pairwise in interface pairs. Interface tags are not
+        boundary tags.
     """
 
     INTERFACE = "|"          # interface tags are "a|b"
@@ -145,14 +147,6 @@ class ParticleSet(Immutable):
         if pairs.size and (pairs.min() < 0 or pairs.max() >= self.n):
             raise ValueError(f"interface_pairs name particles outside 0..{self.n - 1}")
         rows = set(zip(self.face_particle.tolist(), self.face_tag.tolist()))
-        shared, count = np.unique(pairs, return_counts=True)
-        if (count > 1).any():
-            k = int(shared[np.argmax(count > 1)])
-            met = sorted({str(m) for m in self.material[pairs[(pairs == k).any(axis=1)]].ravel()})
-            raise ValueError(f"materials {', '.join(map(repr, met))} meet at one point, "
-                             f"{plain(np.round(self.x[k], 12))} (particle {k} is in {int(count.max())} interface "
-                             f"pairs): three or more materials meeting at a particle are not supported yet; keep "
-                             f"their junctions apart by at least 2 dx, or merge two of the materials there")
         for i, j in pairs.tolist():
             name = self.interface_name(self.material[i], self.material[j])
             if self.material[i] == self.material[j] or not (self.is_boundary[i] and self.is_boundary[j]):

@@ -6,7 +6,7 @@ import numpy as np
 
 from .communicator import SERIAL
 from .discretisation import Discretisation
-from .heat_flow import HeatMeter
+from .control_volume import heat_meter
 from .particles import ParticleSet
 
 
@@ -44,7 +44,7 @@ class Result:
             raise ValueError("this Result holds one rank's particles; call gather() and use the Result it returns "
                              "on rank 0")
         if self._meter is None:
-            object.__setattr__(self, "_meter", HeatMeter(self.problem, self.discretisation))
+            object.__setattr__(self, "_meter", heat_meter(self.problem, self.discretisation))
         return self._meter
 
     def heat_flux(self):

@@ -388,8 +388,8 @@ def test_lsq2_takes_faces_that_share_one_normal():
 
 
 def test_interface_messages_give_positions():
-    """An interface pair without its face row, and three materials meeting at a point (two interface pairs on one
-    particle: not supported yet), are refused with the particle's position."""
+    """An interface pair without its face row is refused with the particle's position; so are three materials meeting
+    at a point (two interface pairs on one particle) under the closures, which take one interface each."""
     from sphbc import geometry as G
     a, b = G.box([0, 0], [1, 1], 0.25, material="a"), G.box([1, 0], [2, 1], 0.25, material="b")
     joined = G.bodies(a, b)
@@ -400,9 +400,10 @@ def test_interface_messages_give_positions():
         sphbc.ParticleSet(joined.x, joined.volume, joined.is_boundary, dx=joined.dx, material=joined.material,
                           faces=(joined.face_particle[keep], joined.face_tag[keep], joined.face_normal[keep]),
                           interface_pairs=joined.interface_pairs)
-    with pytest.raises(ValueError, match=r"materials 'a', 'b', 'c' meet at one point, \[1.0, 1.0\] .*not supported "
-                                         r"yet"):
-        G.bodies(a, b, G.box([0, 1], [2, 2], 0.25, material="c"))
+    three = G.bodies(a, b, G.box([0, 1], [2, 2], 0.25, material="c"))
+    with pytest.raises(ValueError, match=r"three or more materials meet at \[1.0, 1.0\]: .*needs "
+                                         r"laplacian='voronoi'"):
+        sphbc.assemble(sphbc.HeatProblem(three, boundary=dict.fromkeys(three.tag_names, sphbc.Dirichlet(0.0))))
 
 
 def test_a_condition_shows_itself_as_it_would_be_made():

@@ -11,7 +11,8 @@ import numpy as np
 
 from .. import __version__, io, quantities
 from ..case import CaseError
-from ..heat_flow import HeatMeter, balance
+from ..control_volume import heat_meter
+from ..heat_flow import balance
 from ..integrators import StabilityError
 from ..simulation import Simulation
 from ..registry import plugin_name
@@ -32,7 +33,7 @@ class Outputs:
         self.main = comm.rank == 0                       # the rank that writes gathered outputs
         x = case.particles.x
         self.probe_index = np.array([int(np.argmin(((x - p) ** 2).sum(axis=1))) for p in case.probes], dtype=int)
-        self.meter = HeatMeter(case.problem, case.problem.discretisation)
+        self.meter = heat_meter(case.problem, case.problem.discretisation)
         self.history = {key: [] for key in self.HISTORY}
 
     def record(self, index, T, t):

@@ -20,7 +20,9 @@ def bodies(*sets, tolerance=0.1):
     the rest stays a boundary face of its tag. So the face areas of every tag, and of the interface on
     each side, keep their sums: on lattices they are exact (e.g. a box on a longer box: the top of the
     longer one outside the contact keeps its tag and its area). Bodies whose particles coincide but that
-    share no face (they touch along an edge or at a corner only) are refused.
+    share no face (they touch along an edge or at a corner only) are refused. Where three or more materials
+    meet at a point, a face row that already faces one material and also faces another is split into two
+    rows of half its area, one per interface (the cells of ``laplacian="voronoi"`` recompute the areas).
 
     The sets must share a spacing (within 10 %); tags of different sets that are equal name one boundary.
     """
@@ -72,7 +74,10 @@ def bodies(*sets, tolerance=0.1):
                                      f"a face")
                 for rows, fractions in shared:
                     for row, fraction in zip(rows, fractions):
-                        if fraction > 1 - 1e-9:
+                        if ParticleSet.INTERFACE in tag[row] and tag[row] != name:   # a third material meets here
+                            area[row] *= 0.5
+                            new_rows.append((particle[row], name, normal[row], area[row]))
+                        elif fraction > 1 - 1e-9:
                             tag[row] = name
                         else:
                             new_rows.append((particle[row], name, normal[row], fraction * area[row]))

@@ -1,0 +1,280 @@
+r"""The conservative discretisation: two-point fluxes between the particles' control volumes
+(:mod:`sphbc.voronoi`; METHOD.md section 10), ``Discretisation(laplacian="voronoi")``.
+
+The heat balance of cell i,
+
+.. math:: V_i \rho_i c_i \frac{dT_i}{dt} = \sum_j G_{ij} (T_j - T_i) + \sum_f A_f\, k_f \frac{\gamma_f - \alpha_f T_i}
+          {\beta_f} + V_i Q_i, \qquad G_{ij} = \frac{2 k_i k_j}{k_i + k_j} \frac{A_{ij}}{|x_j - x_i|},
+
+with the faces f of its flux conditions :math:`\alpha T + \beta\,\partial_n T = \gamma` (Neumann q, Robin
+h (T_inf - T)). Dirichlet particles keep their value. Across an interface with a contact resistance R > 0 the
+two coincident particles exchange :math:`A (T_b - T_a) / R`; in perfect contact (R = 0) the particles at one point,
+two or more materials, are one unknown (one temperature; a control volume in each material). Every pair's flux
+leaves one cell and enters another, so heat in equals heat out to round-off, and the heat rates of the faces
+(:class:`ControlVolumeMeter`) are these fluxes. With :math:`T = P y + p` (p the Dirichlet values) the unknowns y
+obey :math:`M\,dy/dt = S y + g`, :math:`S = P^T A P` symmetric with non-negative off-diagonal weights (an M-matrix:
+real eigenvalues <= 0, a maximum principle), :math:`M = P^T\,\mathrm{diag}(V \rho c)\,P`; implicit steps and steady
+solves are symmetric positive definite (conjugate gradients with AMG).
+"""
+import time
+
+import numpy as np
+from scipy import sparse
+
+from .heat_flow import HeatMeter
+from .linear_solvers import narrow
+from .messages import plain
+from .ode import LinearODE
+from .voronoi import control_volumes
+
+
+class ControlVolumeSystem(LinearODE):
+    """dy/dt = K(t) y + f(t), K = M^-1 S, for a linear :class:`HeatProblem` (scalar conductivity) under a
+    control-volume discretisation; T = P y + p(t). Properties and conditions of (x, t) are honoured at every t."""
+
+    index, n_ranks = None, 1                 # all particles, one rank
+
+    def __init__(self, problem, discretisation, prepare=True):
+        start = time.perf_counter()
+        self.problem = pb = problem
+        self.discretisation = d = discretisation
+        ps = pb.particles
+        self.linear_solver = d.linear_solver_for(ps.dim)
+        self.cells = control_volumes(ps)
+        self.n = ps.n
+        alpha, beta, _ = pb.condition_coefficients(0.0)
+        interface = np.isin(ps.face_tag, list(pb.interfaces))
+        self.dirichlet_rows = np.flatnonzero((beta == 0) & ~interface)
+        self.flux_rows = np.flatnonzero((beta != 0) & ~interface)
+        self.resistive, (self.perfect, self.perfect_names) = self._contacts()
+        perfect = self.perfect
+        group = _components(ps.n, perfect)
+        fixed = np.zeros(ps.n, bool)
+        fixed[group[ps.face_particle[self.dirichlet_rows]]] = True          # by group: then by particle
+        self.fixed = np.flatnonzero(fixed[group])
+        free_groups, unknown = np.unique(group[~fixed[group]], return_inverse=True)
+        free = np.flatnonzero(~fixed[group])
+        self.P = sparse.csr_array((np.ones(len(free)), (free, unknown)), shape=(ps.n, len(free_groups)))
+        self.group = group
+        self.interior = _first(free, unknown, len(free_groups))          # a particle of each unknown
+        if not len(self.interior):
+            raise ValueError("every particle has a Dirichlet value (through its own face or a perfect contact): "
+                             "there is nothing to solve")
+        self.time_dependent_matrix = (pb.time_dependent_properties
+                                      or any(bc.time_dependent for bc in pb.boundary.values())
+                                      or any(c.time_dependent for c in pb.interfaces.values()))
+        self.time_dependent_forcing = (self.time_dependent_matrix
+                                       or any(bc.time_dependent_data for bc in pb.boundary.values())
+                                       or (pb.source is not None and pb.source.time_dependent))
+        self._cache = {}
+        if prepare:                                  # (a heat meter needs the balance operator only)
+            self._at(0.0)
+        self.setup_seconds = time.perf_counter() - start
+
+    def _contacts(self):
+        """((a, b, name) of the M pairs with a contact resistance, (pairs (K, 2), names) in perfect contact): a pair
+        whose resistance is 0 and does not change in time is in perfect contact, any other must stay > 0."""
+        pb, ps = self.problem, self.problem.particles
+        pairs = ps.interface_pairs
+        names = np.array([ps.interface_name(ps.material[i], ps.material[j]) for i, j in pairs.tolist()], dtype=object)
+        perfect = np.zeros(len(pairs), bool)
+        for name in set(names.tolist()):
+            on, contact = np.flatnonzero(names == name), pb.interfaces[name]
+            a = pairs[on, 0]
+            perfect[on] = (contact.resistance(ps.x[a], 0.0, ps.index[a]) == 0) & (not contact.time_dependent)
+        resistive = pairs[~perfect]
+        return (resistive[:, 0], resistive[:, 1], names[~perfect]), (pairs[perfect], names[perfect])
+
+    def balance_operator(self, t):
+        """(A (N, N), b (N,)) at time t: A T + b the heat flowing into each cell from its neighbours, its flux faces
+        and its contact resistances (W, W/m in 2D), without its Dirichlet faces and source."""
+        pb, ps, cells = self.problem, self.problem.particles, self.cells
+        k = pb.properties["conductivity"](t, pb.initial)
+        i, j = cells.pairs[:, 0], cells.pairs[:, 1]
+        G = 2 * k[i] * k[j] / (k[i] + k[j]) * cells.area / cells.distance
+        ra, rb, _ = self.resistive
+        G = np.concatenate([G, self.contact_conductance(t)])
+        i, j = np.concatenate([i, ra]), np.concatenate([j, rb])
+        A = sparse.csr_array((np.concatenate([G, G]), (np.concatenate([i, j]), np.concatenate([j, i]))),
+                             shape=(ps.n, ps.n))
+        diagonal = -A.sum(axis=1)
+        alpha, beta, gamma = pb.condition_coefficients(t)
+        face_k = pb.face_conductivity(t)[0]
+        rows, owner = self.flux_rows, ps.face_particle[self.flux_rows]
+        weight = cells.face_area[rows] * face_k[rows] / beta[rows]
+        diagonal -= np.bincount(owner, weights=weight * alpha[rows], minlength=ps.n)
+        b = np.bincount(owner, weights=weight * gamma[rows], minlength=ps.n)
+        return (A + sparse.diags_array(diagonal)).tocsr(), b
+
+    def contact_conductance(self, t):
+        """A / R (M,) of the pairs with a contact resistance, A the mean area of their two interface rows."""
+        pb, ps, area = self.problem, self.problem.particles, self.cells.face_area
+        a, b, names = self.resistive
+        R = np.empty(len(a))
+        for name in set(names.tolist()):
+            on = names == name
+            R[on] = pb.interfaces[name].resistance(ps.x[a[on]], t, ps.index[a[on]])
+        if (R <= 0).any():
+            raise ValueError(f"the contact resistance is 0 at {plain(np.round(ps.x[a[np.argmin(R)]], 12))} at t={plain(t)}; "
+                             f"under laplacian='voronoi' a resistance that changes in time must stay > 0")
+        row = {(int(p), tag): area[f] for f, (p, tag) in enumerate(zip(ps.face_particle.tolist(), ps.face_tag))}
+        return np.array([0.5 * (row[(i, n)] + row[(j, n)]) for i, j, n in zip(a.tolist(), b.tolist(), names)]) / R
+
+    def values(self, t):
+        """p(t) (N,): the Dirichlet values of the fixed particles (the mean of their Dirichlet faces', and a
+        particle in perfect contact with a fixed one takes its value), 0 elsewhere."""
+        pb, ps = self.problem, self.problem.particles
+        alpha, _, gamma = pb.condition_coefficients(t)
+        rows = self.dirichlet_rows
+        where = self.group[ps.face_particle[rows]]
+        total = np.bincount(where, weights=gamma[rows] / alpha[rows], minlength=ps.n)
+        count = np.bincount(where, minlength=ps.n)
+        p = np.zeros(ps.n)
+        p[self.fixed] = total[self.group[self.fixed]] / count[self.group[self.fixed]]
+        return p
+
+    def capacity(self, t):
+        """V rho c (N,) of every cell (J/K; J/(K m) in 2D)."""
+        return self.cells.volume * self.problem.heat_capacity_per_volume(t)
+
+    def _at(self, t):
+        """(M, S, g) at time t: M dy/dt = S y + g."""
+        key = t if self.time_dependent_forcing else None
+        if key not in self._cache:
+            if self.time_dependent_forcing:
+                self._cache.clear()
+            pb, P = self.problem, self.P
+            A, b = self.balance_operator(t)
+            if pb.source is not None:
+                b = b + self.cells.volume * pb.source(t)
+            M = P.T @ self.capacity(t)
+            S = narrow((P.T @ A @ P).tocsr())
+            g = P.T @ (A @ self.values(t) + b)
+            for array in (M, g):
+                array.flags.writeable = False
+            self._cache[key] = (M, S, g, sparse.diags_array(1.0 / M) @ S)
+        return self._cache[key]
+
+    def matrix(self, t):
+        """K(t) = M^-1 S (n, n) CSR."""
+        return narrow(self._at(t)[3].tocsr())
+
+    def forcing(self, t):
+        """f(t) = M^-1 g (n,)."""
+        M, _, g, _ = self._at(t)
+        return g / M
+
+    def symmetric_form(self, t):
+        """(M, S): K = M^-1 S with S symmetric."""
+        return self._at(t)[:2]
+
+    def expand(self, y, t, rows=None):
+        """All temperatures T = P y + p(t), or only those of the particles ``rows``."""
+        T = self.P @ y + self.values(t)
+        return T if rows is None else T[rows]
+
+    def state(self):
+        """What a restart needs besides the integrator's state (nothing)."""
+        return {}
+
+    def restore(self, state):
+        """Continue from a :meth:`state`."""
+
+
+def heat_meter(problem, discretisation):
+    """The :class:`HeatMeter` of ``problem`` under ``discretisation``: a :class:`ControlVolumeMeter` for a
+    control-volume Laplacian (its heat rates are its own fluxes)."""
+    if discretisation.laplacian.control_volumes:
+        return ControlVolumeMeter(problem, discretisation)
+    return HeatMeter(problem, discretisation)
+
+
+class ControlVolumeMeter(HeatMeter):
+    r"""Heat rates and stored heat of a control-volume discretisation, from its own fluxes
+    (:class:`ControlVolumeSystem`): a flux face carries its condition's heat; the Dirichlet faces of a cell carry
+    the heat flowing into it from everywhere else (its neighbours, other faces, source: the cell's heat keeps
+    constant where its value does), shared by area; the interface faces of particles in perfect contact carry
+    each side's surplus over what it stores, :math:`r_i - V_i \rho_i c_i \sum_g r / \sum_g V \rho c` over the
+    particles g at the point (shared by area among a particle's interfaces), and a contact resistance its
+    :math:`A (T_a - T_b)/R`. The stored heat is :math:`\sum_i V_i \rho_i c_i T_i` over the cells."""
+
+    def __init__(self, problem, discretisation):
+        super().__init__(problem, discretisation)
+        self.system = ControlVolumeSystem(problem, discretisation, prepare=False)
+        self.volume = self.system.cells.volume
+        ps = problem.particles
+        self._row = {(int(p), tag): f for f, (p, tag) in enumerate(zip(ps.face_particle.tolist(), ps.face_tag))}
+
+    def face_heat(self, T, t):
+        """Heat leaving through every row of the face table (W; W/m in 2D) of the field T (N,) at time t."""
+        system, pb, ps = self.system, self.problem, self.problem.particles
+        A, b = system.balance_operator(t)
+        area = system.cells.face_area
+        alpha, beta, gamma = pb.condition_coefficients(t)
+        face_k = pb.face_conductivity(t)[0]
+        heat = np.zeros(len(ps.face_particle))
+        rows, owner = system.flux_rows, ps.face_particle[system.flux_rows]
+        heat[rows] = area[rows] * face_k[rows] * (alpha[rows] * T[owner] - gamma[rows]) / beta[rows]
+        inflow = A @ T + b + (0.0 if pb.source is None else self.volume * pb.source(t))
+        group, n = system.group, ps.n
+        capacity = system.capacity(t)
+        fixed = np.zeros(n, bool)
+        fixed[system.fixed] = True
+        total = np.bincount(group, weights=capacity, minlength=n)
+        rate = np.divide(np.bincount(group, weights=inflow, minlength=n), total, out=np.zeros(n), where=total > 0)
+        surplus = np.where(fixed, inflow, inflow - capacity * rate[group])       # what each cell does not store
+        own = np.zeros(n, bool)
+        own[ps.face_particle[system.dirichlet_rows]] = True
+        pairs, names = system.perfect, system.perfect_names
+        flow = _contact_flows(pairs, group, surplus, own)
+        received = np.bincount(pairs[:, 1], weights=flow, minlength=n) - np.bincount(pairs[:, 0], weights=flow,
+                                                                                         minlength=n)
+        _share(heat, system.dirichlet_rows, ps.face_particle, surplus + received, area)
+        ra, rb, resistive = system.resistive
+        pairs = np.concatenate([pairs, np.stack([ra, rb], axis=1)])
+        flow = np.concatenate([flow, system.contact_conductance(t) * (T[ra] - T[rb])])
+        for (i, j), name, q in zip(pairs.tolist(), np.concatenate([names, resistive]), flow.tolist()):
+            heat[self._row[(i, name)]], heat[self._row[(j, name)]] = q, -q
+        return heat
+
+
+def _contact_flows(pairs, group, surplus, own):
+    """The heat (K,) each pair in perfect contact sends from its first particle to its second: the least-norm
+    flows that take away the ``surplus`` (N,) of every particle at the point, but those with Dirichlet faces
+    (``own``), which send theirs out through them (at a point of two particles, the surplus of one)."""
+    flow = np.zeros(len(pairs))
+    order = np.argsort(group[pairs[:, 0]], kind="stable")
+    bounds = np.flatnonzero(np.diff(group[pairs[order, 0]])) + 1
+    for at in np.split(order, bounds) if len(order) else []:
+        members, local = np.unique(pairs[at], return_inverse=True)
+        local = local.reshape(-1, 2)
+        B = np.zeros((len(members), len(at)))
+        B[local[:, 0], np.arange(len(at))] = 1.0
+        B[local[:, 1], np.arange(len(at))] = -1.0
+        balanced = ~own[members]
+        flow[at] = np.linalg.lstsq(B[balanced], surplus[members[balanced]], rcond=None)[0]
+    return flow
+
+
+def _share(heat, rows, owner, total, area):
+    """heat[rows] = each row's share, by area among the rows of its owner (``owner`` (F,) of every row), of its
+    owner's ``total``."""
+    if len(rows):
+        whole = np.bincount(owner[rows], weights=area[rows], minlength=len(total))
+        heat[rows] = total[owner[rows]] * area[rows] / whole[owner[rows]]
+
+
+def _components(n, pairs):
+    """(N,) the smallest particle of each particle's connected component under ``pairs`` (K, 2)."""
+    graph = sparse.csr_array((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    count, label = sparse.csgraph.connected_components(graph, directed=False)
+    smallest = np.full(count, n)
+    np.minimum.at(smallest, label, np.arange(n))
+    return smallest[label]
+
+
+def _first(members, label, count):
+    """The smallest member of each of ``count`` labels."""
+    first = np.full(count, np.iinfo(int).max)
+    np.minimum.at(first, label, members)
+    return first

@@ -1,0 +1,205 @@
+"""The conservative discretisation (laplacian="voronoi"): exact for linear fields, second order on disordered
+particles in 1D, 2D and 3D, heat in = heat out to round-off, an M-matrix, any number of materials meeting."""
+import math
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+from scipy import sparse
+
+import sphbc
+from sphbc import geometry as G
+from sphbc.voronoi import control_volumes
+
+VORONOI = sphbc.Discretisation(laplacian="voronoi")
+H = 2.0
+
+
+def exact(x):
+    return np.prod(np.sin(math.pi * x), axis=1) + x[:, 0] ** 2
+
+
+def gradient(x):
+    s, c = np.sin(math.pi * x), np.cos(math.pi * x)
+    g = np.stack([math.pi * c[:, k] * np.prod(np.delete(s, k, axis=1), axis=1) for k in range(x.shape[1])], axis=1)
+    g[:, 0] += 2 * x[:, 0]
+    return g
+
+
+def source(x):
+    return x.shape[1] * math.pi ** 2 * np.prod(np.sin(math.pi * x), axis=1) - 2.0
+
+
+def mixed(dim, field, grad, k=1.0):
+    """xmin Dirichlet, the other min walls Neumann, the max walls Robin (h = H), all from the field."""
+    out = {}
+    for axis in "xyz"[:dim]:
+        for end, sign in (("min", -1.0), ("max", 1.0)):
+            normal = np.zeros(dim)
+            normal["xyz".index(axis)] = sign
+            q = (lambda x, n=normal: -k * grad(x) @ n)
+            if axis + end == "xmin":
+                out["xmin"] = sphbc.Dirichlet(lambda x: field(x))
+            elif end == "min":
+                out[axis + end] = sphbc.Neumann(q=q)
+            else:
+                out[axis + end] = sphbc.Robin(h=H, T_inf=lambda x, q=q: field(x) - q(x) / H)
+    return out
+
+
+def steady(ps, boundary, **options):
+    return sphbc.solve_steady(sphbc.HeatProblem(ps, boundary=boundary, discretisation=VORONOI, **options))
+
+
+@pytest.mark.parametrize("dim", [1, 2, 3])
+def test_linear_fields_are_exact_on_disordered_particles(dim):
+    g = np.array([0.7, -0.3, 0.4])[:dim]
+    field = lambda x: 1.0 + x @ g
+    ps = G.box([0.0] * dim, [1.0] * dim, 1 / 7).perturbed(0.3, seed=3)
+    res = steady(ps, mixed(dim, field, lambda x: np.broadcast_to(g, x.shape), k=2.5), conductivity=2.5)
+    assert_allclose(res.T[0], field(ps.x), atol=1e-11)
+    rates = res.heat_rates()
+    assert_allclose(rates["xmin"], 2.5 * g[0], rtol=1e-10)            # k dT/dx over the unit face
+
+
+@pytest.mark.parametrize("dim,sizes", [(1, (20, 40, 80)), (2, (10, 20, 40)), (3, (6, 12, 18))])
+def test_second_order_with_dirichlet_neumann_robin_and_balance_to_round_off(dim, sizes):
+    errors = []
+    for n in sizes:
+        ps = G.box([0.0] * dim, [1.0] * dim, 1 / n).perturbed(0.2, seed=1)
+        res = steady(ps, mixed(dim, exact, gradient), source=lambda x: source(x))
+        errors.append(np.abs(res.T[0] - exact(ps.x)).max())
+        balance = res.stats["heat_balance"]
+        assert abs(balance["imbalance"]) <= 1e-12 * abs(balance["source"])
+        released = float(control_volumes(ps).volume @ source(ps.x))
+        assert sum(float(r[0]) for r in res.heat_rates().values()) == pytest.approx(released, rel=1e-12)
+    orders = [math.log(a / b) / math.log(2 if dim < 3 else 1.5) for a, b in zip(errors, errors[1:])]
+    orders[-1] = math.log(errors[-2] / errors[-1]) / math.log(sizes[-1] / sizes[-2])
+    assert min(orders) > 1.75, orders
+
+
+def test_a_disc_with_robin_walls_converges_at_second_order():
+    """Curved walls: Robin data from the field with the particles' own normals."""
+    errors = []
+    for n in (10, 20, 40):
+        ps = G.disc((0.5, 0.5), 0.4, 1 / n).perturbed(0.2, seed=1)
+        ambient = exact(ps.x) + np.einsum("nd,nd->n", gradient(ps.x), ps.normal) / H
+        res = steady(ps, dict.fromkeys(ps.tag_names, sphbc.Robin(h=H, T_inf=ambient)), source=lambda x: source(x))
+        errors.append(np.abs(res.T[0] - exact(ps.x)).max())
+        assert abs(res.stats["heat_balance"]["imbalance_percent"]) < 1e-9
+    assert math.log2(errors[0] / errors[-1]) / 2 > 1.8, errors
+
+
+def test_cells_that_do_not_close_are_refused():
+    """Beside a reentrant corner the mirror images do not bound every cell yet: an error names the particle."""
+    ps = G.polygon([(0, 0), (1, 0), (1, .5), (.5, .5), (.5, 1), (0, 1)], 1 / 10).perturbed(0.2, seed=1)
+    with pytest.raises(ValueError, match=r"the control volume of the particle at \[.*\] does not close"):
+        steady(ps, dict.fromkeys(ps.tag_names, sphbc.Dirichlet(0.0)))
+
+
+def t_junction(dx, seed=2):
+    """Three materials meeting at (0.5, 0.5): a (k = 1) below, b and c (k = 10) above, left and right."""
+    a = G.box([0, 0], [1, .5], dx, material="a")
+    b, c = G.box([0, .5], [.5, 1], dx, material="b"), G.box([.5, .5], [1, 1], dx, material="c")
+    return G.bodies(a, b, c).perturbed(0.2, seed=seed)
+
+
+def test_three_materials_meeting_at_a_point_are_exact_for_a_piecewise_linear_field():
+    """T = 10 (y - 1/2) + 0.3 x below, (y - 1/2) + 0.3 x above: continuous, and its normal flux too across every
+    interface (k 1 | 10 | 10), the triple point one particle of each material."""
+    ps = t_junction(1 / 16)
+    k = np.where(ps.material == "a", 1.0, 10.0)
+    field = lambda x: np.where(x[:, 1] < 0.5, 10.0, 1.0) * (x[:, 1] - 0.5) + 0.3 * x[:, 0] + 2.0
+    boundary = {"ymin": sphbc.Dirichlet(lambda x: field(x)), "ymax": sphbc.Dirichlet(lambda x: field(x)),
+                "xmin": sphbc.Neumann(q=0.3 * k), "xmax": sphbc.Neumann(q=-0.3 * k)}
+    res = steady(ps, boundary, conductivity={"a": 1.0, "b": 10.0, "c": 10.0})
+    assert_allclose(res.T[0], field(ps.x), atol=1e-9)
+    rates = res.heat_rates()
+    assert_allclose([rates["ymin"][0], rates["ymax"][0], rates["xmin"][0]], [10.0, -10.0, 0.15 + 1.5], rtol=1e-10)
+    assert rates["a|b"][0] + rates["a|c"][0] == pytest.approx(-10.0, rel=1e-10)   # all of it crosses y = 1/2
+
+
+def test_a_contact_resistance_gives_the_series_resistance():
+    """Two layers k = 1 and 4 with R = 0.25 between them: q = dT / (1/2 / 1 + R + 1/2 / 4), exact."""
+    dx = 1 / 10
+    ps = G.bodies(G.box([0, 0], [0.5, 1], dx, material="a"), G.box([0.5, 0], [1, 1], dx, material="b"))
+    ps = ps.perturbed(0.25, seed=4)
+    boundary = {"xmin": sphbc.Dirichlet(1.0), "xmax": sphbc.Dirichlet(0.0), "ymin": sphbc.Neumann(q=0.0),
+                "ymax": sphbc.Neumann(q=0.0)}
+    res = steady(ps, boundary, conductivity={"a": 1.0, "b": 4.0},
+                 interfaces={("a", "b"): sphbc.ContactResistance(0.25)})
+    q = 1.0 / (0.5 + 0.25 + 0.125)
+    rates = res.heat_rates()
+    assert_allclose([rates["xmax"][0], -rates["xmin"][0], rates["a|b"][0]], [q, q, q], rtol=1e-10)
+
+
+def test_the_operator_is_an_m_matrix_with_real_non_positive_eigenvalues():
+    """S = M K symmetric, its off-diagonal entries >= 0: K's eigenvalues are real and <= 0 (checked densely)."""
+    ps = t_junction(1 / 8)
+    pb = sphbc.HeatProblem(ps, conductivity={"a": 1.0, "b": 10.0, "c": 0.1},
+                           boundary={"ymin": sphbc.Dirichlet(0.0), "ymax": sphbc.Robin(h=3.0, T_inf=1.0),
+                                     "xmin": sphbc.Neumann(q=0.0), "xmax": sphbc.Neumann(q=0.0)},
+                           discretisation=VORONOI)
+    system = sphbc.assemble(pb)
+    M, S = system.symmetric_form(0.0)
+    assert abs(S - S.T).max() <= 1e-14 * abs(S).max()
+    off = S - sparse.diags_array(S.diagonal())
+    assert off.min() >= 0
+    eigenvalues = np.linalg.eigvals(system.matrix(0.0).toarray())
+    assert np.abs(eigenvalues.imag).max() < 1e-9 * np.abs(eigenvalues).max() and eigenvalues.real.max() < 0
+
+
+@pytest.mark.parametrize("integrator", ["backward_euler", "bdf2", "crank_nicolson"])
+def test_a_transient_run_keeps_its_heat(integrator):
+    """Insulated walls, a source and a cold Robin wall: the stored heat changes by what the source released less
+    what left, per step of backward Euler to round-off (its heat rates at the step's end); for the others over
+    the run, to the time error of the rates' trapezoidal quadrature."""
+    ps = G.box([0, 0], [1, 1], 1 / 12).perturbed(0.2, seed=5)
+    boundary = {"xmin": sphbc.Neumann(q=0.0), "xmax": sphbc.Robin(h=5.0, T_inf=0.0), "ymin": sphbc.Neumann(q=0.0),
+                "ymax": sphbc.Neumann(q=0.0)}
+    pb = sphbc.HeatProblem(ps, boundary=boundary, source=lambda x: 1.0 + x[:, 0], discretisation=VORONOI)
+    dt = 0.01
+    res = sphbc.solve(pb, 0.2, integrator=integrator, dt=dt, output_times=np.arange(1, 21) * dt)
+    energy, rates = res.energy(), res.heat_rates()["xmax"]
+    released = float(control_volumes(ps).volume @ (1.0 + ps.x[:, 0]))
+    if integrator == "backward_euler":
+        assert_allclose(np.diff(energy), dt * (released - rates[1:]), rtol=1e-10, atol=1e-12 * released * dt)
+        return
+    stored = energy[-1] - energy[0]
+    out = np.sum(0.5 * (rates[1:] + rates[:-1]) * dt)
+    assert abs(stored - (released * (0.2 - dt) - out)) < 2e-3 * abs(stored)
+
+
+def test_results_do_not_depend_on_the_unit_of_length_the_offset_of_t_or_the_order_of_particles():
+    ps = t_junction(1 / 10)
+    k = {"a": 1.0, "b": 10.0, "c": 0.1}
+
+    def temperatures(particles, scale, offset):
+        boundary = {"ymin": sphbc.Dirichlet(offset), "ymax": sphbc.Robin(h=3.0 / scale, T_inf=1.0 + offset),
+                    "xmin": sphbc.Neumann(q=0.0), "xmax": sphbc.Neumann(q=0.0)}
+        return steady(particles, boundary, conductivity=k,
+                      source=lambda x: 5.0 / scale ** 2).T[0] - offset
+
+    base = temperatures(ps, 1.0, 0.0)
+    millimetres = sphbc.ParticleSet(ps.x * 1e3, ps.volume * 1e6, ps.is_boundary, dx=ps.dx * 1e3,
+                                    faces=(ps.face_particle, ps.face_tag, ps.face_normal, ps.face_area * 1e3),
+                                    material=ps.material, interface_pairs=ps.interface_pairs)
+    assert_allclose(temperatures(millimetres, 1e3, 0.0), base, rtol=1e-9, atol=1e-12)
+    assert_allclose(temperatures(ps, 1.0, 293.15), base, atol=1e-9)
+    order = np.random.default_rng(0).permutation(ps.n)
+    back = np.argsort(order)
+    shuffled = sphbc.ParticleSet(ps.x[order], ps.volume[order], ps.is_boundary[order], dx=ps.dx,
+                                 faces=(back[ps.face_particle], ps.face_tag, ps.face_normal, ps.face_area),
+                                 material=ps.material[order], interface_pairs=back[ps.interface_pairs])
+    assert_allclose(temperatures(shuffled, 1.0, 0.0)[back], base, atol=1e-11)
+
+
+def test_the_voronoi_discretisation_refuses_what_it_cannot_do():
+    ps = G.box([0, 0], [1, 1], 0.1)
+    boundary = dict.fromkeys(ps.tag_names, sphbc.Dirichlet(0.0))
+    with pytest.raises(ValueError, match="takes no closure; drop closure='lsq2'"):
+        sphbc.Discretisation(laplacian="voronoi", closure="lsq2")
+    with pytest.raises(ValueError, match="linear problems with a scalar conductivity so far.*depend on T"):
+        sphbc.HeatProblem(ps, conductivity=lambda T: 1 + 0.01 * T, boundary=boundary, laplacian="voronoi")
+    with pytest.raises(ValueError, match="made of the particles' cells"):
+        sphbc.operators.laplacian(ps, np.zeros(ps.n), kind="voronoi")
