@@ -10,10 +10,10 @@ FLOORS = [                                       # top to bottom, as the README'
     {"__main__", "cli", "verify"},                                                          # command line
     {"case"},                                                                               # case files
     {"simulation", "steady", "step_control", "result", "quantities"},                       # running
-    {"assembly", "distributed", "newton", "system", "faces", "stability", "heat_flow"},     # the system
+    {"assembly", "distributed", "newton", "system", "control_volume", "faces", "stability", "heat_flow"},  # system
     {"problem", "discretisation"},                                                          # the problem
     {"operators", "closures", "conditions", "stencils", "integrators", "ode", "materials", "particles", "geometry",
-     "references"},                                                                         # the pieces
+     "references", "voronoi"},                                                              # the pieces
     {"communicator", "linear_solvers", "kernels", "neighbours", "callables", "analytic", "registry", "io",
      "expressions", "messages", "frozen", "parallel", "polynomials", "_core"},               # foundations
 ]

@@ -13,10 +13,12 @@ SIZES = {1: 20, 2: 10, 3: 6}
 
 
 FOURTH_ORDER = {"consistent4", "lsq4"}
-SECOND_ORDER_LAPLACIANS = [k for k in sphbc.available("laplacian") if k not in FOURTH_ORDER]
+CONTROL_VOLUMES = [k for k in sphbc.available("laplacian") if sphbc.get("laplacian", k).control_volumes]
+SECOND_ORDER_LAPLACIANS = [k for k in sphbc.available("laplacian") if k not in FOURTH_ORDER | set(CONTROL_VOLUMES)]
 SECOND_ORDER_CLOSURES = [c for c in sphbc.available("closure") if c not in FOURTH_ORDER]
 COMBINATIONS = ([(k, c) for k in SECOND_ORDER_LAPLACIANS for c in SECOND_ORDER_CLOSURES]
-                + [("consistent4", "lsq4"), ("consistent4", "lsq2"), ("consistent", "lsq4")])
+                + [("consistent4", "lsq4"), ("consistent4", "lsq2"), ("consistent", "lsq4")]
+                + [(k, None) for k in CONTROL_VOLUMES])                     # they take no closure
 
 
 def robin_box(dim, L, n, laplacian="consistent", closure="lsq2", eps=0.2):
