@@ -33,6 +33,7 @@ from scipy.sparse.linalg import spsolve
 from scipy.spatial import Voronoi
 
 import sphbc
+from sphbc.voronoi import ridges
 
 PI = math.pi
 
@@ -88,38 +89,6 @@ def exact_rate(dim):
 
 def particles(n, dim=2):
     return sphbc.geometry.box([0.0] * dim, [1.0] * dim, 1.0 / n).perturbed(eps=0.2, seed=1)
-
-
-def ridges(vor, n):
-    """(pairs (M, 2), A (M,)) of the bounded Voronoi faces between the first n points: lengths in 2D, polygon areas
-    in 3D (vertices ordered by angle about their centre in the face's plane)."""
-    keep = np.flatnonzero((vor.ridge_points < n).all(axis=1))
-    rv = [vor.ridge_vertices[k] for k in keep]
-    bounded = np.array([-1 not in r for r in rv], dtype=bool)
-    keep, rv = keep[bounded], [r for r, ok in zip(rv, bounded) if ok]
-    pairs = vor.ridge_points[keep]
-    counts = np.array([len(r) for r in rv])
-    verts = vor.vertices[np.concatenate(rv)]
-    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
-    if vor.points.shape[1] == 2:
-        return pairs, np.linalg.norm(verts[starts + 1] - verts[starts], axis=1)
-    ridge = np.repeat(np.arange(len(rv)), counts)
-    centre = np.zeros((len(rv), 3))
-    np.add.at(centre, ridge, verts)
-    centre /= counts[:, None]
-    normal = vor.points[pairs[:, 1]] - vor.points[pairs[:, 0]]
-    normal /= np.linalg.norm(normal, axis=1)[:, None]
-    e1 = np.cross(normal, np.where(np.abs(normal[:, :1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]]))
-    e1 /= np.linalg.norm(e1, axis=1)[:, None]
-    e2 = np.cross(normal, e1)
-    rel = verts - centre[ridge]
-    angle = np.arctan2(np.einsum("kd,kd->k", rel, e2[ridge]), np.einsum("kd,kd->k", rel, e1[ridge]))
-    order = np.lexsort((angle, ridge))
-    rel, ridge = rel[order], ridge[order]
-    following = np.arange(len(rel)) + 1
-    following[np.cumsum(counts) - 1] = starts
-    cross = np.einsum("kd,kd->k", np.cross(rel, rel[following]), normal[ridge])
-    return pairs, 0.5 * np.abs(np.bincount(ridge, weights=cross, minlength=len(rv)))
 
 
 def cells_from_faces(x, pairs, A, faces):

@@ -88,7 +88,7 @@ def _mirrored(x, dx, face_particle, face_normal, face_tag):
         images.append(sources)
     images = np.unique(np.round(np.concatenate(images) / grid), axis=0) * grid
     try:
-        pairs, area = _ridges(Voronoi(np.vstack([x, images])), n)
+        pairs, area = ridges(Voronoi(np.vstack([x, images])), n)
     except QhullError as exc:
         raise ValueError(f"the particles' Voronoi diagram failed ({str(exc).splitlines()[0]}); the particles of a "
                          f"material must span {d} dimensions") from None
@@ -150,7 +150,7 @@ def _check_volumes(x, volume):
                          f"material shares a cell face with it): it is isolated; remove it or use a smaller dx")
 
 
-def _ridges(vor, n):
+def ridges(vor, n):
     """(pairs (M, 2), A (M,)) of the bounded Voronoi faces between the first n points: lengths in 2D, polygon
     areas in 3D (vertices ordered by angle about their centre in the face's plane)."""
     keep = np.flatnonzero((vor.ridge_points < n).all(axis=1))
