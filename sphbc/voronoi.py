@@ -6,8 +6,8 @@ of area :math:`A_{ij}` (a length in 2D, 1 in 1D) are neighbours. The face is per
 and halves it, so the two-point flux :math:`k A_{ij} (T_j - T_i) / |x_j - x_i|` is exact for linear fields, and
 a cell closes, :math:`\sum_j A_{ij} e_{ij} + \sum_f A_f n_f = 0` (e the unit vector to j, f its wall faces). The
 particles within ``depth`` dx of each boundary face are mirrored across the face's tangent plane, so the diagram
-is symmetric about the wall there and the cells of particles on the wall end on it (images that land in the
-body beside a reentrant corner, or beside a boundary particle of a curved wall, are dropped: :func:`_images`); the areas of a particle's
+is symmetric about the wall there and the cells of particles on the wall end on it (images that land in
+the body, or nearer another wall, by the faces of their nearest boundary particle, are dropped: :func:`_images`); the areas of a particle's
 wall faces (one per row of the face table) follow from the closure of its cell, and its volume from the pyramids
 on its shared faces, :math:`V_i = \frac{1}{d}\sum_j A_{ij} |x_j - x_i| / 2` (its walls pass through
 :math:`x_i`). Interfaces are walls of each material's cells: each side has its own control volume.
@@ -34,7 +34,6 @@ class ControlVolumes:
 
 
 DEPTH = 2.0        # particles within DEPTH dx of a boundary face are mirrored across it
-LANDED = 0.75      # an image within LANDED dx of a particle beyond its plane, or of a wall particle off it, is dropped
 CLOSURE = 1e-6     # a cell whose faces do not close to this fraction of their area is an error
 
 _cells = weakref.WeakKeyDictionary()
@@ -81,10 +80,10 @@ def _mirrored(x, dx, face_particle, face_normal, face_tag):
     if n < d + 2:
         raise ValueError(f"a material has {n} particles; control volumes need at least {d + 2} in {d}D: use a "
                          f"smaller dx")
-    tree, grid = cKDTree(x), 1e-9 * dx
-    images, sources = [], x
+    walls, grid = _Walls(x, dx, face_particle, face_normal), 1e-9 * dx
+    images, sources, lineage = [], x, np.zeros((n, 0, d))
     for _ in range(d):                         # images of images close the cells at edges and corners
-        sources = _images(sources, x, tree, dx, face_particle, face_normal)
+        sources, lineage = _images(sources, lineage, x, dx, walls)
         images.append(sources)
     images = np.unique(np.round(np.concatenate(images) / grid), axis=0) * grid
     try:
@@ -123,24 +122,74 @@ def _mirrored(x, dx, face_particle, face_normal, face_tag):
     return pairs, area, volume, face_area
 
 
-def _images(sources, x, tree, dx, face_particle, face_normal):
-    """The mirror images of the points ``sources`` on the inner side of the boundary faces within DEPTH dx of them,
-    across the faces' tangent planes, but those within LANDED dx of a particle of x (``tree``) that lies beyond
-    the plane (the image landed in the body, beside a reentrant corner) or of a boundary particle off the plane
-    (a curved wall: the image would cut that particle's cell)."""
-    found = cKDTree(sources).query_ball_point(x[face_particle], DEPTH * dx)
-    row = np.repeat(np.arange(len(face_particle)), [len(f) for f in found])
+def _images(sources, lineage, x, dx, walls):
+    """(images, lineage) of the points ``sources`` on the inner side of the boundary faces within DEPTH dx of them,
+    mirrored across the faces' tangent planes (``lineage`` (m, k, d): the normals of the planes a source was
+    mirrored across already), but those :meth:`_Walls.stray` refuses."""
+    found = cKDTree(sources).query_ball_point(x[walls.particle], DEPTH * dx)
+    row = np.repeat(np.arange(len(walls.particle)), [len(f) for f in found])
     near = np.concatenate([np.asarray(f, dtype=int) for f in found] + [np.zeros(0, int)])
-    height = np.einsum("kd,kd->k", sources[near] - x[face_particle[row]], face_normal[row])    # < 0: inside
+    height = np.einsum("kd,kd->k", sources[near] - x[walls.particle[row]], walls.normal[row])    # < 0: inside
     inside = height < -1e-9 * dx
-    near, row = near[inside], row[inside]
-    images = sources[near] - 2 * height[inside, None] * face_normal[row]
-    distance, nearest = tree.query(images)
-    level = np.einsum("kd,kd->k", x[nearest] - x[face_particle[row]], face_normal[row])
-    wall = np.zeros(len(x), bool)
-    wall[face_particle] = True
-    stray = (level > 1e-9 * dx) | (wall[nearest] & (level < -1e-9 * dx))
-    return images[~(stray & (distance < LANDED * dx))]
+    near, row, height = near[inside], row[inside], -height[inside]
+    images = sources[near] + 2 * height[:, None] * walls.normal[row]
+    lineage = np.concatenate([lineage[near], walls.normal[row][:, None, :]], axis=1)
+    keep = ~walls.stray(images, height, lineage, near if sources is x else None)
+    return images[keep], lineage[keep]
+
+
+class _Walls:
+    """The boundary particles of one material with their faces, and which points lie in the body by them."""
+
+    REENTRANT = 0.25        # a particle within 1.5 dx and this many dx beyond a face makes its corner reentrant
+    BESIDE = 0.75           # an image this near a boundary particle must lie on one of its planes
+    ALONG = 0.9             # cosine: the nearest boundary particle to an image's foot has a face along its plane
+
+    def __init__(self, x, dx, particle, normal):
+        self.x, self.dx, self.particle, self.normal = x, dx, particle, normal
+        self.owner, slot = np.unique(particle, return_inverse=True)
+        order = np.argsort(slot, kind="stable")
+        rank = np.empty(len(slot), int)
+        rank[order] = np.arange(len(slot)) - np.searchsorted(slot[order], slot[order])
+        self.normals = np.full((len(self.owner), rank.max(initial=0) + 1, x.shape[1]), np.nan)
+        self.normals[slot, rank] = normal                       # (owners, rows, d), NaN where a particle has fewer
+        self.tree, self.particles = cKDTree(x[self.owner]), cKDTree(x)
+        found = self.particles.query_ball_point(x[self.owner], 1.5 * dx)
+        o = np.repeat(np.arange(len(self.owner)), [len(f) for f in found])
+        q = np.concatenate([np.asarray(f, dtype=int) for f in found] + [np.zeros(0, int)])
+        level = np.einsum("kd,krd->kr", x[q] - x[self.owner[o]], self.normals[o])
+        self.reentrant = np.zeros(len(self.owner), bool)
+        np.logical_or.at(self.reentrant, o, np.nan_to_num(level, nan=-np.inf).max(axis=1) > self.REENTRANT * dx)
+
+    def stray(self, images, height, lineage, source=None):
+        r"""Whether each image (``height`` beyond the last plane of its ``lineage``) is not the mirror image its
+        planes make, by the faces of its nearest boundary particle b: it lies in the body (behind all of b's faces,
+        :math:`(p - x_b)\cdot n_f < 0`, or behind any where b is a reentrant corner or edge), or beyond a face of
+        b not in its lineage by less than its height (nearer that face's wall, beside a reentrant corner or on a
+        curved wall: that wall's own images bound the cells there), or within BESIDE dx of b and b off its own plane
+        (a curved wall: the image would cut b's cell); or whose foot on its plane is nearest a boundary
+        particle with no face along that plane (within ALONG of its normal: the plane runs on past its wall); or
+        nearer a particle (not its ``source``, (m,) or None) than its plane: no particle lies beyond a wall's
+        plane but beside a reentrant corner."""
+        _, b = self.tree.query(images)
+        normals = self.normals[b]
+        level = np.einsum("kd,krd->kr", images - self.x[self.owner[b]], normals)
+        valid = ~np.isnan(level)
+        behind = valid & (level < -1e-9 * self.dx)
+        inside = np.where(self.reentrant[b], behind.any(axis=1), (behind | ~valid).all(axis=1))
+        own = (np.einsum("krd,kld->krl", np.nan_to_num(normals), lineage) > 1 - 1e-9).any(axis=2)
+        nearer = valid & ~own & (level > 1e-9 * self.dx) & (level < height[:, None] * (1 - 1e-9))
+        plane = lineage[:, -1]                                 # the image's own plane, ``height`` behind it
+        _, f = self.tree.query(images - height[:, None] * plane)
+        unwalled = ~(np.einsum("krd,kd->kr", np.nan_to_num(self.normals[f]), plane) > self.ALONG).any(axis=1)
+        gap, q = self.particles.query(images, k=2)                # the nearest particle but the image's own
+        mine = np.zeros(len(images), bool) if source is None else q[:, 0] == source
+        gap, q = np.where(mine, gap[:, 1], gap[:, 0]), np.where(mine, q[:, 1], q[:, 0])
+        crowded = gap < height * (1 - 1e-9)
+        beside = self.x[self.owner[b]]
+        off_plane = np.abs(np.einsum("kd,kd->k", images - beside, plane) - height) > 1e-9 * self.dx
+        off = off_plane & (np.linalg.norm(images - beside, axis=1) < self.BESIDE * self.dx)
+        return inside | nearer.any(axis=1) | off | unwalled | crowded
 
 
 def _check_volumes(x, volume):

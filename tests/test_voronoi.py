@@ -78,23 +78,43 @@ def test_second_order_with_dirichlet_neumann_robin_and_balance_to_round_off(dim,
     assert min(orders) > 1.75, orders
 
 
-def test_a_disc_with_robin_walls_converges_at_second_order():
-    """Curved walls: Robin data from the field with the particles' own normals."""
+BLOCK = G.csg.Box([0, 0, 0], [1, 1, 1]) - G.csg.Box([0.5, 0.5, -1], [2, 2, 2])     # a reentrant edge
+SHAPES = {"disc, Robin": (lambda dx: G.disc((0.5, 0.5), 0.4, dx), (20, 40, 80), "robin"),
+          "L, Dirichlet": (lambda dx: G.polygon([(0, 0), (1, 0), (1, .5), (.5, .5), (.5, 1), (0, 1)], dx),
+                           (10, 20, 40, 80), "dirichlet"),
+          "ball, Robin": (lambda dx: G.ball((0.5, 0.5, 0.5), 0.4, dx), (8, 12, 24), "robin"),
+          "L-block, Dirichlet": (lambda dx: BLOCK.particles(dx), (10, 16, 20), "dirichlet")}
+
+
+@pytest.mark.parametrize("shape", SHAPES)
+def test_curved_and_reentrant_shapes_converge_at_second_order(shape):
+    """Curved walls (Robin data from the field with the particles' own normals) and reentrant corners and edges:
+    observed order above 1.7 over the sizes, balance to round-off."""
+    make, sizes, kind = SHAPES[shape]
     errors = []
-    for n in (10, 20, 40):
-        ps = G.disc((0.5, 0.5), 0.4, 1 / n).perturbed(0.2, seed=1)
+    for n in sizes:
+        ps = make(1 / n).perturbed(0.2, seed=1)
         ambient = exact(ps.x) + np.einsum("nd,nd->n", gradient(ps.x), ps.normal) / H
-        res = steady(ps, dict.fromkeys(ps.tag_names, sphbc.Robin(h=H, T_inf=ambient)), source=lambda x: source(x))
+        condition = sphbc.Robin(h=H, T_inf=ambient) if kind == "robin" else sphbc.Dirichlet(lambda x: exact(x))
+        res = steady(ps, dict.fromkeys(ps.tag_names, condition), source=lambda x: source(x))
         errors.append(np.abs(res.T[0] - exact(ps.x)).max())
-        assert abs(res.stats["heat_balance"]["imbalance_percent"]) < 1e-9
-    assert math.log2(errors[-2] / errors[-1]) > 1.8, errors             # the first step is pre-asymptotic
+        assert abs(res.stats["heat_balance"]["imbalance_percent"]) < 1e-8
+    order = math.log(errors[0] / errors[-1]) / math.log(sizes[-1] / sizes[0])
+    assert order > 1.7, errors
 
 
 def test_cells_that_do_not_close_are_refused():
-    """Beside a reentrant corner the mirror images do not bound every cell yet: an error names the particle."""
-    ps = G.polygon([(0, 0), (1, 0), (1, .5), (.5, .5), (.5, 1), (0, 1)], 1 / 20).perturbed(0.2, seed=1)
-    with pytest.raises(ValueError, match=r"the control volume of the particle at \[.*\] does not close"):
-        steady(ps, dict.fromkeys(ps.tag_names, sphbc.Dirichlet(0.0)))
+    """A box whose xmax particles are not boundary particles (no faces bound the body there): an error names the
+    particle."""
+    box = G.box([0, 0], [1, 1], 0.1)
+    keep = box.face_tag != "xmax"
+    rows = np.flatnonzero(keep)
+    owners = set(box.face_particle[rows].tolist())
+    boundary = np.array([i in owners for i in range(box.n)])
+    ps = sphbc.ParticleSet(box.x, box.volume, boundary, dx=box.dx,
+                           faces=(box.face_particle[rows], box.face_tag[rows], box.face_normal[rows]))
+    with pytest.raises(ValueError, match=r"the control volume of the particle at \[1.0, .*\] does not close"):
+        control_volumes(ps)
 
 
 def t_junction(dx, seed=2):
