@@ -139,6 +139,28 @@ def test_three_materials_meeting_at_a_point_are_exact_for_a_piecewise_linear_fie
     assert rates["a|b"][0] + rates["a|c"][0] == pytest.approx(-10.0, rel=1e-10)   # all of it crosses y = 1/2
 
 
+@pytest.mark.parametrize("dim,dx", [(2, 0.05), (3, 0.1)])
+def test_overlapping_csg_parts_of_three_materials_build_and_are_exact_for_a_piecewise_linear_field(dim, dx):
+    """(box a | box b | box c), later parts winning: three materials meet at x = 1/2, y = 1/2 and 0 (points in 2D,
+    lines in 3D); T = 10 (x - 1/2) in a (k = 1), x - 1/2 in b and c (k = 10): the heat through every face exact
+    (per unit depth in 2D, through a unit depth in z in 3D)."""
+    depth = ([0.0], [1.0]) if dim == 3 else ([], [])
+    shape = (G.csg.Box([0, 0] + depth[0], [1, 1] + depth[1]).of("a")
+             | G.csg.Box([0.5, 0.5] + depth[0], [1.5, 1.5] + depth[1]).of("b")
+             | G.csg.Box([0.5, -0.5] + depth[0], [1.5, 0.5] + depth[1]).of("c"))
+    ps = shape.particles(dx).perturbed(0.2, seed=1)
+    assert ps.interfaces == (("a", "b"), ("a", "c"), ("b", "c"))
+    field = lambda x: np.where(x[:, 0] < 0.5, 10.0, 1.0) * (x[:, 0] - 0.5)
+    boundary = {tag: sphbc.Neumann(q=0.0) for tag in ps.tag_names}
+    boundary.update(xmin=sphbc.Dirichlet(lambda x: field(x)), xmax=sphbc.Dirichlet(lambda x: field(x)))
+    res = steady(ps, boundary, conductivity={"a": 1.0, "b": 10.0, "c": 10.0})
+    assert_allclose(res.T[0], field(ps.x), atol=1e-9)
+    rates = {name: float(r[0]) for name, r in res.heat_rates().items()}
+    expected = {**dict.fromkeys(ps.tag_names, 0.0), "xmin": 10.0 + 5.0 + 5.0, "xmax": -20.0, "a|b": -5.0,
+                "a|c": -5.0, "b|c": 0.0}
+    assert rates == pytest.approx(expected, abs=1e-9)
+
+
 def test_a_contact_resistance_gives_the_series_resistance():
     """Two layers k = 1 and 4 with R = 0.25 between them: q = dT / (1/2 / 1 + R + 1/2 / 4), exact."""
     dx = 1 / 10
