@@ -1,10 +1,12 @@
-"""The standards' validation cases as acceptance tests: ISO 10211 case 1 (tests/iso10211_case1.py, data only)."""
+"""The standards' validation cases as acceptance tests: ISO 10211 cases 1 and 2 (tests/iso10211_case1.py and
+tests/iso10211_case2.py, data only)."""
 import math
 
 import numpy as np
 
 import sphbc
 import iso10211_case1 as case1
+import iso10211_case2 as case2
 
 
 def case1_temperatures(dx):
@@ -30,3 +32,32 @@ def test_iso_10211_case_1_converges_at_second_order_to_the_series():
     errors = [np.abs(case1_temperatures(case1.AB / m) - np.array(case1.T_series_4dp)).max() for m in (8, 16, 32)]
     orders = [math.log2(a / b) for a, b in zip(errors, errors[1:])]
     assert min(orders) > 1.8 and errors[-1] < 5e-4
+
+
+def case2_section(dx):
+    """The four materials of ISO 10211 case 2 (tests/iso10211_case2.py, data only) as polygons on one lattice
+    (dx divides every dimension), joined by geometry.bodies: the inside surface y = 0, the outside y = H, the cut
+    planes x = 0 and x = W; points where three materials meet (D, G and the aluminium's corners)."""
+    def tags(corners):
+        edges = zip(corners, corners[1:] + corners[:1])
+        return [["inside" if a[1] == b[1] == 0.0 else "outside" if a[1] == b[1] == case2.H else "cut"
+                 for a, b in edges]]
+    return sphbc.geometry.bodies(*[sphbc.geometry.polygon(corners, dx, tags=tags(corners), material=name)
+                                   for name, (_, corners) in case2.materials.items()])
+
+
+def test_iso_10211_case_2_is_within_the_tolerances_with_the_conservative_operator():
+    """dx = 0.5 mm (three particles across the 1.5 mm aluminium): every temperature within 0.1 K of the standard's
+    table and the heat flow within 0.1 W/m, heat in = heat out."""
+    ps = case2_section(0.5e-3)
+    boundary = {"inside": sphbc.Robin(h=1 / 0.11, T_inf=20.0), "outside": sphbc.Robin(h=1 / 0.06, T_inf=0.0),
+                "cut": sphbc.Neumann(q=0.0)}
+    res = sphbc.solve_steady(sphbc.HeatProblem(ps, conductivity={m: k for m, (k, _) in case2.materials.items()},
+                                               boundary=boundary, laplacian="voronoi"))
+    for name, point in case2.points.items():
+        at = np.linalg.norm(ps.x - point, axis=1) < 1e-9 * ps.dx       # one particle per material there
+        assert at.any() and np.ptp(res.T[0, at]) < 1e-12
+        assert abs(res.T[0, at].mean() - case2.T_ref[name]) <= case2.tolerance["T_K"], name
+    heat_in, heat_out = -res.heat_rate("inside")[0], res.heat_rate("outside")[0]
+    assert abs(heat_in - case2.heat_flow_ref_W_per_m) <= case2.tolerance["heat_flow_W_per_m"]
+    assert abs(heat_in - heat_out) <= 1e-10 * heat_in
