@@ -41,7 +41,7 @@ def main():
         print(f"case 1 (default operator), dx = AB/{m}: max |T - table| {error:.3f} K (tolerance "
               f"{case1.tolerance_K} K), {time.perf_counter() - start:.2f} s")
     names = list(case2.points)
-    print(f"\ncase 2 (laplacian='voronoi'; the closures refuse its points where three materials meet)")
+    print("\ncase 2 (laplacian='voronoi'; the closures refuse its points where three materials meet)")
     print(f"{'dx mm':>6} {'N':>7} | " + " ".join(f"{n:>6}" for n in names) + f" | {'in W/m':>8} {'out W/m':>8} "
           f"{'worst K':>7} {'s':>6}")
     print(f"{'table':>6} {'':>7} | " + " ".join(f"{case2.T_ref[n]:>6.1f}" for n in names)
