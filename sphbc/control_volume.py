@@ -104,7 +104,22 @@ class ControlVolumeSystem(LinearODE):
         weight = cells.face_area[rows] * face_k[rows] / beta[rows]
         diagonal -= np.bincount(owner, weights=weight * alpha[rows], minlength=ps.n)
         b = np.bincount(owner, weights=weight * gamma[rows], minlength=ps.n)
+        owner, weight, rows = self.contact_weights(t)
+        diagonal -= np.bincount(owner, weights=weight * alpha[rows], minlength=ps.n)
+        b += np.bincount(owner, weights=weight * gamma[rows], minlength=ps.n)
         return (A + sparse.diags_array(diagonal)).tocsr(), b
+
+    def contact_weights(self, t):
+        r"""(particles, weights, rows) of the contacts (:class:`~sphbc.voronoi.ControlVolumes`): an interior
+        particle at depth :math:`\delta` below the wall of the row's condition
+        :math:`\alpha T + \beta\,\partial_n T = \gamma` exchanges :math:`A k (\gamma - \alpha T) / (\alpha\delta +
+        \beta)` through its piece A of the wall (the condition at the wall, with
+        :math:`\partial_n T = (T_w - T)/\delta`): weight :math:`A k / (\alpha\delta + \beta)`."""
+        pb, cells = self.problem, self.cells
+        particle, rows = cells.contacts[:, 0], cells.contacts[:, 1]
+        alpha, beta, _ = pb.condition_coefficients(t)
+        k = pb.properties["conductivity"](t, pb.initial)[particle]
+        return particle, cells.contact_area * k / (alpha[rows] * cells.contact_depth + beta[rows]), rows
 
     def contact_conductance(self, t):
         """A / R (M,) of the pairs with a contact resistance, A the mean area of their two interface rows."""
@@ -230,6 +245,8 @@ class ControlVolumeMeter(HeatMeter):
         received = np.bincount(pairs[:, 1], weights=flow, minlength=n) - np.bincount(pairs[:, 0], weights=flow,
                                                                                          minlength=n)
         _share(heat, system.dirichlet_rows, ps.face_particle, surplus + received, area)
+        particle, weight, rows = system.contact_weights(t)
+        np.add.at(heat, rows, weight * (alpha[rows] * T[particle] - gamma[rows]))
         ra, rb, resistive = system.resistive
         pairs = np.concatenate([pairs, np.stack([ra, rb], axis=1)])
         flow = np.concatenate([flow, system.contact_conductance(t) * (T[ra] - T[rb])])

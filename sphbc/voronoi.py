@@ -25,16 +25,23 @@ from .messages import plain
 class ControlVolumes:
     """The cells of a particle set: ``pairs`` (M, 2) of neighbours, the ``area`` (M,) of their shared face and
     their ``distance`` (M,); the ``volume`` (N,) of every cell and the ``face_area`` of every row of the face
-    table (its wall face)."""
+    table (its wall face); and the ``contacts`` (C, 2) (interior particle, face-table row) of the cells of
+    interior particles that reach a wall between its boundary particles (a coarsely sampled curved wall), with
+    the ``contact_area`` (C,) of that piece of wall and the particle's ``contact_depth`` (C,) below its plane:
+    the piece carries the row's condition."""
     pairs: np.ndarray
     area: np.ndarray
     distance: np.ndarray
     volume: np.ndarray
     face_area: np.ndarray
+    contacts: np.ndarray
+    contact_area: np.ndarray
+    contact_depth: np.ndarray
 
 
 DEPTH = 2.0        # particles within DEPTH dx of a boundary face are mirrored across it
-CLOSURE = 1e-6     # a cell whose faces do not close to this fraction of their area is an error
+CLOSURE = 1e-6     # a cell of an interior particle whose faces do not close to this fraction of their area reaches
+CONTACT = 0.2      # the wall: up to CONTACT of its area it is joined to the nearest boundary particle, else an error
 
 _cells = weakref.WeakKeyDictionary()
 
@@ -48,15 +55,17 @@ def control_volumes(particles):
             rows = np.flatnonzero(ps.material[ps.face_particle] == material)
             local = np.searchsorted(index, ps.face_particle[rows])
             make = _segments if ps.dim == 1 else _mirrored
-            pairs, area, volume, face_area = make(ps.x[index], ps.dx, local, ps.face_normal[rows], ps.face_tag[rows])
-            parts.append((index[pairs], area, index, volume, rows, face_area))
-        pairs = np.concatenate([p[0] for p in parts])
+            pairs, area, volume, face_area, (contacts, contact_area, depth) = make(
+                ps.x[index], ps.dx, local, ps.face_normal[rows], ps.face_tag[rows])
+            contacts = np.stack([index[contacts[:, 0]], rows[contacts[:, 1]]], axis=1)
+            parts.append((index[pairs], area, index, volume, rows, face_area, contacts, contact_area, depth))
         volume, face_area = np.empty(ps.n), np.empty(len(ps.face_particle))
-        for _, _, index, v, rows, a in parts:
+        for _, _, index, v, rows, a, *_ in parts:
             volume[index], face_area[rows] = v, a
+        pairs, area, contacts, contact_area, depth = (np.concatenate([p[k] for p in parts]) for k in (0, 1, 6, 7, 8))
         distance = np.linalg.norm(ps.x[pairs[:, 1]] - ps.x[pairs[:, 0]], axis=1)
-        cells = ControlVolumes(pairs, np.concatenate([p[1] for p in parts]), distance, volume, face_area)
-        for array in (cells.pairs, cells.area, cells.distance, cells.volume, cells.face_area):
+        cells = ControlVolumes(pairs, area, distance, volume, face_area, contacts, contact_area, depth)
+        for array in vars(cells).values():
             array.flags.writeable = False
         _cells[particles] = cells
     return _cells[particles]
@@ -71,7 +80,8 @@ def _segments(x, dx, face_particle, face_normal, face_tag):
     np.add.at(volume, pairs[:, 0], half)
     np.add.at(volume, pairs[:, 1], half)
     _check_volumes(x, volume)
-    return pairs, np.ones(len(pairs)), volume, np.ones(len(face_particle))
+    return pairs, np.ones(len(pairs)), volume, np.ones(len(face_particle)), (np.zeros((0, 2), int), np.zeros(0),
+                                                                             np.zeros(0))
 
 
 def _mirrored(x, dx, face_particle, face_normal, face_tag):
@@ -94,32 +104,70 @@ def _mirrored(x, dx, face_particle, face_normal, face_tag):
     tags = [set() for _ in range(n)]
     for b, tag in zip(face_particle.tolist(), face_tag.tolist()):
         tags[b].add(tag)
-    walls = np.array([len(tags[a] & tags[c]) for a, c in pairs.tolist()], dtype=int)
-    area = area / 2.0 ** walls                  # a face on k walls: its images hold the rest
+    shared = np.array([len(tags[a] & tags[c]) for a, c in pairs.tolist()], dtype=int)
+    area = area / 2.0 ** shared                 # a face on k walls: its images hold the rest
     keep = area > 1e-12 * dx ** (d - 1)
     pairs, area = pairs[keep], area[keep]
-    r = x[pairs[:, 1]] - x[pairs[:, 0]]
-    distance = np.linalg.norm(r, axis=1)
-    closure = np.zeros((n, d))
-    np.add.at(closure, pairs[:, 0], area[:, None] * r / distance[:, None])
-    np.add.at(closure, pairs[:, 1], -area[:, None] * r / distance[:, None])
+    pairs, area, contacts = _wall_contacts(x, dx, pairs, area, walls, face_tag)
+    closure = _closure(x, pairs, area)
     face_area = np.zeros(len(face_particle))
     for b in np.unique(face_particle):
         rows = np.flatnonzero(face_particle == b)
         face_area[rows] = np.linalg.lstsq(face_normal[rows].T, -closure[b], rcond=None)[0].clip(min=0)
-    total = np.bincount(pairs.ravel(), weights=np.repeat(area, 2), minlength=n)
-    inner = np.setdiff1d(np.arange(n), face_particle)
-    defect = np.linalg.norm(closure[inner], axis=1) / np.maximum(total[inner], 1e-300)
-    if len(inner) and defect.max() > CLOSURE:
-        i = inner[np.argmax(defect)]
-        raise ValueError(f"the control volume of the particle at {plain(np.round(x[i], 12))} does not close (its "
-                         f"faces miss {defect.max():.2g} of their area): the boundary particles near it do not bound "
-                         f"the body there; check their faces and normals, or use a smaller dx")
+    distance = np.linalg.norm(x[pairs[:, 1]] - x[pairs[:, 0]], axis=1)
     volume = np.zeros(n)
     np.add.at(volume, pairs[:, 0], area * distance / (2 * d))
     np.add.at(volume, pairs[:, 1], area * distance / (2 * d))
+    np.add.at(volume, contacts[0][:, 0], contacts[1] * contacts[2] / d)      # the pyramids on the contacts
     _check_volumes(x, volume)
-    return pairs, area, volume, face_area
+    return pairs, area, volume, face_area, contacts
+
+
+def _closure(x, pairs, area):
+    """(N, d): sum_j A_ij e_ij of every cell (minus the vector area of its walls, for a closed cell)."""
+    r = x[pairs[:, 1]] - x[pairs[:, 0]]
+    r /= np.linalg.norm(r, axis=1)[:, None]
+    closure = np.zeros(x.shape)
+    np.add.at(closure, pairs[:, 0], area[:, None] * r)
+    np.add.at(closure, pairs[:, 1], -area[:, None] * r)
+    return closure
+
+
+def _wall_contacts(x, dx, pairs, area, walls, face_tag):
+    """(pairs, area, (contacts, contact_area, contact_depth)) for the cells of interior particles that reach the
+    wall between boundary particles (a curved wall sampled coarsely): the missing piece of the cell (its vector
+    area, from the closure) lies on the wall of the boundary particle b within 1.5 dx most nearly in its direction,
+    and of b's face rows the one most nearly along it; the piece carries that row's condition (a contact), or, on
+    an interface, is a face to b, so that the heat through it passes through b's interface face. A cell missing
+    more than CONTACT of its area, or with no boundary particle within 1.5 dx on that side, does not close:
+    ValueError."""
+    n = len(x)
+    inner = np.setdiff1d(np.arange(n), walls.particle)
+    total = np.bincount(pairs.ravel(), weights=np.repeat(area, 2), minlength=n)[inner]
+    missing = -_closure(x, pairs, area)[inner]            # the vector area of the cell's wall piece
+    size = np.linalg.norm(missing, axis=1)
+    open_ = np.flatnonzero(size > CLOSURE * total)
+    b, row = np.full(len(open_), -1), np.full(len(open_), -1)
+    for k, near in enumerate(walls.tree.query_ball_point(x[inner[open_]], 1.5 * dx)):
+        direction = missing[open_[k]] / size[open_[k]]
+        offset = x[walls.owner[near]] - x[inner[open_[k]]]
+        cosine = offset @ direction / np.maximum(np.linalg.norm(offset, axis=1), 1e-300)
+        if len(near) and cosine.max() > 0:
+            b[k] = walls.owner[near[int(np.argmax(cosine))]]
+            rows = np.flatnonzero(walls.particle == b[k])
+            row[k] = rows[int(np.argmax(walls.normal[rows] @ direction))]
+    bad = (size[open_] > CONTACT * total[open_]) | (b < 0)
+    if bad.any():
+        k = open_[np.argmax(np.where(bad, size[open_] / total[open_], -1.0))]
+        raise ValueError(f"the control volume of the particle at {plain(np.round(x[inner[k]], 12))} does not close "
+                         f"(its faces miss {size[k] / total[k]:.2g} of their area): the boundary particles near it "
+                         f"do not bound the body there; check their faces and normals, or use a smaller dx")
+    on_interface = np.array(["|" in str(face_tag[r]) for r in row], dtype=bool)
+    joined = np.stack([inner[open_[on_interface]], b[on_interface]], axis=1)
+    wall = ~on_interface
+    depth = np.einsum("kd,kd->k", x[b[wall]] - x[inner[open_[wall]]], walls.normal[row[wall]]).clip(min=0.0)
+    contacts = (np.stack([inner[open_[wall]], row[wall]], axis=1).reshape(-1, 2), size[open_[wall]], depth)
+    return np.concatenate([pairs, joined]), np.concatenate([area, size[open_[on_interface]]]), contacts
 
 
 def _images(sources, lineage, x, dx, walls):

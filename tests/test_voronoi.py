@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 from scipy import sparse
+from scipy.sparse.linalg import eigsh
 
 import sphbc
 from sphbc import geometry as G
@@ -101,6 +102,44 @@ def test_curved_and_reentrant_shapes_converge_at_second_order(shape):
         assert abs(res.stats["heat_balance"]["imbalance_percent"]) < 1e-8
     order = math.log(errors[0] / errors[-1]) / math.log(sizes[-1] / sizes[0])
     assert order > 1.7, errors
+
+
+def test_a_plate_with_a_hole_converges():
+    """A concave curved wall (a hole, Robin) in a square with Dirichlet sides: interior particles whose cells reach
+    the hole between its boundary particles carry a piece of its wall (contacts); observed order above 1.3."""
+    errors = []
+    for n in (20, 40, 80):
+        ps = (G.csg.Box([0, 0], [1, 1]) - G.csg.Disc([0.5, 0.5], 0.25)).particles(1 / n).perturbed(0.2, seed=1)
+        ambient = exact(ps.x) + np.einsum("nd,nd->n", gradient(ps.x), ps.normal) / H
+        boundary = {tag: sphbc.Dirichlet(lambda x: exact(x)) for tag in ps.tag_names}
+        boundary["disc"] = sphbc.Robin(h=H, T_inf=ambient)
+        res = steady(ps, boundary, source=lambda x: source(x))
+        errors.append(np.abs(res.T[0] - exact(ps.x)).max())
+        assert abs(res.stats["heat_balance"]["imbalance_percent"]) < 1e-9
+    assert math.log(errors[0] / errors[-1]) / math.log(4) > 1.3, errors
+
+
+def test_a_bracket_with_5_mm_walls_and_a_hole_balances_and_is_stable():
+    """A CAD-like part at dx = 1 mm: an L of 5 mm plates with a 10 mm hole through the base held at 100 C, Robin
+    elsewhere. Heat in = heat out to 1e-10; S symmetric with off-diagonal entries >= 0 and its eigenvalue nearest
+    0 negative (so every eigenvalue of K = M^-1 S is real and negative)."""
+    mm = 1e-3
+    shape = ((G.csg.Box([0, 0, 0], [40 * mm, 30 * mm, 5 * mm]) | G.csg.Box([0, 0, 0], [5 * mm, 30 * mm, 40 * mm]))
+             - G.csg.Cylinder([25 * mm, 15 * mm, -mm], [25 * mm, 15 * mm, 6 * mm], 5 * mm, tag="hole"))
+    ps = shape.particles(mm)
+    boundary = {tag: sphbc.Robin(h=10.0, T_inf=20.0) for tag in ps.tag_names}
+    boundary["hole"] = sphbc.Dirichlet(100.0)
+    pb = sphbc.HeatProblem(ps, conductivity=50.0, density=7800.0, heat_capacity=500.0, boundary=boundary,
+                           discretisation=VORONOI)
+    system = sphbc.assemble(pb)
+    res = sphbc.solve_steady(pb, system=system)
+    rates = res.heat_rates()
+    assert abs(sum(float(r[0]) for r in rates.values())) <= 1e-10 * abs(float(rates["hole"][0]))
+    M, S = system.symmetric_form(0.0)
+    assert abs(S - S.T).max() == 0.0 and (S - sparse.diags_array(S.diagonal())).min() >= 0
+    scale = sparse.diags_array(1 / np.sqrt(M))
+    nearest = eigsh((scale @ S @ scale).tocsc(), k=1, sigma=0, which="LM", return_eigenvectors=False)
+    assert nearest.max() < 0
 
 
 def test_cells_that_do_not_close_are_refused():
