@@ -1,7 +1,7 @@
 """The discrete system of a problem under a discretisation, built explicitly: on one process or, when mpiexec
 started several ranks, this rank's part of the distributed one."""
 from .communicator import world
-from .control_volume import ControlVolumeSystem
+from .control_volume import control_volume_system
 from .discretisation import Discretisation
 from .distributed import DistributedSystem
 from .newton import serial_system
@@ -29,7 +29,7 @@ def assemble(problem, discretisation=None, comm=None):
         if comm.size > 1:
             raise ValueError(f"laplacian={discretisation.laplacian.name!r} runs on one rank so far; run without "
                              f"mpiexec, or use laplacian='consistent' on several ranks")
-        return ControlVolumeSystem(problem, discretisation)
+        return control_volume_system(problem, discretisation)
     if comm.size > 1:
         return DistributedSystem(problem, discretisation, comm)
     return serial_system(problem, discretisation)

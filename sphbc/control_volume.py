@@ -22,9 +22,13 @@ import numpy as np
 from scipy import sparse
 
 from .heat_flow import HeatMeter
+from .integrators import StabilityError
 from .linear_solvers import narrow
+from .materials import difference_step
 from .messages import plain
+from .newton import NonlinearSystem
 from .ode import LinearODE
+from .registry import get
 from .voronoi import control_volumes
 
 
@@ -85,11 +89,13 @@ class ControlVolumeSystem(LinearODE):
         resistive = pairs[~perfect]
         return (resistive[:, 0], resistive[:, 1], names[~perfect]), (pairs[perfect], names[perfect])
 
-    def balance_operator(self, t):
-        """(A (N, N), b (N,)) at time t: A T + b the heat flowing into each cell from its neighbours, its flux faces
-        and its contact resistances (W, W/m in 2D), without its Dirichlet faces and source."""
+    def balance_operator(self, t, T=None):
+        """(A (N, N), b (N,)) at time t with the properties and conditions at the temperatures T (default the
+        initial ones): A T + b the heat flowing into each cell from its neighbours, its flux faces and its contact
+        resistances (W, W/m in 2D), without its Dirichlet faces and source."""
         pb, ps, cells = self.problem, self.problem.particles, self.cells
-        k = pb.properties["conductivity"](t, pb.initial)
+        T = pb.initial if T is None else T
+        k = pb.properties["conductivity"](t, T)
         i, j = cells.pairs[:, 0], cells.pairs[:, 1]
         G = 2 * k[i] * k[j] / (k[i] + k[j]) * cells.area / cells.distance
         ra, rb, _ = self.resistive
@@ -98,28 +104,35 @@ class ControlVolumeSystem(LinearODE):
         A = sparse.csr_array((np.concatenate([G, G]), (np.concatenate([i, j]), np.concatenate([j, i]))),
                              shape=(ps.n, ps.n))
         diagonal = -A.sum(axis=1)
-        alpha, beta, gamma = pb.condition_coefficients(t)
-        face_k = pb.face_conductivity(t)[0]
+        alpha, beta, gamma = pb.condition_coefficients(t, T)
+        face_k = pb.face_conductivity(t, T)[0]
         rows, owner = self.flux_rows, ps.face_particle[self.flux_rows]
         weight = cells.face_area[rows] * face_k[rows] / beta[rows]
         diagonal -= np.bincount(owner, weights=weight * alpha[rows], minlength=ps.n)
         b = np.bincount(owner, weights=weight * gamma[rows], minlength=ps.n)
-        owner, weight, rows = self.contact_weights(t)
+        owner, weight, rows = self.contact_weights(t, T)
         diagonal -= np.bincount(owner, weights=weight * alpha[rows], minlength=ps.n)
         b += np.bincount(owner, weights=weight * gamma[rows], minlength=ps.n)
         return (A + sparse.diags_array(diagonal)).tocsr(), b
 
-    def contact_weights(self, t):
+    def contact_weights(self, t, T=None):
         r"""(particles, weights, rows) of the contacts (:class:`~sphbc.voronoi.ControlVolumes`): an interior
         particle at depth :math:`\delta` below the wall of the row's condition
         :math:`\alpha T + \beta\,\partial_n T = \gamma` exchanges :math:`A k (\gamma - \alpha T) / (\alpha\delta +
         \beta)` through its piece A of the wall (the condition at the wall, with
         :math:`\partial_n T = (T_w - T)/\delta`): weight :math:`A k / (\alpha\delta + \beta)`."""
         pb, cells = self.problem, self.cells
+        T = pb.initial if T is None else T
         particle, rows = cells.contacts[:, 0], cells.contacts[:, 1]
-        alpha, beta, _ = pb.condition_coefficients(t)
-        k = pb.properties["conductivity"](t, pb.initial)[particle]
+        alpha, beta, _ = pb.condition_coefficients(t, T)
+        k = pb.properties["conductivity"](t, T)[particle]
         return particle, cells.contact_area * k / (alpha[rows] * cells.contact_depth + beta[rows]), rows
+
+    def inflow(self, t, T):
+        """(N,) the heat flowing into each cell at time t and temperatures T: A(T) T + b(T) + V Q(T)."""
+        A, b = self.balance_operator(t, T)
+        source = self.problem.source
+        return A @ T + b + (0.0 if source is None else self.cells.volume * source(t, T))
 
     def contact_conductance(self, t):
         """A / R (M,) of the pairs with a contact resistance, A the mean area of their two interface rows."""
@@ -196,6 +209,105 @@ class ControlVolumeSystem(LinearODE):
         """Continue from a :meth:`state`."""
 
 
+class NonlinearControlVolumeSystem(ControlVolumeSystem):
+    r"""The control-volume system of a problem whose conductivity, source or conditions depend on T (a constant
+    :math:`\rho c`): :math:`M\,dy/dt = P^T F(T)`, :math:`F(T) = A(T)\,T + b(T) + V Q(T)` (:meth:`inflow`), the
+    pair conductances with k at each side's temperature and the conditions at the face particle's (radiation in
+    its secant form), solved by Newton's method with the Jacobian :meth:`function` (pairs and source exactly, the
+    faces by central differences of their inflow)."""
+
+    nonlinear = True
+    tolerance, roundoff, max_iterations = NonlinearSystem.tolerance, NonlinearSystem.roundoff, 50
+    settled = NonlinearSystem.settled
+
+    def __init__(self, problem, discretisation):
+        super().__init__(problem, discretisation, prepare=False)
+        self._guess = problem.initial.copy()
+
+    def function(self, t, T):
+        """(F (n,), J (n, n)): P^T F(T) and its Jacobian P^T dF/dT P at the temperatures T (N,)."""
+        pb, cells, ps = self.problem, self.cells, self.problem.particles
+        scale, n = pb.temperature_scale, ps.n
+        A, b = self.balance_operator(t, T)
+        inflow = A @ T + b
+        conductivity = pb.properties["conductivity"]
+        k, dk = conductivity(t, T), conductivity.derivative(t, T, scale)
+        i, j = cells.pairs[:, 0], cells.pairs[:, 1]
+        w = cells.area / cells.distance
+        drop = T[j] - T[i]
+        di = 2 * k[j] ** 2 / (k[i] + k[j]) ** 2 * w * dk[i] * drop          # d(flux into i) / dT_i, beyond -G
+        dj = 2 * k[i] ** 2 / (k[i] + k[j]) ** 2 * w * dk[j] * drop
+        rows, cols = np.concatenate([i, i, j, j]), np.concatenate([i, j, i, j])
+        values = np.concatenate([di, dj, -di, -dj])
+        step = difference_step(scale)
+        faces = self._face_inflow(t, T + step) - self._face_inflow(t, T - step)
+        diagonal = faces / (2 * step) - self._face_diagonal(t, T)
+        if pb.source is not None:
+            inflow = inflow + cells.volume * pb.source(t, T)
+            diagonal += cells.volume * pb.source.derivative(t, T, scale)
+        J = A + sparse.csr_array((values, (rows, cols)), shape=(n, n)) + sparse.diags_array(diagonal)
+        return self.P.T @ inflow, narrow((self.P.T @ J @ self.P).tocsr())
+
+    def _face_inflow(self, t, T):
+        """(N,) the heat into each cell through its flux faces and contacts at the temperatures T."""
+        _, b = self.balance_operator(t, T)
+        return b - self._face_diagonal(t, T) * T
+
+    def _face_diagonal(self, t, T):
+        """(N,) the faces' and contacts' part of the diagonal of A(T), with the sign of an outflow."""
+        pb, ps, cells = self.problem, self.problem.particles, self.cells
+        alpha, beta, _ = pb.condition_coefficients(t, T)
+        face_k = pb.face_conductivity(t, T)[0]
+        rows, owner = self.flux_rows, ps.face_particle[self.flux_rows]
+        out = np.bincount(owner, weights=cells.face_area[rows] * face_k[rows] * alpha[rows] / beta[rows],
+                          minlength=ps.n)
+        particle, weight, rows = self.contact_weights(t, T)
+        return out + np.bincount(particle, weights=weight * alpha[rows], minlength=ps.n)
+
+    def rhs(self, t, y):
+        """F(t, y) = M^-1 P^T F(T)."""
+        return self.function(t, self.expand(y, t))[0] / (self.P.T @ self.capacity(t))
+
+    def matrix(self, t):
+        """M^-1 P^T dF/dT P at the last iterate (the explicit schemes' stability limit)."""
+        return narrow((sparse.diags_array(1.0 / (self.P.T @ self.capacity(t))) @ self.function(t, self._guess)[1]).tocsr())
+
+    def solve_shifted(self, t, c, b, y, keep=True):
+        """The x with x - c F(t, x) = b, by Newton's method from y (:meth:`newton`)."""
+        return self.newton(t, c, b, y)
+
+    def newton(self, t, c, rhs, y, mass=1.0):
+        """Solve mass M (y - rhs) - c P^T F(T(y)) = 0 by Newton's method from y: an implicit step (mass = 1) or,
+        with mass = 0 and c = -1, the steady state."""
+        y = np.array(y, dtype=float)
+        solver, capacity = get("linear_solver", self.linear_solver), self.P.T @ self.capacity(t)
+        for _ in range(self.max_iterations):
+            T = self.expand(y, t)
+            F, J = self.function(t, T)
+            residual = mass * capacity * (y - rhs) - c * F
+            step = solver.prepare((sparse.diags_array(mass * capacity) - c * J).tocsr())(-residual)
+            if not np.isfinite(step).all():
+                raise StabilityError(f"Newton's method gave a non-finite iterate at t = {t:.6g}")
+            y = y + step
+            if self.settled(np.abs(step).max(initial=0.0), T):
+                self._guess = self.expand(y, t)
+                return y
+        raise StabilityError(f"Newton's method did not converge in {self.max_iterations} iterations at t = {t:.6g}; "
+                             f"use a smaller dt, or an initial temperature nearer the solution")
+
+    def state(self):
+        """The last iterate (the explicit schemes' Jacobian)."""
+        return {"guess": self._guess}
+
+    def restore(self, state):
+        self._guess = np.array(state["guess"], dtype=float)
+
+
+def control_volume_system(problem, discretisation):
+    """The :class:`ControlVolumeSystem` of ``problem``, nonlinear where the problem is."""
+    return (NonlinearControlVolumeSystem if problem.nonlinear else ControlVolumeSystem)(problem, discretisation)
+
+
 def heat_meter(problem, discretisation):
     """The :class:`HeatMeter` of ``problem`` under ``discretisation``: a :class:`ControlVolumeMeter` for a
     control-volume Laplacian (its heat rates are its own fluxes)."""
@@ -215,7 +327,7 @@ class ControlVolumeMeter(HeatMeter):
 
     def __init__(self, problem, discretisation):
         super().__init__(problem, discretisation)
-        self.system = ControlVolumeSystem(problem, discretisation, prepare=False)
+        self.system = ControlVolumeSystem(problem, discretisation, prepare=False)      # its fluxes at any T
         self.volume = self.system.cells.volume
         ps = problem.particles
         self._row = {(int(p), tag): f for f, (p, tag) in enumerate(zip(ps.face_particle.tolist(), ps.face_tag))}
@@ -223,14 +335,13 @@ class ControlVolumeMeter(HeatMeter):
     def face_heat(self, T, t):
         """Heat leaving through every row of the face table (W; W/m in 2D) of the field T (N,) at time t."""
         system, pb, ps = self.system, self.problem, self.problem.particles
-        A, b = system.balance_operator(t)
         area = system.cells.face_area
-        alpha, beta, gamma = pb.condition_coefficients(t)
-        face_k = pb.face_conductivity(t)[0]
+        alpha, beta, gamma = pb.condition_coefficients(t, T)
+        face_k = pb.face_conductivity(t, T)[0]
         heat = np.zeros(len(ps.face_particle))
         rows, owner = system.flux_rows, ps.face_particle[system.flux_rows]
         heat[rows] = area[rows] * face_k[rows] * (alpha[rows] * T[owner] - gamma[rows]) / beta[rows]
-        inflow = A @ T + b + (0.0 if pb.source is None else self.volume * pb.source(t))
+        inflow = system.inflow(t, T)
         group, n = system.group, ps.n
         capacity = system.capacity(t)
         fixed = np.zeros(n, bool)
@@ -245,7 +356,7 @@ class ControlVolumeMeter(HeatMeter):
         received = np.bincount(pairs[:, 1], weights=flow, minlength=n) - np.bincount(pairs[:, 0], weights=flow,
                                                                                          minlength=n)
         _share(heat, system.dirichlet_rows, ps.face_particle, surplus + received, area)
-        particle, weight, rows = system.contact_weights(t)
+        particle, weight, rows = system.contact_weights(t, T)
         np.add.at(heat, rows, weight * (alpha[rows] * T[particle] - gamma[rows]))
         ra, rb, resistive = system.resistive
         pairs = np.concatenate([pairs, np.stack([ra, rb], axis=1)])

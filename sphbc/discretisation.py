@@ -93,14 +93,16 @@ class Discretisation(Immutable):
         the support; warn for the Brookshaw Laplacian beside boundary particles."""
         ps = problem.particles
         kernel = self.kernel_for(ps.dim)
-        if self.laplacian.control_volumes and (problem.nonlinear or problem.anisotropic):
-            raise ValueError(f"laplacian={self.laplacian.name!r} takes linear problems with a scalar conductivity so "
-                             f"far; this one has " + ("a conductivity tensor" if problem.anisotropic else
-                                                      "properties, a source or conditions that depend on T")
-                             + ": use laplacian='consistent' (the default) for it")
-        if problem.properties["conductivity"].temperature_dependent and not self.laplacian.product_rule:
+        capacity_of_T = any(problem.properties[name].temperature_dependent for name in ("density", "heat_capacity"))
+        if self.laplacian.control_volumes and (capacity_of_T or problem.anisotropic):
+            raise ValueError(f"laplacian={self.laplacian.name!r} takes a scalar conductivity and a density and heat "
+                             f"capacity that do not depend on T so far; this problem has " +
+                             ("a conductivity tensor" if problem.anisotropic else "rho c of T") +
+                             ": use laplacian='consistent' (the default) for it")
+        if (problem.properties["conductivity"].temperature_dependent and not self.laplacian.product_rule
+                and not self.laplacian.control_volumes):
             raise ValueError(f"a conductivity that depends on the temperature needs a Laplacian of the form "
-                             f"k lap T + grad k . grad T (consistent, consistent4, fatehi_manzari); "
+                             f"k lap T + grad k . grad T (consistent, consistent4, fatehi_manzari) or fluxes (voronoi); "
                              f"{self.laplacian.name!r} is not")
         ps.check_normals(kernel.radius_scale * self.hdx * ps.dx)
         if self.laplacian.name == "brookshaw" and ps.is_boundary.any():

@@ -275,12 +275,64 @@ def test_results_do_not_depend_on_the_unit_of_length_the_offset_of_t_or_the_orde
     assert_allclose(temperatures(shuffled, 1.0, 0.0)[back], base, atol=1e-11)
 
 
+def test_a_conductivity_of_t_converges_and_balances():
+    """k = 1 + T / 2, T = 1 + x^2 + y / 2 and its source, Dirichlet walls: Newton's method on the fluxes with k at
+    each side's temperature; observed order above 1.5, balance to round-off."""
+    field = lambda x: 1 + x[:, 0] ** 2 + 0.5 * x[:, 1]
+    released = lambda x: -((1 + 0.5 * field(x)) * 2 + 0.5 * (4 * x[:, 0] ** 2 + 0.25))    # -div(k grad T)
+    errors = []
+    for n in (10, 20, 40):
+        ps = G.box([0, 0], [1, 1], 1 / n).perturbed(0.2, seed=1)
+        res = steady(ps, {tag: sphbc.Dirichlet(lambda x: field(x)) for tag in ps.tag_names},
+                     conductivity=lambda T: 1 + 0.5 * T, source=lambda x: released(x))
+        errors.append(np.abs(res.T[0] - field(ps.x)).max())
+        assert abs(res.stats["heat_balance"]["imbalance_percent"]) < 1e-9
+    assert math.log(errors[0] / errors[-1]) / math.log(4) > 1.5, errors
+
+
+def radiating_plate(n):
+    """T = 300 + 50 sin(pi x) cos(pi y / 2) K, k = 2, its source; radiation (emissivity 0.8) on ymax with T_env
+    from the field, Dirichlet elsewhere."""
+    field = lambda x: 300 + 50 * np.sin(np.pi * x[:, 0]) * np.cos(0.5 * np.pi * x[:, 1])
+    dTdy = lambda x: -25 * np.pi * np.sin(np.pi * x[:, 0]) * np.sin(0.5 * np.pi * x[:, 1])
+    ps = G.box([0, 0], [1, 1], 1 / n).perturbed(0.2, seed=1)
+    boundary = {tag: sphbc.Dirichlet(lambda x: field(x)) for tag in ps.tag_names}
+    sigma = sphbc.conditions.STEFAN_BOLTZMANN
+    boundary["ymax"] = sphbc.Radiation(emissivity=0.8, T_env=lambda x: (field(x) ** 4 + 2.0 * dTdy(x) / (0.8 * sigma))
+                                       ** 0.25)
+    return ps, field, boundary, lambda x: 2.0 * 1.25 * np.pi ** 2 * (field(x) - 300)
+
+
+def test_radiation_converges_at_second_order():
+    errors = []
+    for n in (10, 20, 40):
+        ps, field, boundary, released = radiating_plate(n)
+        res = steady(ps, boundary, conductivity=2.0, source=lambda x: released(x), initial=300.0)
+        errors.append(np.abs(res.T[0] - field(ps.x)).max())
+        assert abs(res.stats["heat_balance"]["imbalance_percent"]) < 1e-7
+    assert math.log(errors[0] / errors[-1]) / math.log(4) > 1.8, errors
+
+
+def test_a_radiating_transient_keeps_its_heat_per_backward_euler_step():
+    ps, _, boundary, _ = radiating_plate(10)
+    boundary = {tag: sphbc.Neumann(q=0.0) for tag in ps.tag_names}
+    boundary["ymax"] = sphbc.Radiation(emissivity=0.8, T_env=250.0)
+    pb = sphbc.HeatProblem(ps, conductivity=2.0, density=10.0, heat_capacity=10.0, initial=400.0,
+                           boundary=boundary, discretisation=VORONOI)
+    dt = 1.0
+    res = sphbc.solve(pb, 10.0, integrator="backward_euler", dt=dt, output_times=np.arange(11) * dt)
+    energy, out = res.energy(), res.heat_rates()["ymax"]
+    assert_allclose(np.diff(energy), -dt * out[1:], rtol=1e-8)
+    assert (np.diff(energy) < 0).all()
+
+
 def test_the_voronoi_discretisation_refuses_what_it_cannot_do():
     ps = G.box([0, 0], [1, 1], 0.1)
     boundary = dict.fromkeys(ps.tag_names, sphbc.Dirichlet(0.0))
     with pytest.raises(ValueError, match="takes no closure; drop closure='lsq2'"):
         sphbc.Discretisation(laplacian="voronoi", closure="lsq2")
-    with pytest.raises(ValueError, match="linear problems with a scalar conductivity so far.*depend on T"):
-        sphbc.HeatProblem(ps, conductivity=lambda T: 1 + 0.01 * T, boundary=boundary, laplacian="voronoi")
+    with pytest.raises(ValueError, match="takes a scalar conductivity and a density and heat capacity that do not "
+                                         "depend on T so far; this problem has rho c of T"):
+        sphbc.HeatProblem(ps, heat_capacity=lambda T: 1 + 0.01 * T, boundary=boundary, laplacian="voronoi")
     with pytest.raises(ValueError, match="made of the particles' cells"):
         sphbc.operators.laplacian(ps, np.zeros(ps.n), kind="voronoi")
