@@ -231,24 +231,26 @@ def test_the_operator_is_an_m_matrix_with_real_non_positive_eigenvalues():
 
 
 @pytest.mark.parametrize("integrator", ["backward_euler", "bdf2", "crank_nicolson"])
-def test_a_transient_run_keeps_its_heat(integrator):
-    """Insulated walls, a source and a cold Robin wall: the stored heat changes by what the source released less
-    what left, per step of backward Euler to round-off (its heat rates at the step's end); for the others over
-    the run, to the time error of the rates' trapezoidal quadrature."""
+def test_a_transient_run_keeps_its_heat_in_each_schemes_own_quadrature(integrator):
+    """Insulated walls, a source and a cold Robin wall: each step changes the stored heat E by exactly what the
+    source released less what left (R), to round-off, in the scheme's own rule: backward Euler
+    E1 - E0 = dt (Q - R1); Crank-Nicolson E1 - E0 = dt (2 Q - R0 - R1) / 2 (after its two Rannacher steps); bdf2
+    (3 E2 - 4 E1 + E0) / 2 = dt (Q - R2) (after its backward-Euler start)."""
     ps = G.box([0, 0], [1, 1], 1 / 12).perturbed(0.2, seed=5)
     boundary = {"xmin": sphbc.Neumann(q=0.0), "xmax": sphbc.Robin(h=5.0, T_inf=0.0), "ymin": sphbc.Neumann(q=0.0),
                 "ymax": sphbc.Neumann(q=0.0)}
     pb = sphbc.HeatProblem(ps, boundary=boundary, source=lambda x: 1.0 + x[:, 0], discretisation=VORONOI)
     dt = 0.01
-    res = sphbc.solve(pb, 0.2, integrator=integrator, dt=dt, output_times=np.arange(1, 21) * dt)
-    energy, rates = res.energy(), res.heat_rates()["xmax"]
-    released = float(control_volumes(ps).volume @ (1.0 + ps.x[:, 0]))
+    res = sphbc.solve(pb, 0.2, integrator=integrator, dt=dt, output_times=np.arange(21) * dt)
+    E, R = res.energy(), res.heat_rates()["xmax"]
+    Q = float(control_volumes(ps).volume @ (1.0 + ps.x[:, 0]))
     if integrator == "backward_euler":
-        assert_allclose(np.diff(energy), dt * (released - rates[1:]), rtol=1e-10, atol=1e-12 * released * dt)
-        return
-    stored = energy[-1] - energy[0]
-    out = np.sum(0.5 * (rates[1:] + rates[:-1]) * dt)
-    assert abs(stored - (released * (0.2 - dt) - out)) < 2e-3 * abs(stored)
+        change, heat = np.diff(E), dt * (Q - R[1:])
+    elif integrator == "crank_nicolson":
+        change, heat = np.diff(E)[2:], dt * (2 * Q - R[2:-1] - R[3:]) / 2
+    else:
+        change, heat = (3 * E[2:] - 4 * E[1:-1] + E[:-2]) / 2, dt * (Q - R[2:])
+    assert_allclose(change, heat, rtol=1e-9, atol=1e-12 * Q * dt)
 
 
 def test_results_do_not_depend_on_the_unit_of_length_the_offset_of_t_or_the_order_of_particles():
