@@ -7,6 +7,7 @@ import numpy as np
 import sphbc
 import iso10211_case1 as case1
 import iso10211_case2 as case2
+import iso10077_d4 as d4
 
 
 def case1_temperatures(dx):
@@ -61,3 +62,38 @@ def test_iso_10211_case_2_is_within_the_tolerances_with_the_conservative_operato
     heat_in, heat_out = -res.heat_rate("inside")[0], res.heat_rate("outside")[0]
     assert abs(heat_in - case2.heat_flow_ref_W_per_m) <= case2.tolerance["heat_flow_W_per_m"]
     assert abs(heat_in - heat_out) <= 1e-10 * heat_in
+
+
+def d4_section(dx):
+    """ISO 10077-2 D.4 (tests/iso10077_d4.py, data only) as polygons on one lattice (dx divides every coordinate),
+    joined by geometry.bodies; each polygon edge tagged by the surface it runs along: "internal", "external" or
+    "cut" (x = 0 and x = 0.3; where an edge touches another part, that piece becomes an interface), and its Robin conditions, the increased internal
+    surface resistance where the data put it."""
+    import shapely
+    lines = {"internal": shapely.LineString(d4.internal).buffer(1e-9), "external":
+             shapely.LineString(d4.external).buffer(1e-9)}
+
+    def tag(a, b):                      # the surface the edge runs along for a part of its length, if any
+        edge = shapely.LineString([a, b])
+        return next((name for name, line in lines.items() if edge.intersection(line).length > 1e-6), "cut")
+
+    sets = [sphbc.geometry.polygon(corners, dx, tags=[[tag(a, b) for a, b in zip(corners, corners[1:] + corners[:1])]],
+                                   material=name) for name, (_, corners) in d4.parts.items()]
+    increased = shapely.MultiPolygon([shapely.Polygon(p) for p in d4.increased]).buffer(1e-9)
+    film = lambda x: np.where(shapely.contains_xy(increased, x[:, 0], x[:, 1]), 1 / d4.R_internal_increased,
+                              1 / d4.R_internal)
+    boundary = {"internal": sphbc.Robin(h=film, T_inf=d4.T_internal),
+                "external": sphbc.Robin(h=1 / d4.R_external, T_inf=d4.T_external), "cut": sphbc.Neumann(q=0.0)}
+    return sphbc.geometry.bodies(*sets), boundary
+
+
+def test_iso_10077_d4_window_frame_is_within_0_3_percent_of_the_finite_element_reference():
+    """Ten parts of four materials (wood, EPDM, an insulation panel, three air cavities of equivalent
+    conductivity), points where three parts meet, the increased internal surface resistance in the corners, at
+    dx = 1 mm: the heat flow within 0.3 % of a converged finite-element reference, heat in = heat out."""
+    ps, boundary = d4_section(1e-3)
+    res = sphbc.solve_steady(sphbc.HeatProblem(ps, conductivity={m: k for m, (k, _) in d4.parts.items()},
+                                               boundary=boundary, laplacian="voronoi"))
+    heat_in, heat_out = -res.heat_rate("internal")[0], res.heat_rate("external")[0]
+    assert abs(heat_in - d4.reference_heat_flow_W_per_m) <= 3e-3 * d4.reference_heat_flow_W_per_m
+    assert abs(heat_in - heat_out) <= 1e-10 * heat_in and abs(res.heat_rate("cut")[0]) <= 1e-12 * heat_in
