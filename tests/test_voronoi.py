@@ -142,6 +142,28 @@ def test_a_bracket_with_5_mm_walls_and_a_hole_balances_and_is_stable():
     assert nearest.max() < 0
 
 
+def test_an_stl_part_is_exact_for_a_linear_field():
+    """The heat sink of examples/data (an STL, fins 1 mm thick, dx = 1 mm), Dirichlet data of a linear field."""
+    from pathlib import Path
+    path = Path(__file__).resolve().parents[1] / "examples" / "data" / "heat_sink.stl"
+    sink = G.from_mesh(str(path), 0.001, feature_angle=30.0,
+                       tags=lambda centroids, normals: np.where(normals[:, 1] < -0.99, "base", "fins"))
+    field = lambda x: 1 + x @ np.array([10.0, 5.0, 3.0])
+    res = steady(sink, {tag: sphbc.Dirichlet(lambda x: field(x)) for tag in sink.tag_names})
+    assert_allclose(res.T[0], field(sink.x), atol=1e-12)
+
+
+def test_a_point_cloud_converges_at_second_order():
+    """geometry.from_points of a disturbed disc (its boundary and normals found from the cloud), Robin walls."""
+    errors = []
+    for n in (20, 40, 80):
+        ps = G.from_points(G.disc([0.5, 0.5], 0.4, 1 / n).perturbed(0.2, seed=1).x)
+        ambient = exact(ps.x) + np.einsum("nd,nd->n", gradient(ps.x), ps.normal) / H
+        res = steady(ps, dict.fromkeys(ps.tag_names, sphbc.Robin(h=H, T_inf=ambient)), source=lambda x: source(x))
+        errors.append(np.abs(res.T[0] - exact(ps.x)).max())
+    assert math.log(errors[0] / errors[-1]) / math.log(4) > 1.8, errors
+
+
 def test_cells_that_do_not_close_are_refused():
     """A box whose xmax particles are not boundary particles (no faces bound the body there): an error names the
     particle."""
