@@ -87,7 +87,8 @@ SHAPES = {"disc, Robin": (lambda dx: G.disc((0.5, 0.5), 0.4, dx), (20, 40, 80), 
           "L-block, Dirichlet": (lambda dx: BLOCK.particles(dx), (10, 16, 20), "dirichlet")}
 
 
-@pytest.mark.parametrize("shape", SHAPES)
+@pytest.mark.parametrize("shape", [pytest.param(name, marks=[pytest.mark.slow] if "block" in name else [])
+                                   for name in SHAPES])
 def test_curved_and_reentrant_shapes_converge_at_second_order(shape):
     """Curved walls (Robin data from the field with the particles' own normals) and reentrant corners and edges:
     observed order above 1.7 over the sizes, balance to round-off."""
@@ -119,6 +120,7 @@ def test_a_plate_with_a_hole_converges():
     assert math.log(errors[0] / errors[-1]) / math.log(4) > 1.3, errors
 
 
+@pytest.mark.slow
 def test_a_bracket_with_5_mm_walls_and_a_hole_balances_and_is_stable():
     """A CAD-like part at dx = 1 mm: an L of 5 mm plates with a 10 mm hole through the base held at 100 C, Robin
     elsewhere. Heat in = heat out to 1e-10; S symmetric with off-diagonal entries >= 0 and its eigenvalue nearest
@@ -142,6 +144,7 @@ def test_a_bracket_with_5_mm_walls_and_a_hole_balances_and_is_stable():
     assert nearest.max() < 0
 
 
+@pytest.mark.slow
 def test_an_stl_part_is_exact_for_a_linear_field():
     """The heat sink of examples/data (an STL, fins 1 mm thick, dx = 1 mm), Dirichlet data of a linear field."""
     from pathlib import Path
