@@ -1,23 +1,20 @@
 """sphbc (laplacian="voronoi") against finite elements (scikit-fem P1 and P2) on two sections of several materials,
-in the same run: ISO 10211 case 2 (a 1.5 mm aluminium profile in insulation, tests/iso10211_case2.py) and ISO
-10077-2 D.4 (a wooden window frame with gaskets, a panel and air cavities, tests/iso10077_d4.py). Printed: the
-heat flow through the section per resolution, and the time to reach it within 1 % and 0.1 % of a converged
-reference.
+in the same run: ISO 10211 case 2 (a 1.5 mm aluminium profile in insulation) and ISO 10077-2 D.4 (a wooden window
+frame with gaskets, a panel and air cavities), as sphbc.standards holds them. Printed: the heat flow through the
+section per resolution, and the time to reach it within 1 % and 0.1 % of a converged reference.
 
 The finite elements use triangles of a tensor grid whose lines include every material boundary (each interval cut
 into pieces of at most h), k per element from the material polygons, Robin terms on the surfaces, a sparse LU;
 their heat flow is the Robin integral over the internal surface. The reference is P2 at the finest h (its change
-from the next coarser h is printed). sphbc builds each section as tests/test_standards.py does (geometry.polygon
-per material, joined by geometry.bodies) and solves it directly; its heat flow is the heat into the internal
-surface. Times: everything from the mesh or particles to the heat flow, one thread.
+from the next coarser h is printed). sphbc builds each section with sphbc.standards (geometry.polygon per
+material, joined by geometry.bodies) and solves it directly; its heat flow is the heat into the internal surface.
+Times: everything from the mesh or particles to the heat flow, one thread.
 
 scikit-fem is a dependency of this benchmark only: pip install scikit-fem.
 Run: OMP_NUM_THREADS=1 python benchmarks/vs_fem_sections.py [--case iso10211_2 iso10077_d4] [--fem-h 4 2 1 0.5]
 """
 import argparse
 import os
-import pathlib
-import sys
 import time
 
 os.environ.setdefault("SPHBC_NUM_THREADS", "1")
@@ -26,30 +23,23 @@ import numpy as np                                       # noqa: E402
 import shapely                                           # noqa: E402
 from scipy.sparse.linalg import splu                     # noqa: E402
 
-sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "tests"))
-import iso10077_d4 as d4                                 # noqa: E402
-import iso10211_case2 as case2                           # noqa: E402
-import test_standards                                    # noqa: E402
-
 import sphbc                                             # noqa: E402
+from sphbc import standards                              # noqa: E402
+from sphbc.standards import iso10077_d4 as d4, iso10211_case2 as case2    # noqa: E402
 
 
 def iso10211_2():
-    """(parts {name: (k, polygon)}, surfaces [(polyline, h(x, y), T_inf)], internal surface first, build(dx))."""
+    """(parts {name: (k, polygon)}, surfaces [(polyline, h(x, y), T_inf)], the internal surface first, build(dx) ->
+    (particles, boundary, conductivity), the internal tag)."""
     surfaces = [([(0.0, 0.0), (case2.W, 0.0)], lambda x, y: np.full(x.shape, 1 / 0.11), 20.0),
                 ([(0.0, case2.H), (case2.W, case2.H)], lambda x, y: np.full(x.shape, 1 / 0.06), 0.0)]
-    boundary = {"inside": sphbc.Robin(h=1 / 0.11, T_inf=20.0), "outside": sphbc.Robin(h=1 / 0.06, T_inf=0.0),
-                "cut": sphbc.Neumann(q=0.0)}
-    return case2.materials, surfaces, lambda dx: (test_standards.case2_section(dx), boundary, "inside")
+    return case2.materials, surfaces, standards.aluminium_profile, "inside"
 
 
 def iso10077_d4():
-    increased = shapely.MultiPolygon([shapely.Polygon(p) for p in d4.increased]).buffer(1e-9)
-    film = lambda x, y: np.where(shapely.contains_xy(increased, x, y), 1 / d4.R_internal_increased,  # noqa: E731
-                                 1 / d4.R_internal)
-    surfaces = [(d4.internal, film, d4.T_internal),
+    surfaces = [(d4.internal, standards.window_frame_film, d4.T_internal),
                 (d4.external, lambda x, y: np.full(x.shape, 1 / d4.R_external), d4.T_external)]
-    return d4.parts, surfaces, lambda dx: (*test_standards.d4_section(dx), "internal")
+    return d4.parts, surfaces, standards.window_frame, "internal"
 
 
 CASES = {"iso10211_2": (iso10211_2, (0.5, 0.25)), "iso10077_d4": (iso10077_d4, (1.0, 0.5, 0.25))}
@@ -67,7 +57,7 @@ def fem_heat_flow(case, order, h):
     """(heat flow W/m, unknowns) of scikit-fem P``order`` on the aligned tensor grid of spacing at most h."""
     import skfem
     from skfem.helpers import dot, grad
-    parts, surfaces, _ = case
+    parts, surfaces, _, _ = case
     corners = [np.array(c) for _, c in parts.values()]
     region = shapely.union_all([shapely.Polygon(c) for c in corners])
     xs = grid_lines(sorted({float(v) for c in corners for v in c[:, 0]}), h)
@@ -104,10 +94,10 @@ def fem_heat_flow(case, order, h):
 
 def sphbc_heat_flow(case, dx):
     """(heat flow W/m, particles) of sphbc under laplacian="voronoi" at spacing dx."""
-    parts, _, build = case
-    ps, boundary, internal = build(dx)
-    res = sphbc.solve_steady(sphbc.HeatProblem(ps, conductivity={m: k for m, (k, _) in parts.items()},
-                                               boundary=boundary, laplacian="voronoi", linear_solver="direct"))
+    _, _, build, internal = case
+    ps, boundary, conductivity = build(dx)
+    res = sphbc.solve_steady(sphbc.HeatProblem(ps, conductivity=conductivity, boundary=boundary,
+                                               laplacian="voronoi", linear_solver="direct"))
     return -float(res.heat_rate(internal)[0]), ps.n
 
 

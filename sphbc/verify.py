@@ -1,16 +1,19 @@
-"""Quick verification cases (METHOD.md section 7) with error bounds, for ``sphbc verify``.
+"""Quick verification cases (METHOD.md section 7) with error bounds, for ``sphbc verify``, and the standards'
+validation cases (``sphbc verify --suite iso10211``).
 
-Each case builds a problem with the public API, solves it exactly in time and compares the result
-with the analytical solution; the bounds are about 1.5x the errors measured at these resolutions.
+Each analytical case builds a problem with the public API, solves it exactly in time and compares the result
+with the analytical solution; the bounds are about 1.5x the errors measured at these resolutions. The standards'
+cases (:mod:`sphbc.standards`) are solved steady and compared with the standards' tables and tolerances.
 """
 import time
 
 import numpy as np
 
-from . import analytic, geometry
+from . import analytic, geometry, standards
 from .conditions import Dirichlet, Neumann, Robin
 from .problem import HeatProblem
 from .simulation import solve
+from .steady import solve_steady
 
 
 def _slab(n, closure, condition, exact):
@@ -79,4 +82,50 @@ def run_all():
         res = solve(problem, t_end, integrator="exponential")
         error = float(np.abs(res.T[-1] - exact(problem.particles.x, t_end)).max())
         rows.append((name, description, closure, 1.0 / n, error, bound, time.perf_counter() - start))
+    return rows
+
+
+def _solved(build, dx, **numerics):
+    """(particles, steady Result, seconds) of a standards' section."""
+    start = time.perf_counter()
+    ps, boundary, conductivity = build(dx)
+    res = solve_steady(HeatProblem(ps, conductivity=conductivity, boundary=boundary, **numerics))
+    return ps, res, time.perf_counter() - start
+
+
+def _at(ps, T, point):
+    """The temperature at ``point``: the mean of the particles there (one per material where materials meet)."""
+    return float(T[np.linalg.norm(ps.x - np.asarray(point), axis=1) < 1e-9 * ps.dx].mean())
+
+
+def _balance_row(case, res, inside, outside, seconds):
+    heat_in, heat_out = -float(res.heat_rate(inside)[0]), float(res.heat_rate(outside)[0])
+    return (case, "|heat in - heat out| / heat in", abs(heat_in - heat_out) / heat_in, 0.0, 1e-10, seconds)
+
+
+def iso10211_suite():
+    """Rows (case, quantity, value, reference, tolerance, seconds) of the standards' validation cases at a
+    default resolution: ISO 10211 case 1 (the default discretisation, dx = AB / 8: the largest of the 28
+    temperature differences from the table), case 2 (``laplacian="voronoi"``, dx = 0.5 mm: the nine temperatures
+    and the heat flow) and ISO 10077-2 D.4 (voronoi, dx = 1 mm: the heat flow against a finite-element reference,
+    0.3 %), with the heat balance of the last two. A row passes where |value - reference| <= tolerance."""
+    rows = []
+    one, two, d4 = standards.iso10211_case1, standards.iso10211_case2, standards.iso10077_d4
+    ps, res, seconds = _solved(standards.column, one.AB / 8)
+    table = np.array(one.T_ref_standard)
+    computed = np.array([[_at(ps, res.T[0], (x, y)) for x in one.grid_x] for y in one.grid_y])
+    rows.append(("ISO 10211 case 1", "max |T - T_table| over 28 points, K", float(np.abs(computed - table).max()),
+                 0.0, one.tolerance_K, seconds))
+    ps, res, seconds = _solved(standards.aluminium_profile, 0.5e-3, laplacian="voronoi")
+    for name, point in two.points.items():
+        rows.append(("ISO 10211 case 2", f"T at {name}, C", _at(ps, res.T[0], point), two.T_ref[name],
+                     two.tolerance["T_K"], seconds))
+    rows.append(("ISO 10211 case 2", "heat flow, W/m", -float(res.heat_rate("inside")[0]), two.heat_flow_ref_W_per_m,
+                 two.tolerance["heat_flow_W_per_m"], seconds))
+    rows.append(_balance_row("ISO 10211 case 2", res, "inside", "outside", seconds))
+    ps, res, seconds = _solved(standards.window_frame, 1e-3, laplacian="voronoi")
+    reference = d4.reference_heat_flow_W_per_m
+    rows.append(("ISO 10077-2 D.4", "heat flow, W/m (FEM reference)", -float(res.heat_rate("internal")[0]),
+                 reference, 3e-3 * reference, seconds))
+    rows.append(_balance_row("ISO 10077-2 D.4", res, "internal", "external", seconds))
     return rows

@@ -13,7 +13,7 @@ FLOORS = [                                       # top to bottom, as the README'
     {"assembly", "distributed", "newton", "system", "control_volume", "faces", "stability", "heat_flow"},  # system
     {"problem", "discretisation"},                                                          # the problem
     {"operators", "closures", "conditions", "stencils", "integrators", "ode", "materials", "particles", "geometry",
-     "references", "voronoi"},                                                              # the pieces
+     "references", "voronoi", "standards"},                                                 # the pieces
     {"communicator", "linear_solvers", "kernels", "neighbours", "callables", "analytic", "registry", "io",
      "expressions", "messages", "frozen", "parallel", "polynomials", "_core"},               # foundations
 ]

@@ -81,6 +81,8 @@ def command_list(args):
 
 
 def command_verify(args):
+    if args.suite == "iso10211":
+        return _conformity()
     from ..verify import run_all
     rows = run_all()
     print(f"{'case':<18} {'closure':<10} {'dx':>7} {'max error':>10} {'bound':>9} {'result':>6} {'s':>5}")
@@ -90,6 +92,20 @@ def command_verify(args):
         failed += not ok
         print(f"{name:<18} {closure:<10} {dx:>7.4f} {error:>10.3e} {bound:>9.1e} {'ok' if ok else 'FAIL':>6} "
               f"{seconds:>5.1f}")
+    print(f"{len(rows) - failed} passed, {failed} failed")
+    return 1 if failed else 0
+
+
+def _conformity():
+    """The standards' validation cases as a conformity table; 1 if a row fails."""
+    from ..verify import iso10211_suite
+    rows = iso10211_suite()
+    print(f"{'case':<17} {'quantity':<38} {'value':>11} {'reference':>10} {'tolerance':>9} {'result':>6}")
+    failed = 0
+    for case, quantity, value, reference, tolerance, _ in rows:
+        ok = abs(value - reference) <= tolerance
+        failed += not ok
+        print(f"{case:<17} {quantity:<38} {value:>11.4g} {reference:>10.4g} {tolerance:>9.2g} {'pass' if ok else 'FAIL':>6}")
     print(f"{len(rows) - failed} passed, {failed} failed")
     return 1 if failed else 0
 
@@ -114,7 +130,11 @@ def parser():
     run.set_defaults(handler=command_run)
     lst = sub.add_parser("list", help="list every available plug-in, entry points included")
     lst.set_defaults(handler=command_list)
-    ver = sub.add_parser("verify", help="run the verification cases against analytical solutions")
+    ver = sub.add_parser("verify", help="run the verification cases against analytical solutions, or the "
+                         "standards' validation cases")
+    ver.add_argument("--suite", choices=("analytic", "iso10211"), default="analytic",
+                     help="analytic (default): closed-form transients; iso10211: ISO 10211 cases 1 and 2 and the "
+                     "ISO 10077-2 D.4 window frame against their tables, a conformity table")
     ver.set_defaults(handler=command_verify)
     return top
 

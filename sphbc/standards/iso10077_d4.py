@@ -6,7 +6,7 @@ test_2d_windows_frame_diffusion_D4/windows_frame_diffusion_D4.h (geometry in m, 
 conductivity of the air cavities from their dimensions with the constants C1, C3, C4, the surface resistances and
 where the increased internal one applies). Coordinates: x along the section (0 .. 0.3 m, both ends adiabatic cut
 planes), y across it (external surfaces below, internal ones above). The standard's own reference values are not
-in that source; tests compare with a finite-element reference computed here (benchmarks/vs_fem_sections.py).
+in that source; sphbc compares with a finite-element reference computed by benchmarks/vs_fem_sections.py.
 """
 import math
 
