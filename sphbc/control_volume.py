@@ -10,8 +10,9 @@ with the faces f of its flux conditions :math:`\alpha T + \beta\,\partial_n T = 
 h (T_inf - T)). Dirichlet particles keep their value. Across an interface with a contact resistance R > 0 the
 two coincident particles exchange :math:`A (T_b - T_a) / R`; in perfect contact (R = 0) the particles at one point,
 two or more materials, are one unknown (one temperature; a control volume in each material). Every pair's flux
-leaves one cell and enters another, so heat in equals heat out to round-off, and the heat rates of the faces
-(:class:`ControlVolumeMeter`) are these fluxes. With :math:`T = P y + p` (p the Dirichlet values) the unknowns y
+leaves one cell and enters another, so heat in equals heat out to round-off; the heat rates of the flux faces
+(:class:`ControlVolumeMeter`) are their fluxes, and a Dirichlet face carries what its cell does not store of the
+heat flowing into it. With :math:`T = P y + p` (p the Dirichlet values) the unknowns y
 obey :math:`M\,dy/dt = S y + g`, :math:`S = P^T A P` symmetric with non-negative off-diagonal weights (an M-matrix:
 real eigenvalues <= 0, a maximum principle), :math:`M = P^T\,\mathrm{diag}(V \rho c)\,P`; implicit steps and steady
 solves are symmetric positive definite (conjugate gradients with AMG).
@@ -109,7 +110,7 @@ class ControlVolumeSystem(LinearODE):
         rows, owner = self.flux_rows, ps.face_particle[self.flux_rows]
         weight = cells.face_area[rows] * face_k[rows] / beta[rows]
         diagonal -= np.bincount(owner, weights=weight * alpha[rows], minlength=ps.n)
-        b = np.bincount(owner, weights=weight * gamma[rows], minlength=ps.n)
+        b = np.bincount(owner, weights=weight * gamma[rows], minlength=ps.n).astype(float)    # (float if empty)
         owner, weight, rows = self.contact_weights(t, T)
         diagonal -= np.bincount(owner, weights=weight * alpha[rows], minlength=ps.n)
         b += np.bincount(owner, weights=weight * gamma[rows], minlength=ps.n)
@@ -133,6 +134,14 @@ class ControlVolumeSystem(LinearODE):
         A, b = self.balance_operator(t, T)
         source = self.problem.source
         return A @ T + b + (0.0 if source is None else self.cells.volume * source(t, T))
+
+    def value_rate(self, t):
+        """dp/dt (N,): how fast the Dirichlet values change (central differences, step 1e-6 (1 + |t|)); 0 where the
+        data do not change in time."""
+        if not self.time_dependent_forcing:
+            return np.zeros(self.n)
+        step = 1e-6 * (1.0 + abs(t))
+        return (self.values(t + step) - self.values(t - step)) / (2 * step)
 
     def contact_conductance(self, t):
         """A / R (M,) of the pairs with a contact resistance, A the mean area of their two interface rows."""
@@ -265,8 +274,9 @@ class NonlinearControlVolumeSystem(ControlVolumeSystem):
         return out + np.bincount(particle, weights=weight * alpha[rows], minlength=ps.n)
 
     def rhs(self, t, y):
-        """F(t, y) = M^-1 P^T F(T)."""
-        return self.function(t, self.expand(y, t))[0] / (self.P.T @ self.capacity(t))
+        """F(t, y) = M^-1 P^T F(T) (its field kept as the last iterate: the explicit schemes' Jacobian)."""
+        self._guess = self.expand(y, t)
+        return self.function(t, self._guess)[0] / (self.P.T @ self.capacity(t))
 
     def matrix(self, t):
         """M^-1 P^T dF/dT P at the last iterate (the explicit schemes' stability limit)."""
@@ -318,12 +328,14 @@ def heat_meter(problem, discretisation):
 
 class ControlVolumeMeter(HeatMeter):
     r"""Heat rates and stored heat of a control-volume discretisation, from its own fluxes
-    (:class:`ControlVolumeSystem`): a flux face carries its condition's heat; the Dirichlet faces of a cell carry
-    the heat flowing into it from everywhere else (its neighbours, other faces, source: the cell's heat keeps
-    constant where its value does), shared by area; the interface faces of particles in perfect contact carry
-    each side's surplus over what it stores, :math:`r_i - V_i \rho_i c_i \sum_g r / \sum_g V \rho c` over the
-    particles g at the point (shared by area among a particle's interfaces), and a contact resistance its
-    :math:`A (T_a - T_b)/R`. The stored heat is :math:`\sum_i V_i \rho_i c_i T_i` over the cells."""
+    (:class:`ControlVolumeSystem`): a flux face or a contact carries its condition's heat; the Dirichlet faces of a
+    cell carry what it does not store of the heat flowing into it from everywhere else (neighbours, other faces,
+    source; stored: :math:`V \rho c\, dT/dt` of its value), several of them (a corner) shared by their
+    gradient fluxes and the rest by area; the interface faces of particles in perfect contact carry least-norm
+    flows that take away each side's surplus over what it stores,
+    :math:`r_i - V_i \rho_i c_i \sum_g r / \sum_g V \rho c` over the particles g at the point (0 at a point
+    that holds a Dirichlet value), and a contact resistance its :math:`A (T_a - T_b)/R`. The stored heat is
+    :math:`\sum_i V_i \rho_i c_i T_i` over the cells."""
 
     def __init__(self, problem, discretisation):
         super().__init__(problem, discretisation)
@@ -348,14 +360,14 @@ class ControlVolumeMeter(HeatMeter):
         fixed[system.fixed] = True
         total = np.bincount(group, weights=capacity, minlength=n)
         rate = np.divide(np.bincount(group, weights=inflow, minlength=n), total, out=np.zeros(n), where=total > 0)
-        surplus = np.where(fixed, inflow, inflow - capacity * rate[group])       # what each cell does not store
+        surplus = inflow - capacity * np.where(fixed, system.value_rate(t), rate[group])   # what a cell does not store
         own = np.zeros(n, bool)
         own[ps.face_particle[system.dirichlet_rows]] = True
         pairs, names = system.perfect, system.perfect_names
         flow = _contact_flows(pairs, group, surplus, own)
         received = np.bincount(pairs[:, 1], weights=flow, minlength=n) - np.bincount(pairs[:, 0], weights=flow,
                                                                                          minlength=n)
-        _share(heat, system.dirichlet_rows, ps.face_particle, surplus + received, area)
+        self._dirichlet_heat(heat, surplus + received, T, t)
         particle, weight, rows = system.contact_weights(t, T)
         np.add.at(heat, rows, weight * (alpha[rows] * T[particle] - gamma[rows]))
         ra, rb, resistive = system.resistive
@@ -364,6 +376,29 @@ class ControlVolumeMeter(HeatMeter):
         for (i, j), name, q in zip(pairs.tolist(), np.concatenate([names, resistive]), flow.tolist()):
             heat[self._row[(i, name)]], heat[self._row[(j, name)]] = q, -q
         return heat
+
+
+    def _dirichlet_heat(self, heat, total, T, t):
+        """heat[rows] of the Dirichlet rows: all of its particle's ``total`` for a particle with one; shared among
+        several (a corner of two Dirichlet tags) by their fluxes A_f (-k grad T . n_f) (the least-squares gradient of
+        :class:`HeatMeter`), the rest of the total by area."""
+        ps, rows = self.problem.particles, self.system.dirichlet_rows
+        area = self.system.cells.face_area
+        owner = ps.face_particle[rows]
+        _share(heat, rows, ps.face_particle, total, area)
+        count = np.bincount(owner, minlength=ps.n)
+        corner = rows[count[owner] > 1]
+        if not len(corner):
+            return
+        particles = np.unique(ps.face_particle[corner])
+        gradient = np.stack([G @ T for G in self._gradient(particles)], axis=1)
+        k = self.problem.properties["conductivity"](t, T)[particles]
+        at = np.searchsorted(particles, ps.face_particle[corner])
+        estimate = -area[corner] * k[at] * np.einsum("fd,fd->f", gradient[at], ps.face_normal[corner])
+        rest = total.copy()
+        np.subtract.at(rest, ps.face_particle[corner], estimate)
+        _share(heat, corner, ps.face_particle, rest, area)
+        heat[corner] += estimate
 
 
 def _contact_flows(pairs, group, surplus, own):

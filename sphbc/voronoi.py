@@ -72,10 +72,16 @@ def control_volumes(particles):
 
 
 def _segments(x, dx, face_particle, face_normal, face_tag):
-    """1D cells: from each particle half way to its neighbours; a wall face has area 1."""
+    """1D cells: from each particle half way to its neighbours (not across the end of a piece of the material);
+    a wall face has area 1."""
     order = np.argsort(x[:, 0], kind="stable")
     pairs = np.stack([order[:-1], order[1:]], axis=1)
-    half = 0.5 * np.diff(x[order, 0])
+    right = np.zeros(len(x), bool)                    # a face on its right (its piece of the material ends there)
+    right[face_particle[face_normal[:, 0] > 0]] = True
+    left = np.zeros(len(x), bool)
+    left[face_particle[face_normal[:, 0] < 0]] = True
+    pairs = pairs[~(right[pairs[:, 0]] | left[pairs[:, 1]])]     # not across a gap between two pieces
+    half = 0.5 * (x[pairs[:, 1], 0] - x[pairs[:, 0], 0])
     volume = np.zeros(len(x))
     np.add.at(volume, pairs[:, 0], half)
     np.add.at(volume, pairs[:, 1], half)
@@ -97,7 +103,7 @@ def _mirrored(x, dx, face_particle, face_normal, face_tag):
         images.append(sources)
     images = np.unique(np.round(np.concatenate(images) / grid), axis=0) * grid
     try:
-        pairs, area = ridges(Voronoi(np.vstack([x, images])), n)
+        pairs, area = ridges(Voronoi(np.vstack([x, images]) - x.mean(axis=0)), n)   # qhull near the origin
     except QhullError as exc:
         raise ValueError(f"the particles' Voronoi diagram failed ({str(exc).splitlines()[0]}); the particles of a "
                          f"material must span {d} dimensions") from None
@@ -251,6 +257,8 @@ def ridges(vor, n):
     """(pairs (M, 2), A (M,)) of the bounded Voronoi faces between the first n points: lengths in 2D, polygon
     areas in 3D (vertices ordered by angle about their centre in the face's plane)."""
     keep = np.flatnonzero((vor.ridge_points < n).all(axis=1))
+    if not len(keep):
+        return np.zeros((0, 2), int), np.zeros(0)
     vertices = [vor.ridge_vertices[k] for k in keep]
     bounded = np.array([-1 not in r for r in vertices], dtype=bool)
     keep, vertices = keep[bounded], [r for r, ok in zip(vertices, bounded) if ok]

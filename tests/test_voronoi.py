@@ -353,6 +353,48 @@ def test_a_radiating_transient_keeps_its_heat_per_backward_euler_step():
     assert (np.diff(energy) < 0).all()
 
 
+def test_two_pieces_of_one_material_in_1d_are_not_joined_across_another():
+    ps = G.bodies(G.line(0, .3, .1, material="a"), G.line(.3, .6, .1, material="b"), G.line(.6, 1, .1, material="a"))
+    res = steady(ps, {"xmin": sphbc.Dirichlet(1.0), "xmax": sphbc.Dirichlet(0.0)}, conductivity={"a": 1.0, "b": 1e-3})
+    assert res.heat_rate("xmax")[0] == pytest.approx(1 / (0.7 + 0.3 / 1e-3), rel=1e-12)
+
+
+def test_dirichlet_values_that_change_in_time_keep_the_balance():
+    """T = t + x with a unit source, Dirichlet ends moving with it: each end carries exactly its flux, and the
+    stored heat (Dirichlet cells included) grows by the source less what left."""
+    ps = G.box([0, 0], [1, 1], 0.1).perturbed(0.2, seed=1)
+    moving = sphbc.Dirichlet(lambda x, t: t + x[:, 0])
+    boundary = {"xmin": moving, "xmax": moving, "ymin": sphbc.Neumann(q=0.0), "ymax": sphbc.Neumann(q=0.0)}
+    res = sphbc.solve(sphbc.HeatProblem(ps, boundary=boundary, source=1.0, initial=lambda x: x[:, 0],
+                                        discretisation=VORONOI), 0.5, integrator="bdf2", dt=0.01,
+                      output_times=[0.25, 0.5])
+    rates = res.heat_rates()
+    assert_allclose([rates["xmin"][-1], rates["xmax"][-1]], [1.0, -1.0], atol=1e-8)
+    assert (res.energy()[1] - res.energy()[0]) / 0.25 == pytest.approx(1.0 - sum(r[-1] for r in rates.values()),
+                                                                      rel=1e-9)
+
+
+def test_corners_between_two_dirichlet_tags_share_their_heat_by_flux():
+    ps = G.box([0, 0], [1, 1], 1 / 10).perturbed(0.2, seed=1)
+    res = steady(ps, {tag: sphbc.Dirichlet(lambda x: x[:, 0] + 0.3 * x[:, 1]) for tag in ps.tag_names})
+    rates = res.heat_rates()
+    assert_allclose([rates["xmin"][0], rates["xmax"][0], rates["ymin"][0], rates["ymax"][0]], [1, -1, 0.3, -0.3],
+                    atol=1e-9)
+
+
+def test_dirichlet_walls_only_with_contacts_and_a_body_far_from_the_origin():
+    """A plate with a hole, Dirichlet everywhere (its cells reach the hole between boundary particles); the same
+    box 1e5 away from the origin gives the same temperatures."""
+    ps = (G.csg.Box([0, 0], [1, 1]) - G.csg.Disc([.5, .5], .25)).particles(1 / 20).perturbed(0.2, seed=1)
+    assert len(control_volumes(ps).contacts)
+    res = steady(ps, {tag: sphbc.Dirichlet(0.0) for tag in ps.tag_names}, source=1.0)
+    assert abs(res.stats["heat_balance"]["imbalance_percent"]) < 1e-9 and res.T.max() > 0
+    near, far = (G.box([o, o], [o + 1, o + 1], 0.1).perturbed(0.2, seed=1) for o in (0.0, 1e5))
+    robin = sphbc.Robin(h=2.0, T_inf=0.0)
+    T_near, T_far = (steady(p, dict.fromkeys(p.tag_names, robin), source=1.0).T[0] for p in (near, far))
+    assert_allclose(T_far, T_near, atol=1e-10)
+
+
 def test_the_voronoi_discretisation_refuses_what_it_cannot_do():
     ps = G.box([0, 0], [1, 1], 0.1)
     boundary = dict.fromkeys(ps.tag_names, sphbc.Dirichlet(0.0))
