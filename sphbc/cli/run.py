@@ -209,7 +209,8 @@ def report(case, run, folder, quiet):
     res, errors = run.write_outputs()
     if not quiet and run.main:
         print(f"{'case':<24} {'N':>8} {'dx':>9} {'closure':<18} {'max error':>10} {'L2 error':>10} {'run s':>7}")
-        closure = plugin_name(case.problem.discretisation.closure)
+        d = case.problem.discretisation
+        closure = plugin_name(d.closure) if d.closure is not None else f"({d.laplacian.name})"   # no closure
         err = ("%10.3e %10.3e" % errors) if errors else f"{'-':>10} {'-':>10}"
         seconds = res.stats.get("setup_seconds", 0.0) + res.stats["run_seconds"]
         print(f"{case.name:<24} {case.particles.n:>8} {case.particles.dx:>9.4g} {closure:<18} {err} {seconds:>7.2f}")
