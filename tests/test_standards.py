@@ -37,6 +37,7 @@ def test_iso_10211_case_1_converges_at_second_order_to_the_series():
     assert min(orders) > 1.8 and errors[-1] < 5e-4
 
 
+@pytest.mark.slow
 def test_iso_10211_case_2_is_within_the_tolerances_with_the_conservative_operator():
     """dx = 0.5 mm (three particles across the 1.5 mm aluminium; points where three materials meet): every
     temperature within 0.1 K of the standard's table and the heat flow within 0.1 W/m, heat in = heat out."""

@@ -63,7 +63,8 @@ def test_linear_fields_are_exact_on_disordered_particles(dim):
     assert_allclose(rates["xmin"], 2.5 * g[0], rtol=1e-10)            # k dT/dx over the unit face
 
 
-@pytest.mark.parametrize("dim,sizes", [(1, (20, 40, 80)), (2, (10, 20, 40)), (3, (6, 12, 18))])
+@pytest.mark.parametrize("dim,sizes", [(1, (20, 40, 80)), (2, (10, 20, 40)),
+                                       pytest.param(3, (6, 12, 18), marks=pytest.mark.slow)])
 def test_second_order_with_dirichlet_neumann_robin_and_balance_to_round_off(dim, sizes):
     errors = []
     for n in sizes:
@@ -87,8 +88,8 @@ SHAPES = {"disc, Robin": (lambda dx: G.disc((0.5, 0.5), 0.4, dx), (20, 40, 80), 
           "L-block, Dirichlet": (lambda dx: BLOCK.particles(dx), (10, 16, 20), "dirichlet")}
 
 
-@pytest.mark.parametrize("shape", [pytest.param(name, marks=[pytest.mark.slow] if "block" in name else [])
-                                   for name in SHAPES])
+@pytest.mark.parametrize("shape", [pytest.param(name, marks=[pytest.mark.slow] if "block" in name or "ball" in name
+                                                 else []) for name in SHAPES])
 def test_curved_and_reentrant_shapes_converge_at_second_order(shape):
     """Curved walls (Robin data from the field with the particles' own normals) and reentrant corners and edges:
     observed order above 1.7 over the sizes, balance to round-off."""
@@ -203,7 +204,7 @@ def test_three_materials_meeting_at_a_point_are_exact_for_a_piecewise_linear_fie
     assert rates["a|b"][0] + rates["a|c"][0] == pytest.approx(-10.0, rel=1e-10)   # all of it crosses y = 1/2
 
 
-@pytest.mark.parametrize("dim,dx", [(2, 0.05), (3, 0.1)])
+@pytest.mark.parametrize("dim,dx", [(2, 0.05), pytest.param(3, 0.1, marks=pytest.mark.slow)])
 def test_overlapping_csg_parts_of_three_materials_build_and_are_exact_for_a_piecewise_linear_field(dim, dx):
     """(box a | box b | box c), later parts winning: three materials meet at x = 1/2, y = 1/2 and 0 (points in 2D,
     lines in 3D); T = 10 (x - 1/2) in a (k = 1), x - 1/2 in b and c (k = 10): the heat through every face exact
