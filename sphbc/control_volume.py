@@ -51,9 +51,13 @@ class ControlVolumeSystem(LinearODE):
         interface = np.isin(ps.face_tag, list(pb.interfaces))
         self.dirichlet_rows = np.flatnonzero((beta == 0) & ~interface)
         self.flux_rows = np.flatnonzero((beta != 0) & ~interface)
+        self.row_of = {(int(i), tag): f for f, (i, tag) in enumerate(zip(ps.face_particle.tolist(), ps.face_tag))}
         self.resistive, (self.perfect, self.perfect_names) = self._contacts()
-        perfect = self.perfect
-        group = _components(ps.n, perfect)
+        ra, rb, names = self.resistive            # the mean area of the two interface rows of each resistive pair
+        self._contact_area = np.array([0.5 * (self.cells.face_area[self.row_of[(i, n)]]
+                                              + self.cells.face_area[self.row_of[(j, n)]])
+                                       for i, j, n in zip(ra.tolist(), rb.tolist(), names)])
+        group = _components(ps.n, self.perfect)
         fixed = np.zeros(ps.n, bool)
         fixed[group[ps.face_particle[self.dirichlet_rows]]] = True          # by group: then by particle
         self.fixed = np.flatnonzero(fixed[group])
@@ -104,30 +108,27 @@ class ControlVolumeSystem(LinearODE):
         i, j = np.concatenate([i, ra]), np.concatenate([j, rb])
         A = sparse.csr_array((np.concatenate([G, G]), (np.concatenate([i, j]), np.concatenate([j, i]))),
                              shape=(ps.n, ps.n))
-        diagonal = -A.sum(axis=1)
-        alpha, beta, gamma = pb.condition_coefficients(t, T)
-        face_k = pb.face_conductivity(t, T)[0]
-        rows, owner = self.flux_rows, ps.face_particle[self.flux_rows]
-        weight = cells.face_area[rows] * face_k[rows] / beta[rows]
-        diagonal -= np.bincount(owner, weights=weight * alpha[rows], minlength=ps.n)
-        b = np.bincount(owner, weights=weight * gamma[rows], minlength=ps.n).astype(float)    # (float if empty)
-        owner, weight, rows = self.contact_weights(t, T)
-        diagonal -= np.bincount(owner, weights=weight * alpha[rows], minlength=ps.n)
-        b += np.bincount(owner, weights=weight * gamma[rows], minlength=ps.n)
+        _, particle, weight, alpha, gamma = self.face_weights(t, T)
+        diagonal = -A.sum(axis=1) - np.bincount(particle, weights=weight * alpha, minlength=ps.n)
+        b = np.bincount(particle, weights=weight * gamma, minlength=ps.n).astype(float)    # (float if empty)
         return (A + sparse.diags_array(diagonal)).tocsr(), b
 
-    def contact_weights(self, t, T=None):
-        r"""(particles, weights, rows) of the contacts (:class:`~sphbc.voronoi.ControlVolumes`): an interior
-        particle at depth :math:`\delta` below the wall of the row's condition
-        :math:`\alpha T + \beta\,\partial_n T = \gamma` exchanges :math:`A k (\gamma - \alpha T) / (\alpha\delta +
-        \beta)` through its piece A of the wall (the condition at the wall, with
-        :math:`\partial_n T = (T_w - T)/\delta`): weight :math:`A k / (\alpha\delta + \beta)`."""
-        pb, cells = self.problem, self.cells
+    def face_weights(self, t, T=None):
+        r"""(rows, particles, weights, alpha, gamma) of the flux faces and then the contacts
+        (:class:`~sphbc.voronoi.ControlVolumes`), with their rows' conditions
+        :math:`\alpha T + \beta\,\partial_n T = \gamma` at time t and temperatures T: a particle at depth
+        :math:`\delta` below the wall (0 on a flux face) exchanges :math:`w (\gamma - \alpha T)` with
+        :math:`w = A k / (\alpha\delta + \beta)` through its piece A of the wall (the condition at the wall with
+        :math:`\partial_n T = (T_w - T)/\delta`)."""
+        pb, ps, cells = self.problem, self.problem.particles, self.cells
         T = pb.initial if T is None else T
-        particle, rows = cells.contacts[:, 0], cells.contacts[:, 1]
-        alpha, beta, _ = pb.condition_coefficients(t, T)
-        k = pb.properties["conductivity"](t, T)[particle]
-        return particle, cells.contact_area * k / (alpha[rows] * cells.contact_depth + beta[rows]), rows
+        rows = np.concatenate([self.flux_rows, cells.contacts[:, 1]])
+        particle = np.concatenate([ps.face_particle[self.flux_rows], cells.contacts[:, 0]])
+        area = np.concatenate([cells.face_area[self.flux_rows], cells.contact_area])
+        depth = np.concatenate([np.zeros(len(self.flux_rows)), cells.contact_depth])
+        alpha, beta, gamma = (c[rows] for c in pb.condition_coefficients(t, T))
+        k = pb.properties["conductivity"](t, T)[particle]        # scalar: the face conductivity of its particle
+        return rows, particle, area * k / (alpha * depth + beta), alpha, gamma
 
     def inflow(self, t, T):
         """(N,) the heat flowing into each cell at time t and temperatures T: A(T) T + b(T) + V Q(T)."""
@@ -145,8 +146,8 @@ class ControlVolumeSystem(LinearODE):
 
     def contact_conductance(self, t):
         """A / R (M,) of the pairs with a contact resistance, A the mean area of their two interface rows."""
-        pb, ps, area = self.problem, self.problem.particles, self.cells.face_area
-        a, b, names = self.resistive
+        pb, ps = self.problem, self.problem.particles
+        a, _, names = self.resistive
         R = np.empty(len(a))
         for name in set(names.tolist()):
             on = names == name
@@ -154,8 +155,7 @@ class ControlVolumeSystem(LinearODE):
         if (R <= 0).any():
             raise ValueError(f"the contact resistance is 0 at {plain(np.round(ps.x[a[np.argmin(R)]], 12))} at t={plain(t)}; "
                              f"under laplacian='voronoi' a resistance that changes in time must stay > 0")
-        row = {(int(p), tag): area[f] for f, (p, tag) in enumerate(zip(ps.face_particle.tolist(), ps.face_tag))}
-        return np.array([0.5 * (row[(i, n)] + row[(j, n)]) for i, j, n in zip(a.tolist(), b.tolist(), names)]) / R
+        return self._contact_area / R
 
     def values(self, t):
         """p(t) (N,): the Dirichlet values of the fixed particles (the mean of their Dirichlet faces', and a
@@ -259,19 +259,13 @@ class NonlinearControlVolumeSystem(ControlVolumeSystem):
 
     def _face_inflow(self, t, T):
         """(N,) the heat into each cell through its flux faces and contacts at the temperatures T."""
-        _, b = self.balance_operator(t, T)
-        return b - self._face_diagonal(t, T) * T
+        _, particle, weight, alpha, gamma = self.face_weights(t, T)
+        return np.bincount(particle, weights=weight * (gamma - alpha * T[particle]), minlength=self.n)
 
     def _face_diagonal(self, t, T):
         """(N,) the faces' and contacts' part of the diagonal of A(T), with the sign of an outflow."""
-        pb, ps, cells = self.problem, self.problem.particles, self.cells
-        alpha, beta, _ = pb.condition_coefficients(t, T)
-        face_k = pb.face_conductivity(t, T)[0]
-        rows, owner = self.flux_rows, ps.face_particle[self.flux_rows]
-        out = np.bincount(owner, weights=cells.face_area[rows] * face_k[rows] * alpha[rows] / beta[rows],
-                          minlength=ps.n)
-        particle, weight, rows = self.contact_weights(t, T)
-        return out + np.bincount(particle, weights=weight * alpha[rows], minlength=ps.n)
+        _, particle, weight, alpha, _ = self.face_weights(t, T)
+        return np.bincount(particle, weights=weight * alpha, minlength=self.n)
 
     def rhs(self, t, y):
         """F(t, y) = M^-1 P^T F(T) (its field kept as the last iterate: the explicit schemes' Jacobian)."""
@@ -341,18 +335,11 @@ class ControlVolumeMeter(HeatMeter):
         super().__init__(problem, discretisation)
         self.system = ControlVolumeSystem(problem, discretisation, prepare=False)      # its fluxes at any T
         self.volume = self.system.cells.volume
-        ps = problem.particles
-        self._row = {(int(p), tag): f for f, (p, tag) in enumerate(zip(ps.face_particle.tolist(), ps.face_tag))}
 
     def face_heat(self, T, t):
         """Heat leaving through every row of the face table (W; W/m in 2D) of the field T (N,) at time t."""
-        system, pb, ps = self.system, self.problem, self.problem.particles
-        area = system.cells.face_area
-        alpha, beta, gamma = pb.condition_coefficients(t, T)
-        face_k = pb.face_conductivity(t, T)[0]
+        system, ps = self.system, self.problem.particles
         heat = np.zeros(len(ps.face_particle))
-        rows, owner = system.flux_rows, ps.face_particle[system.flux_rows]
-        heat[rows] = area[rows] * face_k[rows] * (alpha[rows] * T[owner] - gamma[rows]) / beta[rows]
         inflow = system.inflow(t, T)
         group, n = system.group, ps.n
         capacity = system.capacity(t)
@@ -368,15 +355,14 @@ class ControlVolumeMeter(HeatMeter):
         received = np.bincount(pairs[:, 1], weights=flow, minlength=n) - np.bincount(pairs[:, 0], weights=flow,
                                                                                          minlength=n)
         self._dirichlet_heat(heat, surplus + received, T, t)
-        particle, weight, rows = system.contact_weights(t, T)
-        np.add.at(heat, rows, weight * (alpha[rows] * T[particle] - gamma[rows]))
+        rows, particle, weight, alpha, gamma = system.face_weights(t, T)       # flux faces, then contacts
+        np.add.at(heat, rows, weight * (alpha * T[particle] - gamma))
         ra, rb, resistive = system.resistive
         pairs = np.concatenate([pairs, np.stack([ra, rb], axis=1)])
         flow = np.concatenate([flow, system.contact_conductance(t) * (T[ra] - T[rb])])
         for (i, j), name, q in zip(pairs.tolist(), np.concatenate([names, resistive]), flow.tolist()):
-            heat[self._row[(i, name)]], heat[self._row[(j, name)]] = q, -q
+            heat[system.row_of[(i, name)]], heat[system.row_of[(j, name)]] = q, -q
         return heat
-
 
     def _dirichlet_heat(self, heat, total, T, t):
         """heat[rows] of the Dirichlet rows: all of its particle's ``total`` for a particle with one; shared among
