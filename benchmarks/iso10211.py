@@ -4,24 +4,12 @@ standard's table, with the build and solve seconds.
 Run: python benchmarks/iso10211.py [--case2-dx 0.5e-3 0.25e-3]
 """
 import argparse
-import time
 
 import numpy as np
 
-import sphbc
 from sphbc import standards
-from sphbc.standards import iso10211_case1 as case1, iso10211_case2 as case2
-
-
-def solved(build, dx, **numerics):
-    start = time.perf_counter()
-    ps, boundary, conductivity = build(dx)
-    res = sphbc.solve_steady(sphbc.HeatProblem(ps, conductivity=conductivity, boundary=boundary, **numerics))
-    return ps, res, time.perf_counter() - start
-
-
-def at(ps, T, point):
-    return float(T[np.linalg.norm(ps.x - point, axis=1) < 1e-9 * ps.dx].mean())
+from sphbc.standards import iso10211_case1 as case1, iso10211_case2 as case2, temperature_at
+from sphbc.verify import solve_section
 
 
 def main():
@@ -29,8 +17,8 @@ def main():
     parser.add_argument("--case2-dx", type=float, nargs="+", default=[0.5e-3, 0.25e-3], help="spacings, m")
     args = parser.parse_args()
     for m in (8, 16):
-        ps, res, seconds = solved(standards.column, case1.AB / m)
-        T = np.array([[at(ps, res.T[0], (x, y)) for x in case1.grid_x] for y in case1.grid_y])
+        ps, res, seconds = solve_section(standards.column, case1.AB / m)
+        T = np.array([[temperature_at(ps, res.T[0], (x, y)) for x in case1.grid_x] for y in case1.grid_y])
         error = np.abs(T - np.array(case1.T_ref_standard)).max()
         print(f"case 1 (default operator), dx = AB/{m}: max |T - table| {error:.3f} K (tolerance "
               f"{case1.tolerance_K} K), {seconds:.2f} s")
@@ -41,8 +29,8 @@ def main():
     print(f"{'table':>6} {'':>7} | " + " ".join(f"{case2.T_ref[n]:>6.1f}" for n in names)
           + f" | {case2.heat_flow_ref_W_per_m:>8.2f}")
     for dx in args.case2_dx:
-        ps, res, seconds = solved(standards.aluminium_profile, dx, laplacian="voronoi", linear_solver="direct")
-        T = {name: at(ps, res.T[0], point) for name, point in case2.points.items()}
+        ps, res, seconds = solve_section(standards.aluminium_profile, dx, laplacian="voronoi", linear_solver="direct")
+        T = {name: temperature_at(ps, res.T[0], point) for name, point in case2.points.items()}
         worst = max(abs(T[k] - case2.T_ref[k]) for k in names)
         print(f"{dx * 1e3:>6.3g} {ps.n:>7} | " + " ".join(f"{T[k]:>6.2f}" for k in names)
               + f" | {-res.heat_rate('inside')[0]:>8.4f} {res.heat_rate('outside')[0]:>8.4f} {worst:>7.3f} "

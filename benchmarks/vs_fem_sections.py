@@ -23,9 +23,9 @@ import numpy as np                                       # noqa: E402
 import shapely                                           # noqa: E402
 from scipy.sparse.linalg import splu                     # noqa: E402
 
-import sphbc                                             # noqa: E402
 from sphbc import standards                              # noqa: E402
 from sphbc.standards import iso10077_d4 as d4, iso10211_case2 as case2    # noqa: E402
+from sphbc.verify import solve_section                   # noqa: E402
 
 
 def iso10211_2():
@@ -95,9 +95,7 @@ def fem_heat_flow(case, order, h):
 def sphbc_heat_flow(case, dx):
     """(heat flow W/m, particles) of sphbc under laplacian="voronoi" at spacing dx."""
     _, _, build, internal = case
-    ps, boundary, conductivity = build(dx)
-    res = sphbc.solve_steady(sphbc.HeatProblem(ps, conductivity=conductivity, boundary=boundary,
-                                               laplacian="voronoi", linear_solver="direct"))
+    ps, res, _ = solve_section(build, dx, laplacian="voronoi", linear_solver="direct")
     return -float(res.heat_rate(internal)[0]), ps.n
 
 

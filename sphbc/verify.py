@@ -85,17 +85,13 @@ def run_all():
     return rows
 
 
-def _solved(build, dx, **numerics):
-    """(particles, steady Result, seconds) of a standards' section."""
+def solve_section(build, dx, **numerics):
+    """(particles, steady Result, seconds) of a section of :mod:`sphbc.standards` built at spacing dx, under the
+    discretisation keywords ``numerics``."""
     start = time.perf_counter()
     ps, boundary, conductivity = build(dx)
     res = solve_steady(HeatProblem(ps, conductivity=conductivity, boundary=boundary, **numerics))
     return ps, res, time.perf_counter() - start
-
-
-def _at(ps, T, point):
-    """The temperature at ``point``: the mean of the particles there (one per material where materials meet)."""
-    return float(T[np.linalg.norm(ps.x - np.asarray(point), axis=1) < 1e-9 * ps.dx].mean())
 
 
 def _balance_row(case, res, inside, outside, seconds):
@@ -111,19 +107,20 @@ def iso10211_suite():
     0.3 %), with the heat balance of the last two. A row passes where |value - reference| <= tolerance."""
     rows = []
     one, two, d4 = standards.iso10211_case1, standards.iso10211_case2, standards.iso10077_d4
-    ps, res, seconds = _solved(standards.column, one.AB / 8)
+    ps, res, seconds = solve_section(standards.column, one.AB / 8)
     table = np.array(one.T_ref_standard)
-    computed = np.array([[_at(ps, res.T[0], (x, y)) for x in one.grid_x] for y in one.grid_y])
+    computed = np.array([[standards.temperature_at(ps, res.T[0], (x, y)) for x in one.grid_x]
+                         for y in one.grid_y])
     rows.append(("ISO 10211 case 1", "max |T - T_table| over 28 points, K", float(np.abs(computed - table).max()),
                  0.0, one.tolerance_K, seconds))
-    ps, res, seconds = _solved(standards.aluminium_profile, 0.5e-3, laplacian="voronoi")
+    ps, res, seconds = solve_section(standards.aluminium_profile, 0.5e-3, laplacian="voronoi")
     for name, point in two.points.items():
-        rows.append(("ISO 10211 case 2", f"T at {name}, C", _at(ps, res.T[0], point), two.T_ref[name],
-                     two.tolerance["T_K"], seconds))
+        rows.append(("ISO 10211 case 2", f"T at {name}, C", standards.temperature_at(ps, res.T[0], point),
+                     two.T_ref[name], two.tolerance["T_K"], seconds))
     rows.append(("ISO 10211 case 2", "heat flow, W/m", -float(res.heat_rate("inside")[0]), two.heat_flow_ref_W_per_m,
                  two.tolerance["heat_flow_W_per_m"], seconds))
     rows.append(_balance_row("ISO 10211 case 2", res, "inside", "outside", seconds))
-    ps, res, seconds = _solved(standards.window_frame, 1e-3, laplacian="voronoi")
+    ps, res, seconds = solve_section(standards.window_frame, 1e-3, laplacian="voronoi")
     reference = d4.reference_heat_flow_W_per_m
     rows.append(("ISO 10077-2 D.4", "heat flow, W/m (FEM reference)", -float(res.heat_rate("internal")[0]),
                  reference, 3e-3 * reference, seconds))

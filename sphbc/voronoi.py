@@ -41,7 +41,7 @@ class ControlVolumes:
 
 DEPTH = 2.0        # particles within DEPTH dx of a boundary face are mirrored across it
 CLOSURE = 1e-6     # a cell of an interior particle whose faces do not close to this fraction of their area reaches
-CONTACT = 0.2      # the wall: up to CONTACT of its area it is joined to the nearest boundary particle, else an error
+CONTACT = 0.2      # the wall: up to CONTACT of its area that piece is a contact (:func:`_wall_contacts`), else an error
 
 _cells = weakref.WeakKeyDictionary()
 
@@ -238,8 +238,7 @@ class _Walls:
         unwalled = ~(np.einsum("krd,kd->kr", np.nan_to_num(self.normals[f]), plane) > self.ALONG).any(axis=1)
         gap, q = self.particles.query(images, k=2)                # the nearest particle but the image's own
         mine = np.zeros(len(images), bool) if source is None else q[:, 0] == source
-        gap, q = np.where(mine, gap[:, 1], gap[:, 0]), np.where(mine, q[:, 1], q[:, 0])
-        crowded = gap < height * (1 - 1e-9)
+        crowded = np.where(mine, gap[:, 1], gap[:, 0]) < height * (1 - 1e-9)
         beside = self.x[self.owner[b]]
         off_plane = np.abs(np.einsum("kd,kd->k", images - beside, plane) - height) > 1e-9 * self.dx
         off = off_plane & (np.linalg.norm(images - beside, axis=1) < self.BESIDE * self.dx)

@@ -5,20 +5,15 @@ import math
 import numpy as np
 import pytest
 
-import sphbc
 from sphbc import standards
 from sphbc.standards import iso10077_d4 as d4, iso10211_case1 as case1, iso10211_case2 as case2
-
-
-def steady(build, dx, **numerics):
-    ps, boundary, conductivity = build(dx)
-    return ps, sphbc.solve_steady(sphbc.HeatProblem(ps, conductivity=conductivity, boundary=boundary, **numerics))
+from sphbc.verify import solve_section
 
 
 def case1_temperatures(dx):
     """T at the standard's 28 points (rows from the top, as its table), on a lattice of spacing dx (a divisor of
     AB / 4, so that the points are particles), under the default discretisation."""
-    ps, res = steady(standards.column, dx)
+    ps, res, _ = solve_section(standards.column, dx)
     points = np.array([(x, y) for y in case1.grid_y for x in case1.grid_x])
     nearest = np.argmin(((ps.x[None, :, :] - points[:, None, :]) ** 2).sum(axis=2), axis=1)
     assert np.abs(ps.x[nearest] - points).max() < 1e-12
@@ -41,7 +36,7 @@ def test_iso_10211_case_1_converges_at_second_order_to_the_series():
 def test_iso_10211_case_2_is_within_the_tolerances_with_the_conservative_operator():
     """dx = 0.5 mm (three particles across the 1.5 mm aluminium; points where three materials meet): every
     temperature within 0.1 K of the standard's table and the heat flow within 0.1 W/m, heat in = heat out."""
-    ps, res = steady(standards.aluminium_profile, 0.5e-3, laplacian="voronoi")
+    ps, res, _ = solve_section(standards.aluminium_profile, 0.5e-3, laplacian="voronoi")
     for name, point in case2.points.items():
         at = np.linalg.norm(ps.x - point, axis=1) < 1e-9 * ps.dx       # one particle per material there
         assert at.any() and np.ptp(res.T[0, at]) < 1e-12
@@ -55,7 +50,7 @@ def test_iso_10077_d4_window_frame_is_within_0_3_percent_of_the_finite_element_r
     """Ten parts of four materials (wood, EPDM, an insulation panel, three air cavities of equivalent
     conductivity), points where three parts meet, the increased internal surface resistance in the corners, at
     dx = 1 mm: the heat flow within 0.3 % of a converged finite-element reference, heat in = heat out."""
-    ps, res = steady(standards.window_frame, 1e-3, laplacian="voronoi")
+    ps, res, _ = solve_section(standards.window_frame, 1e-3, laplacian="voronoi")
     heat_in, heat_out = -res.heat_rate("internal")[0], res.heat_rate("external")[0]
     assert abs(heat_in - d4.reference_heat_flow_W_per_m) <= 3e-3 * d4.reference_heat_flow_W_per_m
     assert abs(heat_in - heat_out) <= 1e-10 * heat_in and abs(res.heat_rate("cut")[0]) <= 1e-12 * heat_in

@@ -65,3 +65,9 @@ def window_frame_film(x, y):
     case = iso10077_d4
     corners = shapely.MultiPolygon([shapely.Polygon(p) for p in case.increased]).buffer(1e-9)
     return np.where(shapely.contains_xy(corners, x, y), 1 / case.R_internal_increased, 1 / case.R_internal)
+
+
+def temperature_at(particles, T, point):
+    """The temperature of the field T (N,) at ``point``, a particle's position: the mean of the particles there
+    (one per material where materials meet)."""
+    return float(T[np.linalg.norm(particles.x - np.asarray(point), axis=1) < 1e-9 * particles.dx].mean())
