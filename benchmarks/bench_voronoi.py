@@ -1,7 +1,7 @@
 """The conservative discretisation (laplacian="voronoi") against today's default (consistent + lsq2) in the same
 run: system build and steady solve seconds, conjugate-gradient iterations (smoothed-aggregation AMG), peak memory
-of a second build (Python's allocations, tracemalloc), and the heat balance |in - out| / released, on a unit square or cube with 20 % disorder (xmin
-Dirichlet, xmax Robin, the other walls Neumann, a uniform source).
+of a second build (Python's allocations, tracemalloc), and the heat balance |in - out| / released, on a unit
+square or cube with 20 % disorder (xmin Dirichlet, xmax Robin, the other walls Neumann, a uniform source).
 
 Run: python benchmarks/bench_voronoi.py [--sizes2 100 316] [--sizes3 20 46] [--lsq2-limit 2e5]
 """

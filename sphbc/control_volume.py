@@ -153,8 +153,8 @@ class ControlVolumeSystem(LinearODE):
             on = names == name
             R[on] = pb.interfaces[name].resistance(ps.x[a[on]], t, ps.index[a[on]])
         if (R <= 0).any():
-            raise ValueError(f"the contact resistance is 0 at {plain(np.round(ps.x[a[np.argmin(R)]], 12))} at t={plain(t)}; "
-                             f"under laplacian='voronoi' a resistance that changes in time must stay > 0")
+            raise ValueError(f"the contact resistance is 0 at {plain(np.round(ps.x[a[np.argmin(R)]], 12))} at "
+                             f"t={plain(t)}; under laplacian='voronoi' a resistance that changes in time must stay > 0")
         return self._contact_area / R
 
     def values(self, t):
@@ -270,11 +270,12 @@ class NonlinearControlVolumeSystem(ControlVolumeSystem):
     def rhs(self, t, y):
         """F(t, y) = M^-1 P^T F(T) (its field kept as the last iterate: the explicit schemes' Jacobian)."""
         self._guess = self.expand(y, t)
-        return self.function(t, self._guess)[0] / (self.P.T @ self.capacity(t))
+        return (self.P.T @ self.inflow(t, self._guess)) / (self.P.T @ self.capacity(t))
 
     def matrix(self, t):
         """M^-1 P^T dF/dT P at the last iterate (the explicit schemes' stability limit)."""
-        return narrow((sparse.diags_array(1.0 / (self.P.T @ self.capacity(t))) @ self.function(t, self._guess)[1]).tocsr())
+        scale = sparse.diags_array(1.0 / (self.P.T @ self.capacity(t)))
+        return narrow((scale @ self.function(t, self._guess)[1]).tocsr())
 
     def solve_shifted(self, t, c, b, y, keep=True):
         """The x with x - c F(t, x) = b, by Newton's method from y (:meth:`newton`)."""

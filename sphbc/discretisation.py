@@ -62,7 +62,8 @@ class Discretisation(Immutable):
 
     def __repr__(self):
         return (f"Discretisation(kernel={plugin_name(self.kernel)!r}, hdx={self.hdx}, "
-                f"laplacian={self.laplacian.name!r}, closure={self.closure and plugin_name(self.closure)!r}, order={self.order}, "
+                f"laplacian={self.laplacian.name!r}, "
+                f"closure={None if self.closure is None else plugin_name(self.closure)!r}, order={self.order}, "
                 f"linear_solver={plugin_name(self.linear_solver)!r})")
 
     @classmethod
@@ -102,8 +103,8 @@ class Discretisation(Immutable):
         if (problem.properties["conductivity"].temperature_dependent and not self.laplacian.product_rule
                 and not self.laplacian.control_volumes):
             raise ValueError(f"a conductivity that depends on the temperature needs a Laplacian of the form "
-                             f"k lap T + grad k . grad T (consistent, consistent4, fatehi_manzari) or fluxes (voronoi); "
-                             f"{self.laplacian.name!r} is not")
+                             f"k lap T + grad k . grad T (consistent, consistent4, fatehi_manzari) or fluxes "
+                             f"(voronoi); {self.laplacian.name!r} is not")
         ps.check_normals(kernel.radius_scale * self.hdx * ps.dx)
         if self.laplacian.name == "brookshaw" and ps.is_boundary.any():
             warnings.warn("the brookshaw Laplacian does not converge next to walls with boundary particles and no "

@@ -50,8 +50,9 @@ class System(abc.ABC):
 class LinearODE(System):
     """dy/dt = K(t) y + f(t): a subclass gives ``matrix(t)``, ``forcing(t)``, ``time_dependent_matrix`` and
     ``time_dependent_forcing``, and may set ``linear_solver`` (a plug-in spec, default direct) and give
-    :meth:`symmetric_form`. The shifted solves (I - c K(t)) x = b + c f(t) (times diag(w) in the symmetric form) keep what the solver prepares for the ``cache_size`` most recent (c, t) (t only
-    where K varies in time); ``n_prepared`` counts the matrices prepared."""
+    :meth:`symmetric_form`. The shifted solves (I - c K(t)) x = b + c f(t) (times diag(w) in the symmetric form)
+    keep what the solver prepares for the ``cache_size`` most recent (c, t) (t only where K varies in time);
+    ``n_prepared`` counts the matrices prepared."""
 
     linear_solver = "direct"
     cache_size = 2

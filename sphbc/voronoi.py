@@ -4,13 +4,15 @@ boundary faces (METHOD.md section 10), one material at a time.
 Each particle i is a control volume of volume :math:`V_i`; two particles of one material whose cells share a face
 of area :math:`A_{ij}` (a length in 2D, 1 in 1D) are neighbours. The face is perpendicular to :math:`x_j - x_i`
 and halves it, so the two-point flux :math:`k A_{ij} (T_j - T_i) / |x_j - x_i|` is exact for linear fields, and
-a cell closes, :math:`\sum_j A_{ij} e_{ij} + \sum_f A_f n_f = 0` (e the unit vector to j, f its wall faces). The
-particles within ``depth`` dx of each boundary face are mirrored across the face's tangent plane, so the diagram
-is symmetric about the wall there and the cells of particles on the wall end on it (images that land in
-the body, or nearer another wall, by the faces of their nearest boundary particle, are dropped: :func:`_images`); the areas of a particle's
-wall faces (one per row of the face table) follow from the closure of its cell, and its volume from the pyramids
-on its shared faces, :math:`V_i = \frac{1}{d}\sum_j A_{ij} |x_j - x_i| / 2` (its walls pass through
-:math:`x_i`). Interfaces are walls of each material's cells: each side has its own control volume.
+a cell closes, :math:`\sum_j A_{ij} e_{ij} + \sum_f A_f n_f = 0` (e the unit vector to j, f its wall faces).
+The particles within DEPTH dx of each boundary face are mirrored across the face's tangent plane, so the diagram
+is symmetric about the wall there and the cells of particles on the wall end on it; images that land in the body,
+or nearer another wall, by the faces of their nearest boundary particle, are dropped (:func:`_images`). The areas
+of a particle's wall faces (one per row of the face table) follow from the closure of its cell, and its volume
+from the pyramids on its shared faces, :math:`V_i = \frac{1}{d}\sum_j A_{ij} |x_j - x_i| / 2` (its walls pass
+through :math:`x_i`). Where an interior particle's cell reaches a coarsely sampled curved wall, that piece of wall
+is a contact (:func:`_wall_contacts`). Interfaces are walls of each material's cells: each side has its own
+control volume.
 """
 import weakref
 from dataclasses import dataclass

@@ -105,7 +105,8 @@ def _conformity():
     for case, quantity, value, reference, tolerance, _ in rows:
         ok = abs(value - reference) <= tolerance
         failed += not ok
-        print(f"{case:<17} {quantity:<38} {value:>11.4g} {reference:>10.4g} {tolerance:>9.2g} {'pass' if ok else 'FAIL':>6}")
+        print(f"{case:<17} {quantity:<38} {value:>11.4g} {reference:>10.4g} {tolerance:>9.2g} "
+              f"{'pass' if ok else 'FAIL':>6}")
     print(f"{len(rows) - failed} passed, {failed} failed")
     return 1 if failed else 0
 
