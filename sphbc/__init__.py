@@ -6,7 +6,7 @@ Esmaili Sikarudi & Nikseresht, Comput. Phys. Commun. 198 (2016) 1-11, or its com
 A :class:`HeatProblem` holds the physics, a :class:`Discretisation` the numerical method; :func:`assemble` builds
 the discrete system of the pair, :func:`solve` and :func:`solve_steady` run it.
 """
-from . import analytic, geometry, materials, quantities
+from . import analytic, cavities, geometry, materials, quantities
 from .assembly import assemble
 from .closures import Closure
 from .conditions import BoundaryCondition, ContactResistance, Dirichlet, Neumann, Radiation, Robin
@@ -26,5 +26,5 @@ from .steady import solve_steady
 __version__ = "0.1.0"
 __all__ = ["BoundaryCondition", "Closure", "ContactResistance", "Dirichlet", "Discretisation", "HeatProblem",
            "Integrator", "Kernel", "Laplacian", "LinearSolver", "LinearSolverError", "Neumann", "ParticleSet",
-           "Radiation", "Result", "Robin", "StabilityError", "analytic", "assemble", "available", "find_neighbours",
-           "geometry", "get", "laplacian", "materials", "quantities", "register", "solve", "solve_steady", "__version__"]
+           "Radiation", "Result", "Robin", "StabilityError", "analytic", "assemble", "available", "cavities",
+           "find_neighbours", "geometry", "get", "laplacian", "materials", "quantities", "register", "solve", "solve_steady", "__version__"]

@@ -26,7 +26,7 @@ class Case:
         material = needed(case, self.steady)
         self.particles = ps = build_particles(case["geometry"], pathlib.Path(case.get("_base", ".")))
         dim = ps.dim
-        props = {k: build_material(v, f"material.{k}", dim) for k, v in material.items()}
+        props = {k: build_material(v, f"material.{k}", ps) for k, v in material.items()}
         numerics = case.get("numerics", {})
         check_keys(numerics, {"kernel", "hdx", "laplacian", "closure", "integrator", "dt", "rtol", "atol",
                               "linear_solver", "order"}, "numerics")

@@ -4,7 +4,7 @@ import difflib
 
 import numpy as np
 
-from .. import quantities
+from .. import cavities, quantities
 from ..conditions import ContactResistance
 from ..particles import ParticleSet
 from ..references import REFERENCES
@@ -80,11 +80,39 @@ def needed(case, steady):
     return {k: material[k] for k in PROPERTIES if k in material}
 
 
-def build_material(given, key, dim):
+CAVITY_KEYS = {"cavity", "heat_flow", "emissivity", "width", "depth", "area", "delta_T", "T_mean"}
+
+
+def build_cavity(table, material, ps, key):
+    """The equivalent conductivity of the air cavity ``material`` (:func:`sphbc.cavities.cavity_conductivity`):
+    ``cavity`` = "unventilated" or "slightly ventilated", and either ``heat_flow`` = "x" or "y" (its dimensions and
+    area are then the material's particles') or ``width`` and ``depth`` (and ``area``) in m."""
+    check_keys(table, CAVITY_KEYS, key, required=("cavity",))
+    options = {k: (vector(v, f"{key}.{k}", 2) if isinstance(v, list) else number(v, f"{key}.{k}", positive=True))
+               for k, v in table.items() if k in ("emissivity", "delta_T", "T_mean")}
+    sized = {"width", "depth"} <= set(table)
+    if sized == ("heat_flow" in table) or (set(table) & {"width", "depth", "area"} and not sized):
+        raise CaseError(f"[{key}] takes heat_flow = \"x\" or \"y\" (the cavity's extent and area are then those of "
+                        f"its particles) or width and depth (and area) in m, across and along the heat flow")
+    try:
+        if sized:
+            return cavities.cavity_conductivity(*(number(table[k], f"{key}.{k}", positive=True)
+                                                  for k in ("width", "depth")),
+                                                area=table.get("area"), ventilation=table["cavity"], **options)
+        return cavities.cavity_of(ps, material, table["heat_flow"], ventilation=table["cavity"], **options)
+    except ValueError as exc:
+        raise CaseError(f"[{key}]: {exc}") from None
+
+
+def build_material(given, key, ps):
     """A number, an expression of x, y, z, t and T (checked where it is evaluated), or for the conductivity
-    a tensor as a nested list of numbers; a table {material: value} gives each material its own."""
+    a tensor as a nested list of numbers; a table {material: value} gives each material its own, and an air
+    cavity's conductivity may be a table of :func:`build_cavity`."""
+    dim = ps.dim
+    if isinstance(given, dict) and key.startswith("material.conductivity."):
+        return build_cavity(given, key.rsplit(".", 1)[1], ps, key)
     if isinstance(given, dict):
-        return {m: build_material(v, f"{key}.{m}", dim) for m, v in given.items()}
+        return {m: build_material(v, f"{key}.{m}", ps) for m, v in given.items()}
     if isinstance(given, list) and key.startswith("material.conductivity"):
         if not (len(given) == dim and all(isinstance(row, list) and len(row) == dim and
                                            all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in row)
