@@ -27,4 +27,5 @@ __version__ = "0.1.0"
 __all__ = ["BoundaryCondition", "Closure", "ContactResistance", "Dirichlet", "Discretisation", "HeatProblem",
            "Integrator", "Kernel", "Laplacian", "LinearSolver", "LinearSolverError", "Neumann", "ParticleSet",
            "Radiation", "Result", "Robin", "StabilityError", "analytic", "assemble", "available", "cavities",
-           "find_neighbours", "geometry", "get", "laplacian", "materials", "quantities", "register", "solve", "solve_steady", "__version__"]
+           "find_neighbours", "geometry", "get", "laplacian", "materials", "quantities", "register", "solve",
+           "solve_steady", "__version__"]

@@ -95,13 +95,14 @@ steady = true
 def test_case_files_enter_cavities_as_published():
     from sphbc import case as casefile
     pytest.importorskip("shapely")
+    options = dict(emissivity=(0.9, 0.3), ventilation="slightly ventilated")
     case = casefile.Case(casefile.read(text=CASE))
     air = case.particles.material == "air"
-    assert np.ptp(case.problem.conductivity[air]) == 0 and case.problem.conductivity[air][0] == pytest.approx(cavity_conductivity(0.02, 0.04, emissivity=(0.9, 0.3),
-                                                         ventilation="slightly ventilated"), rel=1e-12)
+    k = case.problem.conductivity[air]
+    assert np.ptp(k) == 0 and k[0] == pytest.approx(cavity_conductivity(0.02, 0.04, **options), rel=1e-12)
     sized = CASE.replace('heat_flow = "y"', "width = 0.02, depth = 0.04, area = 6e-4")
-    assert casefile.Case(casefile.read(text=sized)).problem.conductivity[air][0] == pytest.approx(cavity_conductivity(0.02, 0.04, area=6e-4, emissivity=(0.9, 0.3),
-                                                         ventilation="slightly ventilated"), rel=1e-12)
+    k = casefile.Case(casefile.read(text=sized)).problem.conductivity[air]
+    assert k[0] == pytest.approx(cavity_conductivity(0.02, 0.04, area=6e-4, **options), rel=1e-12)
     for old, new, match in [('heat_flow = "y"', "width = 1.0", "takes heat_flow"),
                             ('cavity = "slightly ventilated", ', "", "cavity"),
                             ("[0.9, 0.3]", "2", "emissivity"), ('"y"', '"z"', "'x' or 'y'")]:
