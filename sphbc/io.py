@@ -175,7 +175,7 @@ def field_figure(particles, values, title, label, signed=False):
     from matplotlib.ticker import MaxNLocator
     x = particles.x
     if particles.dim == 3:
-        return _surface_figure(particles, values, title, label, _colours(values, signed))
+        return surface_figure(particles, values, title, label, _colours(values, signed))
     fig, ax = plt.subplots(figsize=(6, 4.5), constrained_layout=True)
     if particles.dim == 1:
         order = np.argsort(x[:, 0])
@@ -205,8 +205,9 @@ def _colours(values, signed):
 VIEWS = ((25.0, -60.0), (-25.0, 120.0))      # (elevation, azimuth) in degrees: two opposite directions
 
 
-def _surface_figure(particles, values, title, label, colours):
-    """The boundary particles of a 3D set coloured by ``values``, seen from the two :data:`VIEWS`."""
+def surface_figure(particles, values, title, label, colours, ticks=None):
+    """The boundary particles of a 3D set coloured by ``values``, seen from the two :data:`VIEWS`; ``ticks`` name
+    the integer values of a categorical field (materials) on the colour bar."""
     import matplotlib.pyplot as plt
     from matplotlib.ticker import MaxNLocator
     b = particles.is_boundary
@@ -222,7 +223,9 @@ def _surface_figure(particles, values, title, label, colours):
             axis.set_major_locator(MaxNLocator(4))
             axis.set_label_text(f"{name} (m)")
         ax.set_title(f"surface seen from {_direction(elevation, azimuth)}", fontsize=9)
-    fig.colorbar(sc, ax=fig.axes, label=label, shrink=0.8)
+    bar = fig.colorbar(sc, ax=fig.axes, label=label, shrink=0.8)
+    if ticks is not None:
+        bar.set_ticks(range(len(ticks)), labels=ticks)
     fig.suptitle(title, fontsize=10)
     return fig
 

@@ -282,6 +282,17 @@ def build_particles(table, base=pathlib.Path(".")):
     return _perturbed(ps, table)
 
 
+def resampled(table, dx):
+    """A copy of the [geometry] ``table`` with every particle spacing set to ``dx`` (a resolution study); CaseError
+    for particles read from a file, whose spacing is theirs."""
+    if table.get("type") in ("points", "file"):
+        raise CaseError(f"[report] resolutions sample the geometry at each dx: particles of [geometry] type "
+                        f"{table['type']!r} are read from a file; give the shape instead (e.g. type = \"mesh\")")
+    if table.get("type") == "bodies":
+        return dict(table, bodies={name: resampled(body, dx) for name, body in table["bodies"].items()})
+    return dict(table, dx=dx)
+
+
 def _perturbed(ps, table):
     """The particles disordered as [geometry] perturb and seed ask (unchanged without them)."""
     if "perturb" in table:

@@ -5,7 +5,7 @@ import numpy as np
 
 from ..problem import HeatProblem
 from ..registry import available
-from .geometry import build_particles
+from .geometry import build_particles, resampled
 from .physics import (build_conditions, build_interfaces, build_material, build_quantities, build_reference,
                       build_source, needed)
 from .schema import CaseError, check_keys, choice, flag, number, value, vector
@@ -73,6 +73,25 @@ class Case:
         self.probes = np.array([vector(p, f"output.probes[{i}]", dim) for i, p in enumerate(probes)]).reshape(-1, dim)
         self.reference = build_reference(case.get("reference"), dim)
         self.quantities = build_quantities(case.get("quantities"), self.problem, self.steady)
+        self.report = self._report(case)
+
+    def _report(self, case):
+        """[report]: None (no report), or the resolutions (dx, m) of its study, each checked to sample the geometry."""
+        if "report" not in case:
+            return None
+        table = case["report"]
+        check_keys(table, {"resolutions"}, "report")
+        given = table.get("resolutions", [])
+        resolutions = vector(given, "report.resolutions") if given != [] else []
+        if resolutions and not self.steady:
+            raise CaseError("[report] resolutions are a study of steady states: add steady = true to [time], or "
+                            "remove resolutions")
+        if any(dx <= 0 for dx in resolutions):
+            raise CaseError(f"report.resolutions must be particle spacings dx > 0 (m); got {resolutions}")
+        for dx in resolutions:
+            resampled(case["geometry"], dx)
+        self.geometry, self.base = case["geometry"], pathlib.Path(case.get("_base", "."))
+        return {"resolutions": resolutions}
 
     def _times(self, timing, numerics):
         """t_end and the output times of a transient [time] (t = 0 first); a steady one takes no times."""

@@ -86,7 +86,7 @@ def flag(value, key):
 
 
 SECTIONS = {"name", "geometry", "material", "initial", "source", "boundary", "interfaces", "numerics", "time",
-            "output", "reference", "quantities"}
+            "output", "reference", "quantities", "report"}
 
 
 def read(path=None, text=None):

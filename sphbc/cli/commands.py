@@ -29,7 +29,9 @@ def command_run(args):
     if args.output:
         case.output["folder"] = args.output
     folder = pathlib.Path(case.output["folder"])
-    missing = io.missing_extras(case.output["vtu"], case.output["png"])
+    missing = io.missing_extras(case.output["vtu"], case.output["png"] or case.report is not None)
+    if case.report is not None and case.report["resolutions"] and comm.size > 1:
+        raise CaseError("[report] resolutions run on one rank: run the study without mpiexec, or remove resolutions")
     if missing:
         raise CaseError("this case writes outputs that need packages not installed: " + "; ".join(missing)
                         + ". Install them (pip install \"sphbc[all]\") or switch those outputs off in [output]")

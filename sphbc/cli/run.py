@@ -10,12 +10,14 @@ import time
 import numpy as np
 
 from .. import __version__, io, quantities
-from ..case import CaseError
+from ..case import Case, CaseError, read
+from ..case.geometry import resampled
 from ..control_volume import heat_meter
 from ..heat_flow import balance
 from ..integrators import StabilityError
 from ..simulation import Simulation
 from ..registry import plugin_name
+from ..report import write_report as write_page
 from ..steady import solve_steady
 
 log = logging.getLogger("sphbc")
@@ -217,6 +219,9 @@ def report(case, run, folder, quiet):
         print(balance_table(run.heat_balance(), case.particles.dim, None if case.steady else case.t_end))
         if case.quantities:
             print(quantities_table(res, case.quantities, case.output["temperature_unit"]))
+    if case.report is not None and run.main:
+        log.info("wrote %s", write_report(case, res, run, folder))
+    if not quiet and run.main:
         print(f"outputs in {folder}/")
     return 0
 
@@ -224,9 +229,9 @@ def report(case, run, folder, quiet):
 UNITS = {2: ("W/m", "W/(m K)", "L2D"), 3: ("W", "W/K", "L3D")}     # heat flow, coupling coefficient, its name
 
 
-def quantities_table(res, asked, unit):
-    """The standards' quantities (:mod:`sphbc.quantities`) of a steady result, as [quantities] asks for them; psi and
-    chi only where the case gives the one-dimensional parts."""
+def quantity_rows(res, asked, unit):
+    """[(name, value, unit)] of the standards' quantities (:mod:`sphbc.quantities`) of a steady result, as
+    [quantities] asks for them; psi and chi only where the case gives the one-dimensional parts."""
     flow_unit, coefficient_unit, name = UNITS[res.particles.dim]
     inside, outside = asked["inside"], asked["outside"]
     L = quantities.coupling_coefficient(res, inside, outside)
@@ -244,10 +249,70 @@ def quantities_table(res, asked, unit):
         T, x = quantities.surface_minimum(res, surface)
         rows += [(f"minimum temperature on {surface}", T, f"{unit} at ({', '.join(f'{v:.6g}' for v in x)}) m"),
                  ("temperature factor f_Rsi", quantities.temperature_factor(res, surface, inside, outside), "")]
+    return rows
+
+
+def quantities_table(res, asked, unit):
+    """:func:`quantity_rows` as printed lines."""
+    rows = quantity_rows(res, asked, unit)
     width = max(len(row[0]) for row in rows)
-    lines = [f"quantities (ISO 10211), inside {', '.join(inside)}, outside {', '.join(outside)}:"]
+    lines = [f"quantities (ISO 10211), inside {', '.join(asked['inside'])}, outside {', '.join(asked['outside'])}:"]
     lines += [f"  {row:<{width}}  {value:>12.6g} {unit_}".rstrip() for row, value, unit_ in rows]
     return "\n".join(lines)
+
+
+def rate_rows(res):
+    """[(tag or interface, heat rate at the last output, unit)] of a result."""
+    unit = HEAT_UNITS[res.particles.dim][1]
+    return [(tag, float(rate[-1]), unit) for tag, rate in res.heat_rates().items()]
+
+
+def resolution_study(case):
+    """(header, rows) of the study [report] asks for: the case solved at each of its resolutions, with the
+    particles, the heat rates per tag (or the standards' quantities where the case asks for them), the imbalance
+    and the time; each value after the first with its change from the one before."""
+    values, header = [], None
+    for dx in case.report["resolutions"]:
+        source = read(text=case.text)
+        source.update(geometry=resampled(source["geometry"], dx), _base=str(case.base))
+        start = time.monotonic()
+        study = Case(source, n_threads=case.problem.discretisation.n_threads)
+        res = solve_steady(study.problem)
+        seconds = time.monotonic() - start
+        rows = quantity_rows(res, study.quantities, case.output["temperature_unit"]) if study.quantities else \
+            rate_rows(res)
+        rows = [(name, value, unit.split(" at ")[0]) for name, value, unit in rows]
+        header = ["dx (m)", "particles"] + [f"{name} ({unit})" if unit else name for name, _, unit in rows] + \
+            ["imbalance (%)", "time (s)"]
+        values.append([dx, study.particles.n] + [value for _, value, _ in rows]
+                      + [res.stats["heat_balance"]["imbalance_percent"], seconds])
+    table = []
+    for k, row in enumerate(values):
+        cells = list(row[:2])
+        for j, value in enumerate(row[2:-2], start=2):
+            cells.append(f"{value:.6g}" if k == 0 else f"{value:.6g} ({value - values[k - 1][j]:+.3g})")
+        table.append(cells + [f"{row[-2]:.3g}", f"{row[-1]:.2f}"])
+    return header, table
+
+
+def write_report(case, res, run, folder):
+    """NAME_report.html of a finished run (:mod:`sphbc.report`), with the study [report] asks for."""
+    d = case.problem.discretisation
+    when = "steady state" if case.steady else f"t = {res.times[-1]:g} s"
+    method = plugin_name(d.closure) if d.closure is not None else "none (control volumes)"
+    summary = [("case", case.name), ("particles", f"{case.particles.n} ({int(case.particles.is_boundary.sum())} "
+                                                  f"on the boundary), {case.particles.dim}D, dx = "
+                                                  f"{case.particles.dx:.6g} m"),
+               ("solved", "the steady state" if case.steady else f"from t = 0 to {case.t_end:g} s, "
+                                                                 f"{case.integrator}"),
+               ("Laplacian / closure", f"{d.laplacian.name} / {method}"), ("kernel", plugin_name(d.kernel)),
+               ("run time (s)", f"{res.stats.get('setup_seconds', 0.0) + res.stats['run_seconds']:.2f}")]
+    return write_page(
+        folder, case.name, summary=summary, particles=res.particles, T=res.T[-1], flux=res.meter().heat_flux(res.T[-1], res.times[-1]),
+        unit=case.output["temperature_unit"], when=when, rates=rate_rows(res),
+        balance=balance_rows(run.heat_balance(), case.particles.dim, None if case.steady else case.t_end),
+        quantities=quantity_rows(res, case.quantities, case.output["temperature_unit"]) if case.quantities else None,
+        study=resolution_study(case) if case.report["resolutions"] else None, case_text=case.text)
 
 
 def header(case):
@@ -266,16 +331,25 @@ def header(case):
 HEAT_UNITS = {1: ("J/m^2", "W/m^2"), 2: ("J/m", "W/m"), 3: ("J", "W")}   # per unit cross-section or depth
 
 
-def balance_table(b, dim, t_end=None):
-    """The heat balance as printed lines: amounts from t = 0 to ``t_end``, or rates of a steady state
+def balance_rows(b, dim, t_end=None):
+    """(title, [(term, value)]) of the heat balance: amounts from t = 0 to ``t_end``, or rates of a steady state
     (``t_end`` None), in SI units."""
     energy, power = HEAT_UNITS[dim]
     if t_end is None:
-        lines = [f"heat balance of the steady state (heat rates, {power}):"]
+        title, terms = f"heat balance of the steady state (heat rates, {power}):", []
     else:
-        lines = [f"heat balance from t = 0 to {t_end:g} s (the rates integrated over the steps, {energy}):",
-                 f"  {'stored heat change':<30} {b['stored']:>13.6g}"]
-    lines.append(f"  {'released by the source':<30} {b['source']:>13.6g}")
-    lines += [f"  {'out through ' + tag:<30} {value:>13.6g}" for tag, value in b["out"].items()]
-    lines.append(f"  {'imbalance':<30} {b['imbalance']:>13.6g}  ({b['imbalance_percent']:.3g} % of the largest term)")
+        title = f"heat balance from t = 0 to {t_end:g} s (the rates integrated over the steps, {energy}):"
+        terms = [("stored heat change", b["stored"])]
+    terms.append(("released by the source", b["source"]))
+    terms += [("out through " + tag, value) for tag, value in b["out"].items()]
+    terms.append(("imbalance", b["imbalance"]))
+    terms.append(("imbalance, % of the largest term", b["imbalance_percent"]))
+    return title, terms
+
+
+def balance_table(b, dim, t_end=None):
+    """:func:`balance_rows` as printed lines."""
+    title, terms = balance_rows(b, dim, t_end)
+    lines = [title] + [f"  {term:<30} {value:>13.6g}" for term, value in terms[:-1]]
+    lines[-1] += f"  ({terms[-1][1]:.3g} % of the largest term)"
     return "\n".join(lines)
