@@ -13,9 +13,9 @@ FLOORS = [                                       # top to bottom, as the README'
     {"assembly", "distributed", "newton", "system", "control_volume", "faces", "stability", "heat_flow"},  # system
     {"problem", "discretisation"},                                                          # the problem
     {"operators", "closures", "conditions", "stencils", "integrators", "ode", "materials", "particles", "geometry",
-     "references", "voronoi", "standards"},                                                 # the pieces
+     "references", "voronoi", "standards", "cavities"},                                     # the pieces
     {"communicator", "linear_solvers", "kernels", "neighbours", "callables", "analytic", "registry", "io",
-     "expressions", "messages", "frozen", "parallel", "polynomials", "_core"},               # foundations
+     "expressions", "messages", "frozen", "parallel", "polynomials", "report", "_core"},     # foundations
 ]
 FLOOR = {name: level for level, names in enumerate(FLOORS) for name in names}
 
