@@ -23,7 +23,9 @@ class ParticleSet(Immutable):
         Boundary tag of each boundary particle (which condition applies); ``"a+b"`` puts a particle on
         two faces that share its normal. Interior rows are ignored.
     dx : float, optional
-        Mean particle spacing; default the median volume to the power 1/d.
+        Mean particle spacing; default the median volume to the power 1/d. Of a graded set, its finest spacing.
+    spacing : (N,) array, optional
+        The local particle spacing of a graded set (:mod:`sphbc.geometry.graded`); default dx everywhere.
     faces : tuple (particle, tag, normal) or (particle, tag, normal, area), optional
         Face table of the boundary particles, one row per (particle, face); generators use it to give
         corner and edge particles the normal of each face, and the share of the face's area (length in
@@ -43,7 +45,7 @@ class ParticleSet(Immutable):
     INTERFACE = "|"          # interface tags are "a|b"
 
     def __init__(self, positions, volumes, boundary=None, normals=None, tags=None, dx=None, faces=None,
-                 material=None, interface_pairs=None):
+                 material=None, interface_pairs=None, spacing=None):
         x = as_positions(positions, "positions")
         n, d = x.shape
         if n == 0:
@@ -62,6 +64,9 @@ class ParticleSet(Immutable):
         x, vol, mask = (a.copy() if a is given else a                 # the caller's arrays stay theirs
                         for a, given in ((x, positions), (vol, volumes), (mask, boundary)))
         self.x, self.volume, self.is_boundary, self.dx = x, vol, mask, float(dx)
+        self.spacing = np.full(n, self.dx) if spacing is None else np.array(spacing, dtype=float)
+        if self.spacing.shape != (n,) or not (np.isfinite(self.spacing).all() and self.spacing.min() > 0):
+            raise ValueError(f"spacing must be a positive finite array of shape ({n},), one local spacing a particle")
         self.face_particle, self.face_tag, self.face_normal, self.face_area = (
             self._faces_from_arrays(normals, tags) if faces is None else self._check_faces(*faces))
         self.normal = np.zeros((n, d))
@@ -82,7 +87,8 @@ class ParticleSet(Immutable):
         self.interface_pairs = self._check_interfaces(interface_pairs)
         self._check_distinct()
         self.index = np.arange(n)        # the particles' numbers in the set they were taken from (:meth:`subset`)
-        for array in (self.x, self.volume, self.is_boundary, self.normal, self.tag, self.material, self.index,
+        for array in (self.x, self.volume, self.spacing, self.is_boundary, self.normal, self.tag, self.material,
+                      self.index,
                       self.face_particle, self.face_tag, self.face_normal, self.face_area, self.interface_pairs):
             array.flags.writeable = False            # a set is immutable: problems and systems are built from it
 
@@ -175,6 +181,11 @@ class ParticleSet(Immutable):
         return self.x.shape[1]
 
     @property
+    def graded(self):
+        """Whether the local spacing varies (more than 1 % about dx): a graded set."""
+        return bool(self.spacing.max() > 1.01 * self.spacing.min())
+
+    @property
     def interior(self):
         """Indices of the interior particles."""
         return np.flatnonzero(~self.is_boundary)
@@ -222,7 +233,8 @@ class ParticleSet(Immutable):
         out = ParticleSet(self.x[index], self.volume[index], self.is_boundary[index], dx=self.dx,
                           faces=(local[self.face_particle[rows]], self.face_tag[rows], self.face_normal[rows],
                                  self.face_area[rows]),
-                          material=self.material[index], interface_pairs=pairs[(pairs >= 0).all(axis=1)])
+                          material=self.material[index], interface_pairs=pairs[(pairs >= 0).all(axis=1)],
+                          spacing=self.spacing[index])
         numbers = self.index[index]
         numbers.flags.writeable = False
         object.__setattr__(out, "index", numbers)
@@ -255,15 +267,15 @@ class ParticleSet(Immutable):
                              f"inside that face: use a smaller dx)")
 
     def perturbed(self, eps=0.2, seed=0):
-        """Copy with interior particles moved uniformly by up to ``eps * dx`` per coordinate."""
+        """Copy with interior particles moved uniformly by up to ``eps`` times their spacing per coordinate."""
         if not (0 <= eps < 0.5):
             raise ValueError(f"eps={plain(eps)} must lie in [0, 0.5) (a fraction of dx)")
         rng = np.random.default_rng(seed)
         x = self.x.copy()
         inner = ~self.is_boundary
-        x[inner] += rng.uniform(-eps, eps, size=(inner.sum(), self.dim)) * self.dx
-        return ParticleSet(x, self.volume, self.is_boundary, dx=self.dx,
-                           faces=self.faces, material=self.material, interface_pairs=self.interface_pairs)
+        x[inner] += rng.uniform(-eps, eps, size=(inner.sum(), self.dim)) * self.spacing[inner, None]
+        return ParticleSet(x, self.volume, self.is_boundary, dx=self.dx, faces=self.faces, material=self.material,
+                           interface_pairs=self.interface_pairs, spacing=self.spacing)
 
     def __repr__(self):
         return (f"ParticleSet(n={self.n}, dim={self.dim}, boundary={int(self.is_boundary.sum())}, "

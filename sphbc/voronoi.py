@@ -5,8 +5,8 @@ Each particle i is a control volume of volume :math:`V_i`; two particles of one 
 of area :math:`A_{ij}` (a length in 2D, 1 in 1D) are neighbours. The face is perpendicular to :math:`x_j - x_i`
 and halves it, so the two-point flux :math:`k A_{ij} (T_j - T_i) / |x_j - x_i|` is exact for linear fields, and
 a cell closes, :math:`\sum_j A_{ij} e_{ij} + \sum_f A_f n_f = 0` (e the unit vector to j, f its wall faces).
-The particles within DEPTH dx of each boundary face are mirrored across the face's tangent plane, so the diagram
-is symmetric about the wall there and the cells of particles on the wall end on it; images that land in the body,
+The particles within DEPTH h (h their local spacing, dx on uniform sets) of each boundary face are mirrored across
+the face's tangent plane, so the diagram is symmetric about the wall there and the cells of particles on the wall end on it; images that land in the body,
 or nearer another wall, by the faces of their nearest boundary particle, are dropped (:func:`_images`). The areas
 of a particle's wall faces (one per row of the face table) follow from the closure of its cell, and its volume
 from the pyramids on its shared faces, :math:`V_i = \frac{1}{d}\sum_j A_{ij} |x_j - x_i| / 2` (its walls pass
@@ -41,7 +41,7 @@ class ControlVolumes:
     contact_depth: np.ndarray
 
 
-DEPTH = 2.0        # particles within DEPTH dx of a boundary face are mirrored across it
+DEPTH = 2.0        # particles within DEPTH h (their local spacing) of a boundary face are mirrored across it
 CLOSURE = 1e-6     # a cell of an interior particle whose faces do not close to this fraction of their area reaches
 CONTACT = 0.2      # the wall: up to CONTACT of its area that piece is a contact (:func:`_wall_contacts`), else an error
 
@@ -58,7 +58,7 @@ def control_volumes(particles):
             local = np.searchsorted(index, ps.face_particle[rows])
             make = _segments if ps.dim == 1 else _mirrored
             pairs, area, volume, face_area, (contacts, contact_area, depth) = make(
-                ps.x[index], ps.dx, local, ps.face_normal[rows], ps.face_tag[rows])
+                ps.x[index], ps.spacing[index], local, ps.face_normal[rows], ps.face_tag[rows])
             contacts = np.stack([index[contacts[:, 0]], rows[contacts[:, 1]]], axis=1)
             parts.append((index[pairs], area, index, volume, rows, face_area, contacts, contact_area, depth))
         volume, face_area = np.empty(ps.n), np.empty(len(ps.face_particle))
@@ -73,7 +73,7 @@ def control_volumes(particles):
     return _cells[particles]
 
 
-def _segments(x, dx, face_particle, face_normal, face_tag):
+def _segments(x, h, face_particle, face_normal, face_tag):
     """1D cells: from each particle half way to its neighbours (not across the end of a piece of the material);
     a wall face has area 1."""
     order = np.argsort(x[:, 0], kind="stable")
@@ -92,16 +92,18 @@ def _segments(x, dx, face_particle, face_normal, face_tag):
                                                                              np.zeros(0))
 
 
-def _mirrored(x, dx, face_particle, face_normal, face_tag):
-    """2D and 3D cells of one material, bounded by mirror images across its boundary faces."""
+def _mirrored(x, h, face_particle, face_normal, face_tag):
+    """2D and 3D cells of one material, bounded by mirror images across its boundary faces; ``h`` (n,) the
+    particles' local spacing (its smallest, dx, scales the tolerances)."""
     n, d = x.shape
+    dx = h.min()
     if n < d + 2:
         raise ValueError(f"a material has {n} particles; control volumes need at least {d + 2} in {d}D: use a "
                          f"smaller dx")
-    walls, grid = _Walls(x, dx, face_particle, face_normal), 1e-9 * dx
+    walls, grid = _Walls(x, h, face_particle, face_normal), 1e-9 * dx
     images, sources, lineage = [], x, np.zeros((n, 0, d))
     for _ in range(d):                         # images of images close the cells at edges and corners
-        sources, lineage = _images(sources, lineage, x, dx, walls)
+        sources, lineage = _images(sources, lineage, x, h, walls)
         images.append(sources)
     images = np.unique(np.round(np.concatenate(images) / grid), axis=0) * grid
     try:
@@ -116,7 +118,7 @@ def _mirrored(x, dx, face_particle, face_normal, face_tag):
     area = area / 2.0 ** shared                 # a face on k walls: its images hold the rest
     keep = area > 1e-12 * dx ** (d - 1)
     pairs, area = pairs[keep], area[keep]
-    pairs, area, contacts = _wall_contacts(x, dx, pairs, area, walls, face_tag)
+    pairs, area, contacts = _wall_contacts(x, h, pairs, area, walls, face_tag)
     closure = _closure(x, pairs, area)
     face_area = np.zeros(len(face_particle))
     for b in np.unique(face_particle):
@@ -141,13 +143,13 @@ def _closure(x, pairs, area):
     return closure
 
 
-def _wall_contacts(x, dx, pairs, area, walls, face_tag):
+def _wall_contacts(x, h, pairs, area, walls, face_tag):
     """(pairs, area, (contacts, contact_area, contact_depth)) for the cells of interior particles that reach the
     wall between boundary particles (a curved wall sampled coarsely): the missing piece of the cell (its vector
-    area, from the closure) lies on the wall of the boundary particle b within 1.5 dx most nearly in its direction,
+    area, from the closure) lies on the wall of the boundary particle b within 1.5 h most nearly in its direction,
     and of b's face rows the one most nearly along it; the piece carries that row's condition (a contact), or, on
     an interface, is a face to b, so that the heat through it passes through b's interface face. A cell missing
-    more than CONTACT of its area, or with no boundary particle within 1.5 dx on that side, does not close:
+    more than CONTACT of its area, or with no boundary particle within 1.5 h on that side, does not close:
     ValueError."""
     n = len(x)
     inner = np.setdiff1d(np.arange(n), walls.particle)
@@ -156,7 +158,7 @@ def _wall_contacts(x, dx, pairs, area, walls, face_tag):
     size = np.linalg.norm(missing, axis=1)
     open_ = np.flatnonzero(size > CLOSURE * total)
     b, row = np.full(len(open_), -1), np.full(len(open_), -1)
-    for k, near in enumerate(walls.tree.query_ball_point(x[inner[open_]], 1.5 * dx)):
+    for k, near in enumerate(walls.tree.query_ball_point(x[inner[open_]], 1.5 * h[inner[open_]])):
         direction = missing[open_[k]] / size[open_[k]]
         offset = x[walls.owner[near]] - x[inner[open_[k]]]
         cosine = offset @ direction / np.maximum(np.linalg.norm(offset, axis=1), 1e-300)
@@ -178,15 +180,15 @@ def _wall_contacts(x, dx, pairs, area, walls, face_tag):
     return np.concatenate([pairs, joined]), np.concatenate([area, size[open_[on_interface]]]), contacts
 
 
-def _images(sources, lineage, x, dx, walls):
-    """(images, lineage) of the points ``sources`` on the inner side of the boundary faces within DEPTH dx of them,
+def _images(sources, lineage, x, h, walls):
+    """(images, lineage) of the points ``sources`` on the inner side of the boundary faces within DEPTH h of them,
     mirrored across the faces' tangent planes (``lineage`` (m, k, d): the normals of the planes a source was
     mirrored across already), but those :meth:`_Walls.stray` refuses."""
-    found = cKDTree(sources).query_ball_point(x[walls.particle], DEPTH * dx)
+    found = cKDTree(sources).query_ball_point(x[walls.particle], DEPTH * h[walls.particle])
     row = np.repeat(np.arange(len(walls.particle)), [len(f) for f in found])
     near = np.concatenate([np.asarray(f, dtype=int) for f in found] + [np.zeros(0, int)])
     height = np.einsum("kd,kd->k", sources[near] - x[walls.particle[row]], walls.normal[row])    # < 0: inside
-    inside = height < -1e-9 * dx
+    inside = height < -1e-9 * walls.dx
     near, row, height = near[inside], row[inside], -height[inside]
     images = sources[near] + 2 * height[:, None] * walls.normal[row]
     lineage = np.concatenate([lineage[near], walls.normal[row][:, None, :]], axis=1)
@@ -197,12 +199,12 @@ def _images(sources, lineage, x, dx, walls):
 class _Walls:
     """The boundary particles of one material with their faces, and which points lie in the body by them."""
 
-    REENTRANT = 0.25        # a particle within 1.5 dx and this many dx beyond a face makes its corner reentrant
-    BESIDE = 0.75           # an image this near a boundary particle must lie on one of its planes
+    REENTRANT = 0.25        # a particle within 1.5 h and this many h beyond a face makes its corner reentrant
+    BESIDE = 0.75           # an image this many h near a boundary particle must lie on one of its planes
     ALONG = 0.9             # cosine: the nearest boundary particle to an image's foot has a face along its plane
 
-    def __init__(self, x, dx, particle, normal):
-        self.x, self.dx, self.particle, self.normal = x, dx, particle, normal
+    def __init__(self, x, h, particle, normal):
+        self.x, self.h, self.dx, self.particle, self.normal = x, h, h.min(), particle, normal
         self.owner, slot = np.unique(particle, return_inverse=True)
         order = np.argsort(slot, kind="stable")
         rank = np.empty(len(slot), int)
@@ -210,19 +212,20 @@ class _Walls:
         self.normals = np.full((len(self.owner), rank.max(initial=0) + 1, x.shape[1]), np.nan)
         self.normals[slot, rank] = normal                       # (owners, rows, d), NaN where a particle has fewer
         self.tree, self.particles = cKDTree(x[self.owner]), cKDTree(x)
-        found = self.particles.query_ball_point(x[self.owner], 1.5 * dx)
+        found = self.particles.query_ball_point(x[self.owner], 1.5 * h[self.owner])
         o = np.repeat(np.arange(len(self.owner)), [len(f) for f in found])
         q = np.concatenate([np.asarray(f, dtype=int) for f in found] + [np.zeros(0, int)])
         level = np.einsum("kd,krd->kr", x[q] - x[self.owner[o]], self.normals[o])
         self.reentrant = np.zeros(len(self.owner), bool)
-        np.logical_or.at(self.reentrant, o, np.nan_to_num(level, nan=-np.inf).max(axis=1) > self.REENTRANT * dx)
+        np.logical_or.at(self.reentrant, o, np.nan_to_num(level, nan=-np.inf).max(axis=1)
+                         > self.REENTRANT * h[self.owner[o]])
 
     def stray(self, images, height, lineage, source=None):
         r"""Whether each image (``height`` beyond the last plane of its ``lineage``) is not the mirror image its
         planes make, by the faces of its nearest boundary particle b: it lies in the body (behind all of b's faces,
         :math:`(p - x_b)\cdot n_f < 0`, or behind any where b is a reentrant corner or edge), or beyond a face of
         b not in its lineage by less than its height (nearer that face's wall, beside a reentrant corner or on a
-        curved wall: that wall's own images bound the cells there), or within BESIDE dx of b and b off its own plane
+        curved wall: that wall's own images bound the cells there), or within BESIDE h of b and b off its own plane
         (a curved wall: the image would cut b's cell); or whose foot on its plane is nearest a boundary
         particle with no face along that plane (within ALONG of its normal: the plane runs on past its wall); or
         nearer a particle (not its ``source``, (m,) or None) than its plane: no particle lies beyond a wall's
@@ -243,7 +246,7 @@ class _Walls:
         crowded = np.where(mine, gap[:, 1], gap[:, 0]) < height * (1 - 1e-9)
         beside = self.x[self.owner[b]]
         off_plane = np.abs(np.einsum("kd,kd->k", images - beside, plane) - height) > 1e-9 * self.dx
-        off = off_plane & (np.linalg.norm(images - beside, axis=1) < self.BESIDE * self.dx)
+        off = off_plane & (np.linalg.norm(images - beside, axis=1) < self.BESIDE * self.h[self.owner[b]])
         return inside | nearer.any(axis=1) | off | unwalled | crowded
 
 

@@ -93,7 +93,8 @@ def bodies(*sets, tolerance=0.1):
     volume = np.concatenate([s.volume for s in sets])
     table = _one_interface_face(particle, tag, normal, area)
     return ParticleSet(x, volume, np.isin(np.arange(len(x)), boundary), dx=dx, material=material,
-                       faces=table, interface_pairs=np.array(pairs, int).reshape(-1, 2))
+                       faces=table, interface_pairs=np.array(pairs, int).reshape(-1, 2),
+                       spacing=np.concatenate([s.spacing for s in sets]))
 
 
 class _Faces:
