@@ -16,6 +16,7 @@ from .extras import shapely, trimesh
 from .fill import assemble, spacing
 from .mesh import checked_with_tags, load_mesh, patches, triangle_tags
 from .surface import edge_particles, sample_surface
+from . import graded
 from .bodies import bodies
 from .polygon import Circle, Segment, particles_of_region, polygon_region
 from .units import check_count, metres_per
@@ -63,24 +64,27 @@ class Shape:
         """The parts marked with :meth:`of`, in the order they appear."""
         return [m for part in getattr(self, "parts", ()) for m in part.materials()]
 
-    def particles(self, dx, relax=False, material=None):
+    def particles(self, dx, relax=False, material=None, grading=1.3):
         """ParticleSet of the shape with spacing close to dx (:mod:`sphbc.geometry.fill`); ``material``
-        for the parts not marked with :meth:`of`."""
+        for the parts not marked with :meth:`of`. In 2D dx may be graded: a table {material: spacing} (each
+        growing away from its material's part by at most the factor ``grading`` between neighbours) or a function
+        of the points (:mod:`sphbc.geometry.graded`)."""
         whole = self.region() if self.dim == 2 else self.mesh()
         measure = whole.area if self.dim == 2 else abs(whole.volume)
-        check_count(measure, self.dim, spacing(dx), f"the shape of {('area', 'volume')[self.dim - 2]} {measure:.6g}")
         marked = self.materials()
+        if isinstance(dx, dict) or callable(dx):
+            if self.dim != 2:
+                raise ValueError("graded spacing (dx a table of materials or a function) is built in 2D; give a 3D "
+                                 "shape one spacing dx")
+            pieces = self._pieces(marked, material or "body") if marked else {material or "body": whole}
+            return graded.graded_particles(pieces, self._leaf_curves(), dx, grading, relax)
+        check_count(measure, self.dim, spacing(dx), f"the shape of {('area', 'volume')[self.dim - 2]} {measure:.6g}")
         if marked:
             return self._bodies(marked, dx, relax, material or "body")
         return self._particles(whole, dx, relax, material)
 
-    def _bodies(self, marked, dx, relax, rest):
-        """The particles of each material's part of the shape (the later part winning overlaps), joined.
-
-        In 3D the parts are sampled in turn, each taking the particles of the others that lie on its
-        curved faces (the corners and sharp edges of all, the whole boundaries of those sampled before;
-        :func:`~sphbc.geometry.surface.sample_surface`), so that they coincide on curved interfaces too.
-        """
+    def _pieces(self, marked, rest):
+        """{material: its part of the shape} (the later part winning overlaps; ``rest`` the unmarked parts)."""
         whole = self.region() if self.dim == 2 else self.mesh()
         pieces, claimed = {}, None
         for part in reversed(marked):
@@ -91,7 +95,16 @@ class Shape:
             claimed = own if claimed is None else _combine("union", claimed, own)
         pieces[rest] = _combine("difference", whole, claimed)
         pieces = {name: _combine("intersection", piece, whole) for name, piece in pieces.items() if not _empty(piece)}
-        pieces = {name: piece for name, piece in pieces.items() if not _empty(piece)}
+        return {name: piece for name, piece in pieces.items() if not _empty(piece)}
+
+    def _bodies(self, marked, dx, relax, rest):
+        """The particles of each material's part of the shape (:meth:`_pieces`), joined.
+
+        In 3D the parts are sampled in turn, each taking the particles of the others that lie on its
+        curved faces (the corners and sharp edges of all, the whole boundaries of those sampled before;
+        :func:`~sphbc.geometry.surface.sample_surface`), so that they coincide on curved interfaces too.
+        """
+        pieces = self._pieces(marked, rest)
         if self.dim == 2:
             sets = [particles_of_region(piece, self._leaf_curves(), dx, relax=relax, material=name)
                     for name, piece in pieces.items()]

@@ -124,8 +124,13 @@ def edge_owners(curves, midpoints, outward, tolerance):
     return np.argmax(np.where(distance <= distance.min(axis=0) + tolerance, rank, -1.0), axis=0)
 
 
-def sample_region(region, curves, dx):
-    """Boundary particles and dense samples of a shapely (multi)polygon whose edges lie on ``curves``."""
+def sample_region(region, curves, dx, segments=None):
+    """Boundary particles and dense samples of a shapely (multi)polygon whose edges lie on ``curves``; each piece
+    from corner to corner gets equal segments close to dx, or the points ``segments(polyline, closed)`` gives
+    (:func:`sphbc.geometry.graded.graded_segments`)."""
+    if segments is None:
+        def segments(poly, closed):
+            return equal_segments(poly, dx, closed)[0]
     out, samples, sample_normal, pieces = Collector(), [], [], []
     tolerance = 1e-9 * max(np.ptp(np.reshape(region.bounds, (2, 2)), axis=0))
     for poly in shapely.get_parts(region):
@@ -148,7 +153,7 @@ def sample_region(region, curves, dx):
                 run = (start + np.arange((stop - start) % len(coords) or len(coords))) % len(coords)
                 sign[start] = 1.0 if np.sum(curve.normal((coords[run] + nxt[run]) / 2) * outward[run]) >= 0 else -1.0
                 vertices = _walk(coords, start, stop, closed)
-                inner = curve.project(equal_segments(vertices, dx, closed)[0])
+                inner = curve.project(segments(vertices, closed))
                 out.add(inner, [(curve.tag, sign[start] * curve.normal(inner))])
                 length = np.sum(np.linalg.norm(np.diff(vertices, axis=0), axis=1))
                 nd = max(3, int(math.ceil(length / dx * SAMPLES_PER_DX)))

@@ -6,6 +6,9 @@ Each builder returns ``(particles, boundary, conductivity)`` for :class:`sphbc.H
 (dx must divide every dimension, so that the corners are particles), one per material, joined by
 :func:`sphbc.geometry.bodies`; the edges tagged by the surface they run along.
 """
+import functools
+import operator
+
 import numpy as np
 import shapely
 
@@ -23,27 +26,36 @@ def column(dx):
     return ps, boundary, case.k
 
 
-def _section(parts, surfaces, dx):
+def _section(parts, surfaces, dx, grading=1.3):
     """The particles of ``parts`` {material: (k, polygon)}, each edge tagged by the first of ``surfaces``
     {tag: polyline} it runs along for a part of its length, else "cut" (the pieces where it touches another part
-    become interfaces)."""
+    become interfaces); ``dx`` a number (one lattice) or graded: {material: spacing} or a function of the points
+    (:mod:`sphbc.geometry.graded`)."""
     lines = {tag: shapely.LineString(line).buffer(1e-9) for tag, line in surfaces.items()}
 
     def tag(a, b):
         edge = shapely.LineString([a, b])
         return next((name for name, line in lines.items() if edge.intersection(line).length > 1e-6), "cut")
 
-    sets = [geometry.polygon(corners, dx, tags=[[tag(a, b) for a, b in zip(corners, corners[1:] + corners[:1])]],
-                             material=name) for name, (_, corners) in parts.items()]
-    return geometry.bodies(*sets), {name: k for name, (k, _) in parts.items()}
+    def tags(corners):
+        return [[tag(a, b) for a, b in zip(corners, corners[1:] + corners[:1])]]
+
+    conductivity = {name: k for name, (k, _) in parts.items()}
+    if isinstance(dx, dict) or callable(dx):
+        shape = functools.reduce(operator.or_, [geometry.csg.Polygon(corners, tag=tags(corners)).of(name)
+                                                for name, (_, corners) in parts.items()])
+        return shape.particles(dx, grading=grading), conductivity
+    sets = [geometry.polygon(corners, dx, tags=tags(corners), material=name) for name, (_, corners) in parts.items()]
+    return geometry.bodies(*sets), conductivity
 
 
-def aluminium_profile(dx):
+def aluminium_profile(dx, grading=1.3):
     """ISO 10211 case 2: four materials with a 1.5 mm aluminium profile; "inside" (y = 0, Rsi = 0.11, 20 C),
-    "outside" (y = H, Rse = 0.06, 0 C), the cut planes adiabatic; dx a divisor of 0.5 mm."""
+    "outside" (y = H, Rse = 0.06, 0 C), the cut planes adiabatic; dx a divisor of 0.5 mm, or graded (see
+    :func:`_section`)."""
     case = iso10211_case2
     ps, conductivity = _section(case.materials, {"inside": [(0.0, 0.0), (case.W, 0.0)],
-                                                 "outside": [(0.0, case.H), (case.W, case.H)]}, dx)
+                                                 "outside": [(0.0, case.H), (case.W, case.H)]}, dx, grading)
     boundary = {"inside": Robin(h=1 / 0.11, T_inf=20.0), "outside": Robin(h=1 / 0.06, T_inf=0.0), "cut": Neumann(q=0.0)}
     return ps, boundary, conductivity
 
