@@ -90,8 +90,8 @@ class Discretisation(Immutable):
 
     def check(self, problem):
         """Refuse a discretisation that does not fit ``problem``: a kernel of another dimension, a conductivity of
-        T with a Laplacian that has no product-rule form, normals that do not point out of the particles within
-        the support; warn for the Brookshaw Laplacian beside boundary particles."""
+        T with a Laplacian that has no product-rule form, a graded set with a kernel Laplacian, normals that do not
+        point out of the particles within the support; warn for the Brookshaw Laplacian beside boundary particles."""
         ps = problem.particles
         kernel = self.kernel_for(ps.dim)
         capacity_of_T = any(problem.properties[name].temperature_dependent for name in ("density", "heat_capacity"))
@@ -105,6 +105,10 @@ class Discretisation(Immutable):
             raise ValueError(f"a conductivity that depends on the temperature needs a Laplacian of the form "
                              f"k lap T + grad k . grad T (consistent, consistent4, fatehi_manzari) or fluxes "
                              f"(voronoi); {self.laplacian.name!r} is not")
+        if ps.graded and not self.laplacian.control_volumes:
+            raise ValueError(f"these particles have graded spacing ({ps.spacing.min():.3g} to "
+                             f"{ps.spacing.max():.3g} m) and laplacian={self.laplacian.name!r} takes one smoothing length hdx * dx: solve graded "
+                             f"sets with laplacian='voronoi' (control volumes, no smoothing length)")
         ps.check_normals(kernel.radius_scale * self.hdx * ps.dx)
         if self.laplacian.name == "brookshaw" and ps.is_boundary.any():
             warnings.warn("the brookshaw Laplacian does not converge next to walls with boundary particles and no "

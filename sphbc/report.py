@@ -214,7 +214,8 @@ def write_report(folder, name, *, summary, particles, T, flux, unit, when, rates
         plt.close(fig)
         images.append((path.name, caption))
     versions = [("sphbc", __version__), ("Python", platform.python_version()), ("numpy", np.__version__),
-                ("scipy", scipy.__version__), ("written", datetime.datetime.now().astimezone().isoformat("T", "seconds"))]
+                ("scipy", scipy.__version__),
+                ("written", datetime.datetime.now().astimezone().isoformat("T", "seconds"))]
     parts = [f"<h1>{html.escape(name)}: sphbc report</h1>",
              "<h2>Run</h2>", _table(("", "value"), summary + versions)]
     for file, caption in images:

@@ -6,8 +6,9 @@ of area :math:`A_{ij}` (a length in 2D, 1 in 1D) are neighbours. The face is per
 and halves it, so the two-point flux :math:`k A_{ij} (T_j - T_i) / |x_j - x_i|` is exact for linear fields, and
 a cell closes, :math:`\sum_j A_{ij} e_{ij} + \sum_f A_f n_f = 0` (e the unit vector to j, f its wall faces).
 The particles within DEPTH h (h their local spacing, dx on uniform sets) of each boundary face are mirrored across
-the face's tangent plane, so the diagram is symmetric about the wall there and the cells of particles on the wall end on it; images that land in the body,
-or nearer another wall, by the faces of their nearest boundary particle, are dropped (:func:`_images`). The areas
+the face's tangent plane, so the diagram is symmetric about the wall there and the cells of particles on the wall
+end on it; images that land in the body, or nearer another wall, by the faces of their nearest boundary particle,
+are dropped (:func:`_images`). The areas
 of a particle's wall faces (one per row of the face table) follow from the closure of its cell, and its volume
 from the pyramids on its shared faces, :math:`V_i = \frac{1}{d}\sum_j A_{ij} |x_j - x_i| / 2` (its walls pass
 through :math:`x_i`). Where an interior particle's cell reaches a coarsely sampled curved wall, that piece of wall

@@ -308,7 +308,8 @@ def write_report(case, res, run, folder):
                ("Laplacian / closure", f"{d.laplacian.name} / {method}"), ("kernel", plugin_name(d.kernel)),
                ("run time (s)", f"{res.stats.get('setup_seconds', 0.0) + res.stats['run_seconds']:.2f}")]
     return write_page(
-        folder, case.name, summary=summary, particles=res.particles, T=res.T[-1], flux=res.meter().heat_flux(res.T[-1], res.times[-1]),
+        folder, case.name, summary=summary, particles=res.particles, T=res.T[-1],
+        flux=res.meter().heat_flux(res.T[-1], res.times[-1]),
         unit=case.output["temperature_unit"], when=when, rates=rate_rows(res),
         balance=balance_rows(run.heat_balance(), case.particles.dim, None if case.steady else case.t_end),
         quantities=quantity_rows(res, case.quantities, case.output["temperature_unit"]) if case.quantities else None,

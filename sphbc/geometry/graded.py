@@ -141,7 +141,8 @@ def graded_particles(pieces, curves, dx, grading=1.3, relax=False):
     sets = []
     for material, region in pieces.items():
         shapely.prepare(region)
-        boundary = sample_region(region, curves, h0, segments=lambda poly, closed: graded_segments(poly, closed, h, h0, nodes))
+        boundary = sample_region(region, curves, h0,
+                                 segments=lambda poly, closed: graded_segments(poly, closed, h, h0, nodes))
         check_spacing(boundary, h0)
         interior, local = nested_interior(boundary, region, h, h0)
         if not len(interior):

@@ -1,0 +1,160 @@
+"""Graded particle spacing (sphbc.geometry.graded): the size field, interfaces that coincide, volumes that tile the
+shape, exact linear fields, second order and the heat balance with the conservative operator, the ISO 10211 case 2
+target, and what graded sets refuse."""
+import math
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+from scipy.spatial import cKDTree
+
+import sphbc
+from sphbc import geometry as G
+from sphbc.geometry.graded import size_field
+
+shapely = pytest.importorskip("shapely")
+VORONOI = sphbc.Discretisation(laplacian="voronoi")
+
+
+def strip(sizes, grading=1.3):
+    """A 1 x 0.5 plate: a 0.1 wide strip of "metal" at x in [0.45, 0.55] in "foam", at the spacings ``sizes``."""
+    shape = G.csg.Box([0.0, 0.0], [1.0, 0.5]).of("foam") | G.csg.Box([0.45, 0.0], [0.55, 0.5]).of("metal")
+    return shape.particles(sizes, grading=grading)
+
+
+def test_size_field_is_the_graded_minimum():
+    """h = min_m (h_m + (g - 1) d_m): the spacing of each material inside it, growing at g - 1 away from it."""
+    pieces = {"a": shapely.box(0, 0, 1, 1), "b": shapely.box(1, 0, 2, 1)}
+    h, h0 = size_field({"a": 0.01, "b": 0.1}, pieces, grading=1.5)
+    x = np.array([[0.5, 0.5], [1.05, 0.5], [1.9, 0.5]])
+    assert h0 == 0.01
+    assert_allclose(h(x), [0.01, 0.01 + 0.5 * 0.05, 0.1])          # in a; 0.05 from a in b; deep in b
+    f, f0 = size_field(lambda p: 0.01 + 0.02 * p[:, 0], pieces)
+    assert f0 == pytest.approx(0.01) and f(x) == pytest.approx(0.01 + 0.02 * x[:, 0])
+    for bad, match in [({"a": 0.01}, "one spacing for each material"), ({"a": 0.01, "c": 1, "b": 1}, "no material 'c'"),
+                       (lambda p: -p[:, 0], "positive and finite"), ([0.1], "a function of the points or a table")]:
+        with pytest.raises(ValueError, match=match):
+            size_field(bad, pieces)[0](x)
+    with pytest.raises(ValueError, match="grading"):
+        size_field({"a": 0.01, "b": 0.1}, pieces, grading=0.9)
+
+
+def test_a_graded_set_tiles_the_shape_and_its_interfaces_coincide():
+    """Volumes (the control volumes) sum to the area; the interface particles pair up one of each material at one
+    point; boundary spacings follow h and neighbours differ by at most about the grading; fewer particles than one
+    spacing everywhere."""
+    ps = strip({"metal": 0.01, "foam": 0.05}, grading=1.3)
+    assert ps.graded and ps.dx == 0.01 and ps.spacing.max() == pytest.approx(0.05)
+    assert ps.volume.sum() == pytest.approx(0.5, rel=1e-12)
+    assert ps.interfaces == (("foam", "metal"),)
+    pairs = ps.interface_pairs
+    assert len(pairs) == 2 * (round(0.5 / 0.01) + 1)          # two interfaces at the metal's spacing, ends included
+    assert_allclose(ps.x[pairs[:, 0]], ps.x[pairs[:, 1]], atol=1e-15)
+    wall = np.flatnonzero(ps.is_boundary & (np.abs(ps.x[:, 1]) < 1e-12))      # the bottom wall, left to right
+    wall = wall[np.argsort(ps.x[wall, 0])]
+    steps = np.diff(np.unique(np.round(ps.x[wall, 0], 12)))
+    assert steps.min() > 0.8 * 0.01 and steps.max() < 1.2 * 0.05 and (steps[1:] / steps[:-1]).max() < 1.3 * 1.15
+    uniform = G.csg.Box([0.0, 0.0], [1.0, 0.5]).particles(0.01)
+    assert ps.n < uniform.n / 3
+
+
+def test_linear_fields_are_exact_and_heat_balances_on_graded_sets():
+    """T = 1 + 2 x - y with k 1 | 10 and a graded spacing (flux continuous: T piecewise linear), exact to round-off;
+    the heat through every face the closed form."""
+    ps = strip({"metal": 0.01, "foam": 0.04})
+
+    def field(x):
+        return 1.0 + np.where(x[:, 0] < 0.45, 2 * x[:, 0], np.where(x[:, 0] <= 0.55, 0.9 + 0.2 * (x[:, 0] - 0.45),
+                                                                      0.92 + 2 * (x[:, 0] - 0.55)))
+
+    boundary = {"xmin": sphbc.Dirichlet(lambda x: field(x)), "xmax": sphbc.Dirichlet(lambda x: field(x)),
+                "ymin": sphbc.Neumann(q=0.0), "ymax": sphbc.Neumann(q=0.0)}
+    res = sphbc.solve_steady(sphbc.HeatProblem(ps, conductivity={"metal": 10.0, "foam": 1.0}, boundary=boundary,
+                                               discretisation=VORONOI))
+    assert_allclose(res.T[0], field(ps.x), atol=1e-10)
+    rates = res.heat_rates()
+    assert_allclose([rates["xmin"][0], rates["xmax"][0]], [2.0 * 0.5, -2.0 * 0.5], rtol=1e-10)
+    assert abs(res.stats["heat_balance"]["imbalance"]) < 1e-12
+
+
+def exact(x):
+    return np.sin(2.0 * x[:, 0]) * np.cosh(x[:, 1]) + x[:, 0] * x[:, 1]
+
+
+def gradient(x):
+    return np.stack([2 * np.cos(2 * x[:, 0]) * np.cosh(x[:, 1]) + x[:, 1],
+                     np.sin(2 * x[:, 0]) * np.sinh(x[:, 1]) + x[:, 0]], axis=1)
+
+
+def source(x):
+    return 3.0 * np.sin(2.0 * x[:, 0]) * np.cosh(x[:, 1])          # -lap T
+
+
+def test_second_order_on_graded_sets_with_dirichlet_neumann_and_robin():
+    """A size function h = s (1 + 4 x) (spacings 1 : 5 across the plate), halved twice: observed order > 1.8 over
+    the three with Dirichlet (xmin), Neumann (ymin) and Robin (xmax, ymax), the balance to round-off at each."""
+    shape = G.csg.Box([0.0, 0.0], [1.0, 0.5])
+    errors = []
+    for s in (0.04, 0.02, 0.01):
+        ps = shape.particles(lambda p, s=s: s * (1 + 4 * p[:, 0]))
+        h = 2.0
+        boundary = {"xmin": sphbc.Dirichlet(lambda x: exact(x)),
+                    "ymin": sphbc.Neumann(q=lambda x: gradient(x)[:, 1]),
+                    "xmax": sphbc.Robin(h=h, T_inf=lambda x: exact(x) + gradient(x)[:, 0] / h),
+                    "ymax": sphbc.Robin(h=h, T_inf=lambda x: exact(x) + gradient(x)[:, 1] / h)}
+        res = sphbc.solve_steady(sphbc.HeatProblem(ps, boundary=boundary, source=lambda x: source(x),
+                                                   discretisation=VORONOI))
+        errors.append(np.abs(res.T[0] - exact(ps.x)).max())
+        balance = res.stats["heat_balance"]
+        assert abs(balance["imbalance"]) <= 1e-11 * abs(balance["source"])
+    order = math.log2(errors[0] / errors[-1]) / 2
+    assert order > 1.8, errors
+
+
+def test_results_do_not_depend_on_the_unit_of_length():
+    """The same strip in mm with the spacings in mm: the same particles (scaled) and the same temperatures."""
+    metres = strip({"metal": 0.01, "foam": 0.05})
+    shape = G.csg.Box([0.0, 0.0], [1e3, 500.0]).of("foam") | G.csg.Box([450.0, 0.0], [550.0, 500.0]).of("metal")
+    millimetres = shape.particles({"metal": 10.0, "foam": 50.0})
+    assert millimetres.n == metres.n
+    assert_allclose(millimetres.x, 1e3 * metres.x, atol=1e-9)
+    boundary = {"xmin": sphbc.Robin(h=5.0, T_inf=20.0), "xmax": sphbc.Dirichlet(0.0),
+                "ymin": sphbc.Neumann(q=0.0), "ymax": sphbc.Neumann(q=0.0)}
+    k = {"metal": 10.0, "foam": 0.5}
+    T_m = sphbc.solve_steady(sphbc.HeatProblem(metres, conductivity=k, boundary=boundary, discretisation=VORONOI)).T[0]
+    boundary["xmin"] = sphbc.Robin(h=5e-6, T_inf=20.0)                 # W/(mm2 K) with k in W/(mm K)
+    k = {"metal": 10e-3, "foam": 0.5e-3}
+    T_mm = sphbc.solve_steady(sphbc.HeatProblem(millimetres, conductivity=k, boundary=boundary,
+                                                discretisation=VORONOI)).T[0]
+    order = np.lexsort(metres.x.T[::-1]), np.lexsort(millimetres.x.T[::-1])
+    assert_allclose(T_mm[order[1]], T_m[order[0]], rtol=1e-9)
+
+
+def test_iso_10211_case_2_within_its_tolerances_with_a_fifth_of_the_particles():
+    """The standard's case 2 with 0.5 mm in the aluminium and the wood, 3 and 6 mm in the concrete and the insulation
+    (grading 1.5): every temperature within 0.1 K and the heat flow within 0.1 W/m of the standard's values, heat
+    in = heat out to 1e-10, with at most 30,000 particles (0.5 mm everywhere takes about 95,000)."""
+    from sphbc import standards, verify
+    from sphbc.standards import iso10211_case2 as case
+    sizes = {"1_concrete": 3e-3, "2_wood": 1e-3, "3_insulation": 6e-3, "4_aluminium": 0.5e-3}
+    ps, res, _ = verify.solve_section(lambda dx: standards.aluminium_profile(dx, grading=1.5), sizes,
+                                      laplacian="voronoi")
+    assert ps.n <= 30_000
+    for name, point in case.points.items():
+        assert abs(standards.temperature_at(ps, res.T[0], point) - case.T_ref[name]) <= case.tolerance["T_K"], name
+    heat_in, heat_out = -float(res.heat_rate("inside")[0]), float(res.heat_rate("outside")[0])
+    assert abs(heat_in - case.heat_flow_ref_W_per_m) <= case.tolerance["heat_flow_W_per_m"]
+    assert abs(heat_in - heat_out) <= 1e-10 * heat_in
+
+
+def test_graded_sets_refuse_what_they_cannot_do():
+    ps = strip({"metal": 0.02, "foam": 0.05})
+    with pytest.raises(ValueError, match="graded spacing.*laplacian='voronoi'"):
+        sphbc.HeatProblem(ps, boundary=dict.fromkeys(ps.tag_names, sphbc.Dirichlet(0.0)))
+    with pytest.raises(ValueError, match="relax=True is not available on graded spacing"):
+        G.csg.Box([0.0, 0.0], [1.0, 0.5]).particles(lambda p: 0.05 + 0 * p[:, 0], relax=True)
+    with pytest.raises(ValueError, match="graded spacing .* is built in 2D"):
+        G.csg.Box([0.0, 0.0, 0.0], [1.0, 1.0, 1.0]).particles(lambda p: 0.1 + 0 * p[:, 0])
+    for material in ("metal", "foam"):                                # no two particles crowd each other
+        x = ps.x[ps.material == material]
+        assert cKDTree(x).query(x, k=2)[0][:, 1].min() > 0.3 * ps.dx
