@@ -85,8 +85,9 @@ class Discretisation(Immutable):
         return get("linear_solver", self.linear_solver, dim=dim)
 
     def smoothing_length(self, particles):
-        """Smoothing length of each particle, hdx * dx (not the heat-transfer coefficient of a Robin face)."""
-        return np.full(particles.n, self.hdx * particles.dx)
+        """Smoothing length of each particle, hdx times its spacing (dx but on graded sets; not the heat-transfer
+        coefficient of a Robin face)."""
+        return self.hdx * particles.spacing
 
     def check(self, problem):
         """Refuse a discretisation that does not fit ``problem``: a kernel of another dimension, a conductivity of

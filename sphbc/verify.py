@@ -102,8 +102,8 @@ def _balance_row(case, res, inside, outside, seconds):
 def iso10211_suite():
     """Rows (case, quantity, value, reference, tolerance, seconds) of the standards' validation cases at a
     default resolution: ISO 10211 case 1 (the default discretisation, dx = AB / 8: the largest of the 28
-    temperature differences from the table), case 2 (``laplacian="voronoi"``, dx = 0.5 mm: the nine temperatures
-    and the heat flow) and ISO 10077-2 D.4 (voronoi, dx = 1 mm: the heat flow against a finite-element reference,
+    temperature differences from the table), case 2 (``laplacian="voronoi"``, dx = 0.5 mm and graded,
+    :data:`sphbc.standards.GRADED`: the nine temperatures and the heat flow) and ISO 10077-2 D.4 (voronoi, dx = 1 mm: the heat flow against a finite-element reference,
     0.3 %), with the heat balance of the last two. A row passes where |value - reference| <= tolerance."""
     rows = []
     one, two, d4 = standards.iso10211_case1, standards.iso10211_case2, standards.iso10077_d4
@@ -113,13 +113,14 @@ def iso10211_suite():
                          for y in one.grid_y])
     rows.append(("ISO 10211 case 1", "max |T - T_table| over 28 points, K", float(np.abs(computed - table).max()),
                  0.0, one.tolerance_K, seconds))
-    ps, res, seconds = solve_section(standards.aluminium_profile, 0.5e-3, laplacian="voronoi")
-    for name, point in two.points.items():
-        rows.append(("ISO 10211 case 2", f"T at {name}, C", standards.temperature_at(ps, res.T[0], point),
-                     two.T_ref[name], two.tolerance["T_K"], seconds))
-    rows.append(("ISO 10211 case 2", "heat flow, W/m", -float(res.heat_rate("inside")[0]), two.heat_flow_ref_W_per_m,
-                 two.tolerance["heat_flow_W_per_m"], seconds))
-    rows.append(_balance_row("ISO 10211 case 2", res, "inside", "outside", seconds))
+    for case, dx in (("ISO 10211 case 2", 0.5e-3), ("ISO 10211 case 2, graded", standards.GRADED)):
+        ps, res, seconds = solve_section(standards.aluminium_profile, dx, laplacian="voronoi")
+        for name, point in two.points.items():
+            rows.append((case, f"T at {name}, C", standards.temperature_at(ps, res.T[0], point), two.T_ref[name],
+                         two.tolerance["T_K"], seconds))
+        rows.append((case, "heat flow, W/m", -float(res.heat_rate("inside")[0]), two.heat_flow_ref_W_per_m,
+                     two.tolerance["heat_flow_W_per_m"], seconds))
+        rows.append(_balance_row(case, res, "inside", "outside", seconds))
     ps, res, seconds = solve_section(standards.window_frame, 1e-3, laplacian="voronoi")
     reference = d4.reference_heat_flow_W_per_m
     rows.append(("ISO 10077-2 D.4", "heat flow, W/m (FEM reference)", -float(res.heat_rate("internal")[0]),

@@ -74,6 +74,16 @@ def control_volumes(particles):
     return _cells[particles]
 
 
+def same_cells(particles, source):
+    """Give ``particles`` the control volumes of ``source``, a set of the same positions, faces and materials (that
+    differs in its volumes only: :func:`sphbc.geometry.graded.graded_particles` makes its volumes the cells')."""
+    if not (np.array_equal(particles.x, source.x) and np.array_equal(particles.face_particle, source.face_particle)
+            and np.array_equal(particles.face_normal, source.face_normal)
+            and np.array_equal(particles.material, source.material)):
+        raise ValueError("same_cells takes two sets of the same positions, faces and materials")
+    _cells[particles] = control_volumes(source)
+
+
 def _segments(x, h, face_particle, face_normal, face_tag):
     """1D cells: from each particle half way to its neighbours (not across the end of a piece of the material);
     a wall face has area 1."""

@@ -136,9 +136,7 @@ def test_iso_10211_case_2_within_its_tolerances_with_a_fifth_of_the_particles():
     in = heat out to 1e-10, with at most 30,000 particles (0.5 mm everywhere takes about 95,000)."""
     from sphbc import standards, verify
     from sphbc.standards import iso10211_case2 as case
-    sizes = {"1_concrete": 3e-3, "2_wood": 1e-3, "3_insulation": 6e-3, "4_aluminium": 0.5e-3}
-    ps, res, _ = verify.solve_section(lambda dx: standards.aluminium_profile(dx, grading=1.5), sizes,
-                                      laplacian="voronoi")
+    ps, res, _ = verify.solve_section(standards.aluminium_profile, standards.GRADED, laplacian="voronoi")
     assert ps.n <= 30_000
     for name, point in case.points.items():
         assert abs(standards.temperature_at(ps, res.T[0], point) - case.T_ref[name]) <= case.tolerance["T_K"], name
@@ -158,3 +156,76 @@ def test_graded_sets_refuse_what_they_cannot_do():
     for material in ("metal", "foam"):                                # no two particles crowd each other
         x = ps.x[ps.material == material]
         assert cKDTree(x).query(x, k=2)[0][:, 1].min() > 0.3 * ps.dx
+
+
+CASE = """
+[geometry]
+type = "csg"
+expression = "foam | metal"
+dx = { foam = 0.05, metal = 0.01 }
+grading = 1.3
+[geometry.parts.foam]
+type = "box"
+lower = [0.0, 0.0]
+upper = [1.0, 0.5]
+material = "foam"
+[geometry.parts.metal]
+type = "polygon"
+outer = [[0.45, 0.0], [0.55, 0.0], [0.55, 0.5], [0.45, 0.5]]
+tag = [["ymin", "xmax", "ymax", "xmin"]]
+material = "metal"
+[material]
+conductivity = { foam = 1.0, metal = 10.0 }
+[boundary.xmin]
+type = "dirichlet"
+value = 1.0
+[boundary.xmax]
+type = "dirichlet"
+value = 0.0
+[boundary.ymin]
+type = "neumann"
+q = 0.0
+[boundary.ymax]
+type = "neumann"
+q = 0.0
+[numerics]
+laplacian = "voronoi"
+[time]
+steady = true
+"""
+
+
+def test_case_files_take_a_graded_dx():
+    """A table of materials or an expression of x and y as [geometry] dx of a csg shape, with its grading: the
+    particles the Python API makes; a polygon part with a tag per edge."""
+    from sphbc import case as casefile
+    from sphbc.case.geometry import build_particles
+    ps = casefile.Case(casefile.read(text=CASE)).particles
+    assert_allclose(np.sort(ps.x, axis=0), np.sort(strip({"metal": 0.01, "foam": 0.05}).x, axis=0), atol=1e-12)
+    text = CASE.replace("dx = { foam = 0.05, metal = 0.01 }", 'dx = "0.002 + 0.05 * abs(x - 0.5)"')
+    expression = casefile.Case(casefile.read(text=text)).particles
+    shape = G.csg.Box([0.0, 0.0], [1.0, 0.5]).of("foam") | G.csg.Box([0.45, 0.0], [0.55, 0.5]).of("metal")
+    direct = shape.particles(lambda p: 0.002 + 0.05 * np.abs(p[:, 0] - 0.5), grading=1.3)
+    assert expression.n == direct.n and expression.graded
+    for old, new, match in [("grading = 1.3", "grading = 5.0", "grading"),
+                            ("dx = { foam = 0.05, metal = 0.01 }", "dx = 0.05", "geometry.grading is the growth"),
+                            ("metal = 0.01 }", "steel = 0.01 }", "one spacing for each material")]:
+        with pytest.raises(casefile.CaseError, match=match):
+            casefile.Case(casefile.read(text=CASE.replace(old, new)))
+    with pytest.raises(casefile.CaseError, match="is for \\[geometry\\] type"):
+        build_particles({"type": "box", "lower": [0.0, 0.0], "upper": [1.0, 1.0], "dx": {"a": 0.1}})
+
+
+@pytest.mark.slow
+def test_the_case_2_example_reports_the_standards_values(tmp_path):
+    """examples/iso10211_case2.toml (graded, with quantities and a resolution study): the heat flow of its report
+    within 0.1 W/m of the standard's at both resolutions."""
+    import pathlib
+    import re
+    from sphbc import cli
+    example = pathlib.Path(__file__).resolve().parents[1] / "examples" / "iso10211_case2.toml"
+    assert cli.main(["run", str(example), "-o", str(tmp_path), "-q"]) == 0
+    page = (tmp_path / "iso10211_case2_report.html").read_text(encoding="utf-8")
+    study = page[page.index("Resolution study"):]
+    flows = [float(v) for v in re.findall(r"<tr><td>[0-9.e-]+</td><td>\d+</td><td>([0-9.]+)", study)]
+    assert len(flows) == 2 and all(abs(q - 9.5) <= 0.1 for q in flows)

@@ -61,5 +61,5 @@ def test_sphbc_verify_iso10211_prints_a_passing_conformity_table(capsys):
     from sphbc.cli.commands import main
     assert main(["verify", "--suite", "iso10211"]) == 0
     out = capsys.readouterr().out
-    assert "14 passed, 0 failed" in out and out.count(" pass\n") == 14
+    assert "25 passed, 0 failed" in out and out.count(" pass\n") == 25
     assert "T at D, C" in out and "heat flow, W/m (FEM reference)" in out

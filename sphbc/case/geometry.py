@@ -18,7 +18,7 @@ GEOMETRY_KEYS = {"line": ("x0", "x1", "dx"), "box": ("lower", "upper", "dx"), "d
                  "points": ("path",), "file": ("path",)}
 GEOMETRY_OPTIONS = {"polygon": ("holes", "tags", "relax"),
                     "mesh": ("tags", "tag_where", "feature_angle", "relax", "unit"),
-                    "csg": ("relax",), "points": ("dx",), "file": ("dx",)}
+                    "csg": ("relax", "grading"), "points": ("dx",), "file": ("dx",)}
 # parts of a csg geometry: the shape class, its required and optional keys
 PARTS = {"box": ("Box", ("lower", "upper"), ("tag",)), "disc": ("Disc", ("center", "radius"), ("tag",)),
          "polygon": ("Polygon", ("outer",), ("holes", "tag")), "sphere": ("Sphere", ("center", "radius"), ("tag",)),
@@ -88,6 +88,8 @@ def _part(name, table, base):
             args[key] = _ring(value, k)
         elif key == "holes":
             args[key] = _rings(value, k)
+        elif key == "tag" and kind == "polygon" and isinstance(value, list):
+            args[key] = _ring_tags(value, k)                # a tag per edge, as [geometry] type = "polygon" takes
         elif key == "tag":
             if not isinstance(value, str) or not value:
                 raise CaseError(f"{k} must be a non-empty string; got {value!r}")
@@ -203,9 +205,27 @@ def load_cloud(path, dx=None):
     return geometry.from_points(x, dx=dx, volumes=volume)
 
 
+def _spacing(kind, table):
+    """The [geometry] dx: a number, or for a 2D csg geometry graded, a table {material: spacing} or an expression
+    of x and y (:mod:`sphbc.geometry.graded`)."""
+    given = table.get("dx")
+    if isinstance(given, (dict, str)):
+        if kind != "csg":
+            raise CaseError(f"a graded dx (a table of materials or an expression of x and y) is for [geometry] type = "
+                            f"\"csg\" (2D); type {kind!r} takes a number dx")
+        if isinstance(given, dict):
+            return {m: number(v, f"geometry.dx.{m}", positive=True) for m, v in given.items()}
+        f = expression(given, 2, "geometry.dx")
+        return lambda p: f(p, 0.0)
+    if "grading" in table:
+        raise CaseError("geometry.grading is the growth of a graded dx: give dx as a table of materials or an "
+                        "expression of x and y, or remove grading")
+    return number(given, "geometry.dx", positive=True) if given is not None else None
+
+
 def _generate(kind, table, base, source):
     """The ParticleSet of a checked [geometry] table (``source``: see :func:`_source`)."""
-    dx = number(table["dx"], "geometry.dx", positive=True) if "dx" in table else None
+    dx = _spacing(kind, table)
     relax = flag(table.get("relax", False), "geometry.relax")
     if kind == "file":
         return load_particles(base / table["path"], dx)
@@ -233,6 +253,8 @@ def _generate(kind, table, base, source):
             _tag_where(table["tag_where"], "geometry.tag_where") if "tag_where" in table else None
         return geometry.from_mesh(source, dx, tags=tags, relax=relax, unit=table.get("unit", "m"),
                                   feature_angle=number(table.get("feature_angle", 30.0), "geometry.feature_angle"))
+    if callable(dx) or isinstance(dx, dict):
+        return source.particles(dx, relax=relax, grading=number(table.get("grading", 1.3), "geometry.grading"))
     return source.particles(dx, relax=relax)
 
 
@@ -283,13 +305,20 @@ def build_particles(table, base=pathlib.Path(".")):
 
 
 def resampled(table, dx):
-    """A copy of the [geometry] ``table`` with every particle spacing set to ``dx`` (a resolution study); CaseError
-    for particles read from a file, whose spacing is theirs."""
+    """A copy of the [geometry] ``table`` with every particle spacing set to ``dx`` (a resolution study; a graded
+    table of spacings scaled so that its finest is dx); CaseError for particles read from a file, whose spacing is
+    theirs."""
     if table.get("type") in ("points", "file"):
         raise CaseError(f"[report] resolutions sample the geometry at each dx: particles of [geometry] type "
                         f"{table['type']!r} are read from a file; give the shape instead (e.g. type = \"mesh\")")
     if table.get("type") == "bodies":
         return dict(table, bodies={name: resampled(body, dx) for name, body in table["bodies"].items()})
+    if isinstance(table.get("dx"), str):
+        raise CaseError("[report] resolutions of a graded dx scale a table of materials (the finest spacing becomes "
+                        "each resolution); an expression of x and y cannot be scaled: give dx as a table")
+    if isinstance(table.get("dx"), dict):
+        finest = min(table["dx"].values())
+        return dict(table, dx={m: v * dx / finest for m, v in table["dx"].items()})
     return dict(table, dx=dx)
 
 

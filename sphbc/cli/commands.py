@@ -102,12 +102,12 @@ def _conformity():
     """The standards' validation cases as a conformity table; 1 if a row fails."""
     from ..verify import iso10211_suite
     rows = iso10211_suite()
-    print(f"{'case':<17} {'quantity':<38} {'value':>11} {'reference':>10} {'tolerance':>9} {'result':>6}")
+    print(f"{'case':<25} {'quantity':<38} {'value':>11} {'reference':>10} {'tolerance':>9} {'result':>6}")
     failed = 0
     for case, quantity, value, reference, tolerance, _ in rows:
         ok = abs(value - reference) <= tolerance
         failed += not ok
-        print(f"{case:<17} {quantity:<38} {value:>11.4g} {reference:>10.4g} {tolerance:>9.2g} "
+        print(f"{case:<25} {quantity:<38} {value:>11.4g} {reference:>10.4g} {tolerance:>9.2g} "
               f"{'pass' if ok else 'FAIL':>6}")
     print(f"{len(rows) - failed} passed, {failed} failed")
     return 1 if failed else 0

@@ -62,9 +62,9 @@ def size_field(dx, pieces, grading=1.3):
         shapely.prepare(piece)
 
     def h(points):
-        points = np.asarray(points, float)
-        return np.min([sizes[m] + (grading - 1) * shapely.distance(piece, shapely.points(points))
-                       for m, piece in pieces.items()], axis=0)
+        where = shapely.points(np.asarray(points, float))
+        return np.min([sizes[m] + (grading - 1) * shapely.distance(piece, where) for m, piece in pieces.items()],
+                      axis=0)
 
     return h, min(sizes.values())
 
@@ -154,7 +154,8 @@ def graded_particles(pieces, curves, dx, grading=1.3, relax=False):
                                 faces=(boundary.face_particle, boundary.face_tag, boundary.face_normal,
                                        boundary.face_area)))
     ps = sets[0] if len(sets) == 1 else bodies(*sets)
-    cells = voronoi.control_volumes(ps)
-    return ParticleSet(ps.x, cells.volume, ps.is_boundary, dx=h0, faces=ps.faces, material=ps.material,
-                       interface_pairs=ps.interface_pairs, spacing=ps.spacing)
+    out = ParticleSet(ps.x, voronoi.control_volumes(ps).volume, ps.is_boundary, dx=h0, faces=ps.faces,
+                      material=ps.material, interface_pairs=ps.interface_pairs, spacing=ps.spacing)
+    voronoi.same_cells(out, ps)
+    return out
 

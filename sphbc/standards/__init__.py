@@ -49,7 +49,11 @@ def _section(parts, surfaces, dx, grading=1.3):
     return geometry.bodies(*sets), conductivity
 
 
-def aluminium_profile(dx, grading=1.3):
+GRADED = {"1_concrete": 3e-3, "2_wood": 1e-3, "3_insulation": 6e-3, "4_aluminium": 0.5e-3}   # m, case 2's graded
+GRADING = 1.5                     # spacing (10,235 particles within the standard's tolerances; 0.5 mm takes 95,000)
+
+
+def aluminium_profile(dx, grading=GRADING):
     """ISO 10211 case 2: four materials with a 1.5 mm aluminium profile; "inside" (y = 0, Rsi = 0.11, 20 C),
     "outside" (y = H, Rse = 0.06, 0 C), the cut planes adiabatic; dx a divisor of 0.5 mm, or graded (see
     :func:`_section`)."""
