@@ -24,7 +24,8 @@ def bodies(*sets, tolerance=0.1):
     meet at a point, a face row that already faces one material and also faces another is split into two
     rows of half its area, one per interface (the cells of ``laplacian="voronoi"`` recompute the areas).
 
-    The sets must share a spacing (within 10 %); tags of different sets that are equal name one boundary.
+    The sets must share a spacing (within 10 %; the joined set's dx is the largest, and each particle keeps its local
+    spacing where a set is graded); tags of different sets that are equal name one boundary.
     """
     if len(sets) < 2 or not all(isinstance(s, ParticleSet) for s in sets):
         raise ValueError("bodies takes two or more sphbc.ParticleSet, e.g. bodies(box(..., material='copper'), "
@@ -94,7 +95,7 @@ def bodies(*sets, tolerance=0.1):
     table = _one_interface_face(particle, tag, normal, area)
     return ParticleSet(x, volume, np.isin(np.arange(len(x)), boundary), dx=dx, material=material,
                        faces=table, interface_pairs=np.array(pairs, int).reshape(-1, 2),
-                       spacing=np.concatenate([s.spacing for s in sets]))
+                       spacing=np.concatenate([s.spacing for s in sets]) if any(s.graded for s in sets) else None)
 
 
 class _Faces:
