@@ -131,12 +131,12 @@ def graded_sizes(fine, coarse):
 def main():
     runs = [("sphbc uniform", "dx 0.5 mm", particles, (0.5e-3, 1.3))]
     runs += [("sphbc graded", f"{fine:g}-{coarse:g} mm, g {g}", particles,
-              (graded_sizes(fine * 1e-3, coarse * 1e-3), g)) for fine, coarse, g in [(0.5, 4, 1.3), (0.5, 6, 1.5),
-                                                                                      (0.25, 4, 1.3)]]
+              (graded_sizes(fine * 1e-3, coarse * 1e-3), g)) for fine, coarse, g in [(0.5, 8, 2.0), (0.5, 6, 1.5),
+                                                                                      (0.5, 4, 1.3), (0.25, 4, 1.3)]]
     for order in (1, 2):
         runs += [(f"scikit-fem P{order}", f"{h_min:g}-{h_max:g} mm, g {g}", fem,
-                  (order, h_min * 1e-3, h_max * 1e-3, g)) for h_min, h_max, g in [(1.0, 8, 1.3), (0.5, 6, 1.3),
-                                                                                   (0.25, 4, 1.3)]]
+                  (order, h_min * 1e-3, h_max * 1e-3, g)) for h_min, h_max, g in [(2.0, 16, 1.5), (1.0, 8, 1.3),
+                                                                                   (0.5, 6, 1.3), (0.25, 4, 1.3)]]
     reference = fem(2, 0.0625e-3, 2e-3, 1.15)
     print(f"ISO 10211 case 2; reference: P2 on a graded mesh 0.0625-2 mm (grading 1.15), {reference[2]} unknowns: "
           f"Q = {reference[0]:.6f} W/m (the standard: {case.heat_flow_ref_W_per_m} W/m)")
