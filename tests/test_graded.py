@@ -10,7 +10,7 @@ from scipy.spatial import cKDTree
 
 import sphbc
 from sphbc import geometry as G
-from sphbc.geometry.graded import size_field
+from sphbc.geometry.graded import Grading
 
 shapely = pytest.importorskip("shapely")
 VORONOI = sphbc.Discretisation(laplacian="voronoi")
@@ -25,18 +25,18 @@ def strip(sizes, grading=1.3):
 def test_size_field_is_the_graded_minimum():
     """h = min_m (h_m + (g - 1) d_m): the spacing of each material inside it, growing at g - 1 away from it."""
     pieces = {"a": shapely.box(0, 0, 1, 1), "b": shapely.box(1, 0, 2, 1)}
-    h, h0 = size_field({"a": 0.01, "b": 0.1}, pieces, grading=1.5)
+    grading = Grading({"a": 0.01, "b": 0.1}, pieces, grading=1.5)
     x = np.array([[0.5, 0.5], [1.05, 0.5], [1.9, 0.5]])
-    assert h0 == 0.01
-    assert_allclose(h(x), [0.01, 0.01 + 0.5 * 0.05, 0.1])          # in a; 0.05 from a in b; deep in b
-    f, f0 = size_field(lambda p: 0.01 + 0.02 * p[:, 0], pieces)
-    assert f0 == pytest.approx(0.01) and f(x) == pytest.approx(0.01 + 0.02 * x[:, 0])
+    assert grading.h0 == 0.01
+    assert_allclose(grading.h(x), [0.01, 0.01 + 0.5 * 0.05, 0.1])          # in a; 0.05 from a in b; deep in b
+    function = Grading(lambda p: 0.01 + 0.02 * p[:, 0], pieces)
+    assert function.h0 == pytest.approx(0.01) and function.h(x) == pytest.approx(0.01 + 0.02 * x[:, 0])
     for bad, match in [({"a": 0.01}, "one spacing for each material"), ({"a": 0.01, "c": 1, "b": 1}, "no material 'c'"),
                        (lambda p: -p[:, 0], "positive and finite"), ([0.1], "a function of the points or a table")]:
         with pytest.raises(ValueError, match=match):
-            size_field(bad, pieces)[0](x)
+            Grading(bad, pieces).h(x)
     with pytest.raises(ValueError, match="grading"):
-        size_field({"a": 0.01, "b": 0.1}, pieces, grading=0.9)
+        Grading({"a": 0.01, "b": 0.1}, pieces, grading=0.9)
 
 
 def test_a_graded_set_tiles_the_shape_and_its_interfaces_coincide():
@@ -151,8 +151,6 @@ def test_graded_sets_refuse_what_they_cannot_do():
         sphbc.HeatProblem(ps, boundary=dict.fromkeys(ps.tag_names, sphbc.Dirichlet(0.0)))
     with pytest.raises(ValueError, match="relax=True is not available on graded spacing"):
         G.csg.Box([0.0, 0.0], [1.0, 0.5]).particles(lambda p: 0.05 + 0 * p[:, 0], relax=True)
-    with pytest.raises(ValueError, match="graded spacing .* is built in 2D"):
-        G.csg.Box([0.0, 0.0, 0.0], [1.0, 1.0, 1.0]).particles(lambda p: 0.1 + 0 * p[:, 0])
     for material in ("metal", "foam"):                                # no two particles crowd each other
         x = ps.x[ps.material == material]
         assert cKDTree(x).query(x, k=2)[0][:, 1].min() > 0.3 * ps.dx

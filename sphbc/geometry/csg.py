@@ -73,11 +73,14 @@ class Shape:
         measure = whole.area if self.dim == 2 else abs(whole.volume)
         marked = self.materials()
         if isinstance(dx, dict) or callable(dx):
-            if self.dim != 2:
-                raise ValueError("graded spacing (dx a table of materials or a function) is built in 2D; give a 3D "
-                                 "shape one spacing dx")
+            graded.refuse_relax(relax)
             pieces = self._pieces(marked, material or "body") if marked else {material or "body": whole}
-            return graded.graded_particles(pieces, self._leaf_curves(), dx, grading, relax)
+            grade = graded.Grading(dx, pieces, grading)
+            check_count(measure, self.dim, grade.h0, f"the shape of {('area', 'volume')[self.dim - 2]} {measure:.6g} "
+                        f"(its lattice of the smallest spacing)")
+            if self.dim == 2:
+                return graded.graded_particles(pieces, self._leaf_curves(), grade)
+            return self._solids(pieces, grade.h0, relax, grade)
         check_count(measure, self.dim, spacing(dx), f"the shape of {('area', 'volume')[self.dim - 2]} {measure:.6g}")
         if marked:
             return self._bodies(marked, dx, relax, material or "body")
@@ -105,20 +108,27 @@ class Shape:
         :func:`~sphbc.geometry.surface.sample_surface`), so that they coincide on curved interfaces too.
         """
         pieces = self._pieces(marked, rest)
-        if self.dim == 2:
-            sets = [particles_of_region(piece, self._leaf_curves(), dx, relax=relax, material=name)
-                    for name, piece in pieces.items()]
-        else:
-            dx = spacing(dx)
-            owned = {name: self._owned(piece) for name, piece in pieces.items()}
-            edges = {name: edge_particles(piece, *owned[name], dx) for name, piece in pieces.items()}
-            on_edges = [edge[0].points(3) for edge in edges.values()]     # before sampling adds to the collectors
-            sets, boundaries = [], []
-            for k, (name, piece) in enumerate(pieces.items()):
-                points = np.concatenate([np.zeros((0, 3))] + [b.x for b in boundaries] + on_edges[k + 1:])
-                samples = np.concatenate([b.samples for b in boundaries]) if boundaries else None
-                particles, boundary = self._filled(piece, dx, relax, name, owned[name], (points, samples), edges[name])
-                sets.append(particles), boundaries.append(boundary)
+        if self.dim == 3:
+            return self._solids(pieces, spacing(dx), relax)
+        sets = [particles_of_region(piece, self._leaf_curves(), dx, relax=relax, material=name)
+                for name, piece in pieces.items()]
+        return sets[0] if len(sets) == 1 else bodies(*sets)
+
+    def _solids(self, pieces, dx, relax, grading=None):
+        """The particles of the closed trimeshes ``pieces`` {material: mesh}, sampled in turn (:meth:`_bodies`),
+        joined; at the spacing dx, or that of a :class:`~sphbc.geometry.graded.Grading`."""
+        owned = {name: self._owned(piece) for name, piece in pieces.items()}
+        edges = {name: edge_particles(piece, *owned[name], dx, grading=grading) for name, piece in pieces.items()}
+        on_edges = [edge[0].points(3) for edge in edges.values()]     # before sampling adds to the collectors
+        sets, boundaries = [], []
+        for k, (name, piece) in enumerate(pieces.items()):
+            points = np.concatenate([np.zeros((0, 3))] + [b.x for b in boundaries] + on_edges[k + 1:])
+            samples = np.concatenate([b.samples for b in boundaries]) if boundaries else None
+            particles, boundary = self._filled(piece, dx, relax, name, owned[name], (points, samples), edges[name],
+                                               grading)
+            sets.append(particles), boundaries.append(boundary)
+        if grading is not None:
+            return graded.with_cells(sets)
         return sets[0] if len(sets) == 1 else bodies(*sets)
 
     def _leaf_curves(self):
@@ -143,12 +153,16 @@ class Shape:
         owner = np.argmin(np.where(aligned, distances, np.inf), axis=0)
         return _merge_flush(mesh, owner, surfaces), surfaces
 
-    def _filled(self, mesh, dx, relax, material, owned=None, given=None, edges=None):
+    def _filled(self, mesh, dx, relax, material, owned=None, given=None, edges=None, grading=None):
         """(ParticleSet, its :class:`~sphbc.geometry.fill.Boundary`) of a closed trimesh whose faces lie on this
         shape's parts (:func:`~sphbc.geometry.surface.sample_surface` with ``given`` and ``edges``), on the lattice
-        of the whole shape: one lattice for every material's part, so that their faces meet."""
-        lower = self.mesh().bounds[0]
-        boundary = sample_surface(mesh, *(owned or self._owned(mesh)), dx, lower, given=given, edges=edges)
+        of the whole shape: one lattice for every material's part, so that their faces meet (a graded set's
+        lattices are the origin's, :mod:`~sphbc.geometry.graded`)."""
+        lower = np.zeros(3) if grading is not None else self.mesh().bounds[0]
+        boundary = sample_surface(mesh, *(owned or self._owned(mesh)), dx, lower, given=given, edges=edges,
+                                  grading=grading)
+        if grading is not None:
+            return graded.body(boundary, grading, material, *mesh.bounds), boundary
         return assemble(boundary, dx, lower, mesh.bounds[1], relax=relax, material=material), boundary
 
     def _particles(self, geometry, dx, relax, material):

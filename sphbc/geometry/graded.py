@@ -18,55 +18,95 @@ Graded sets are solved with ``laplacian="voronoi"``; the kernel Laplacians take 
 import math
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from .. import voronoi
 from ..messages import plain
 from ..particles import ParticleSet
 from .bodies import bodies
 from .extras import shapely
-from .fill import BAND, MARGIN, check_spacing, spacing
-from .units import check_count
+from .fill import MARGIN, check_spacing, spacing
 
 DENSE = 4           # integration points of int ds / h per smallest spacing along a boundary piece
 
 
-def size_field(dx, pieces, grading=1.3):
-    """(h, h0): the size field h(points (n, 2)) -> (n,) of ``dx`` (a function of the points, or {material: spacing}
-    graded away from each material's part of ``pieces`` {material: shapely region}) and its smallest value h0."""
-    if not (isinstance(grading, (int, float)) and not isinstance(grading, bool) and 1 < grading <= 3):
-        raise ValueError(f"grading={plain(grading)} must be a number in (1, 3]: the largest ratio of neighbouring "
-                         f"spacings (1.3: each spacing at most 30 % larger than the one beside it)")
-    if callable(dx):
-        def h(points):
-            values = np.broadcast_to(np.asarray(dx(np.asarray(points, float)), dtype=float), (len(points),))
+class Grading:
+    """A graded spacing over the parts ``pieces`` {material: shapely region (2D) or closed trimesh (3D)}: the size
+    field ``h(points, material=None)`` (``material``: the points lie in that material's part), its smallest value
+    ``h0``, and the ``nodes`` (the parts' corners) where boundary pieces are cut.
+
+    ``dx`` is a function of the points (n, d) -> (n,) or {material: spacing}, graded away from each material's
+    part by ``grading`` (distances exact in 2D; in 3D to samples of the parts' surfaces at most h0 apart).
+    """
+
+    def __init__(self, dx, pieces, grading=1.3):
+        if not (isinstance(grading, (int, float)) and not isinstance(grading, bool) and 1 < grading <= 3):
+            raise ValueError(f"grading={plain(grading)} must be a number in (1, 3]: the largest ratio of neighbouring "
+                             f"spacings (1.3: each spacing at most 30 % larger than the one beside it)")
+        self.pieces, self.grading = pieces, float(grading)
+        self.dim = 2 if all(isinstance(p, shapely.Geometry) for p in pieces.values()) else 3
+        corners = self._corners()
+        if callable(dx):
+            self.function = dx
+            box = np.array([corners.min(axis=0), corners.max(axis=0)])
+            probe = np.stack([g.ravel() for g in np.meshgrid(*[np.linspace(lo, hi, 33) for lo, hi in box.T])], 1)
+            self.h0 = float(min(self.h(corners).min(), self.h(probe).min()))
+        elif isinstance(dx, dict) and dx:
+            unknown, missing = sorted(set(dx) - set(pieces)), sorted(set(pieces) - set(dx))
+            if unknown or missing:
+                raise ValueError(f"dx names the materials {sorted(dx)}; the shape has {sorted(pieces)}: give one "
+                                 f"spacing for each material" + (f" (no material {unknown[0]!r})" if unknown else ""))
+            self.function, self.sizes = None, {m: spacing(v) for m, v in dx.items()}
+            self.h0 = min(self.sizes.values())
+            self._distance = self._distances()
+        else:
+            raise ValueError(f"a graded dx is a function of the points or a table {{material: spacing}}; got "
+                             f"{plain(dx)}")
+        self.nodes = np.unique(corners, axis=0)
+
+    def _corners(self):
+        """The vertices of the parts' boundaries: rings in 2D, feature corners in 3D."""
+        if self.dim == 2:
+            return np.concatenate([np.asarray(ring.coords) for piece in self.pieces.values()
+                                   for part in shapely.get_parts(piece) for ring in [part.exterior, *part.interiors]])
+        from .surface import corner_points
+        return np.concatenate([corner_points(piece) for piece in self.pieces.values()])
+
+    def _distances(self):
+        """distance(material, points): to that material's part, 0 inside it (2D: shapely; 3D: its surface's
+        samples, the points outside it unless they are its own)."""
+        if self.dim == 2:
+            for piece in self.pieces.values():
+                shapely.prepare(piece)
+            return lambda m, where: shapely.distance(self.pieces[m], where)
+        from .surface import surface_points
+        trees = {m: cKDTree(surface_points(piece, self.h0)) for m, piece in self.pieces.items()}
+        return lambda m, where: trees[m].query(where, workers=-1)[0]
+
+    def h(self, points, material=None):
+        """The spacing at ``points`` (n, d), lying in ``material``'s part if given."""
+        points = np.asarray(points, float)
+        if self.function is not None:
+            values = np.broadcast_to(np.asarray(self.function(points), dtype=float), (len(points),))
             if not (np.isfinite(values).all() and values.min(initial=1.0) > 0):
                 k = int(np.argmin(np.where(np.isfinite(values), values, -np.inf)))
-                raise ValueError(f"the spacing function gives {plain(values[k])} at {plain(np.asarray(points)[k])}: "
-                                 f"it must be positive and finite in the whole shape")
+                raise ValueError(f"the spacing function gives {plain(values[k])} at {plain(points[k])}: it must be "
+                                 f"positive and finite in the whole shape")
             return values
-
-        corners = np.concatenate([np.asarray(ring.coords) for piece in pieces.values()
-                                  for part in shapely.get_parts(piece) for ring in [part.exterior, *part.interiors]])
-        box = np.array(shapely.MultiPolygon([p for piece in pieces.values() for p in shapely.get_parts(piece)]).bounds)
-        probe = np.stack([g.ravel() for g in np.meshgrid(*[np.linspace(box[a], box[a + 2], 65) for a in (0, 1)])], 1)
-        return h, float(min(h(corners).min(), h(probe).min()))
-    if not isinstance(dx, dict) or not dx:
-        raise ValueError(f"a graded dx is a function of the points or a table {{material: spacing}}; got {plain(dx)}")
-    unknown = sorted(set(dx) - set(pieces))
-    missing = sorted(set(pieces) - set(dx))
-    if unknown or missing:
-        raise ValueError(f"dx names the materials {sorted(dx)}; the shape has {sorted(pieces)}: give one spacing "
-                         f"for each material" + (f" (no material {unknown[0]!r})" if unknown else ""))
-    sizes = {m: spacing(v) for m, v in dx.items()}
-    for piece in pieces.values():
-        shapely.prepare(piece)
-
-    def h(points):
-        where = shapely.points(np.asarray(points, float))
-        return np.min([sizes[m] + (grading - 1) * shapely.distance(piece, where) for m, piece in pieces.items()],
+        where = shapely.points(points) if self.dim == 2 else points
+        return np.min([self.sizes[m] + (self.grading - 1) * (np.zeros(len(points)) if m == material
+                                                             else self._distance(m, where)) for m in self.pieces],
                       axis=0)
 
-    return h, min(sizes.values())
+    def segments(self, poly, closed):
+        """:func:`graded_segments` of a boundary piece."""
+        return graded_segments(poly, closed, self.h, self.h0, self.nodes)
+
+    def nested(self, index, local):
+        """Which lattice sites (integer coordinates ``index`` (n, d) of spacing h0, spacing ``local`` there) are
+        sites of the lattice of spacing 2^k h0 with 2^k h0 <= h < 2^(k+1) h0."""
+        level = np.clip(np.floor(np.log2(local / self.h0 * (1 + 1e-9))), 0, 30).astype(np.int64)
+        return ((index % (2 ** level)[:, None]) == 0).all(axis=1)
 
 
 def graded_segments(poly, closed, h, h0, nodes):
@@ -76,15 +116,19 @@ def graded_segments(poly, closed, h, h0, nodes):
     first, so that a stretch shared by two parts gets the same points in both."""
     seg = np.linalg.norm(np.diff(poly, axis=0), axis=1)
     cum = np.concatenate([[0.0], np.cumsum(seg)])
-    scale = 1e-9 * max(cum[-1], np.abs(poly).max())
+    scale = 1e-4 * h0                                  # a node this near the polyline lies on it (mesh round-off)
     cuts = {0.0: poly[0], cum[-1]: poly[-1]}
-    for p in nodes:                                    # the nodes on the polyline, at their arc length
-        t = np.clip(np.einsum("kd,kd->k", p - poly[:-1], np.diff(poly, axis=0)) / np.maximum(seg**2, 1e-300), 0, 1)
-        gap = np.linalg.norm(poly[:-1] + t[:, None] * np.diff(poly, axis=0) - p, axis=1)
-        k = int(np.argmin(gap))
-        at = cum[k] + t[k] * seg[k]
-        if gap[k] <= scale and min(abs(at - c) for c in cuts) > scale:
-            cuts[at] = p
+    lower, upper = poly.min(axis=0) - scale, poly.max(axis=0) + scale
+    near = nodes[((nodes >= lower) & (nodes <= upper)).all(axis=1)]
+    if len(near):                                      # the nodes on the polyline, at their arc length
+        step = np.diff(poly, axis=0)
+        t = np.clip(np.einsum("nkd,kd->nk", near[:, None] - poly[None, :-1], step) / np.maximum(seg**2, 1e-300), 0, 1)
+        gap = np.linalg.norm(poly[None, :-1] + t[..., None] * step[None] - near[:, None], axis=2)
+        k = np.argmin(gap, axis=1)
+        for p, kp, tp, g in zip(near, k, t[np.arange(len(near)), k], gap[np.arange(len(near)), k]):
+            at = cum[kp] + tp * seg[kp]
+            if g <= scale and min(abs(at - c) for c in cuts) > 1e-2 * h0:
+                cuts[at] = p
     ends = sorted(cuts)
     out = [cuts[at] for at in ends[1:-1]] + ([poly[0]] if closed else [])
     for a, b in zip(ends[:-1], ends[1:]):
@@ -106,56 +150,111 @@ def _at(poly, cum, s):
     return poly[k] * (1 - w) + poly[k + 1] * w
 
 
-def nested_interior(boundary, region, h, h0):
-    """Interior particles: the sites of the lattice of spacing 2^k h0 (origin-aligned, so each holds the coarser
-    ones' sites) where 2^k h0 <= h < 2^(k+1) h0, inside ``region`` and at least MARGIN h from the boundary."""
-    lower, upper = np.array(region.bounds[:2]), np.array(region.bounds[2:])
-    start, stop = np.floor(lower / h0).astype(int) - 1, np.ceil(upper / h0).astype(int) + 1
-    index = np.stack([g.ravel() for g in np.meshgrid(*[np.arange(a, b + 1) for a, b in zip(start, stop)],
+def nested_interior(boundary, grading, material, lower, upper, contains=None):
+    """Interior particles of one material's part and their spacings: the sites of the lattice of spacing 2^k h0
+    (origin-aligned, so that each holds the coarser ones' sites) where 2^k h0 <= h < 2^(k+1) h0, inside the part
+    (``contains``, else by the side of the boundary's nearest sample) and at least MARGIN h from the boundary.
+
+    Built from the coarsest lattice down: the sites of the lattice 2^k h0 are looked at only within 2^(k+1) h0
+    of the coarser sites whose spacing asks for finer ones (the size field grows by at most g - 1 per unit length,
+    so none is missed), so that the fine lattice is never made where the spacing is coarse.
+    """
+    h0, d = grading.h0, boundary.x.shape[1]
+    probe = np.stack([g.ravel() for g in np.meshgrid(*[np.linspace(a, b, 9) for a, b in zip(lower, upper)])], 1)
+    largest = min(grading.h(probe, material).max(), np.max(np.subtract(upper, lower)))   # no lattice beyond the part
+    top = max(0, int(np.floor(np.log2(largest / h0 * (1 + 1e-9)))))
+    step = 2 ** top
+    start = (np.floor(np.asarray(lower) / (h0 * step)).astype(np.int64) - 1) * step
+    stop = (np.ceil(np.asarray(upper) / (h0 * step)).astype(np.int64) + 1) * step
+    index = np.stack([g.ravel() for g in np.meshgrid(*[np.arange(a, b + 1, step) for a, b in zip(start, stop)],
                                                      indexing="ij")], axis=1)
+    offsets = np.stack([g.ravel() for g in np.meshgrid(*[np.arange(-2, 3)] * d, indexing="ij")], axis=1)
+    reach = 1 + 2 * (grading.grading - 1) * np.sqrt(d)
+    kept = []
+    for level in range(top, -1, -1):
+        local = grading.h(index * h0, material)
+        keep = grading.nested(index, local)
+        kept.append((index[keep], local[keep]))
+        if level == 0:
+            break
+        finer = index[local < reach * 2.0 ** level * h0]            # spacing near them finer than this lattice
+        index = _unique((finer[:, None, :] + offsets[None] * 2 ** (level - 1)).reshape(-1, d), start, stop)
+        index = index[(index % 2 ** level != 0).any(axis=1)]        # not on the coarser lattices (done)
+    index, local = (np.concatenate(part) for part in zip(*kept))
     sites = index * h0
-    inside = shapely.contains_xy(region, sites[:, 0], sites[:, 1])
-    index, sites = index[inside], sites[inside]
-    local = h(sites)
-    level = np.clip(np.floor(np.log2(local / h0 * (1 + 1e-9))), 0, 30).astype(int)
-    on = ((index % (2 ** level)[:, None]) == 0).all(axis=1)
-    index, sites, local = index[on], sites[on], local[on]
-    distance, _ = boundary.distance_and_side(sites, BAND * local.max())
+    if contains is not None:
+        inside = contains(sites)
+    else:
+        inside = boundary.distance_and_side(sites)[1] < 0
+    sites, local = sites[inside], local[inside]
+    distance = boundary.distance_and_side(sites, MARGIN * local.max() + h0)[0]
     keep = distance >= MARGIN * local * (1 - 1e-9)
+    if not keep.any():
+        raise ValueError(f"the spacing leaves no interior particle in {material!r}: use a smaller spacing there")
     return sites[keep], local[keep]
 
 
-def graded_particles(pieces, curves, dx, grading=1.3, relax=False):
-    """ParticleSet of the 2D regions ``pieces`` {material: shapely region} bounded by ``curves``, at the graded
-    spacing ``dx`` (see :func:`size_field`), joined where the materials touch (:func:`sphbc.geometry.bodies`)."""
-    from .polygon import sample_region
-    if relax:
-        raise ValueError("relax=True is not available on graded spacing (the relaxation moves particles towards one "
-                         "spacing); give a number dx to relax, or relax=False")
-    h, h0 = size_field(dx, pieces, grading)
-    area = sum(piece.area for piece in pieces.values())
-    check_count(area, 2, h0, f"the shape of area {area:.6g} (its lattice of the smallest spacing)")
-    nodes = np.unique(np.concatenate([np.asarray(ring.coords) for piece in pieces.values()
-                                      for part in shapely.get_parts(piece)
-                                      for ring in [part.exterior, *part.interiors]]), axis=0)
-    sets = []
-    for material, region in pieces.items():
-        shapely.prepare(region)
-        boundary = sample_region(region, curves, h0,
-                                 segments=lambda poly, closed: graded_segments(poly, closed, h, h0, nodes))
-        check_spacing(boundary, h0)
-        interior, local = nested_interior(boundary, region, h, h0)
-        if not len(interior):
-            raise ValueError(f"the spacing leaves no interior particle in {material!r}: use a smaller spacing there")
-        x = np.concatenate([boundary.x, interior])
-        local = np.concatenate([h(boundary.x), local])
-        nb = len(boundary.x)
-        sets.append(ParticleSet(x, local**2, np.arange(len(x)) < nb, dx=h0, material=material, spacing=local,
-                                faces=(boundary.face_particle, boundary.face_tag, boundary.face_normal,
-                                       boundary.face_area)))
+def _unique(index, start, stop):
+    """The distinct integer points of ``index`` (n, d) within [start, stop], sorted (one integer key a point)."""
+    index = index[((index >= start) & (index <= stop)).all(axis=1)]
+    size = stop - start + 1
+    key = np.ravel_multi_index(tuple((index - start).T), tuple(size))
+    return np.stack(np.unravel_index(np.unique(key), tuple(size)), axis=1) + start
+
+
+def thinned(points, grading):
+    """The points (n, d) less those crowding others where the spacing is coarse: one of each cell of the grid of
+    spacing 2^k h0 / 4 (2^k h0 <= h < 2^(k+1) h0 at the point), so that a dense sample keeps a quarter of the
+    local spacing (h taken at the centre of the point's cell of side 4 h0)."""
+    h0 = grading.h0
+    origin = np.floor(points.min(axis=0) / (4 * h0))
+    coarse = (np.floor(points / (4 * h0)) - origin).astype(np.int64)
+    shape = tuple(coarse.max(axis=0) + 1)
+    cells, which = np.unique(np.ravel_multi_index(tuple(coarse.T), shape), return_inverse=True)
+    local = grading.h((np.stack(np.unravel_index(cells, shape), axis=1) + origin + 0.5) * 4 * h0)[which]
+    level = np.clip(np.floor(np.log2(local / grading.h0 * (1 + 1e-9))), 0, 30).astype(np.int64)
+    cell = np.concatenate([level[:, None], np.floor(points / (grading.h0 / 4 * 2.0 ** level[:, None]))], axis=1)
+    cell = (cell - cell.min(axis=0)).astype(np.int64)
+    _, first = np.unique(np.ravel_multi_index(tuple(cell.T), tuple(cell.max(axis=0) + 1)), return_index=True)
+    return np.sort(first)
+
+
+def body(boundary, grading, material, lower, upper, contains=None):
+    """The ParticleSet of one material's part at the graded spacing, from its boundary particles; volumes h^d until
+    :func:`with_cells` gives the joined set its control volumes."""
+    check_spacing(boundary, grading.h0)
+    interior, local = nested_interior(boundary, grading, material, lower, upper, contains)
+    x = np.concatenate([boundary.x, interior])
+    local = np.concatenate([grading.h(boundary.x, material), local])
+    return ParticleSet(x, local ** boundary.x.shape[1], np.arange(len(x)) < len(boundary.x), dx=grading.h0,
+                       material=material, spacing=local, faces=(boundary.face_particle, boundary.face_tag,
+                                                                boundary.face_normal, boundary.face_area))
+
+
+def with_cells(sets):
+    """The graded sets joined (:func:`sphbc.geometry.bodies`), each particle's volume its control volume."""
     ps = sets[0] if len(sets) == 1 else bodies(*sets)
-    out = ParticleSet(ps.x, voronoi.control_volumes(ps).volume, ps.is_boundary, dx=h0, faces=ps.faces,
+    out = ParticleSet(ps.x, voronoi.control_volumes(ps).volume, ps.is_boundary, dx=ps.dx, faces=ps.faces,
                       material=ps.material, interface_pairs=ps.interface_pairs, spacing=ps.spacing)
     voronoi.same_cells(out, ps)
     return out
 
+
+def graded_particles(pieces, curves, grading, relax=False):
+    """ParticleSet of the 2D regions ``pieces`` {material: shapely region} bounded by ``curves`` at the spacing of
+    the :class:`Grading` ``grading``, joined where the materials touch."""
+    from .polygon import sample_region
+    refuse_relax(relax)
+    sets = []
+    for material, region in pieces.items():
+        shapely.prepare(region)
+        boundary = sample_region(region, curves, grading.h0, segments=grading.segments)
+        sets.append(body(boundary, grading, material, region.bounds[:2], region.bounds[2:],
+                         contains=lambda p, r=region: shapely.contains_xy(r, p[:, 0], p[:, 1])))
+    return with_cells(sets)
+
+
+def refuse_relax(relax):
+    if relax:
+        raise ValueError("relax=True is not available on graded spacing (the relaxation moves particles towards one "
+                         "spacing); give a number dx to relax, or relax=False")

@@ -100,10 +100,11 @@ def _oriented(mesh, owner, surfaces):
     return normal
 
 
-def edge_particles(mesh, owner, surfaces, dx, feature_angle=30.0):
-    """The particles of the corners and sharp edges (equal segments close to dx) in a :class:`Collector`, and
-    the edges' dense samples with their pseudo-normals (the sum of the faces' normals): the start of
-    :func:`sample_surface`, which takes them as ``edges``."""
+def edge_particles(mesh, owner, surfaces, dx, feature_angle=30.0, grading=None):
+    """The particles of the corners and sharp edges (equal segments close to dx, or those of a
+    :class:`~sphbc.geometry.graded.Grading`) in a :class:`Collector`, and the edges' dense samples with their
+    pseudo-normals (the sum of the faces' normals): the start of :func:`sample_surface`, which takes them as
+    ``edges``."""
     normal = _oriented(mesh, owner, surfaces)
     out = Collector()
     samples, normals = [], []
@@ -123,7 +124,8 @@ def edge_particles(mesh, owner, surfaces, dx, feature_angle=30.0):
         poly = mesh.vertices[vertices]
         oa, ob = owner[tri_pairs[0, 0]], owner[tri_pairs[0, 1]]
         for step, particles in ((dx, True), (dx / SAMPLES_PER_DX / 2, False)):
-            p, edge = equal_segments(poly, step, closed)
+            p, edge = equal_segments(poly, step, closed) if grading is None or not particles else \
+                _on_segments(poly, grading.segments(poly, closed))
             if not len(p):
                 continue
             p = _snap(p, [surfaces[oa], surfaces[ob]])
@@ -135,19 +137,42 @@ def edge_particles(mesh, owner, surfaces, dx, feature_angle=30.0):
     return out, samples, normals
 
 
-def sample_surface(mesh, owner, surfaces, dx, lower, feature_angle=30.0, given=None, edges=None):
+def _on_segments(poly, p):
+    """(p, the segment of the polyline each point lies on)."""
+    a, b = poly[:-1], poly[1:]
+    t = np.clip(np.einsum("nkd,kd->nk", p[:, None] - a[None], b - a) / np.einsum("kd,kd->k", b - a, b - a), 0, 1)
+    gap = np.linalg.norm(a[None] + t[..., None] * (b - a)[None] - p[:, None], axis=2)
+    return p, np.argmin(gap, axis=1)
+
+
+def corner_points(mesh):
+    """The vertices of a closed trimesh (where its sharp edges may end)."""
+    return np.asarray(mesh.vertices)
+
+
+def surface_points(mesh, spacing):
+    """Points on a closed trimesh at most ``spacing`` apart."""
+    return _points_on(mesh.triangles, spacing)[0]
+
+
+def sample_surface(mesh, owner, surfaces, dx, lower, feature_angle=30.0, given=None, edges=None, grading=None):
     """Boundary particles and dense samples of a closed trimesh whose triangle t lies on surfaces[owner[t]].
 
     ``given`` (points, samples) of the bodies this one touches (their boundary particles, and dense
     samples of the surfaces of those sampled before): a curved patch takes the points that lie on it
     as its particles and samples only what is not on those surfaces, so that the bodies' particles
     coincide on a curved interface (sharp edges and planar patches are sampled alike on both sides anyway).
-    ``edges``: what :func:`edge_particles` gave for this mesh, if it was called already.
+    ``edges``: what :func:`edge_particles` gave for this mesh, if it was called already. With a
+    :class:`~sphbc.geometry.graded.Grading` the spacing varies (dx is then its smallest).
     """
     normal = _oriented(mesh, owner, surfaces)
     spacing = dx / SAMPLES_PER_DX
-    out, edge_samples, edge_normals = edges or edge_particles(mesh, owner, surfaces, dx, feature_angle)
+    out, edge_samples, edge_normals = edges or edge_particles(mesh, owner, surfaces, dx, feature_angle, grading)
     dense, tri = _points_on(mesh.triangles, spacing)
+    if grading is not None:
+        from .graded import thinned
+        keep = thinned(dense, grading)
+        dense, tri = dense[keep], tri[keep]
     for o in np.unique(owner):
         rows = owner[tri] == o
         dense[rows] = surfaces[o].project(dense[rows])
@@ -155,11 +180,12 @@ def sample_surface(mesh, owner, surfaces, dx, lower, feature_angle=30.0, given=N
     for o in np.unique(owner):
         tris = np.flatnonzero(owner == o)
         if np.abs(mesh.face_normals[tris] - mesh.face_normals[tris[0]]).max() < 1e-9:
-            p, on = _planar_lattice(mesh, tris, dx, lower, fixed)
+            p, on = _planar_lattice(mesh, tris, dx, lower, fixed, grading)
         else:
             mine = owner[tri] == o
             p, on = _given_on(given, surfaces[o], dense[mine], tri[mine], dx, fixed)
-            q, on_q = _poisson(mesh, tris, dx, np.concatenate([fixed, p]), None if given is None else given[1])
+            q, on_q = _poisson(mesh, tris, dx, np.concatenate([fixed, p]), None if given is None else given[1],
+                               grading)
             p, on = np.concatenate([p, q]), np.concatenate([on, on_q])
         if len(p):
             p = surfaces[o].project(p)
@@ -250,8 +276,9 @@ def _plane_basis(normal):
     return [e1, np.cross(normal, e1)]
 
 
-def _planar_lattice(mesh, tris, dx, lower, fixed):
-    """Lattice points of spacing dx (aligned with the interior lattice) on a planar patch, >= MARGIN dx from its edges."""
+def _planar_lattice(mesh, tris, dx, lower, fixed, grading=None):
+    """Lattice points of spacing dx (aligned with the interior lattice) on a planar patch, >= MARGIN dx from its edges
+    (graded: the sites of the nested lattices :meth:`~sphbc.geometry.graded.Grading.nested` keeps, >= MARGIN h)."""
     n = mesh.face_normals[tris[0]]
     e1, e2 = _plane_basis(n)
     origin = lower + np.dot(mesh.triangles[tris[0], 0] - lower, n) * n
@@ -263,10 +290,15 @@ def _planar_lattice(mesh, tris, dx, lower, fixed):
     shapely.prepare(patch)
     keep = shapely.contains_xy(patch, u, v)
     u, v = u[keep], v[keep]
-    keep = shapely.distance(patch.boundary, shapely.points(u, v)) >= MARGIN * dx
-    p = origin + np.outer(u[keep], e1) + np.outer(v[keep], e2)
+    p = origin + np.outer(u, e1) + np.outer(v, e2)
+    local = np.full(len(p), dx) if grading is None else grading.h(p)
+    keep = shapely.distance(patch.boundary, shapely.points(u, v)) >= MARGIN * local
+    if grading is not None:
+        keep &= grading.nested(np.round(np.stack([u, v], axis=1) / dx).astype(np.int64), local)
+    p, local = p[keep], local[keep]
     if len(fixed) and len(p):
-        p = p[~np.isfinite(cKDTree(fixed).query(p, distance_upper_bound=MARGIN * dx)[0])]
+        gap = cKDTree(fixed).query(p, distance_upper_bound=MARGIN * local.max())[0]
+        p = p[gap >= MARGIN * local]
     return p, np.full(len(p), tris[0])
 
 
@@ -285,23 +317,24 @@ def _given_on(given, surface, dense, dense_tri, dx, fixed):
     return points[keep], dense_tri[sample[keep]]
 
 
-def _poisson(mesh, tris, dx, fixed, taken=None):
+def _poisson(mesh, tris, dx, fixed, taken=None, grading=None):
     """Poisson-disk sample of a curved patch: seeded uniform candidates (CANDIDATES_PER_DX^2 per dx^2 of area),
-    each kept if no kept point (or fixed particle) lies within POISSON_RADIUS * dx; none within a dense
-    sample's spacing of the samples ``taken`` (surfaces that other particles cover)."""
+    each kept if no kept point (or fixed particle) lies within POISSON_RADIUS * dx (graded: POISSON_RADIUS times
+    the spacing at the candidate); none within a dense sample's spacing of the samples ``taken`` (surfaces that
+    other particles cover)."""
     patch = mesh.submesh([tris], append=True)
     count = int(np.ceil(patch.area / dx**2 * CANDIDATES_PER_DX**2))
     cand, index = trimesh.sample.sample_surface(patch, count, seed=0)
     if taken is not None and len(taken):
         free = ~np.isfinite(cKDTree(taken).query(cand, distance_upper_bound=dx / SAMPLES_PER_DX)[0])
         cand, index = cand[free], index[free]
-    r = POISSON_RADIUS * dx
+    r = POISSON_RADIUS * (np.full(len(cand), dx) if grading is None else grading.h(cand))
     blocked = cKDTree(fixed).query(cand)[0] < r if len(fixed) else np.zeros(len(cand), bool)
     tree = cKDTree(cand)
     kept = []
     for i in range(len(cand)):
         if not blocked[i]:
             kept.append(i)
-            blocked[tree.query_ball_point(cand[i], r)] = True
+            blocked[tree.query_ball_point(cand[i], r[i])] = True
     kept = np.array(kept, dtype=int)
     return cand[kept], tris[index[kept]]
