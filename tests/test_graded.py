@@ -227,3 +227,47 @@ def test_the_case_2_example_reports_the_standards_values(tmp_path):
     study = page[page.index("Resolution study"):]
     flows = [float(v) for v in re.findall(r"<tr><td>[0-9.e-]+</td><td>\d+</td><td>([0-9.]+)", study)]
     assert len(flows) == 2 and all(abs(q - 9.5) <= 0.1 for q in flows)
+
+
+def test_3d_graded_sets_are_exact_for_piecewise_linear_fields():
+    """Two layers (k 1 | 10) of a 3D box at 0.02 in the thin one, 0.1 in the other, grading 1.3: T piecewise linear
+    (the flux continuous) exact to round-off, the heat through the ends the closed form, the balance to round-off."""
+    shape = G.csg.Box([0, 0, 0], [1.0, 0.5, 0.5]).of("a") | G.csg.Box([0.4, 0, 0], [0.5, 0.5, 0.5]).of("b")
+    ps = shape.particles({"a": 0.1, "b": 0.02}, grading=1.3)
+    assert ps.graded and ps.spacing.min() == 0.02 and ps.spacing.max() == pytest.approx(0.1)
+    uniform = G.csg.Box([0, 0, 0], [1.0, 0.5, 0.5]).particles(0.02)
+    assert ps.n < uniform.n / 2.5
+
+    def field(x):
+        return np.where(x[:, 0] < 0.4, x[:, 0], np.where(x[:, 0] <= 0.5, 0.4 + 0.1 * (x[:, 0] - 0.4),
+                                                       0.41 + (x[:, 0] - 0.5)))
+
+    boundary = {tag: sphbc.Neumann(q=0.0) for tag in ps.tag_names}
+    boundary.update(xmin=sphbc.Dirichlet(lambda x: field(x)), xmax=sphbc.Dirichlet(lambda x: field(x)))
+    res = sphbc.solve_steady(sphbc.HeatProblem(ps, conductivity={"a": 1.0, "b": 10.0}, boundary=boundary,
+                                               discretisation=VORONOI))
+    assert_allclose(res.T[0], field(ps.x), atol=1e-9)
+    rates = res.heat_rates()
+    assert_allclose([rates["xmin"][0], rates["xmax"][0]], [0.25, -0.25], rtol=1e-9)      # k dT/dx = 1 over 0.25
+    assert abs(res.stats["heat_balance"]["imbalance"]) < 1e-12
+
+
+@pytest.mark.slow
+def test_3d_graded_sets_converge_at_second_order():
+    """A cube at h = s (1 + x), s halved: observed order above 1.6 with Dirichlet, Neumann and Robin walls (1.68
+    seen; the largest error on the edge of two Robin walls where the spacing is coarsest)."""
+    errors = []
+    for s in (0.1, 0.05):
+        ps = G.csg.Box([0, 0, 0], [1.0, 1.0, 1.0]).particles(lambda p, s=s: s * (1 + p[:, 0]))
+        g = lambda x: np.stack([2 * np.cos(2 * x[:, 0]) * np.cosh(x[:, 1]) + x[:, 2],
+                                np.sin(2 * x[:, 0]) * np.sinh(x[:, 1]), x[:, 0]], axis=1)
+        T = lambda x: np.sin(2 * x[:, 0]) * np.cosh(x[:, 1]) + x[:, 0] * x[:, 2]
+        boundary = {"xmin": sphbc.Dirichlet(lambda x: T(x)), "ymin": sphbc.Neumann(q=lambda x: g(x)[:, 1]),
+                    "zmin": sphbc.Neumann(q=lambda x: g(x)[:, 2])}
+        for tag, axis in (("xmax", 0), ("ymax", 1), ("zmax", 2)):
+            boundary[tag] = sphbc.Robin(h=2.0, T_inf=lambda x, a=axis: T(x) + g(x)[:, a] / 2.0)
+        res = sphbc.solve_steady(sphbc.HeatProblem(ps, boundary=boundary, discretisation=VORONOI,
+                                                   source=lambda x: 3.0 * np.sin(2 * x[:, 0]) * np.cosh(x[:, 1])))
+        errors.append(np.abs(res.T[0] - T(ps.x)).max())
+        assert abs(res.stats["heat_balance"]["imbalance_percent"]) < 1e-8
+    assert math.log2(errors[0] / errors[1]) > 1.6, errors

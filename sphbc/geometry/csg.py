@@ -76,8 +76,8 @@ class Shape:
             graded.refuse_relax(relax)
             pieces = self._pieces(marked, material or "body") if marked else {material or "body": whole}
             grade = graded.Grading(dx, pieces, grading)
-            check_count(measure, self.dim, grade.h0, f"the shape of {('area', 'volume')[self.dim - 2]} {measure:.6g} "
-                        f"(its lattice of the smallest spacing)")
+            check_count(measure, self.dim, grade.mean_spacing(), f"the shape of {('area', 'volume')[self.dim - 2]} "
+                        f"{measure:.6g} at its graded spacing")
             if self.dim == 2:
                 return graded.graded_particles(pieces, self._leaf_curves(), grade)
             return self._solids(pieces, grade.h0, relax, grade)

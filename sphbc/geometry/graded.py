@@ -91,16 +91,31 @@ class Grading:
             if not (np.isfinite(values).all() and values.min(initial=1.0) > 0):
                 k = int(np.argmin(np.where(np.isfinite(values), values, -np.inf)))
                 raise ValueError(f"the spacing function gives {plain(values[k])} at {plain(points[k])}: it must be "
-                                 f"positive and finite in the whole shape")
+                                 f"positive and finite in the shape's bounding box")
             return values
         where = shapely.points(points) if self.dim == 2 else points
         return np.min([self.sizes[m] + (self.grading - 1) * (np.zeros(len(points)) if m == material
                                                              else self._distance(m, where)) for m in self.pieces],
                       axis=0)
 
+    def mean_spacing(self):
+        """The spacing of a uniform set of as many particles, mean(h^-d)^(-1/d) over a grid of the parts' bounding
+        box (for the estimate of :func:`sphbc.geometry.units.check_count`)."""
+        corners = self._corners()
+        grid = np.stack([g.ravel() for g in np.meshgrid(*[np.linspace(lo, hi, 33) for lo, hi in
+                                                          zip(corners.min(axis=0), corners.max(axis=0))])], 1)
+        return float(np.mean(self.h(grid) ** -self.dim) ** (-1 / self.dim))
+
     def segments(self, poly, closed):
-        """:func:`graded_segments` of a boundary piece."""
-        return graded_segments(poly, closed, self.h, self.h0, self.nodes)
+        """The boundary particles of a piece of boundary: in 2D :func:`graded_segments`; in 3D (sharp edges,
+        between the patches' lattices) the sites of the nested lattices along an edge that runs along an axis
+        through lattice sites (:func:`lattice_segments`), else :func:`graded_segments`, both at h / g so as not to
+        be coarser than the patches' lattices beside them."""
+        if self.dim == 2:
+            return graded_segments(poly, closed, self.h, self.h0, self.nodes)
+        finer = (lambda p: self.h(p) / self.grading)
+        return lattice_segments(poly, finer, self) if _on_lattice(poly, self.h0) else \
+            graded_segments(poly, closed, finer, self.h0, self.nodes)
 
     def nested(self, index, local):
         """Which lattice sites (integer coordinates ``index`` (n, d) of spacing h0, spacing ``local`` there) are
@@ -143,6 +158,36 @@ def graded_segments(poly, closed, h, h0, nodes):
     return np.array(out).reshape(-1, poly.shape[1])
 
 
+def _on_lattice(poly, h0):
+    """Whether a polyline is one straight segment along an axis whose other coordinates are multiples of h0."""
+    if len(poly) != 2:
+        return False
+    moves = np.abs(poly[1] - poly[0]) > 1e-9 * h0
+    fixed = poly[0, ~moves] / h0
+    return moves.sum() == 1 and np.allclose(fixed, np.round(fixed), atol=1e-6)
+
+
+def lattice_segments(poly, h, grading):
+    """The sites of the nested lattices (:meth:`Grading.nested`) on an edge along an axis (``poly``: its two
+    ends, which are corners), with the nodes on it, none nearer an end or a node than MARGIN h."""
+    h0 = grading.h0
+    axis = int(np.argmax(np.abs(poly[1] - poly[0])))
+    a, b = sorted((poly[0, axis], poly[1, axis]))
+    index = np.arange(np.floor(a / h0) + 1, np.ceil(b / h0)).astype(np.int64)
+    sites = np.repeat(poly[:1], len(index), axis=0)
+    sites[:, axis] = index * h0
+    on = (np.abs(grading.nodes[:, None, :] - poly[None]).max(axis=2).min(axis=1) > 1e-4 * h0) & \
+        (np.linalg.norm(np.cross(grading.nodes - poly[0], poly[1] - poly[0]), axis=1) <= 1e-4 * h0 * (b - a)) & \
+        (grading.nodes[:, axis] > a) & (grading.nodes[:, axis] < b)
+    nodes = grading.nodes[on]
+    local = h(sites)
+    keep = grading.nested(index[:, None], local) & (np.minimum(sites[:, axis] - a, b - sites[:, axis])
+                                                    >= MARGIN * local * (1 - 1e-9))
+    if len(nodes):
+        keep &= np.abs(sites[:, axis][:, None] - nodes[None, :, axis]).min(axis=1) >= MARGIN * local * (1 - 1e-9)
+    return np.concatenate([nodes, sites[keep]])
+
+
 def _at(poly, cum, s):
     """Points at arc lengths ``s`` along a polyline with cumulative lengths ``cum``."""
     k = np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(poly) - 2)
@@ -164,10 +209,10 @@ def nested_interior(boundary, grading, material, lower, upper, contains=None):
     largest = min(grading.h(probe, material).max(), np.max(np.subtract(upper, lower)))   # no lattice beyond the part
     top = max(0, int(np.floor(np.log2(largest / h0 * (1 + 1e-9)))))
     step = 2 ** top
-    start = (np.floor(np.asarray(lower) / (h0 * step)).astype(np.int64) - 1) * step
-    stop = (np.ceil(np.asarray(upper) / (h0 * step)).astype(np.int64) + 1) * step
-    index = np.stack([g.ravel() for g in np.meshgrid(*[np.arange(a, b + 1, step) for a, b in zip(start, stop)],
-                                                     indexing="ij")], axis=1)
+    start = np.floor(np.asarray(lower) / h0 * (1 - 1e-12) - 1e-9).astype(np.int64)      # the sites in the part's box
+    stop = np.ceil(np.asarray(upper) / h0 * (1 + 1e-12) + 1e-9).astype(np.int64)
+    index = np.stack([g.ravel() for g in np.meshgrid(*[np.arange(-(-a // step) * step, b + 1, step)
+                                                       for a, b in zip(start, stop)], indexing="ij")], axis=1)
     offsets = np.stack([g.ravel() for g in np.meshgrid(*[np.arange(-2, 3)] * d, indexing="ij")], axis=1)
     reach = 1 + 2 * (grading.grading - 1) * np.sqrt(d)
     kept = []
@@ -200,23 +245,6 @@ def _unique(index, start, stop):
     size = stop - start + 1
     key = np.ravel_multi_index(tuple((index - start).T), tuple(size))
     return np.stack(np.unravel_index(np.unique(key), tuple(size)), axis=1) + start
-
-
-def thinned(points, grading):
-    """The points (n, d) less those crowding others where the spacing is coarse: one of each cell of the grid of
-    spacing 2^k h0 / 4 (2^k h0 <= h < 2^(k+1) h0 at the point), so that a dense sample keeps a quarter of the
-    local spacing (h taken at the centre of the point's cell of side 4 h0)."""
-    h0 = grading.h0
-    origin = np.floor(points.min(axis=0) / (4 * h0))
-    coarse = (np.floor(points / (4 * h0)) - origin).astype(np.int64)
-    shape = tuple(coarse.max(axis=0) + 1)
-    cells, which = np.unique(np.ravel_multi_index(tuple(coarse.T), shape), return_inverse=True)
-    local = grading.h((np.stack(np.unravel_index(cells, shape), axis=1) + origin + 0.5) * 4 * h0)[which]
-    level = np.clip(np.floor(np.log2(local / grading.h0 * (1 + 1e-9))), 0, 30).astype(np.int64)
-    cell = np.concatenate([level[:, None], np.floor(points / (grading.h0 / 4 * 2.0 ** level[:, None]))], axis=1)
-    cell = (cell - cell.min(axis=0)).astype(np.int64)
-    _, first = np.unique(np.ravel_multi_index(tuple(cell.T), tuple(cell.max(axis=0) + 1)), return_index=True)
-    return np.sort(first)
 
 
 def body(boundary, grading, material, lower, upper, contains=None):

@@ -33,7 +33,8 @@ class MeshPatch:
 
 
 def _points_on(triangles, spacing):
-    """Points on each triangle (ntri, 3, 3) at most ``spacing`` apart; (points, triangle index).
+    """Points on each triangle (ntri, 3, 3) at most ``spacing`` (a number, or one a triangle) apart; (points,
+    triangle index).
 
     With a -> b the longest edge, p = (1 - v) (a + u (b - a)) + v c on a grid of u and v whose steps
     are at most ``spacing`` along a -> b and towards c.
@@ -56,8 +57,8 @@ def _points_on(triangles, spacing):
 
 
 def _pieces(triangles, spacing):
-    """Each triangle (ntri, 3, 3) cut into k^2 equal triangles of edges at most ``spacing`` (k per
-    triangle): their centroids, areas and the triangle each lies in."""
+    """Each triangle (ntri, 3, 3) cut into k^2 equal triangles of edges at most ``spacing`` (a number, or one a
+    triangle; k per triangle): their centroids, areas and the triangle each lies in."""
     edge = np.linalg.norm(triangles - np.roll(triangles, -1, axis=1), axis=2).max(axis=1)
     ks = np.maximum(1, np.ceil(edge / spacing)).astype(int)
     area = 0.5 * np.linalg.norm(np.cross(triangles[:, 1] - triangles[:, 0], triangles[:, 2] - triangles[:, 0]), axis=1)
@@ -168,11 +169,18 @@ def sample_surface(mesh, owner, surfaces, dx, lower, feature_angle=30.0, given=N
     normal = _oriented(mesh, owner, surfaces)
     spacing = dx / SAMPLES_PER_DX
     out, edge_samples, edge_normals = edges or edge_particles(mesh, owner, surfaces, dx, feature_angle, grading)
-    dense, tri = _points_on(mesh.triangles, spacing)
-    if grading is not None:
-        from .graded import thinned
-        keep = thinned(dense, grading)
-        dense, tri = dense[keep], tri[keep]
+    if grading is None:
+        dense, tri = _points_on(mesh.triangles, spacing)
+        centres, measures, piece_tri = _pieces(mesh.triangles, dx / 2)
+    else:                               # on the triangles cut to 8 h0 at most, each at its own local spacing
+        vertices, faces, parent = trimesh.remesh.subdivide_to_size(mesh.vertices, mesh.faces, 8 * dx,
+                                                                   return_index=True)
+        triangles = vertices[faces]
+        local = grading.h(vertices)[faces].min(axis=1)
+        level = dx * 2.0 ** np.clip(np.floor(np.log2(local / dx * (1 + 1e-9))), 0, 30)
+        dense, sub = _points_on(triangles, level / SAMPLES_PER_DX)
+        centres, measures, sub_pieces = _pieces(triangles, level / 2)
+        tri, piece_tri = parent[sub], parent[sub_pieces]
     for o in np.unique(owner):
         rows = owner[tri] == o
         dense[rows] = surfaces[o].project(dense[rows])
@@ -202,8 +210,7 @@ def sample_surface(mesh, owner, surfaces, dx, lower, feature_angle=30.0, given=N
         dense = np.concatenate([dense[keep], edges])
         sample_normal = np.concatenate([sample_normal[keep],
                                         edge_normals / np.linalg.norm(edge_normals, axis=1, keepdims=True)])
-    centres, measures, tri = _pieces(mesh.triangles, dx / 2)
-    tags = np.array([s.tag for s in surfaces], dtype=object)[owner[tri]]
+    tags = np.array([s.tag for s in surfaces], dtype=object)[owner[piece_tri]]
     return out.boundary(dense, sample_normal, spacing, (centres, measures, tags))
 
 
@@ -294,7 +301,7 @@ def _planar_lattice(mesh, tris, dx, lower, fixed, grading=None):
     local = np.full(len(p), dx) if grading is None else grading.h(p)
     keep = shapely.distance(patch.boundary, shapely.points(u, v)) >= MARGIN * local
     if grading is not None:
-        keep &= grading.nested(np.round(np.stack([u, v], axis=1) / dx).astype(np.int64), local)
+        keep &= grading.nested(np.round(np.stack([u, v], axis=1) / dx).astype(np.int64), local / grading.grading)
     p, local = p[keep], local[keep]
     if len(fixed) and len(p):
         gap = cKDTree(fixed).query(p, distance_upper_bound=MARGIN * local.max())[0]
