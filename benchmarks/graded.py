@@ -25,6 +25,7 @@ from sphbc import standards                              # noqa: E402
 from sphbc.standards import iso10211_case2 as case       # noqa: E402
 from sphbc.steady import solve_steady                    # noqa: E402
 from sphbc.problem import HeatProblem                    # noqa: E402
+from fem_peer import graded_mesh, heat_in, robin_system   # noqa: E402
 
 POINTS = np.array(list(case.points.values()))
 FILMS = {"inside": (1 / 0.11, 20.0, 0.0), "outside": (1 / 0.06, 0.0, case.H)}     # h, T_inf, y of the surface
@@ -32,8 +33,8 @@ TARGET_Q, TARGET_T = 1e-3, 0.05
 
 
 def gmsh_mesh(h_min, h_max, grading):
-    """(MeshTri, k per element) of the four materials, conforming, graded from h_min at the aluminium's
-    and the wood's curves to h_max."""
+    """(MeshTri, k per element) of the four materials, conforming, graded from h_min at the aluminium's and the
+    wood's curves to h_max."""
     import gmsh
     import skfem
     gmsh.initialize()
@@ -47,67 +48,28 @@ def gmsh_mesh(h_min, h_max, grading):
             surfaces.append((name, k, occ.addPlaneSurface([occ.addCurveLoop(lines)])))
         _, children = occ.fragment([(2, s) for _, _, s in surfaces], [])
         occ.synchronize()
-        tags = {}
-        for (name, k, _), child in zip(surfaces, children):
-            tags[name] = (k, [t for d, t in child if d == 2])
+        tags = {name: (k, [t for d, t in child if d == 2]) for (name, k, _), child in zip(surfaces, children)}
         fine = [c for name in ("4_aluminium", "2_wood") for s in tags[name][1]
                 for _, c in gmsh.model.getBoundary([(2, s)], oriented=False)]
-        distance = gmsh.model.mesh.field.add("Distance")
-        gmsh.model.mesh.field.setNumbers(distance, "CurvesList", fine)
-        gmsh.model.mesh.field.setNumber(distance, "Sampling", 400)
-        threshold = gmsh.model.mesh.field.add("Threshold")
-        gmsh.model.mesh.field.setNumber(threshold, "InField", distance)
-        gmsh.model.mesh.field.setNumber(threshold, "SizeMin", h_min)
-        gmsh.model.mesh.field.setNumber(threshold, "SizeMax", h_max)
-        gmsh.model.mesh.field.setNumber(threshold, "DistMin", 0.0)
-        gmsh.model.mesh.field.setNumber(threshold, "DistMax", (h_max - h_min) / (grading - 1))
-        gmsh.model.mesh.field.setAsBackgroundMesh(threshold)
-        for option in ("MeshSizeExtendFromBoundary", "MeshSizeFromPoints", "MeshSizeFromCurvature"):
-            gmsh.option.setNumber(f"Mesh.{option}", 0)
-        gmsh.model.mesh.generate(2)
-        node_tags, coords, _ = gmsh.model.mesh.getNodes()
-        index = np.zeros(int(node_tags.max()) + 1, int)
-        index[node_tags] = np.arange(len(node_tags))
-        p = coords.reshape(-1, 3)[:, :2].T
-        triangles, conductivity = [], []
-        for name, (k, surfaces_of) in tags.items():
-            for s in surfaces_of:
-                _, _, nodes = gmsh.model.mesh.getElements(2, s)
-                t = index[nodes[0].astype(int)].reshape(-1, 3)
-                triangles.append(t)
-                conductivity.append(np.full(len(t), k))
+        p, t, k = graded_mesh(gmsh, 2, ("CurvesList", fine), h_min, h_max, grading, list(tags.values()))
     finally:
         gmsh.finalize()
-    mesh = skfem.MeshTri(np.ascontiguousarray(p), np.ascontiguousarray(np.concatenate(triangles).T))
-    return mesh, np.concatenate(conductivity)
+    return skfem.MeshTri(p, t), k
 
 
 def fem(order, h_min, h_max, grading):
     """(Q, T at the points, unknowns, set-up s, solve s) of scikit-fem P``order`` on the graded gmsh mesh."""
     import skfem
-    from skfem.helpers import dot, grad
     start = time.perf_counter()
     mesh, k = gmsh_mesh(h_min, h_max, grading)
     setup = time.perf_counter() - start
     start = time.perf_counter()
     element = skfem.ElementTriP1() if order == 1 else skfem.ElementTriP2()
-    basis = skfem.Basis(mesh, element)
-    K = skfem.BilinearForm(lambda u, v, w: w["k"] * dot(grad(u), grad(v))).assemble(
-        basis, k=basis.with_element(skfem.ElementTriP0()).interpolate(k))
-    f = np.zeros(basis.N)
-    facets = mesh.boundary_facets()
-    middle = mesh.p[:, mesh.facets[:, facets]].mean(axis=1)
-    inside = None
-    for tag, (film, ambient, y) in FILMS.items():
-        fb = skfem.FacetBasis(mesh, element, facets=facets[np.abs(middle[1] - y) < 1e-12])
-        K = K + skfem.BilinearForm(lambda u, v, w, c=film: c * u * v).assemble(fb)
-        f = f + skfem.LinearForm(lambda v, w, c=film, a=ambient: c * a * v).assemble(fb)
-        inside = inside or (fb, film, ambient)
-    T = splu(K.tocsc()).solve(f)
-    fb, film, ambient = inside
-    Q = float(skfem.Functional(lambda w: film * (ambient - w["T"])).assemble(fb, T=fb.interpolate(T)))
-    at = basis.probes(POINTS.T) @ T
-    return Q, at, basis.N, setup, time.perf_counter() - start
+    basis, A, f, (inside, _) = robin_system(mesh, element, skfem.ElementTriP0(), k,
+                                            [(film, ambient, 1, y) for film, ambient, y in FILMS.values()])
+    T = splu(A.tocsc()).solve(f)
+    Q = heat_in(inside, *FILMS["inside"][:2], T)
+    return Q, basis.probes(POINTS.T) @ T, basis.N, setup, time.perf_counter() - start
 
 
 def particles(dx, grading):
