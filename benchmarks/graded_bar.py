@@ -9,8 +9,8 @@ lowest inside surface temperature. sphbc: laplacian="voronoi", one spacing, or 1
 in the insulation graded away from the bar (sphbc.geometry.graded); conjugate gradients with smoothed aggregation
 (linear_solver="amg"). scikit-fem P1 and P2: gmsh (OpenCASCADE) meshes of the two materials, fragmented so that
 they conform, with a Distance from the bar's faces and a Threshold from h_min to h_max, conjugate gradients with
-smoothed aggregation (pyamg). The reference is P2 on the finest mesh. Printed: unknowns, set-up, solve and total time, Q, chi, the lowest surface temperature and their
-errors; then the fewest unknowns that reach |d chi| <= 2 % of chi and |dT| <= 0.05 K.
+smoothed aggregation (pyamg). The reference is P2 on the finest mesh. Printed: unknowns, set-up, solve and total
+time, Q, chi, the lowest surface temperature and their errors; then the fewest unknowns that reach |d chi| <= 2 % of chi and |dT| <= 0.05 K.
 
 gmsh, scikit-fem and pyamg are dependencies of this benchmark only: pip install gmsh scikit-fem pyamg.
 Run: OMP_NUM_THREADS=1 python benchmarks/graded_bar.py

@@ -9,8 +9,6 @@ import math
 import numbers
 import warnings
 
-import numpy as np
-
 from .frozen import Immutable
 from .messages import plain, user_level
 from .parallel import resolve_threads
@@ -108,8 +106,9 @@ class Discretisation(Immutable):
                              f"(voronoi); {self.laplacian.name!r} is not")
         if ps.graded and not self.laplacian.control_volumes:
             raise ValueError(f"these particles have graded spacing ({ps.spacing.min():.3g} to "
-                             f"{ps.spacing.max():.3g} m) and laplacian={self.laplacian.name!r} takes one smoothing length hdx * dx: solve graded "
-                             f"sets with laplacian='voronoi' (control volumes, no smoothing length)")
+                             f"{ps.spacing.max():.3g} m) and laplacian={self.laplacian.name!r} takes one smoothing "
+                             f"length hdx * dx: solve graded sets with laplacian='voronoi' (control volumes, no "
+                             f"smoothing length)")
         ps.check_normals(kernel.radius_scale * self.hdx * ps.dx)
         if self.laplacian.name == "brookshaw" and ps.is_boundary.any():
             warnings.warn("the brookshaw Laplacian does not converge next to walls with boundary particles and no "

@@ -103,8 +103,8 @@ def iso10211_suite():
     """Rows (case, quantity, value, reference, tolerance, seconds) of the standards' validation cases at a
     default resolution: ISO 10211 case 1 (the default discretisation, dx = AB / 8: the largest of the 28
     temperature differences from the table), case 2 (``laplacian="voronoi"``, dx = 0.5 mm and graded,
-    :data:`sphbc.standards.GRADED`: the nine temperatures and the heat flow) and ISO 10077-2 D.4 (voronoi, dx = 1 mm: the heat flow against a finite-element reference,
-    0.3 %), with the heat balance of the last two. A row passes where |value - reference| <= tolerance."""
+    :data:`sphbc.standards.GRADED`: the nine temperatures and the heat flow) and ISO 10077-2 D.4 (voronoi,
+    dx = 1 mm: the heat flow against a finite-element reference, 0.3 %), with the heat balance of the last two. A row passes where |value - reference| <= tolerance."""
     rows = []
     one, two, d4 = standards.iso10211_case1, standards.iso10211_case2, standards.iso10077_d4
     ps, res, seconds = solve_section(standards.column, one.AB / 8)
