@@ -70,7 +70,10 @@ def cavity_conductivity(width, depth, area=None, emissivity=(0.9, 0.9), ventilat
             raise ValueError(f"area {A:g} m^2 exceeds the bounding rectangle {b:g} x {d:g} m: width and depth are "
                              f"the cavity's extents across and along the heat flow")
         b, d = math.sqrt(A * b / d), math.sqrt(A * d / b)
-    e1, e2 = (emissivity, emissivity) if np.ndim(emissivity) == 0 else tuple(emissivity)
+    pair = (emissivity, emissivity) if np.ndim(emissivity) == 0 else tuple(emissivity)
+    if len(pair) != 2:
+        raise ValueError(f"emissivity is one number or the two surfaces' pair, e.g. (0.9, 0.9); got {plain(emissivity)}")
+    e1, e2 = pair
     for e in (e1, e2):
         if not (isinstance(e, (int, float)) and not isinstance(e, bool) and 0 < e <= 1):
             raise ValueError(f"an emissivity is a number in (0, 1]; got {plain(emissivity)}")

@@ -269,7 +269,7 @@ class ParticleSet(Immutable):
     def perturbed(self, eps=0.2, seed=0):
         """Copy with interior particles moved uniformly by up to ``eps`` times their spacing per coordinate."""
         if not (0 <= eps < 0.5):
-            raise ValueError(f"eps={plain(eps)} must lie in [0, 0.5) (a fraction of dx)")
+            raise ValueError(f"eps={plain(eps)} must lie in [0, 0.5) (a fraction of the particles' spacing)")
         rng = np.random.default_rng(seed)
         x = self.x.copy()
         inner = ~self.is_boundary

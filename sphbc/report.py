@@ -29,7 +29,7 @@ def _plt():
 
 def _triangulations(particles):
     """One Delaunay triangulation per material of a 2D set (a contact resistance makes T jump between them),
-    without the triangles that bridge a hole or a notch (an edge longer than 3 dx)."""
+    without the triangles that bridge a hole or a notch (an edge longer than 3 times their particles' spacing)."""
     from matplotlib.tri import Triangulation
     out = []
     for material in np.unique(particles.material):
@@ -39,7 +39,8 @@ def _triangulations(particles):
         x = particles.x[index]
         tri = Triangulation(x[:, 0], x[:, 1])
         corners = x[tri.triangles]
-        tri.set_mask(np.linalg.norm(corners - np.roll(corners, 1, axis=1), axis=2).max(axis=1) > 3 * particles.dx)
+        local = particles.spacing[index][tri.triangles].max(axis=1)
+        tri.set_mask(np.linalg.norm(corners - np.roll(corners, 1, axis=1), axis=2).max(axis=1) > 3 * local)
         out.append((index, tri))
     return out
 
@@ -99,13 +100,16 @@ def temperature_figure(particles, T, unit, title):
         return io.field_figure(particles, T, title, f"T ({unit})")
     plt = _plt()
     fig, ax = plt.subplots(figsize=_size(particles, 8), constrained_layout=True)
-    levels = np.linspace(T.min(), T.max(), 4 * LEVELS + 1) if np.ptp(T) > 0 else 4 * LEVELS
-    lines = levels[::4] if np.ptp(T) > 0 else LEVELS
+    from matplotlib.colors import Normalize
+    span = float(np.ptp(T))
+    levels = np.linspace(T.min(), T.max(), 4 * LEVELS + 1) if span > 0 else T.min() + np.array([-0.5, 0.5])
     for index, tri in _triangulations(particles):
-        filled = ax.tricontourf(tri, T[index], levels=levels, cmap="inferno")
-        isotherms = ax.tricontour(tri, T[index], levels=lines, colors="0.85", linewidths=0.6)
-        ax.clabel(isotherms, fontsize=6, fmt="%.3g")
-    fig.colorbar(filled, ax=ax, label=f"T ({unit})")
+        ax.tricontourf(tri, T[index], levels=levels, cmap="inferno")
+        if span > 0:
+            isotherms = ax.tricontour(tri, T[index], levels=levels[::4], colors="0.85", linewidths=0.6)
+            ax.clabel(isotherms, fontsize=6, fmt="%.3g")
+    fig.colorbar(plt.cm.ScalarMappable(norm=Normalize(levels[0], levels[-1]), cmap="inferno"), ax=ax,
+                 label=f"T ({unit})")
     ax.set_aspect("equal")
     ax.set_title(title, fontsize=10)
     ax.set_xlabel("x (m)")

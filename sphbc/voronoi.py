@@ -76,9 +76,9 @@ def control_volumes(particles):
 
 def same_cells(particles, source):
     """Give ``particles`` the control volumes of ``source``, a set of the same positions, faces and materials (that
-    differs in its volumes only: :func:`sphbc.geometry.graded.graded_particles` makes its volumes the cells')."""
+    differs in its volumes only: :func:`sphbc.geometry.graded.with_cells` makes its volumes the cells')."""
     if not (np.array_equal(particles.x, source.x) and np.array_equal(particles.face_particle, source.face_particle)
-            and np.array_equal(particles.face_normal, source.face_normal)
+            and np.allclose(particles.face_normal, source.face_normal, rtol=0, atol=1e-12)
             and np.array_equal(particles.material, source.material)):
         raise ValueError("same_cells takes two sets of the same positions, faces and materials")
     _cells[particles] = control_volumes(source)

@@ -130,10 +130,10 @@ def test_results_do_not_depend_on_the_unit_of_length():
     assert_allclose(T_mm[order[1]], T_m[order[0]], rtol=1e-9)
 
 
-def test_iso_10211_case_2_within_its_tolerances_with_a_fifth_of_the_particles():
+def test_iso_10211_case_2_within_its_tolerances_with_at_most_30000_particles():
     """The standard's case 2 with 0.5 mm in the aluminium and the wood, 3 and 6 mm in the concrete and the insulation
     (grading 1.5): every temperature within 0.1 K and the heat flow within 0.1 W/m of the standard's values, heat
-    in = heat out to 1e-10, with at most 30,000 particles (0.5 mm everywhere takes about 95,000)."""
+    in = heat out to 1e-10, with at most 30,000 particles (0.5 mm everywhere takes 98,233)."""
     from sphbc import standards, verify
     from sphbc.standards import iso10211_case2 as case
     ps, res, _ = verify.solve_section(standards.aluminium_profile, standards.GRADED, laplacian="voronoi")
@@ -271,3 +271,46 @@ def test_3d_graded_sets_converge_at_second_order():
         errors.append(np.abs(res.T[0] - T(ps.x)).max())
         assert abs(res.stats["heat_balance"]["imbalance_percent"]) < 1e-8
     assert math.log2(errors[0] / errors[1]) > 1.6, errors
+
+
+def test_a_graded_set_with_a_curved_part():
+    """A disc in a square at 0.01 | 0.04: the circle's polygon vertices are not corners, so the interface particles
+    follow h; they pair up, the volumes sum to the area within 1e-3, and a linear field is met within 1e-3 (curved
+    interfaces are not exact for linear fields with the control volumes, on uniform sets neither: 1.3e-4 at
+    dx = 0.04, 6.7e-4 at 0.02)."""
+    shape = G.csg.Box([0, 0], [1, 1]).of("a") | G.csg.Disc([0.4, 0.4], 0.1).of("b")
+    ps = shape.particles({"a": 0.04, "b": 0.01})
+    assert ps.interfaces == (("a", "b"),) and ps.graded
+    assert ps.volume.sum() == pytest.approx(1.0, rel=1e-3)
+    field = lambda x: 1.0 + 0.3 * x[:, 0] - 0.2 * x[:, 1]
+    boundary = {tag: sphbc.Dirichlet(lambda x: field(x)) for tag in ps.tag_names}
+    res = sphbc.solve_steady(sphbc.HeatProblem(ps, conductivity={"a": 1.0, "b": 1.0}, boundary=boundary,
+                                               discretisation=VORONOI))
+    assert_allclose(res.T[0], field(ps.x), atol=1e-3)
+
+
+def test_a_graded_body_keeps_its_spacing_in_a_bodies_case(tmp_path):
+    """[geometry] type = "bodies" with a graded csg body: the joined set keeps the body's local spacing (the
+    kernel Laplacians then refuse it)."""
+    from sphbc import case as casefile
+    from sphbc.case.geometry import build_particles
+    table = {"type": "bodies",
+             "bodies": {"wall": {"type": "csg", "expression": "w", "dx": {"body": 0.05}, "grading": 1.3,
+                                 "parts": {"w": {"type": "box", "lower": [0.0, 0.0], "upper": [1.0, 0.5]}}},
+                        "plate": {"type": "box", "lower": [1.0, 0.0], "upper": [1.5, 0.5], "dx": 0.05}}}
+    table["bodies"]["wall"]["dx"] = "0.05 + 0.05 * x"
+    ps = build_particles(table)
+    assert ps.graded and ps.spacing.max() == pytest.approx(0.1, rel=0.05)
+    with pytest.raises(casefile.CaseError, match="report.resolutions|graded"):
+        casefile.geometry.resampled(table["bodies"]["wall"], 0.02)
+
+
+def test_the_report_of_a_graded_section_masks_no_more_than_holes():
+    """The report's triangulation of a graded set masks the triangles that bridge the metal between the two pieces of
+    foam, and no others (their edges are judged against their own particles' spacing, not the finest)."""
+    from sphbc.report import _triangulations
+    ps = strip({"metal": 0.01, "foam": 0.05})
+    for index, tri in _triangulations(ps):
+        centre = ps.x[index][tri.triangles].mean(axis=1)
+        across = (centre[:, 0] > 0.45) & (centre[:, 0] < 0.55) & (ps.material[index[0]] == "foam")
+        assert np.array_equal(tri.mask, across)

@@ -224,3 +224,23 @@ def test_a_study_needs_a_shape_to_sample(tmp_path):
     (tmp_path / "c.toml").write_text(text)
     with pytest.raises(casefile.CaseError, match="read from a file"):
         casefile.Case(casefile.read(tmp_path / "c.toml"))
+
+
+def test_a_resolution_the_case_cannot_take_gets_a_row_that_says_why(tmp_path):
+    """A study with one resolution too coarse for the wall (no interior particle): the other rows stay, sorted
+    coarse to fine, and that one says why."""
+    text = WALL.replace("resolutions = [0.01, 0.005]", "resolutions = [0.005, 0.2, 0.01]")
+    (tmp_path / "wall.toml").write_text(text)
+    assert cli.main(["run", str(tmp_path / "wall.toml"), "-o", str(tmp_path), "-q"]) == 0
+    page = Page((tmp_path / "wall_report.html").read_text(encoding="utf-8"))
+    study = next(t for t in page.tables if t[0][0] == "dx (m)")
+    assert [row[0] for row in study[1:]] == ["0.2", "0.01", "0.005"]
+    assert study[1][2].startswith("not solved:") and float(study[2][2]) == pytest.approx(FLUX * HEIGHT, rel=1e-5)
+
+
+def test_quantities_of_a_1d_case_are_refused():
+    text = ('[geometry]\ntype = "line"\nx0 = 0.0\nx1 = 1.0\ndx = 0.1\n[material]\nconductivity = 1.0\n'
+            '[boundary.xmin]\ntype = "robin"\nh = 1.0\nT_inf = 1.0\n[boundary.xmax]\ntype = "robin"\nh = 1.0\n'
+            'T_inf = 0.0\n[time]\nsteady = true\n[quantities]\ninside = "xmin"\noutside = "xmax"\n')
+    with pytest.raises(casefile.CaseError, match="2D sections and 3D details"):
+        casefile.Case(casefile.read(text=text))

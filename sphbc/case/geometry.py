@@ -206,20 +206,20 @@ def load_cloud(path, dx=None):
 
 
 def _spacing(kind, table):
-    """The [geometry] dx: a number, or for a 2D csg geometry graded, a table {material: spacing} or an expression
-    of x and y (:mod:`sphbc.geometry.graded`)."""
+    """The [geometry] dx: a number, or for a csg geometry graded, a table {material: spacing} or an expression of
+    x, y and z (:mod:`sphbc.geometry.graded`; z is 0 in 2D)."""
     given = table.get("dx")
     if isinstance(given, (dict, str)):
         if kind != "csg":
-            raise CaseError(f"a graded dx (a table of materials or an expression of x and y) is for [geometry] type = "
-                            f"\"csg\" (2D); type {kind!r} takes a number dx")
+            raise CaseError(f"a graded dx (a table of materials or an expression of x, y, z) is for [geometry] type = "
+                            f"\"csg\"; type {kind!r} takes a number dx")
         if isinstance(given, dict):
             return {m: number(v, f"geometry.dx.{m}", positive=True) for m, v in given.items()}
-        f = expression(given, 2, "geometry.dx")
-        return lambda p: f(p, 0.0)
+        f = expression(given, 3, "geometry.dx")
+        return lambda p: f(np.column_stack([p, np.zeros((len(p), 3 - p.shape[1]))]), 0.0)
     if "grading" in table:
         raise CaseError("geometry.grading is the growth of a graded dx: give dx as a table of materials or an "
-                        "expression of x and y, or remove grading")
+                        "expression of x, y, z, or remove grading")
     return number(given, "geometry.dx", positive=True) if given is not None else None
 
 
@@ -272,7 +272,8 @@ def build_bodies(table, base):
             raise CaseError(f"[geometry.bodies.{name}] cannot itself be of type 'bodies'")
         try:
             ps = build_particles(part, base)
-            sets.append(ParticleSet(ps.x, ps.volume, ps.is_boundary, dx=ps.dx, faces=ps.faces, material=name))
+            sets.append(ParticleSet(ps.x, ps.volume, ps.is_boundary, dx=ps.dx, faces=ps.faces, material=name,
+                                    spacing=ps.spacing))
         except ValueError as exc:
             raise CaseError(f"[geometry.bodies.{name}]: {exc}") from None
     try:

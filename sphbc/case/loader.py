@@ -76,7 +76,8 @@ class Case:
         self.report = self._report(case)
 
     def _report(self, case):
-        """[report]: None (no report), or the resolutions (dx, m) of its study, each checked to sample the geometry."""
+        """[report]: None (no report), or the resolutions (dx, m) of its study, coarse to fine, the geometry's table
+        checked to take each."""
         if "report" not in case:
             return None
         table = case["report"]
@@ -90,8 +91,8 @@ class Case:
             raise CaseError(f"report.resolutions must be particle spacings dx > 0 (m); got {resolutions}")
         for dx in resolutions:
             resampled(case["geometry"], dx)
-        self.geometry, self.base = case["geometry"], pathlib.Path(case.get("_base", "."))
-        return {"resolutions": resolutions}
+        self.base = pathlib.Path(case.get("_base", "."))
+        return {"resolutions": sorted(resolutions, reverse=True)}
 
     def _times(self, timing, numerics):
         """t_end and the output times of a transient [time] (t = 0 first); a steady one takes no times."""

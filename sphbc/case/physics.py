@@ -175,6 +175,9 @@ def build_quantities(table, problem, steady):
     check_keys(table, {"inside", "outside", "surface", "parts", "areas", "lines"}, "quantities",
                required=("inside", "outside"))
     dim = problem.particles.dim
+    if dim == 1:
+        raise CaseError("[quantities] are those of 2D sections and 3D details (ISO 10211); this case is 1D: remove "
+                        "[quantities] (its heat rates are printed with the balance)")
     try:
         inside, outside, _, _ = quantities.environments(problem, table["inside"], table["outside"])
     except ValueError as exc:

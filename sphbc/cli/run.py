@@ -268,31 +268,31 @@ def rate_rows(res):
 
 
 def resolution_study(case):
-    """(header, rows) of the study [report] asks for: the case solved at each of its resolutions, with the
-    particles, the heat rates per tag (or the standards' quantities where the case asks for them), the imbalance
-    and the time; each value after the first with its change from the one before."""
-    values, header = [], None
+    """(header, rows) of the study [report] asks for: the case solved at each of its resolutions, coarse to fine,
+    with the particles, the heat rates per tag (or the standards' quantities where the case asks for them), the
+    imbalance and the time; each value after the first with its change from the coarser row. A resolution the case
+    cannot be built or solved at gets a row that says why."""
+    names, rows, previous = None, [], None
     for dx in case.report["resolutions"]:
         source = read(text=case.text)
         source.update(geometry=resampled(source["geometry"], dx), _base=str(case.base))
         start = time.monotonic()
-        study = Case(source, n_threads=case.problem.discretisation.n_threads)
-        res = solve_steady(study.problem)
-        seconds = time.monotonic() - start
-        rows = quantity_rows(res, study.quantities, case.output["temperature_unit"]) if study.quantities else \
+        try:
+            study = Case(source, n_threads=case.problem.discretisation.n_threads)
+            res = solve_steady(study.problem)
+        except (CaseError, ValueError) as exc:
+            rows.append([dx, "-", f"not solved: {exc}"])
+            continue
+        values = quantity_rows(res, study.quantities, case.output["temperature_unit"]) if study.quantities else \
             rate_rows(res)
-        rows = [(name, value, unit.split(" at ")[0]) for name, value, unit in rows]
-        header = ["dx (m)", "particles"] + [f"{name} ({unit})" if unit else name for name, _, unit in rows] + \
-            ["imbalance (%)", "time (s)"]
-        values.append([dx, study.particles.n] + [value for _, value, _ in rows]
-                      + [res.stats["heat_balance"]["imbalance_percent"], seconds])
-    table = []
-    for k, row in enumerate(values):
-        cells = list(row[:2])
-        for j, value in enumerate(row[2:-2], start=2):
-            cells.append(f"{value:.6g}" if k == 0 else f"{value:.6g} ({value - values[k - 1][j]:+.3g})")
-        table.append(cells + [f"{row[-2]:.3g}", f"{row[-1]:.2f}"])
-    return header, table
+        names = names or [f"{name} ({unit.split(' at ')[0]})" if unit else name for name, _, unit in values]
+        values = [value for _, value, _ in values]
+        cells = [f"{v:.6g}" if previous is None else f"{v:.6g} ({v - p:+.3g})" for v, p in
+                 zip(values, previous or values)]
+        rows.append([dx, study.particles.n, *cells, f"{res.stats['heat_balance']['imbalance_percent']:.3g}",
+                     f"{time.monotonic() - start:.2f}"])
+        previous = values
+    return ["dx (m)", "particles"] + (names or ["result"]) + ["imbalance (%)", "time (s)"], rows
 
 
 def write_report(case, res, run, folder):

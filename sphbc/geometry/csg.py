@@ -66,7 +66,7 @@ class Shape:
 
     def particles(self, dx, relax=False, material=None, grading=1.3):
         """ParticleSet of the shape with spacing close to dx (:mod:`sphbc.geometry.fill`); ``material``
-        for the parts not marked with :meth:`of`. In 2D dx may be graded: a table {material: spacing} (each
+        for the parts not marked with :meth:`of`. dx may be graded: a table {material: spacing} (each
         growing away from its material's part by at most the factor ``grading`` between neighbours) or a function
         of the points (:mod:`sphbc.geometry.graded`)."""
         whole = self.region() if self.dim == 2 else self.mesh()

@@ -1,17 +1,24 @@
-r"""Graded particle spacing in 2D: a size field, boundary particles along it, interior particles on nested lattices.
+r"""Graded particle spacing in 2D and 3D: a size field, boundary particles along it, interior particles on nested
+lattices.
 
 The size field :math:`h(x)` is a function of the position, or from a spacing per material,
 
 .. math:: h(x) = \min_m \big(h_m + (g - 1)\, d_m(x)\big),
 
 with :math:`d_m(x)` the distance to material m's part (0 inside it) and g the grading: neighbouring spacings
-differ by at most the factor g (the size fields of gmsh's "Distance" and "Threshold" work so). The boundary of each
-material's part is cut at its corners and at every corner of the other parts that lies on it (so that the parts'
-particles coincide on their interfaces), and each piece gets :math:`N = \mathrm{round}(\int ds / h)` segments of
-equal :math:`\int ds / h`. Interior particles are the sites of the lattices of spacing :math:`2^k h_0` (each
-holding the sites of the coarser ones; :math:`h_0` the smallest spacing) where :math:`2^k h_0 \le h < 2^{k+1} h_0`,
-at least MARGIN h from the boundary. A particle's volume is its control volume (:func:`sphbc.voronoi.
-control_volumes`): the volumes sum to the shape's area, as its cells tile it.
+differ by at most the factor g (the size fields of gmsh's "Distance" and "Threshold" work so). Interior particles
+are the sites of the lattices of spacing :math:`2^k h_0` (each holding the sites of the coarser ones; :math:`h_0`
+the smallest spacing) where :math:`2^k h_0 \le h < 2^{k+1} h_0`, at least MARGIN h from the boundary. In 2D the
+boundary of each material's part is cut at its corners and at every corner of the other parts that lies on it (so
+that the parts' particles coincide on their interfaces), and each piece gets :math:`N = \mathrm{round}(\int ds / h)`
+segments of equal :math:`\int ds / h`. In 3D planar patches and sharp edges along the axes take the nested
+lattices' sites at h / g, other edges equal segments of int ds / (h / g), curved patches a Poisson-disk sample of
+radius 0.85 h (:func:`sphbc.geometry.surface.sample_surface`). A particle's volume is its control volume
+(:func:`sphbc.voronoi.control_volumes`), so that the volumes sum to the shape's, as its cells tile it.
+
+A function of the points is taken as it is: it should grow by at most g - 1 per unit length, as the nested
+lattices are built from the coarsest down on that assumption (a function that varies faster may get coarser
+sites than it asks for where it dips).
 
 Graded sets are solved with ``laplacian="voronoi"``; the kernel Laplacians take one smoothing length and refuse them.
 """
@@ -45,32 +52,26 @@ class Grading:
                              f"spacings (1.3: each spacing at most 30 % larger than the one beside it)")
         self.pieces, self.grading = pieces, float(grading)
         self.dim = 2 if all(isinstance(p, shapely.Geometry) for p in pieces.values()) else 3
-        corners = self._corners()
+        vertices = np.concatenate([_vertices(piece) for piece in pieces.values()])
+        self.box = np.array([vertices.min(axis=0), vertices.max(axis=0)])
         if callable(dx):
             self.function = dx
-            box = np.array([corners.min(axis=0), corners.max(axis=0)])
-            probe = np.stack([g.ravel() for g in np.meshgrid(*[np.linspace(lo, hi, 33) for lo, hi in box.T])], 1)
-            self.h0 = float(min(self.h(corners).min(), self.h(probe).min()))
+            self.h0 = float(min(self.h(vertices).min(), self.h(_grid(*self.box, 33)).min()))
         elif isinstance(dx, dict) and dx:
             unknown, missing = sorted(set(dx) - set(pieces)), sorted(set(pieces) - set(dx))
             if unknown or missing:
-                raise ValueError(f"dx names the materials {sorted(dx)}; the shape has {sorted(pieces)}: give one "
-                                 f"spacing for each material" + (f" (no material {unknown[0]!r})" if unknown else ""))
+                raise ValueError(f"dx names the materials {sorted(dx)}; the shape has {sorted(pieces)} (parts not "
+                                 f"marked with .of(material) are 'body'): give one spacing for each material"
+                                 + (f"; no material {unknown[0]!r}" if unknown else "")
+                                 + (f"; none given for {missing[0]!r}" if missing else ""))
             self.function, self.sizes = None, {m: spacing(v) for m, v in dx.items()}
             self.h0 = min(self.sizes.values())
             self._distance = self._distances()
         else:
             raise ValueError(f"a graded dx is a function of the points or a table {{material: spacing}}; got "
                              f"{plain(dx)}")
-        self.nodes = np.unique(corners, axis=0)
-
-    def _corners(self):
-        """The vertices of the parts' boundaries: rings in 2D, feature corners in 3D."""
-        if self.dim == 2:
-            return np.concatenate([np.asarray(ring.coords) for piece in self.pieces.values()
-                                   for part in shapely.get_parts(piece) for ring in [part.exterior, *part.interiors]])
-        from .surface import corner_points
-        return np.concatenate([corner_points(piece) for piece in self.pieces.values()])
+        corners = [_ring_corners(piece) if self.dim == 2 else _mesh_corners(piece) for piece in pieces.values()]
+        self.nodes = np.unique(np.concatenate(corners + [np.zeros((0, self.dim))]), axis=0)
 
     def _distances(self):
         """distance(material, points): to that material's part, 0 inside it (2D: shapely; 3D: its surface's
@@ -101,10 +102,7 @@ class Grading:
     def mean_spacing(self):
         """The spacing of a uniform set of as many particles, mean(h^-d)^(-1/d) over a grid of the parts' bounding
         box (for the estimate of :func:`sphbc.geometry.units.check_count`)."""
-        corners = self._corners()
-        grid = np.stack([g.ravel() for g in np.meshgrid(*[np.linspace(lo, hi, 33) for lo, hi in
-                                                          zip(corners.min(axis=0), corners.max(axis=0))])], 1)
-        return float(np.mean(self.h(grid) ** -self.dim) ** (-1 / self.dim))
+        return float(np.mean(self.h(_grid(*self.box, 33)) ** -self.dim) ** (-1 / self.dim))
 
     def segments(self, poly, closed):
         """The boundary particles of a piece of boundary: in 2D :func:`graded_segments`; in 3D (sharp edges,
@@ -158,6 +156,49 @@ def graded_segments(poly, closed, h, h0, nodes):
     return np.array(out).reshape(-1, poly.shape[1])
 
 
+CORNER = 10.0       # degrees: a boundary that turns by more turns at a corner (a node); a circle's polygon does not
+
+
+def _vertices(piece):
+    """The vertices of a shapely region's rings or of a trimesh."""
+    if isinstance(piece, shapely.Geometry):
+        return np.concatenate([np.asarray(ring.coords) for part in shapely.get_parts(piece)
+                               for ring in [part.exterior, *part.interiors]])
+    return np.asarray(piece.vertices)
+
+
+def _ring_corners(region):
+    """The vertices of a region's rings where the ring turns by more than CORNER degrees."""
+    out = []
+    for part in shapely.get_parts(region):
+        for ring in [part.exterior, *part.interiors]:
+            v = np.asarray(ring.coords)[:-1]
+            a, b = v - np.roll(v, 1, axis=0), np.roll(v, -1, axis=0) - v
+            cosine = np.einsum("nd,nd->n", a, b) / (np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1))
+            out.append(v[cosine < np.cos(np.radians(CORNER))])
+    return np.concatenate(out)
+
+
+def _mesh_corners(mesh, feature_angle=30.0):
+    """The vertices of a trimesh where three or more directions of its faces meet (its normals there fall in three
+    or more groups more than ``feature_angle`` apart): the corners where sharp edges end."""
+    normals, cos = mesh.face_normals, np.cos(np.radians(feature_angle))
+    corners = []
+    for vertex, faces in enumerate(mesh.vertex_faces):
+        groups = []
+        for n in normals[faces[faces >= 0]]:
+            if all(n @ g < cos for g in groups):
+                groups.append(n)
+        if len(groups) >= 3:
+            corners.append(vertex)
+    return np.asarray(mesh.vertices)[corners]
+
+
+def _grid(lower, upper, n):
+    """The n^d points of the grid over the box [lower, upper]."""
+    return np.stack([g.ravel() for g in np.meshgrid(*[np.linspace(a, b, n) for a, b in zip(lower, upper)])], 1)
+
+
 def _on_lattice(poly, h0):
     """Whether a polyline is one straight segment along an axis whose other coordinates are multiples of h0."""
     if len(poly) != 2:
@@ -205,8 +246,8 @@ def nested_interior(boundary, grading, material, lower, upper, contains=None):
     so none is missed), so that the fine lattice is never made where the spacing is coarse.
     """
     h0, d = grading.h0, boundary.x.shape[1]
-    probe = np.stack([g.ravel() for g in np.meshgrid(*[np.linspace(a, b, 9) for a, b in zip(lower, upper)])], 1)
-    largest = min(grading.h(probe, material).max(), np.max(np.subtract(upper, lower)))   # no lattice beyond the part
+    largest = min(grading.h(_grid(lower, upper, 9), material).max(), np.max(np.subtract(upper, lower)))   # no lattice
+    #                                                                                          beyond the part
     top = max(0, int(np.floor(np.log2(largest / h0 * (1 + 1e-9)))))
     step = 2 ** top
     start = np.floor(np.asarray(lower) / h0 * (1 - 1e-12) - 1e-9).astype(np.int64)      # the sites in the part's box
@@ -232,8 +273,9 @@ def nested_interior(boundary, grading, material, lower, upper, contains=None):
     else:
         inside = boundary.distance_and_side(sites)[1] < 0
     sites, local = sites[inside], local[inside]
-    distance = boundary.distance_and_side(sites, MARGIN * local.max() + h0)[0]
-    keep = distance >= MARGIN * local * (1 - 1e-9)
+    keep = np.zeros(len(sites), bool)
+    if len(sites):
+        keep = boundary.distance_and_side(sites, MARGIN * local.max() + h0)[0] >= MARGIN * local * (1 - 1e-9)
     if not keep.any():
         raise ValueError(f"the spacing leaves no interior particle in {material!r}: use a smaller spacing there")
     return sites[keep], local[keep]

@@ -146,11 +146,6 @@ def _on_segments(poly, p):
     return p, np.argmin(gap, axis=1)
 
 
-def corner_points(mesh):
-    """The vertices of a closed trimesh (where its sharp edges may end)."""
-    return np.asarray(mesh.vertices)
-
-
 def surface_points(mesh, spacing):
     """Points on a closed trimesh at most ``spacing`` apart."""
     return _points_on(mesh.triangles, spacing)[0]

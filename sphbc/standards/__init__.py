@@ -50,7 +50,7 @@ def _section(parts, surfaces, dx, grading=1.3):
 
 
 GRADED = {"1_concrete": 3e-3, "2_wood": 1e-3, "3_insulation": 6e-3, "4_aluminium": 0.5e-3}   # m, case 2's graded
-GRADING = 1.5                     # spacing (10,235 particles within the standard's tolerances; 0.5 mm takes 95,000)
+GRADING = 1.5                     # spacing (10,235 particles within the standard's tolerances; 0.5 mm takes 98,233)
 
 
 def aluminium_profile(dx, grading=GRADING):
