@@ -72,7 +72,8 @@ def cavity_conductivity(width, depth, area=None, emissivity=(0.9, 0.9), ventilat
         b, d = math.sqrt(A * b / d), math.sqrt(A * d / b)
     pair = (emissivity, emissivity) if np.ndim(emissivity) == 0 else tuple(emissivity)
     if len(pair) != 2:
-        raise ValueError(f"emissivity is one number or the two surfaces' pair, e.g. (0.9, 0.9); got {plain(emissivity)}")
+        raise ValueError(f"emissivity is one number or the two surfaces' pair, e.g. (0.9, 0.9); got "
+                         f"{plain(emissivity)}")
     e1, e2 = pair
     for e in (e1, e2):
         if not (isinstance(e, (int, float)) and not isinstance(e, bool) and 0 < e <= 1):
