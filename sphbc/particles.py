@@ -26,6 +26,11 @@ class ParticleSet(Immutable):
         Mean particle spacing; default the median volume to the power 1/d. Of a graded set, its finest spacing.
     spacing : (N,) array, optional
         The local particle spacing of a graded set (:mod:`sphbc.geometry.graded`); default dx everywhere.
+    planes : tuple (row, normal), optional
+        The wall planes the face rows stand for, each (P,) a face row and (P, d) its plane's normal, where a row is
+        more than one plane (the faces of one interface at a sharp edge, one row along their mean normal for the
+        closures: :func:`sphbc.geometry.bodies`); the control volumes mirror across the planes. Default: one plane
+        a row, its normal.
     faces : tuple (particle, tag, normal) or (particle, tag, normal, area), optional
         Face table of the boundary particles, one row per (particle, face); generators use it to give
         corner and edge particles the normal of each face, and the share of the face's area (length in
@@ -45,7 +50,7 @@ class ParticleSet(Immutable):
     INTERFACE = "|"          # interface tags are "a|b"
 
     def __init__(self, positions, volumes, boundary=None, normals=None, tags=None, dx=None, faces=None,
-                 material=None, interface_pairs=None, spacing=None):
+                 material=None, interface_pairs=None, spacing=None, planes=None):
         x = as_positions(positions, "positions")
         n, d = x.shape
         if n == 0:
@@ -84,11 +89,12 @@ class ParticleSet(Immutable):
         self.material = np.broadcast_to(np.asarray(material, dtype=object), (n,)).copy()
         if not all(isinstance(m, str) and m and self.INTERFACE not in m for m in set(self.material.tolist())):
             raise ValueError("material must be a non-empty string without '|' or one such string per particle")
+        self.plane_row, self.plane_normal = self._check_planes(planes)
         self.interface_pairs = self._check_interfaces(interface_pairs)
         self._check_distinct()
         self.index = np.arange(n)        # the particles' numbers in the set they were taken from (:meth:`subset`)
         for array in (self.x, self.volume, self.spacing, self.is_boundary, self.normal, self.tag, self.material,
-                      self.index,
+                      self.index, self.plane_row, self.plane_normal,
                       self.face_particle, self.face_tag, self.face_normal, self.face_area, self.interface_pairs):
             array.flags.writeable = False            # a set is immutable: problems and systems are built from it
 
@@ -143,6 +149,24 @@ class ParticleSet(Immutable):
             extra = [tuple(p) for p in pair.tolist() if tuple(p) not in known]
             if extra:
                 raise ValueError(f"particles {extra[0][0]} and {extra[0][1]} coincide; remove duplicated particles")
+
+    def _check_planes(self, planes):
+        """(row, normal) of the wall planes: one a face row by default; else each row covered, normals of unit
+        length."""
+        rows = len(self.face_particle)
+        if planes is None:
+            return np.arange(rows), self.face_normal.copy()
+        row, normal = np.asarray(planes[0], dtype=int), np.asarray(planes[1], dtype=float).reshape(-1, self.dim)
+        if row.shape != (len(normal),) or (row.size and (row.min() < 0 or row.max() >= rows)) \
+                or len(np.unique(row)) != rows:
+            raise ValueError(f"planes must name the face rows 0..{rows - 1}, each at least once, with one normal a "
+                             f"plane")
+        return row, normal / np.linalg.norm(normal, axis=1, keepdims=True)
+
+    @property
+    def planes(self):
+        """(row, normal) of the wall planes, as ``ParticleSet(planes=...)`` takes them."""
+        return self.plane_row, self.plane_normal
 
     def _check_interfaces(self, pairs):
         """The (M, 2) interface pairs, checked: boundary particles of two materials at one point, each with
@@ -229,12 +253,16 @@ class ParticleSet(Immutable):
         local = np.full(self.n, -1)
         local[index] = np.arange(len(index))
         rows = np.flatnonzero(local[self.face_particle] >= 0)
+        renumber = np.full(len(self.face_particle), -1)
+        renumber[rows] = np.arange(len(rows))
+        planes = renumber[self.plane_row] >= 0
         pairs = local[self.interface_pairs]
         out = ParticleSet(self.x[index], self.volume[index], self.is_boundary[index], dx=self.dx,
                           faces=(local[self.face_particle[rows]], self.face_tag[rows], self.face_normal[rows],
                                  self.face_area[rows]),
                           material=self.material[index], interface_pairs=pairs[(pairs >= 0).all(axis=1)],
-                          spacing=self.spacing[index])
+                          spacing=self.spacing[index],
+                          planes=(renumber[self.plane_row[planes]], self.plane_normal[planes]))
         numbers = self.index[index]
         numbers.flags.writeable = False
         object.__setattr__(out, "index", numbers)
@@ -275,7 +303,7 @@ class ParticleSet(Immutable):
         inner = ~self.is_boundary
         x[inner] += rng.uniform(-eps, eps, size=(inner.sum(), self.dim)) * self.spacing[inner, None]
         return ParticleSet(x, self.volume, self.is_boundary, dx=self.dx, faces=self.faces, material=self.material,
-                           interface_pairs=self.interface_pairs, spacing=self.spacing)
+                           interface_pairs=self.interface_pairs, spacing=self.spacing, planes=self.planes)
 
     def __repr__(self):
         return (f"ParticleSet(n={self.n}, dim={self.dim}, boundary={int(self.is_boundary.sum())}, "

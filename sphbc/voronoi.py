@@ -57,9 +57,12 @@ def control_volumes(particles):
             index = np.flatnonzero(ps.material == material)
             rows = np.flatnonzero(ps.material[ps.face_particle] == material)
             local = np.searchsorted(index, ps.face_particle[rows])
+            planes = np.flatnonzero(ps.material[ps.face_particle[ps.plane_row]] == material)
+            plane_row = np.searchsorted(rows, ps.plane_row[planes])
             make = _segments if ps.dim == 1 else _mirrored
             pairs, area, volume, face_area, (contacts, contact_area, depth) = make(
-                ps.x[index], ps.spacing[index], local, ps.face_normal[rows], ps.face_tag[rows])
+                ps.x[index], ps.spacing[index], local, ps.face_normal[rows], ps.face_tag[rows],
+                (plane_row, ps.plane_normal[planes]))
             contacts = np.stack([index[contacts[:, 0]], rows[contacts[:, 1]]], axis=1)
             parts.append((index[pairs], area, index, volume, rows, face_area, contacts, contact_area, depth))
         volume, face_area = np.empty(ps.n), np.empty(len(ps.face_particle))
@@ -84,7 +87,7 @@ def same_cells(particles, source):
     _cells[particles] = control_volumes(source)
 
 
-def _segments(x, h, face_particle, face_normal, face_tag):
+def _segments(x, h, face_particle, face_normal, face_tag, planes=None):
     """1D cells: from each particle half way to its neighbours (not across the end of a piece of the material);
     a wall face has area 1."""
     order = np.argsort(x[:, 0], kind="stable")
@@ -103,15 +106,18 @@ def _segments(x, h, face_particle, face_normal, face_tag):
                                                                              np.zeros(0))
 
 
-def _mirrored(x, h, face_particle, face_normal, face_tag):
-    """2D and 3D cells of one material, bounded by mirror images across its boundary faces; ``h`` (n,) the
-    particles' local spacing (its smallest, dx, scales the tolerances)."""
+def _mirrored(x, h, face_particle, face_normal, face_tag, planes):
+    """2D and 3D cells of one material, bounded by mirror images across the wall planes of its boundary faces
+    (``planes`` (row, normal): :attr:`sphbc.ParticleSet.planes`); ``h`` (n,) the particles' local spacing (its
+    smallest, dx, scales the tolerances)."""
     n, d = x.shape
     dx = h.min()
     if n < d + 2:
         raise ValueError(f"a material has {n} particles; control volumes need at least {d + 2} in {d}D: use a "
                          f"smaller dx")
-    walls, grid = _Walls(x, h, face_particle, face_normal), 1e-9 * dx
+    plane_row, plane_normal = planes
+    plane_tag = face_tag[plane_row]
+    walls, grid = _Walls(x, h, face_particle[plane_row], plane_normal), 1e-9 * dx
     images, sources, lineage = [], x, np.zeros((n, 0, d))
     for _ in range(d):                         # images of images close the cells at edges and corners
         sources, lineage = _images(sources, lineage, x, h, walls)
@@ -122,19 +128,17 @@ def _mirrored(x, h, face_particle, face_normal, face_tag):
     except QhullError as exc:
         raise ValueError(f"the particles' Voronoi diagram failed ({str(exc).splitlines()[0]}); the particles of a "
                          f"material must span {d} dimensions") from None
-    tags = [set() for _ in range(n)]
-    for b, tag in zip(face_particle.tolist(), face_tag.tolist()):
-        tags[b].add(tag)
-    shared = np.array([len(tags[a] & tags[c]) for a, c in pairs.tolist()], dtype=int)
-    area = area / 2.0 ** shared                 # a face on k walls: its images hold the rest
+    area = area * walls.inside_share(pairs, plane_tag)      # a face on walls: the body holds that share of it
     keep = area > 1e-12 * dx ** (d - 1)
     pairs, area = pairs[keep], area[keep]
-    pairs, area, contacts = _wall_contacts(x, h, pairs, area, walls, face_tag)
+    pairs, area, contacts = _wall_contacts(x, h, pairs, area, walls, plane_tag)
+    contacts = (np.stack([contacts[0][:, 0], plane_row[contacts[0][:, 1]]], axis=1).reshape(-1, 2), *contacts[1:])
     closure = _closure(x, pairs, area)
-    face_area = np.zeros(len(face_particle))
-    for b in np.unique(face_particle):
-        rows = np.flatnonzero(face_particle == b)
-        face_area[rows] = np.linalg.lstsq(face_normal[rows].T, -closure[b], rcond=None)[0].clip(min=0)
+    plane_area = np.zeros(len(plane_row))
+    for b in np.unique(walls.particle):
+        mine = np.flatnonzero(walls.particle == b)
+        plane_area[mine] = np.linalg.lstsq(plane_normal[mine].T, -closure[b], rcond=None)[0].clip(min=0)
+    face_area = np.bincount(plane_row, weights=plane_area, minlength=len(face_particle))
     distance = np.linalg.norm(x[pairs[:, 1]] - x[pairs[:, 0]], axis=1)
     volume = np.zeros(n)
     np.add.at(volume, pairs[:, 0], area * distance / (2 * d))
@@ -222,6 +226,7 @@ class _Walls:
         rank[order] = np.arange(len(slot)) - np.searchsorted(slot[order], slot[order])
         self.normals = np.full((len(self.owner), rank.max(initial=0) + 1, x.shape[1]), np.nan)
         self.normals[slot, rank] = normal                       # (owners, rows, d), NaN where a particle has fewer
+        self._slots = slot, rank
         self.tree, self.particles = cKDTree(x[self.owner]), cKDTree(x)
         found = self.particles.query_ball_point(x[self.owner], 1.5 * h[self.owner])
         o = np.repeat(np.arange(len(self.owner)), [len(f) for f in found])
@@ -230,6 +235,45 @@ class _Walls:
         self.reentrant = np.zeros(len(self.owner), bool)
         np.logical_or.at(self.reentrant, o, np.nan_to_num(level, nan=-np.inf).max(axis=1)
                          > self.REENTRANT * h[self.owner[o]])
+
+    SAME = 0.5              # cosine: two particles' planes of one tag within 60 degrees are one wall
+
+    def inside_share(self, pairs, tag):
+        r"""The share of each pair's face in the body: :math:`2^{-k}` for a pair on k common walls (the planes of
+        one with a plane of the other of the same ``tag`` (per plane) and a normal within 60 degrees: a curved
+        wall's neighbours share it, the two faces of an edge are two walls), but 3/4 on two walls that meet at a
+        reentrant edge (the body's particles lie beyond one wall beside the other: the union of the two sides)."""
+        count = np.zeros(len(pairs), int)
+        slot = np.full(len(self.x), -1)
+        slot[self.owner] = np.arange(len(self.owner))
+        both = np.flatnonzero((slot[pairs[:, 0]] >= 0) & (slot[pairs[:, 1]] >= 0))
+        if not len(both):
+            return np.ones(len(pairs))
+        codes = np.unique(tag, return_inverse=True)[1]
+        tags = np.full(self.normals.shape[:2], -1)
+        owner_slot, rank = self._slots
+        tags[owner_slot, rank] = codes
+        a, c = slot[pairs[both, 0]], slot[pairs[both, 1]]
+        same = (tags[a][:, :, None] == tags[c][:, None, :]) & (tags[a][:, :, None] >= 0) & \
+            (np.einsum("krd,kld->krl", np.nan_to_num(self.normals[a]), np.nan_to_num(self.normals[c])) > self.SAME)
+        matched = same.any(axis=2)
+        n = np.nan_to_num(self.normals[a])                      # a plane twice (rows of two interfaces on it) once
+        twin = np.einsum("krd,kld->krl", n, n) > 1 - 1e-9
+        earlier = np.tril(np.ones(twin.shape[1:], bool), k=-1)
+        matched &= ~(twin & earlier[None] & matched[:, None, :]).any(axis=2)
+        count[both] = matched.sum(axis=1)
+        share = 0.5 ** count
+        edge = np.flatnonzero(count[both] == 2)
+        if len(edge):
+            k = both[edge]
+            first = np.argmax(matched[edge], axis=1)
+            second = matched.shape[1] - 1 - np.argmax(matched[edge][:, ::-1], axis=1)
+            n1, n2 = self.normals[a[edge], first], self.normals[a[edge], second]
+            step = (n1 - n2) / np.linalg.norm(n1 - n2, axis=1, keepdims=True) * self.h[pairs[k, 0], None]
+            near = [self.particles.query(self.x[pairs[k, 0]] + sign * step)[0] < 0.5 * self.h[pairs[k, 0]]
+                    for sign in (1, -1)]
+            share[k[near[0] | near[1]]] = 0.75
+        return share
 
     def stray(self, images, height, lineage, source=None):
         r"""Whether each image (``height`` beyond the last plane of its ``lineage``) is not the mirror image its

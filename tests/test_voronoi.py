@@ -168,6 +168,22 @@ def test_a_point_cloud_converges_at_second_order():
     assert math.log(errors[0] / errors[-1]) / math.log(4) > 1.8, errors
 
 
+@pytest.mark.parametrize("lower, upper", [([0.04, 0.04, 0.04], [0.06, 0.06, 0.06]),
+                                          ([0.04, 0.04, 0.0], [0.06, 0.06, 0.1])])
+def test_3d_cells_tile_each_material_at_interface_edges(lower, upper):
+    """A steel block in insulation (inside, or through from face to face): the cells on the block's convex edges
+    (each particle's two interface faces, one row for the closures, two planes for the cells) and on the
+    insulation's reentrant edges (three quarters of a face between two edge particles) sum to each material's
+    volume: exactly for the block inside; within 0.2 % where the reentrant edges meet the outer faces."""
+    shape = G.csg.Box([0, 0, 0], [0.1, 0.1, 0.1]).of("insulation") | G.csg.Box(lower, upper).of("steel")
+    ps = shape.particles(0.01)
+    volume = control_volumes(ps).volume
+    steel = np.prod(np.subtract(upper, lower))
+    assert volume[ps.material == "steel"].sum() == pytest.approx(steel, rel=1e-9)
+    inside = upper[2] < 0.1
+    assert volume[ps.material == "insulation"].sum() == pytest.approx(1e-3 - steel, rel=1e-9 if inside else 2e-3)
+
+
 def test_cells_that_do_not_close_are_refused():
     """A box whose xmax particles are not boundary particles (no faces bound the body there): an error names the
     particle."""

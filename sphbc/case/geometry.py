@@ -273,7 +273,7 @@ def build_bodies(table, base):
         try:
             ps = build_particles(part, base)
             sets.append(ParticleSet(ps.x, ps.volume, ps.is_boundary, dx=ps.dx, faces=ps.faces, material=name,
-                                    spacing=ps.spacing))
+                                    spacing=ps.spacing, planes=ps.planes))
         except ValueError as exc:
             raise CaseError(f"[geometry.bodies.{name}]: {exc}") from None
     try:

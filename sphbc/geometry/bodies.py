@@ -92,10 +92,11 @@ def bodies(*sets, tolerance=0.1):
         normal = np.concatenate([normal, np.array(extra_normal)])
         area = np.concatenate([area, extra_area])
     volume = np.concatenate([s.volume for s in sets])
-    table = _one_interface_face(particle, tag, normal, area)
+    *table, merged = _one_interface_face(particle, tag, normal, area)
     return ParticleSet(x, volume, np.isin(np.arange(len(x)), boundary), dx=dx, material=material,
                        faces=table, interface_pairs=np.array(pairs, int).reshape(-1, 2),
-                       spacing=np.concatenate([s.spacing for s in sets]) if any(s.graded for s in sets) else None)
+                       spacing=np.concatenate([s.spacing for s in sets]) if any(s.graded for s in sets) else None,
+                       planes=(merged, normal))
 
 
 class _Faces:
@@ -169,14 +170,15 @@ def _tangents(n, edge_normal):
 
 
 def _one_interface_face(particle, tag, normal, area):
-    """The face table with the faces of one interface at a particle (on a sharp edge of the interface) made
-    one, along their mean normal (the sum of the normals, normalised) and with their summed area."""
+    """(particle, tag, normal, area, row): the face table with the faces of one interface at a particle (on a sharp
+    edge of the interface) made one, along their mean normal (the sum of the normals, normalised) and with their
+    summed area; ``row`` the new row of each old one (the planes the rows stand for)."""
     interface = np.flatnonzero(np.char.find(tag.astype(str), ParticleSet.INTERFACE) >= 0)
     names, code = np.unique(tag[interface].astype(str), return_inverse=True)
     keys, first, group, count = np.unique(particle[interface] * len(names) + code, return_index=True,
                                           return_inverse=True, return_counts=True)
     if (count == 1).all():
-        return particle, tag, normal, area
+        return particle, tag, normal, area, np.arange(len(particle))
     keep = np.ones(len(particle), bool)
     keep[interface] = False
     keep[interface[first]] = True
@@ -185,4 +187,7 @@ def _one_interface_face(particle, tag, normal, area):
     np.add.at(summed, group, normal[interface])
     normal[interface[first]] = summed / np.linalg.norm(summed, axis=1, keepdims=True)
     area[interface[first]] = np.bincount(group, weights=area[interface], minlength=len(keys))
-    return particle[keep], tag[keep], normal[keep], area[keep]
+    row = np.arange(len(particle))
+    row[interface] = interface[first][group]                   # an interface face to its particle's first row
+    new = np.cumsum(keep) - 1
+    return particle[keep], tag[keep], normal[keep], area[keep], new[row]

@@ -305,7 +305,7 @@ def with_cells(sets):
     """The graded sets joined (:func:`sphbc.geometry.bodies`), each particle's volume its control volume."""
     ps = sets[0] if len(sets) == 1 else bodies(*sets)
     out = ParticleSet(ps.x, voronoi.control_volumes(ps).volume, ps.is_boundary, dx=ps.dx, faces=ps.faces,
-                      material=ps.material, interface_pairs=ps.interface_pairs, spacing=ps.spacing)
+                      material=ps.material, interface_pairs=ps.interface_pairs, spacing=ps.spacing, planes=ps.planes)
     voronoi.same_cells(out, ps)
     return out
 
