@@ -59,10 +59,12 @@ def control_volumes(particles):
             local = np.searchsorted(index, ps.face_particle[rows])
             planes = np.flatnonzero(ps.material[ps.face_particle[ps.plane_row]] == material)
             plane_row = np.searchsorted(rows, ps.plane_row[planes])
-            make = _segments if ps.dim == 1 else _mirrored
-            pairs, area, volume, face_area, (contacts, contact_area, depth) = make(
-                ps.x[index], ps.spacing[index], local, ps.face_normal[rows], ps.face_tag[rows],
-                (plane_row, ps.plane_normal[planes]))
+            if ps.dim == 1:
+                cells = _segments(ps.x[index], local, ps.face_normal[rows])
+            else:
+                cells = _mirrored(ps.x[index], ps.spacing[index], local, ps.face_tag[rows],
+                                  (plane_row, ps.plane_normal[planes]))
+            pairs, area, volume, face_area, (contacts, contact_area, depth) = cells
             contacts = np.stack([index[contacts[:, 0]], rows[contacts[:, 1]]], axis=1)
             parts.append((index[pairs], area, index, volume, rows, face_area, contacts, contact_area, depth))
         volume, face_area = np.empty(ps.n), np.empty(len(ps.face_particle))
@@ -87,7 +89,7 @@ def same_cells(particles, source):
     _cells[particles] = control_volumes(source)
 
 
-def _segments(x, h, face_particle, face_normal, face_tag, planes=None):
+def _segments(x, face_particle, face_normal):
     """1D cells: from each particle half way to its neighbours (not across the end of a piece of the material);
     a wall face has area 1."""
     order = np.argsort(x[:, 0], kind="stable")
@@ -106,7 +108,7 @@ def _segments(x, h, face_particle, face_normal, face_tag, planes=None):
                                                                              np.zeros(0))
 
 
-def _mirrored(x, h, face_particle, face_normal, face_tag, planes):
+def _mirrored(x, h, face_particle, face_tag, planes):
     """2D and 3D cells of one material, bounded by mirror images across the wall planes of its boundary faces
     (``planes`` (row, normal): :attr:`sphbc.ParticleSet.planes`); ``h`` (n,) the particles' local spacing (its
     smallest, dx, scales the tolerances)."""
@@ -217,6 +219,7 @@ class _Walls:
     REENTRANT = 0.25        # a particle within 1.5 h and this many h beyond a face makes its corner reentrant
     BESIDE = 0.75           # an image this many h near a boundary particle must lie on one of its planes
     ALONG = 0.9             # cosine: the nearest boundary particle to an image's foot has a face along its plane
+    SAME = 0.5              # cosine: two particles' planes of one tag within 60 degrees are one wall
 
     def __init__(self, x, h, particle, normal):
         self.x, self.h, self.dx, self.particle, self.normal = x, h, h.min(), particle, normal
@@ -226,7 +229,9 @@ class _Walls:
         rank[order] = np.arange(len(slot)) - np.searchsorted(slot[order], slot[order])
         self.normals = np.full((len(self.owner), rank.max(initial=0) + 1, x.shape[1]), np.nan)
         self.normals[slot, rank] = normal                       # (owners, rows, d), NaN where a particle has fewer
-        self._slots = slot, rank
+        self.rows = slot, rank                                  # each plane's (owner, row) there
+        self.slot = np.full(len(x), -1)                          # each particle's owner number, -1 inside
+        self.slot[self.owner] = np.arange(len(self.owner))
         self.tree, self.particles = cKDTree(x[self.owner]), cKDTree(x)
         found = self.particles.query_ball_point(x[self.owner], 1.5 * h[self.owner])
         o = np.repeat(np.arange(len(self.owner)), [len(f) for f in found])
@@ -236,23 +241,18 @@ class _Walls:
         np.logical_or.at(self.reentrant, o, np.nan_to_num(level, nan=-np.inf).max(axis=1)
                          > self.REENTRANT * h[self.owner[o]])
 
-    SAME = 0.5              # cosine: two particles' planes of one tag within 60 degrees are one wall
-
     def inside_share(self, pairs, tag):
         r"""The share of each pair's face in the body: :math:`2^{-k}` for a pair on k common walls (the planes of
         one with a plane of the other of the same ``tag`` (per plane) and a normal within 60 degrees: a curved
         wall's neighbours share it, the two faces of an edge are two walls), but 3/4 on two walls that meet at a
         reentrant edge (the body's particles lie beyond one wall beside the other: the union of the two sides)."""
-        count = np.zeros(len(pairs), int)
-        slot = np.full(len(self.x), -1)
-        slot[self.owner] = np.arange(len(self.owner))
+        count, slot = np.zeros(len(pairs), int), self.slot
         both = np.flatnonzero((slot[pairs[:, 0]] >= 0) & (slot[pairs[:, 1]] >= 0))
         if not len(both):
             return np.ones(len(pairs))
         codes = np.unique(tag, return_inverse=True)[1]
         tags = np.full(self.normals.shape[:2], -1)
-        owner_slot, rank = self._slots
-        tags[owner_slot, rank] = codes
+        tags[self.rows] = codes
         a, c = slot[pairs[both, 0]], slot[pairs[both, 1]]
         same = (tags[a][:, :, None] == tags[c][:, None, :]) & (tags[a][:, :, None] >= 0) & \
             (np.einsum("krd,kld->krl", np.nan_to_num(self.normals[a]), np.nan_to_num(self.normals[c])) > self.SAME)

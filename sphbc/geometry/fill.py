@@ -108,6 +108,18 @@ def along(poly, fractions):
     return poly[edge] * (1 - w) + poly[edge + 1] * w, edge
 
 
+def on_polyline(poly, points):
+    """(segment, t, gap) of each point (m, d) nearest a polyline (n, d): the segment k of the polyline nearest it,
+    the fraction t along it of the foot and the distance to the foot."""
+    step = np.diff(poly, axis=0)
+    t = np.clip(np.einsum("nkd,kd->nk", points[:, None] - poly[None, :-1], step)
+                / np.maximum(np.einsum("kd,kd->k", step, step), 1e-300), 0, 1)
+    gap = np.linalg.norm(poly[None, :-1] + t[..., None] * step[None] - points[:, None], axis=2)
+    k = np.argmin(gap, axis=1) if len(points) else np.zeros(0, int)
+    rows = np.arange(len(points))
+    return k, t[rows, k], gap[rows, k]
+
+
 def equal_segments(poly, step, closed):
     """The points of an integer number (>= 1, closed: >= 3) of equal arc-length segments close to ``step``
     along a polyline, without its ends (they are corners; a closed one has none), and the segment of each."""

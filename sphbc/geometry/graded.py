@@ -32,7 +32,7 @@ from ..messages import plain
 from ..particles import ParticleSet
 from .bodies import bodies
 from .extras import shapely
-from .fill import MARGIN, check_spacing, spacing
+from .fill import MARGIN, along, check_spacing, on_polyline, spacing
 
 DENSE = 4           # integration points of int ds / h per smallest spacing along a boundary piece
 
@@ -115,11 +115,14 @@ class Grading:
         return lattice_segments(poly, finer, self) if _on_lattice(poly, self.h0) else \
             graded_segments(poly, closed, finer, self.h0, self.nodes)
 
+    def level(self, local):
+        """k of the lattice of spacing 2^k h0 with 2^k h0 <= h < 2^(k+1) h0 at the spacings ``local``."""
+        return np.clip(np.floor(np.log2(local / self.h0 * (1 + 1e-9))), 0, 30).astype(np.int64)
+
     def nested(self, index, local):
         """Which lattice sites (integer coordinates ``index`` (n, d) of spacing h0, spacing ``local`` there) are
-        sites of the lattice of spacing 2^k h0 with 2^k h0 <= h < 2^(k+1) h0."""
-        level = np.clip(np.floor(np.log2(local / self.h0 * (1 + 1e-9))), 0, 30).astype(np.int64)
-        return ((index % (2 ** level)[:, None]) == 0).all(axis=1)
+        sites of the lattice of spacing 2^k h0 of their :meth:`level`."""
+        return ((index % (2 ** self.level(local))[:, None]) == 0).all(axis=1)
 
 
 def graded_segments(poly, closed, h, h0, nodes):
@@ -133,15 +136,10 @@ def graded_segments(poly, closed, h, h0, nodes):
     cuts = {0.0: poly[0], cum[-1]: poly[-1]}
     lower, upper = poly.min(axis=0) - scale, poly.max(axis=0) + scale
     near = nodes[((nodes >= lower) & (nodes <= upper)).all(axis=1)]
-    if len(near):                                      # the nodes on the polyline, at their arc length
-        step = np.diff(poly, axis=0)
-        t = np.clip(np.einsum("nkd,kd->nk", near[:, None] - poly[None, :-1], step) / np.maximum(seg**2, 1e-300), 0, 1)
-        gap = np.linalg.norm(poly[None, :-1] + t[..., None] * step[None] - near[:, None], axis=2)
-        k = np.argmin(gap, axis=1)
-        for p, kp, tp, g in zip(near, k, t[np.arange(len(near)), k], gap[np.arange(len(near)), k]):
-            at = cum[kp] + tp * seg[kp]
-            if g <= scale and min(abs(at - c) for c in cuts) > 1e-2 * h0:
-                cuts[at] = p
+    for p, kp, tp, g in zip(near, *on_polyline(poly, near)):     # the nodes on the polyline, at their arc length
+        at = cum[kp] + tp * seg[kp]
+        if g <= scale and min(abs(at - c) for c in cuts) > 1e-2 * h0:
+            cuts[at] = p
     ends = sorted(cuts)
     out = [cuts[at] for at in ends[1:-1]] + ([poly[0]] if closed else [])
     for a, b in zip(ends[:-1], ends[1:]):
@@ -149,10 +147,10 @@ def graded_segments(poly, closed, h, h0, nodes):
         s = np.linspace(a, b, m + 1)
         if tuple(cuts[b]) < tuple(cuts[a]):            # from the end that sorts first
             s = s[::-1]
-        inverse = 1 / h(_at(poly, cum, s))
+        inverse = 1 / h(along(poly, s / cum[-1])[0])
         integral = np.concatenate([[0.0], np.cumsum(0.5 * (inverse[1:] + inverse[:-1]) * np.abs(np.diff(s)))])
         n = max(3 if closed and len(ends) == 2 else 1, int(round(integral[-1])))
-        out += list(_at(poly, cum, np.interp(integral[-1] * np.arange(1, n) / n, integral, s)))
+        out += list(along(poly, np.interp(integral[-1] * np.arange(1, n) / n, integral, s) / cum[-1])[0])
     return np.array(out).reshape(-1, poly.shape[1])
 
 
@@ -229,13 +227,6 @@ def lattice_segments(poly, h, grading):
     return np.concatenate([nodes, sites[keep]])
 
 
-def _at(poly, cum, s):
-    """Points at arc lengths ``s`` along a polyline with cumulative lengths ``cum``."""
-    k = np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(poly) - 2)
-    w = ((s - cum[k]) / np.maximum(cum[k + 1] - cum[k], 1e-300))[:, None]
-    return poly[k] * (1 - w) + poly[k + 1] * w
-
-
 def nested_interior(boundary, grading, material, lower, upper, contains=None):
     """Interior particles of one material's part and their spacings: the sites of the lattice of spacing 2^k h0
     (origin-aligned, so that each holds the coarser ones' sites) where 2^k h0 <= h < 2^(k+1) h0, inside the part
@@ -310,11 +301,10 @@ def with_cells(sets):
     return out
 
 
-def graded_particles(pieces, curves, grading, relax=False):
+def graded_particles(pieces, curves, grading):
     """ParticleSet of the 2D regions ``pieces`` {material: shapely region} bounded by ``curves`` at the spacing of
     the :class:`Grading` ``grading``, joined where the materials touch."""
     from .polygon import sample_region
-    refuse_relax(relax)
     sets = []
     for material, region in pieces.items():
         shapely.prepare(region)
@@ -325,6 +315,7 @@ def graded_particles(pieces, curves, grading, relax=False):
 
 
 def refuse_relax(relax):
+    """ValueError for ``relax`` on a graded spacing."""
     if relax:
         raise ValueError("relax=True is not available on graded spacing (the relaxation moves particles towards one "
                          "spacing); give a number dx to relax, or relax=False")

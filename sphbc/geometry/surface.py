@@ -11,7 +11,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .extras import shapely, trimesh
-from .fill import MARGIN, Collector, equal_segments
+from .fill import MARGIN, Collector, equal_segments, on_polyline
 
 
 SAMPLES_PER_DX = 4          # dense surface samples per dx and direction
@@ -125,8 +125,11 @@ def edge_particles(mesh, owner, surfaces, dx, feature_angle=30.0, grading=None):
         poly = mesh.vertices[vertices]
         oa, ob = owner[tri_pairs[0, 0]], owner[tri_pairs[0, 1]]
         for step, particles in ((dx, True), (dx / SAMPLES_PER_DX / 2, False)):
-            p, edge = equal_segments(poly, step, closed) if grading is None or not particles else \
-                _on_segments(poly, grading.segments(poly, closed))
+            if grading is None or not particles:
+                p, edge = equal_segments(poly, step, closed)
+            else:
+                p = grading.segments(poly, closed)
+                edge = on_polyline(poly, p)[0]
             if not len(p):
                 continue
             p = _snap(p, [surfaces[oa], surfaces[ob]])
@@ -136,14 +139,6 @@ def edge_particles(mesh, owner, surfaces, dx, feature_angle=30.0, grading=None):
             else:
                 samples.append(p), normals.append(na + nb)
     return out, samples, normals
-
-
-def _on_segments(poly, p):
-    """(p, the segment of the polyline each point lies on)."""
-    a, b = poly[:-1], poly[1:]
-    t = np.clip(np.einsum("nkd,kd->nk", p[:, None] - a[None], b - a) / np.einsum("kd,kd->k", b - a, b - a), 0, 1)
-    gap = np.linalg.norm(a[None] + t[..., None] * (b - a)[None] - p[:, None], axis=2)
-    return p, np.argmin(gap, axis=1)
 
 
 def surface_points(mesh, spacing):
@@ -172,9 +167,9 @@ def sample_surface(mesh, owner, surfaces, dx, lower, feature_angle=30.0, given=N
                                                                    return_index=True)
         triangles = vertices[faces]
         local = grading.h(vertices)[faces].min(axis=1)
-        level = dx * 2.0 ** np.clip(np.floor(np.log2(local / dx * (1 + 1e-9))), 0, 30)
-        dense, sub = _points_on(triangles, level / SAMPLES_PER_DX)
-        centres, measures, sub_pieces = _pieces(triangles, level / 2)
+        lattice = dx * 2.0 ** grading.level(local)
+        dense, sub = _points_on(triangles, lattice / SAMPLES_PER_DX)
+        centres, measures, sub_pieces = _pieces(triangles, lattice / 2)
         tri, piece_tri = parent[sub], parent[sub_pieces]
     for o in np.unique(owner):
         rows = owner[tri] == o
