@@ -3,6 +3,8 @@ assembling k grad u . grad v with Robin terms on planar surfaces.
 
 gmsh and scikit-fem are dependencies of these benchmarks only: pip install gmsh scikit-fem.
 """
+import time
+
 import numpy as np
 
 
@@ -36,6 +38,18 @@ def graded_mesh(gmsh, dim, fine, h_min, h_max, grading, groups):
             k.append(np.full(len(cells[-1]), value))
     points = np.ascontiguousarray(coords.reshape(-1, 3)[:, :dim].T)
     return points, np.ascontiguousarray(np.concatenate(cells).T), np.concatenate(k)
+
+
+def timed_solution(make_mesh, element, constant, films, solve):
+    """(basis, T, facet bases of the films, set-up s, solve s): the mesh and k of ``make_mesh()`` (the set-up),
+    then :func:`robin_system` and T = ``solve(A, f)``."""
+    start = time.perf_counter()
+    mesh, k = make_mesh()
+    setup = time.perf_counter() - start
+    start = time.perf_counter()
+    basis, A, f, bases = robin_system(mesh, element, constant, k, films)
+    T = solve(A, f)
+    return basis, T, bases, setup, time.perf_counter() - start
 
 
 def robin_system(mesh, element, constant, k, films):

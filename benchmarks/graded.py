@@ -25,7 +25,7 @@ from sphbc import standards                              # noqa: E402
 from sphbc.standards import iso10211_case2 as case       # noqa: E402
 from sphbc.steady import solve_steady                    # noqa: E402
 from sphbc.problem import HeatProblem                    # noqa: E402
-from fem_peer import graded_mesh, heat_in, robin_system   # noqa: E402
+from fem_peer import graded_mesh, heat_in, timed_solution  # noqa: E402
 
 POINTS = np.array(list(case.points.values()))
 FILMS = {"inside": (1 / 0.11, 20.0, 0.0), "outside": (1 / 0.06, 0.0, case.H)}     # h, T_inf, y of the surface
@@ -60,16 +60,11 @@ def gmsh_mesh(h_min, h_max, grading):
 def fem(order, h_min, h_max, grading):
     """(Q, T at the points, unknowns, set-up s, solve s) of scikit-fem P``order`` on the graded gmsh mesh."""
     import skfem
-    start = time.perf_counter()
-    mesh, k = gmsh_mesh(h_min, h_max, grading)
-    setup = time.perf_counter() - start
-    start = time.perf_counter()
     element = skfem.ElementTriP1() if order == 1 else skfem.ElementTriP2()
-    basis, A, f, (inside, _) = robin_system(mesh, element, skfem.ElementTriP0(), k,
-                                            [(film, ambient, 1, y) for film, ambient, y in FILMS.values()])
-    T = splu(A.tocsc()).solve(f)
-    Q = heat_in(inside, *FILMS["inside"][:2], T)
-    return Q, basis.probes(POINTS.T) @ T, basis.N, setup, time.perf_counter() - start
+    basis, T, (inside, _), setup, solve = timed_solution(
+        lambda: gmsh_mesh(h_min, h_max, grading), element, skfem.ElementTriP0(),
+        [(film, ambient, 1, y) for film, ambient, y in FILMS.values()], lambda A, f: splu(A.tocsc()).solve(f))
+    return heat_in(inside, *FILMS["inside"][:2], T), basis.probes(POINTS.T) @ T, basis.N, setup, solve
 
 
 def particles(dx, grading):

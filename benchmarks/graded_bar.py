@@ -10,7 +10,8 @@ in the insulation graded away from the bar (sphbc.geometry.graded); conjugate gr
 (linear_solver="amg"). scikit-fem P1 and P2: gmsh (OpenCASCADE) meshes of the two materials, fragmented so that
 they conform, with a Distance from the bar's faces and a Threshold from h_min to h_max, conjugate gradients with
 smoothed aggregation (pyamg). The reference is P2 on the finest mesh. Printed: unknowns, set-up, solve and total
-time, Q, chi, the lowest surface temperature and their errors; then the fewest unknowns that reach |d chi| <= 2 % of chi and |dT| <= 0.05 K.
+time, Q, chi, the lowest surface temperature and their errors; then the fewest unknowns that reach
+|d chi| <= 2 % of chi and |dT| <= 0.05 K.
 
 gmsh, scikit-fem and pyamg are dependencies of this benchmark only: pip install gmsh scikit-fem pyamg.
 Run: OMP_NUM_THREADS=1 python benchmarks/graded_bar.py
@@ -24,7 +25,7 @@ import numpy as np                                       # noqa: E402
 
 import sphbc                                             # noqa: E402
 from sphbc.geometry import csg                           # noqa: E402
-from fem_peer import graded_mesh, heat_in, robin_system   # noqa: E402
+from fem_peer import graded_mesh, heat_in, timed_solution  # noqa: E402
 
 L, THICK, BAR = 0.5, 0.2, 0.02              # quarter: half the 1 m wall, its thickness, half the 40 mm bar
 K = {"insulation": 0.035, "steel": 50.0}
@@ -80,23 +81,25 @@ def gmsh_mesh(h_min, h_max, grading):
 def fem(order, h_min, h_max, grading):
     """(Q, chi, T_min, unknowns, set-up s, solve s) of scikit-fem P``order`` on the graded gmsh mesh, solved by
     conjugate gradients with smoothed aggregation."""
-    import pyamg
     import skfem
-    from scipy.sparse.linalg import cg
-    start = time.perf_counter()
-    mesh, k = gmsh_mesh(h_min, h_max, grading)
-    setup = time.perf_counter() - start
-    start = time.perf_counter()
     element = skfem.ElementTetP1() if order == 1 else skfem.ElementTetP2()
-    basis, A, f, (inside, _) = robin_system(mesh, element, skfem.ElementTetP0(), k,
-                                            [(H_IN, T_IN, 2, 0.0), (H_OUT, T_OUT, 2, THICK)])
+    basis, T, (inside, _), setup, solve = timed_solution(
+        lambda: gmsh_mesh(h_min, h_max, grading), element, skfem.ElementTetP0(),
+        [(H_IN, T_IN, 2, 0.0), (H_OUT, T_OUT, 2, THICK)], amg_cg)
+    T_min = float(T[np.abs(basis.doflocs[2]) < 1e-12].min())            # the nodes of the inside surface
+    return (*quantities(heat_in(inside, H_IN, T_IN, T), T_min), basis.N, setup, solve)
+
+
+def amg_cg(A, f):
+    """Conjugate gradients with smoothed aggregation to 1e-11."""
+    import pyamg
+    from scipy.sparse.linalg import cg
     A = A.tocsr()
     T, info = cg(A, f, rtol=1e-11, M=pyamg.smoothed_aggregation_solver(A, symmetry="symmetric").aspreconditioner(),
                  maxiter=500)
     if info != 0:
         raise RuntimeError(f"CG did not converge ({info})")
-    T_min = float(T[np.abs(basis.doflocs[2]) < 1e-12].min())            # the nodes of the inside surface
-    return (*quantities(heat_in(inside, H_IN, T_IN, T), T_min), basis.N, setup, time.perf_counter() - start)
+    return T
 
 
 def main():
