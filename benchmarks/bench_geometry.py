@@ -5,7 +5,8 @@ run (the baseline): a polygon with two holes and two STL parts (the 12-triangle 
 examples/data/heat_sink.stl).
 Relaxation: near-wall spread of the nearest-neighbour distance (std / mean) and the max error of a smooth
 manufactured steady solution (consistent + lsq2, Robin h = 2 outside, Dirichlet on the holes) on
-a plate with two disc holes, with and without relax=True.
+a plate with two disc holes, with and without relax=True, at one dx and graded (dx (1 + x): 1 to 3 times dx
+across the plate).
 Run: python benchmarks/bench_geometry.py [--particles 1e6]
 """
 import argparse
@@ -56,11 +57,14 @@ def main():
     print()
     print(f"{'plate with two disc holes':<26} {'dx':>6} {'spread':>8} {'max error':>10} {'set-up s':>9}")
     shape = G.Box([0, 0], [2, 1]) - G.Disc([0.7, 0.5], 0.3, tag="hole") - G.Disc([1.4, 0.5], 0.25, tag="hole")
-    for dx in (0.05, 0.025, 0.0125):
-        for relax in (False, True):
-            ps, t = timed(lambda: shape.particles(dx, relax=relax))
-            print(f"{'relax' if relax else 'lattice':<26} {dx:>6} {near_wall_spread(ps):>8.4f} "
-                  f"{steady_error(ps, 'smooth', dirichlet=('hole',)):>10.3e} {t:>9.2f}")
+    for graded in (False, True):
+        for dx in (0.05, 0.025, 0.0125):
+            for relax in (False, True):
+                size = (lambda p, s=dx: s * (1 + p[:, 0])) if graded else dx
+                ps, t = timed(lambda: shape.particles(size, relax=relax))
+                label = ("graded, " if graded else "") + ("relax" if relax else "lattice")
+                print(f"{label:<26} {dx:>6} {near_wall_spread(ps):>8.4f} "
+                      f"{steady_error(ps, 'smooth', dirichlet=('hole',)):>10.3e} {t:>9.2f}")
 
 
 if __name__ == "__main__":

@@ -12,7 +12,7 @@ import warnings
 from .frozen import Immutable
 from .messages import plain, user_level
 from .parallel import resolve_threads
-from .registry import checked, get, plugin_name
+from .registry import checked, get, plugin_name, registered
 
 DEFAULTS = {"kernel": "cubic_spline", "hdx": None, "laplacian": None, "closure": None, "order": 2,
             "linear_solver": "auto", "n_threads": None}       # the keywords and their defaults
@@ -89,7 +89,7 @@ class Discretisation(Immutable):
 
     def check(self, problem):
         """Refuse a discretisation that does not fit ``problem``: a kernel of another dimension, a conductivity of
-        T with a Laplacian that has no product-rule form, a graded set with a kernel Laplacian, normals that do not
+        T with a Laplacian that has no product-rule form, a graded set with a Laplacian not fit for one, normals that do not
         point out of the particles within the support; warn for the Brookshaw Laplacian beside boundary particles."""
         ps = problem.particles
         kernel = self.kernel_for(ps.dim)
@@ -104,11 +104,12 @@ class Discretisation(Immutable):
             raise ValueError(f"a conductivity that depends on the temperature needs a Laplacian of the form "
                              f"k lap T + grad k . grad T (consistent, consistent4, fatehi_manzari) or fluxes "
                              f"(voronoi); {self.laplacian.name!r} is not")
-        if ps.graded and not self.laplacian.control_volumes:
+        if ps.graded and not self.laplacian.graded:
+            fit = sorted(name for name, cls in registered("laplacian").items() if cls.graded)
             raise ValueError(f"these particles have graded spacing ({ps.spacing.min():.3g} to "
-                             f"{ps.spacing.max():.3g} m) and laplacian={self.laplacian.name!r} takes one smoothing "
-                             f"length hdx * dx: solve graded sets with laplacian='voronoi' (control volumes, no "
-                             f"smoothing length)")
+                             f"{ps.spacing.max():.3g} m) and laplacian={self.laplacian.name!r} does not converge on "
+                             f"them (it assumes one smoothing length hdx * dx); use one of {fit} (voronoi conserves "
+                             f"heat)")
         ps.check_normals(kernel.radius_scale * self.hdx * ps.dx)
         if self.laplacian.name == "brookshaw" and ps.is_boundary.any():
             warnings.warn("the brookshaw Laplacian does not converge next to walls with boundary particles and no "

@@ -135,6 +135,7 @@ class Laplacian(abc.ABC):
     name = None
     product_rule = False     # the weights are k_i (Laplacian) + grad k . (gradient), neither depending on k
     control_volumes = False  # a control-volume operator: the conditions act on its cells' faces (no closure)
+    graded = False           # fit for graded sets: its pair terms take h_ij = (h_i + h_j) / 2 or scale by h_i alone
 
     @abc.abstractmethod
     def assemble(self, pairs):
@@ -206,6 +207,7 @@ class Voronoi(Laplacian):
 
     name = "voronoi"
     control_volumes = True
+    graded = True
 
     def assemble(self, pairs):
         raise ValueError("the voronoi operator is made of the particles' cells, not of kernel pairs: build it with "
@@ -225,6 +227,7 @@ class Brookshaw(CompiledLaplacian):
     """
 
     name = "brookshaw"
+    graded = True
     _c_type = _sums.Brookshaw
 
 
@@ -246,6 +249,7 @@ class Consistent(CompiledLaplacian):
 
     name = "consistent"
     product_rule = True
+    graded = True
 
     def assemble_tensor(self, pairs, K):
         """A tensor conductivity: the degree-2 least-squares form of :func:`least_squares_conduction`."""
@@ -295,6 +299,7 @@ class Consistent4(Laplacian):
 
     name = "consistent4"
     product_rule = True
+    graded = True
     degree = 4
 
     def assemble(self, pairs):

@@ -64,9 +64,10 @@ def steady_error(ps, kind="quadratic", dirichlet=(), **options):
 
 
 def near_wall_spread(ps):
-    """Spread (std / mean) of the distance to the nearest neighbour among interior particles within 2 dx of
-    the boundary particles: how even a layout is next to the walls."""
-    d, _ = cKDTree(ps.x).query(ps.x, 2)
-    near = cKDTree(ps.x[ps.boundary]).query(ps.x[ps.interior])[0] < 2 * ps.dx
-    nearest = d[ps.interior, 1][near]
-    return nearest.std() / nearest.mean()
+    """How even a layout is next to the walls: the spread (std) of each interior particle's nearest-neighbour
+    distance over the mean of those of its 8 nearest particles, among the interior particles within 2 spacings
+    of the boundary particles (local, so that a graded spacing is not counted)."""
+    d, near = cKDTree(ps.x).query(ps.x, 9)
+    local = d[:, 1] / d[near[:, 1:], 1].mean(axis=1)
+    wall = cKDTree(ps.x[ps.boundary]).query(ps.x[ps.interior])[0] < 2 * ps.spacing[ps.interior]
+    return local[ps.interior][wall].std()

@@ -90,11 +90,13 @@ def source(x):
     return 3.0 * np.sin(2.0 * x[:, 0]) * np.cosh(x[:, 1])          # -lap T
 
 
-def test_second_order_on_graded_sets_with_dirichlet_neumann_and_robin():
+@pytest.mark.parametrize("discretisation", [VORONOI, sphbc.Discretisation()], ids=["voronoi", "consistent_lsq2"])
+def test_second_order_on_graded_sets_with_dirichlet_neumann_and_robin(discretisation):
     """A size function h = s (1 + 4 x) (spacings 1 : 5 across the plate), halved twice: observed order > 1.8 over
-    the three with Dirichlet (xmin), Neumann (ymin) and Robin (xmax, ymax), the balance to round-off at each."""
+    the three with Dirichlet (xmin), Neumann (ymin) and Robin (xmax, ymax); the conservative operator's balance to
+    round-off at each, the kernel Laplacian's (pair smoothing lengths h_ij) closing as the error shrinks."""
     shape = G.csg.Box([0.0, 0.0], [1.0, 0.5])
-    errors = []
+    errors, imbalances = [], []
     for s in (0.04, 0.02, 0.01):
         ps = shape.particles(lambda p, s=s: s * (1 + 4 * p[:, 0]))
         h = 2.0
@@ -103,12 +105,39 @@ def test_second_order_on_graded_sets_with_dirichlet_neumann_and_robin():
                     "xmax": sphbc.Robin(h=h, T_inf=lambda x: exact(x) + gradient(x)[:, 0] / h),
                     "ymax": sphbc.Robin(h=h, T_inf=lambda x: exact(x) + gradient(x)[:, 1] / h)}
         res = sphbc.solve_steady(sphbc.HeatProblem(ps, boundary=boundary, source=lambda x: source(x),
-                                                   discretisation=VORONOI))
+                                                   discretisation=discretisation))
         errors.append(np.abs(res.T[0] - exact(ps.x)).max())
         balance = res.stats["heat_balance"]
-        assert abs(balance["imbalance"]) <= 1e-11 * abs(balance["source"])
+        imbalances.append(abs(balance["imbalance"] / balance["source"]))
     order = math.log2(errors[0] / errors[-1]) / 2
     assert order > 1.8, errors
+    if discretisation.laplacian.control_volumes:
+        assert max(imbalances) <= 1e-11, imbalances
+    else:
+        assert imbalances[-1] < 0.25 * imbalances[0] and imbalances[-1] < 1e-3, imbalances
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_the_kernel_laplacian_is_exact_for_quadratics_on_graded_sets(dim):
+    """consistent + lsq2 with the pair smoothing lengths h_ij on two materials at spacings 1 : 4 (k 1 | 1): a
+    quadratic with Dirichlet, Neumann and Robin walls exact to round-off, in 2D and 3D."""
+    upper = [1.0, 0.5, 0.5][:dim]
+    shape = G.csg.Box([0.0] * dim, upper).of("coarse") | G.csg.Box([0.4] + [0.0] * (dim - 1),
+                                                                     [0.5] + upper[1:]).of("fine")
+    ps = shape.particles({"coarse": 0.1 if dim == 3 else 0.08, "fine": 0.025 if dim == 3 else 0.02}, grading=1.3)
+    assert ps.graded
+    A = np.array([[2.0, 0.3, -0.2], [0.3, -1.0, 0.4], [-0.2, 0.4, 0.5]])[:dim, :dim]
+    b = np.array([0.5, -1.0, 0.7])[:dim]
+    field = lambda x: 1.0 + x @ b + 0.5 * np.einsum("ni,ij,nj->n", x, A, x)
+    flux = lambda x, axis: -(b[axis] + x @ A[axis])                   # -k dT/dx_axis, k = 1
+    boundary = {"xmin": sphbc.Dirichlet(lambda x: field(x)), "xmax": sphbc.Robin(h=3.0, T_inf=lambda x: field(x) -
+                                                                                  flux(x, 0) / 3.0)}
+    for tag, axis, sign in [(f"{c}{end}", a, s) for a, c in list(enumerate("xyz"))[1:dim]
+                            for end, s in (("min", -1), ("max", 1))]:
+        boundary[tag] = sphbc.Neumann(q=lambda x, a=axis, s=sign: s * flux(x, a))
+    res = sphbc.solve_steady(sphbc.HeatProblem(ps, conductivity={"coarse": 1.0, "fine": 1.0}, boundary=boundary,
+                                               source=-np.trace(A)))
+    assert_allclose(res.T[0], field(ps.x), atol=1e-10)
 
 
 def test_results_do_not_depend_on_the_unit_of_length():
@@ -147,13 +176,43 @@ def test_iso_10211_case_2_within_its_tolerances_with_at_most_30000_particles():
 
 def test_graded_sets_refuse_what_they_cannot_do():
     ps = strip({"metal": 0.02, "foam": 0.05})
-    with pytest.raises(ValueError, match="graded spacing.*laplacian='voronoi'"):
-        sphbc.HeatProblem(ps, boundary=dict.fromkeys(ps.tag_names, sphbc.Dirichlet(0.0)))
-    with pytest.raises(ValueError, match="relax=True is not available on graded spacing"):
-        G.csg.Box([0.0, 0.0], [1.0, 0.5]).particles(lambda p: 0.05 + 0 * p[:, 0], relax=True)
+    with pytest.raises(ValueError, match="graded spacing.*'fatehi_manzari' does not converge.*'consistent'"):
+        sphbc.HeatProblem(ps, boundary=dict.fromkeys(ps.tag_names, sphbc.Dirichlet(0.0)),
+                          discretisation=sphbc.Discretisation(laplacian="fatehi_manzari"))
     for material in ("metal", "foam"):                                # no two particles crowd each other
         x = ps.x[ps.material == material]
         assert cKDTree(x).query(x, k=2)[0][:, 1].min() > 0.3 * ps.dx
+
+
+def test_relaxed_graded_sets():
+    """relax=True on a graded plate with two holes (h = s (1 + x)): as many particles, each interior one at least
+    h / 2 inside (of the circles' polygons), more even next to the walls, the volumes the area within 1 % (the
+    cells end on the tangent lines of the circles: an excess of O(h^2), 0.7 % here), quadratics
+    exact with consistent + lsq2, second order with it and with the conservative operator."""
+    from manufactured import near_wall_spread
+    holes = [([0.7, 0.5], 0.3), ([1.4, 0.5], 0.25)]
+    shape = G.csg.Box([0.0, 0.0], [2.0, 1.0]) - G.csg.Disc(*holes[0], tag="hole") - G.csg.Disc(*holes[1], tag="hole")
+    size = lambda p, s=0.04: s * (1 + p[:, 0])
+    lattice, relaxed = (shape.particles(size, relax=relax) for relax in (False, True))
+    assert relaxed.n == lattice.n and relaxed.graded and not np.allclose(relaxed.x, lattice.x)
+    assert_allclose(relaxed.spacing, size(relaxed.x), rtol=1e-12)
+    inner = relaxed.x[relaxed.interior]
+    wall = np.min([np.minimum(inner, [2.0, 1.0] - inner).min(axis=1)]
+                  + [np.linalg.norm(inner - centre, axis=1) - radius for centre, radius in holes], axis=0)
+    assert (wall >= 0.49 * size(inner)).all()
+    assert near_wall_spread(relaxed) < 0.8 * near_wall_spread(lattice)
+    assert relaxed.volume.sum() == pytest.approx(2.0 - math.pi * (0.3 ** 2 + 0.25 ** 2), rel=1e-2)
+    field = lambda x: 1.0 + x[:, 0] ** 2 - 0.5 * x[:, 1] ** 2 + 0.3 * x[:, 0] * x[:, 1]
+    boundary = {tag: sphbc.Dirichlet(lambda x: field(x)) for tag in relaxed.tag_names}
+    res = sphbc.solve_steady(sphbc.HeatProblem(relaxed, boundary=boundary, source=-1.0))
+    assert_allclose(res.T[0], field(relaxed.x), atol=1e-10)
+    sets = [shape.particles(lambda p, s=s: size(p, s), relax=True) for s in (0.08, 0.04, 0.02)]
+    boundary = {tag: sphbc.Dirichlet(lambda x: exact(x)) for tag in relaxed.tag_names}
+    for discretisation in (VORONOI, sphbc.Discretisation()):
+        errors = [np.abs(sphbc.solve_steady(sphbc.HeatProblem(ps, boundary=boundary, source=lambda x: source(x),
+                                                              discretisation=discretisation)).T[0]
+                         - exact(ps.x)).max() for ps in sets]
+        assert math.log2(errors[0] / errors[-1]) / 2 > 1.8, errors
 
 
 CASE = """
@@ -250,6 +309,22 @@ def test_3d_graded_sets_are_exact_for_piecewise_linear_fields():
     rates = res.heat_rates()
     assert_allclose([rates["xmin"][0], rates["xmax"][0]], [0.25, -0.25], rtol=1e-9)      # k dT/dx = 1 over 0.25
     assert abs(res.stats["heat_balance"]["imbalance"]) < 1e-12
+
+
+def test_3d_relaxed_graded_sets():
+    """relax=True on a graded cube with a spherical hole: as many particles, the interior ones at least h / 2 inside
+    (of the sphere's triangles), quadratics exact with consistent + lsq2."""
+    shape = G.csg.Box([0, 0, 0], [1.0, 1.0, 1.0]) - G.csg.Sphere([0.5, 0.5, 0.5], 0.25)
+    size = lambda p: 0.1 * (1 + p[:, 0])
+    lattice, relaxed = (shape.particles(size, relax=relax) for relax in (False, True))
+    assert relaxed.n == lattice.n and not np.allclose(relaxed.x, lattice.x)
+    inner = relaxed.x[relaxed.interior]
+    wall = np.minimum(np.minimum(inner, 1.0 - inner).min(axis=1), np.linalg.norm(inner - 0.5, axis=1) - 0.25)
+    assert (wall >= 0.45 * size(inner)).all()
+    field = lambda x: 1.0 + x[:, 0] ** 2 - 0.5 * x[:, 1] ** 2 + 0.3 * x[:, 0] * x[:, 2] - x[:, 2]
+    boundary = {tag: sphbc.Dirichlet(lambda x: field(x)) for tag in relaxed.tag_names}
+    res = sphbc.solve_steady(sphbc.HeatProblem(relaxed, boundary=boundary, source=-1.0))
+    assert_allclose(res.T[0], field(relaxed.x), atol=1e-10)
 
 
 @pytest.mark.slow

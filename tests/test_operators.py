@@ -3,6 +3,7 @@ import warnings
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose
+from scipy import sparse
 
 import sphbc
 from sphbc import operators
@@ -45,16 +46,18 @@ def test_consistent_variable_conductivity(dim, dx):
     assert_allclose(sphbc.laplacian(ps, f(ps.x), conductivity=k), exact, atol=1e-6 * np.abs(exact).max())
 
 
+@pytest.mark.parametrize("graded", [False, True], ids=["one_h", "h_ij"])
 @pytest.mark.parametrize("kind", ["consistent", "brookshaw", "fatehi_manzari"])
 @pytest.mark.parametrize("dim", [1, 2, 3])
-def test_matrix_free_and_assembled_match_the_numpy_reference(kind, dim):
-    """Both compiled paths against the independent O(N^2) numpy sums below (variable k, 20 % disorder)."""
+def test_matrix_free_and_assembled_match_the_numpy_reference(kind, dim, graded):
+    """Both compiled paths against the independent O(N^2) numpy sums below (variable k, 20 % disorder), with one
+    smoothing length and with h growing 2x across the box (the pair values h_ij)."""
     ps = layout(dim, {1: 0.02, 2: 0.05, 3: 0.125}[dim])
     kernel = sphbc.get("kernel", "wendland_c2", dim=dim)
     rng = np.random.default_rng(0)
     k = rng.uniform(0.5, 2.0, ps.n)
     T = rng.normal(size=ps.n)
-    h = np.full(ps.n, 1.3 * ps.dx)
+    h = 1.3 * ps.dx * (1 + ps.x[:, 0] if graded else np.ones(ps.n))
     pairs = operators.pairs(ps.x, ps.volume, h, kernel, conductivity=k)
     op = sphbc.get("laplacian", kind)
     L = op.assemble(pairs)
@@ -108,12 +111,13 @@ def brookshaw_brute_force(x, V, k, h, kernel, T):
 
 
 def neighbourhoods(x, h, kernel):
-    """For each particle i: (j, dx = x_j - x_i, r, F = dW/dr / r) over all j != i within the support."""
+    """For each particle i: (j, dx = x_j - x_i, r, F = dW/dr(r, h_ij) / r) over all j != i within the support of
+    either (the pair smoothing length h_ij = (h_i + h_j) / 2)."""
     for i in range(len(x)):
         dx = x - x[i]
         r = np.linalg.norm(dx, axis=1)
-        j = np.flatnonzero((r > 0) & (r < kernel.radius_scale * h[i]))
-        yield i, j, dx[j], r[j], kernel.dW_dr(r[j], h[i]) / r[j]
+        j = np.flatnonzero((r > 0) & (r < kernel.radius_scale * np.maximum(h[i], h)))
+        yield i, j, dx[j], r[j], kernel.dW_dr(r[j], 0.5 * (h[i] + h[j])) / r[j]
 
 
 def consistent_brute_force(x, V, k, h, kernel, T):
@@ -170,13 +174,17 @@ def test_brookshaw_matches_brute_force(dim):
     assert_allclose(ours, ref, rtol=0, atol=1e-12 * np.abs(ref).max())
 
 
-def test_brookshaw_is_conservative():
+@pytest.mark.parametrize("graded", [False, True], ids=["one_h", "h_ij"])
+def test_brookshaw_is_conservative(graded):
+    """sum_i V_i L_i = 0 for every T: V_i w_ij = V_j w_ji, with one h and with the pair values h_ij."""
     ps = layout(2, 0.05)
     kernel = sphbc.get("kernel", "cubic_spline", dim=2)
     k = np.random.default_rng(0).uniform(1, 10, ps.n)
-    L = sphbc.get("laplacian", "brookshaw").assemble(operators.pairs(ps.x, ps.volume, 1.2 * ps.dx, kernel,
-                                                                     conductivity=k))
+    h = 1.2 * ps.dx * (1 + 2 * ps.x[:, 1] ** 2 if graded else np.ones(ps.n))
+    L = sphbc.get("laplacian", "brookshaw").assemble(operators.pairs(ps.x, ps.volume, h, kernel, conductivity=k))
     assert_allclose(ps.volume @ L, 0, atol=1e-12 * np.abs(L).max())
+    weighted = sparse.diags_array(ps.volume) @ L
+    assert_allclose((weighted - weighted.T).toarray(), 0, atol=1e-12 * np.abs(weighted).max())
 
 
 def interior_error(kind, n, eps, hdx=1.2):

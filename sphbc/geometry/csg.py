@@ -68,18 +68,18 @@ class Shape:
         """ParticleSet of the shape with spacing close to dx (:mod:`sphbc.geometry.fill`); ``material``
         for the parts not marked with :meth:`of`. dx may be graded: a table {material: spacing} (each
         growing away from its material's part by at most the factor ``grading`` between neighbours) or a function
-        of the points (:mod:`sphbc.geometry.graded`)."""
+        of the points (:mod:`sphbc.geometry.graded`). ``relax`` moves the interior particles to a more even layout
+        (:func:`sphbc.geometry.relax.relax_interior`; graded: :func:`sphbc.geometry.graded.relaxed`)."""
         whole = self.region() if self.dim == 2 else self.mesh()
         measure = whole.area if self.dim == 2 else abs(whole.volume)
         marked = self.materials()
         if isinstance(dx, dict) or callable(dx):
-            graded.refuse_relax(relax)
             pieces = self._pieces(marked, material or "body") if marked else {material or "body": whole}
             grade = graded.Grading(dx, pieces, grading)
             check_count(measure, self.dim, grade.mean_spacing(), f"the shape of {('area', 'volume')[self.dim - 2]} "
                         f"{measure:.6g} at its graded spacing")
             if self.dim == 2:
-                return graded.graded_particles(pieces, self._leaf_curves(), grade)
+                return graded.graded_particles(pieces, self._leaf_curves(), grade, relax)
             return self._solids(pieces, grade.h0, relax, grade)
         check_count(measure, self.dim, spacing(dx), f"the shape of {('area', 'volume')[self.dim - 2]} {measure:.6g}")
         if marked:
@@ -162,7 +162,7 @@ class Shape:
         boundary = sample_surface(mesh, *(owned or self._owned(mesh)), dx, lower, given=given, edges=edges,
                                   grading=grading)
         if grading is not None:
-            return graded.body(boundary, grading, material, *mesh.bounds), boundary
+            return graded.body(boundary, grading, material, *mesh.bounds, relax=relax), boundary
         return assemble(boundary, dx, lower, mesh.bounds[1], relax=relax, material=material), boundary
 
     def _particles(self, geometry, dx, relax, material):

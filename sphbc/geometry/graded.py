@@ -20,8 +20,11 @@ A function of the points is taken as it is: it should grow by at most g - 1 per 
 lattices are built from the coarsest down on that assumption (a function that varies faster may get coarser
 sites than it asks for where it dips).
 
-Graded sets are solved with ``laplacian="voronoi"``; the kernel Laplacians take one smoothing length and refuse them.
+With ``relax=True`` the interior particles move so that the spacing follows the size field smoothly
+(:func:`relaxed`). Graded sets are solved with the conservative ``laplacian="voronoi"`` or a kernel Laplacian whose
+pair terms take :math:`h_{ij} = (h_i + h_j)/2` (:attr:`sphbc.operators.Laplacian.graded`).
 """
+import copy
 import math
 
 import numpy as np
@@ -32,7 +35,8 @@ from ..messages import plain
 from ..particles import ParticleSet
 from .bodies import bodies
 from .extras import shapely
-from .fill import MARGIN, along, check_spacing, on_polyline, spacing
+from .fill import MARGIN, SHIFT, SUBCELLS, along, check_spacing, on_polyline, spacing
+from .relax import relax_interior
 
 DENSE = 4           # integration points of int ds / h per smallest spacing along a boundary piece
 
@@ -50,7 +54,7 @@ class Grading:
         if not (isinstance(grading, (int, float)) and not isinstance(grading, bool) and 1 < grading <= 3):
             raise ValueError(f"grading={plain(grading)} must be a number in (1, 3]: the largest ratio of neighbouring "
                              f"spacings (1.3: each spacing at most 30 % larger than the one beside it)")
-        self.pieces, self.grading = pieces, float(grading)
+        self.pieces, self.grading, self.factor = pieces, float(grading), 1.0
         self.dim = 2 if all(isinstance(p, shapely.Geometry) for p in pieces.values()) else 3
         vertices = np.concatenate([_vertices(piece) for piece in pieces.values()])
         self.box = np.array([vertices.min(axis=0), vertices.max(axis=0)])
@@ -93,11 +97,17 @@ class Grading:
                 k = int(np.argmin(np.where(np.isfinite(values), values, -np.inf)))
                 raise ValueError(f"the spacing function gives {plain(values[k])} at {plain(points[k])}: it must be "
                                  f"positive and finite in the shape's bounding box")
-            return values
+            return self.factor * values
         where = shapely.points(points) if self.dim == 2 else points
-        return np.min([self.sizes[m] + (self.grading - 1) * (np.zeros(len(points)) if m == material
-                                                             else self._distance(m, where)) for m in self.pieces],
-                      axis=0)
+        return self.factor * np.min([self.sizes[m] + (self.grading - 1) * (np.zeros(len(points)) if m == material
+                                                                           else self._distance(m, where))
+                                     for m in self.pieces], axis=0)
+
+    def scaled(self, factor):
+        """The same grading at ``factor`` times the spacing (the quadrature of :func:`relaxed`)."""
+        out = copy.copy(self)
+        out.factor, out.h0 = self.factor * factor, self.h0 * factor
+        return out
 
     def mean_spacing(self):
         """The spacing of a uniform set of as many particles, mean(h^-d)^(-1/d) over a grid of the parts' bounding
@@ -227,10 +237,10 @@ def lattice_segments(poly, h, grading):
     return np.concatenate([nodes, sites[keep]])
 
 
-def nested_interior(boundary, grading, material, lower, upper, contains=None):
+def nested_interior(boundary, grading, material, lower, upper, contains=None, margin=MARGIN):
     """Interior particles of one material's part and their spacings: the sites of the lattice of spacing 2^k h0
     (origin-aligned, so that each holds the coarser ones' sites) where 2^k h0 <= h < 2^(k+1) h0, inside the part
-    (``contains``, else by the side of the boundary's nearest sample) and at least MARGIN h from the boundary.
+    (:func:`_inside`) and at least ``margin`` h from the boundary.
 
     Built from the coarsest lattice down: the sites of the lattice 2^k h0 are looked at only within 2^(k+1) h0
     of the coarser sites whose spacing asks for finer ones (the size field grows by at most g - 1 per unit length,
@@ -259,17 +269,20 @@ def nested_interior(boundary, grading, material, lower, upper, contains=None):
         index = index[(index % 2 ** level != 0).any(axis=1)]        # not on the coarser lattices (done)
     index, local = (np.concatenate(part) for part in zip(*kept))
     sites = index * h0
-    if contains is not None:
-        inside = contains(sites)
-    else:
-        inside = boundary.distance_and_side(sites)[1] < 0
+    inside = _inside(boundary, sites, contains)
     sites, local = sites[inside], local[inside]
-    keep = np.zeros(len(sites), bool)
-    if len(sites):
-        keep = boundary.distance_and_side(sites, MARGIN * local.max() + h0)[0] >= MARGIN * local * (1 - 1e-9)
+    keep = np.ones(len(sites), bool)
+    if len(sites) and margin > 0:
+        keep = boundary.distance_and_side(sites, margin * local.max() + h0)[0] >= margin * local * (1 - 1e-9)
     if not keep.any():
         raise ValueError(f"the spacing leaves no interior particle in {material!r}: use a smaller spacing there")
     return sites[keep], local[keep]
+
+
+def _inside(boundary, points, contains=None):
+    """Whether ``points`` lie in the part: ``contains`` (exact) if given, else by the side of the boundary's nearest
+    sample."""
+    return contains(points) if contains is not None else boundary.distance_and_side(points)[1] < 0
 
 
 def _unique(index, start, stop):
@@ -280,16 +293,38 @@ def _unique(index, start, stop):
     return np.stack(np.unravel_index(np.unique(key), tuple(size)), axis=1) + start
 
 
-def body(boundary, grading, material, lower, upper, contains=None):
-    """The ParticleSet of one material's part at the graded spacing, from its boundary particles; volumes h^d until
-    :func:`with_cells` gives the joined set its control volumes."""
+def body(boundary, grading, material, lower, upper, contains=None, relax=False):
+    """The ParticleSet of one material's part at the graded spacing, from its boundary particles (``relax``: the
+    interior ones :func:`relaxed`); volumes h^d until :func:`with_cells` gives the joined set its control
+    volumes."""
     check_spacing(boundary, grading.h0)
     interior, local = nested_interior(boundary, grading, material, lower, upper, contains)
+    if relax:
+        interior = relaxed(boundary, interior, grading, material, lower, upper, contains)
+        local = grading.h(interior, material)
     x = np.concatenate([boundary.x, interior])
     local = np.concatenate([grading.h(boundary.x, material), local])
     return ParticleSet(x, local ** boundary.x.shape[1], np.arange(len(x)) < len(boundary.x), dx=grading.h0,
                        material=material, spacing=local, faces=(boundary.face_particle, boundary.face_tag,
                                                                 boundary.face_normal, boundary.face_area))
+
+
+def relaxed(boundary, interior, grading, material, lower, upper, contains=None):
+    r"""Interior particles moved by Lloyd's iteration with the density :math:`ho = h^{-(d+2)}`
+    (:func:`sphbc.geometry.relax.relax_interior`), whose centroidal Voronoi cells have the size h (Du, Faber &
+    Gunzburger, SIAM Review 41, 1999, section 2.3): the spacing follows the size field smoothly where the nested
+    lattices step by 2. The cells' integrals are sums over the part's points on the nested lattices of spacing
+    h / SUBCELLS (each at its lattice cell's centre, weighted by the cell's volume)."""
+    d = boundary.x.shape[1]
+    fine = grading.scaled(1 / SUBCELLS[d])
+    sites, local = nested_interior(boundary, fine, material, lower, upper, contains, margin=0.0)
+    cell = fine.h0 * 2.0 ** fine.level(local)
+    sub = sites + (0.5 + SHIFT[:d]) * cell[:, None]
+    inside = _inside(boundary, sub, contains)
+    sub, cell = sub[inside], cell[inside]
+    density = grading.h(sub, material) ** -(d + 2)
+    return relax_interior(boundary, interior, sub, lambda p: grading.h(p, material), MARGIN,
+                          weight=cell ** d * density)
 
 
 def with_cells(sets):
@@ -301,21 +336,14 @@ def with_cells(sets):
     return out
 
 
-def graded_particles(pieces, curves, grading):
+def graded_particles(pieces, curves, grading, relax=False):
     """ParticleSet of the 2D regions ``pieces`` {material: shapely region} bounded by ``curves`` at the spacing of
-    the :class:`Grading` ``grading``, joined where the materials touch."""
+    the :class:`Grading` ``grading`` (``relax``: :func:`relaxed`), joined where the materials touch."""
     from .polygon import sample_region
     sets = []
     for material, region in pieces.items():
         shapely.prepare(region)
         boundary = sample_region(region, curves, grading.h0, segments=grading.segments)
         sets.append(body(boundary, grading, material, region.bounds[:2], region.bounds[2:],
-                         contains=lambda p, r=region: shapely.contains_xy(r, p[:, 0], p[:, 1])))
+                         contains=lambda p, r=region: shapely.contains_xy(r, p[:, 0], p[:, 1]), relax=relax))
     return with_cells(sets)
-
-
-def refuse_relax(relax):
-    """ValueError for ``relax`` on a graded spacing."""
-    if relax:
-        raise ValueError("relax=True is not available on graded spacing (the relaxation moves particles towards one "
-                         "spacing); give a number dx to relax, or relax=False")

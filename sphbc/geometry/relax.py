@@ -11,19 +11,24 @@ from scipy.spatial import cKDTree
 ITERATIONS = 30
 
 
-def relax_interior(boundary, interior, sub, dx, margin, iterations=ITERATIONS):
-    """Interior positions after ``iterations`` Lloyd steps, each kept ``margin * dx`` inside the boundary."""
+def relax_interior(boundary, interior, sub, dx, margin, iterations=ITERATIONS, weight=None):
+    r"""Interior positions after ``iterations`` Lloyd steps, each kept ``margin`` times the spacing inside the
+    boundary: each particle moves to :math:`\sum_q w_q x_q / \sum_q w_q` over the sub-cell centres ``sub`` nearest
+    to it. ``dx`` is the spacing, or a function of the points (a graded spacing); ``weight`` (m,) the sub-cells'
+    :math:`w_q` (their volume times the density; default equal)."""
     nb, d = boundary.x.shape
+    weight = np.ones(len(sub)) if weight is None else weight
     for _ in range(iterations):
         x = np.concatenate([boundary.x, interior])
         owner = cKDTree(x).query(sub, workers=-1)[1]
-        count = np.bincount(owner, minlength=len(x))[nb:]
-        centroid = np.stack([np.bincount(owner, sub[:, a], len(x))[nb:] for a in range(d)], axis=1)
-        moved = count > 0
+        total = np.bincount(owner, weight, len(x))[nb:]
+        centroid = np.stack([np.bincount(owner, weight * sub[:, a], len(x))[nb:] for a in range(d)], axis=1)
+        moved = total > 0
         interior = interior.copy()
-        interior[moved] = centroid[moved] / count[moved, None]
-        dist, side = boundary.distance_and_side(interior, margin * dx)
-        close = np.flatnonzero(dist < margin * dx)
+        interior[moved] = centroid[moved] / total[moved, None]
+        gap = margin * (dx(interior) if callable(dx) else np.full(len(interior), dx))
+        dist, side = boundary.distance_and_side(interior, gap.max(initial=0.0))
+        close = np.flatnonzero(dist < gap)
         near = boundary.tree.query(interior[close])[1]
-        interior[close] -= (side[close] + margin * dx)[:, None] * boundary.sample_normal[near]
+        interior[close] -= (side[close] + gap[close])[:, None] * boundary.sample_normal[near]
     return interior
