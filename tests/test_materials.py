@@ -133,6 +133,14 @@ def test_bad_bodies_and_interfaces_are_refused():
     with pytest.raises(ValueError, match="their particles do not coincide"):
         sphbc.geometry.bodies(sphbc.geometry.box([0, 0], [0.5, 1], 0.1, material="a"),
                               sphbc.geometry.box([0.5, 0.05], [1, 0.95], 0.1, material="b"))
+    n, r = 48, 0.3                                 # a disc in a plate's hole, their vertices half a step apart
+    angle = 2 * np.pi * np.arange(n) / n
+    chord = 2 * r * np.sin(np.pi / n)
+    ring = lambda shift: np.stack([0.5 + r * np.cos(angle + shift), 0.5 + r * np.sin(angle + shift)], 1)
+    with pytest.raises(ValueError, match="their particles do not coincide"):
+        sphbc.geometry.bodies(sphbc.geometry.polygon(ring(0.0), chord, material="a"),
+                              sphbc.geometry.polygon([[0, 0], [1, 0], [1, 1], [0, 1]], chord, holes=[ring(np.pi / n)],
+                                                     material="b"))
     ps = sphbc.geometry.bodies(a, sphbc.geometry.line(0.5, 1, 0.05, material="b"))
     bc = {"xmin": sphbc.Dirichlet(0.0), "xmax": sphbc.Dirichlet(1.0)}
     with pytest.raises(ValueError, match="no interface between 'a' and 'c'"):

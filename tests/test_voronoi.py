@@ -242,6 +242,30 @@ def test_overlapping_csg_parts_of_three_materials_build_and_are_exact_for_a_piec
     assert rates == pytest.approx(expected, abs=1e-9)
 
 
+@pytest.mark.parametrize("dx", [1e-3, 5e-4])
+def test_a_disc_across_the_interface_of_two_parts_builds_joined(dx):
+    """A disc (.of("steel")) across the interface of two boxes: each part's boundary is cut at every part's corners
+    (where the circle crosses the interface too), so the parts' particles meet on all three interfaces (before,
+    1 mm left the disc a wall of its own, 0.5 mm was refused); heat in = heat out to round-off with k 1 | 2 | 50;
+    with one k a linear field is met within 3e-3 of its range (curved interfaces are not exact for linear fields)."""
+    shape = (G.csg.Box([0, 0], [0.04, 0.04]).of("alu") | G.csg.Box([0.02, 0], [0.04, 0.04]).of("pvc")
+             | G.csg.Disc([0.02, 0.02], 0.008).of("steel"))
+    ps = shape.particles(dx)
+    assert ps.interfaces == (("alu", "pvc"), ("alu", "steel"), ("pvc", "steel"))
+    assert set(ps.tag_names) == {"xmin", "xmax", "ymin", "ymax"}
+    pairs = ps.interface_pairs
+    assert_allclose(ps.x[pairs[:, 0]], ps.x[pairs[:, 1]], atol=1e-15)
+    on_circle = np.isin(ps.material[pairs], ["steel"]).any(axis=1)
+    assert_allclose(np.linalg.norm(ps.x[pairs[on_circle, 0]] - 0.02, axis=1), 0.008, rtol=1e-9)
+    field = lambda x: 1.0 + 30 * x[:, 0] - 10 * x[:, 1]
+    boundary = {tag: sphbc.Dirichlet(lambda x: field(x)) for tag in ps.tag_names}
+    res = steady(ps, boundary, conductivity={"alu": 1.0, "pvc": 2.0, "steel": 50.0})
+    balance = res.stats["heat_balance"]
+    assert abs(balance["imbalance"]) <= 1e-10 * sum(abs(v) for v in balance["out"].values())
+    res = steady(ps, boundary, conductivity={"alu": 1.0, "pvc": 1.0, "steel": 1.0})
+    assert np.abs(res.T[0] - field(ps.x)).max() < 3e-3 * np.ptp(field(ps.x))
+
+
 def test_a_contact_resistance_gives_the_series_resistance():
     """Two layers k = 1 and 4 with R = 0.25 between them: q = dT / (1/2 / 1 + R + 1/2 / 4), exact."""
     dx = 1 / 10

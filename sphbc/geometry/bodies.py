@@ -6,12 +6,16 @@ from ..messages import plain
 from ..particles import ParticleSet
 
 
+MISS = 0.6      # dx: boundary particles of two sets this near that do not coincide miss each other
+
+
 def bodies(*sets, tolerance=0.1):
     """One particle set of the given sets (each of its own material); where boundary particles of two
     materials coincide (within ``tolerance`` dx) on faces of opposite normals, the part of those faces that
     the two bodies share becomes an interface ``"a|b"``: both particles stay, one for each side (at their
     mean position), with the face's normal of their own side. Boundary particles of two sets nearer than
-    dx / 2 that do not coincide are an error: the sets touch there but their particles miss each other.
+    MISS dx that do not coincide are an error: the sets touch there but their particles miss each other (two
+    samplings of one curve at a spacing s come within s / 2).
 
     Face areas: where both particles lie inside their faces, each side's face becomes the interface
     whole. Where the contact ends (a particle on an edge of its body's face), each face row's piece is a
@@ -53,7 +57,7 @@ def bodies(*sets, tolerance=0.1):
         if not len(mine) or not len(others):
             continue
         tree = cKDTree(x[others])
-        close, _ = tree.query(x[mine], distance_upper_bound=0.5 * dx)
+        close, _ = tree.query(x[mine], distance_upper_bound=MISS * dx)
         missed = (close > tolerance * dx) & np.isfinite(close)
         if missed.any():
             k = int(np.argmax(missed))

@@ -101,7 +101,9 @@ class Shape:
         return {name: piece for name, piece in pieces.items() if not _empty(piece)}
 
     def _bodies(self, marked, dx, relax, rest):
-        """The particles of each material's part of the shape (:meth:`_pieces`), joined.
+        """The particles of each material's part of the shape (:meth:`_pieces`), joined. In 2D each part's boundary
+        is cut at the corners of all parts (:func:`~sphbc.geometry.graded.corners`; where a circle crosses an
+        interface, too), and each piece gets equal segments close to dx.
 
         In 3D the parts are sampled in turn, each taking the particles of the others that lie on its
         curved faces (the corners and sharp edges of all, the whole boundaries of those sampled before;
@@ -110,7 +112,12 @@ class Shape:
         pieces = self._pieces(marked, rest)
         if self.dim == 3:
             return self._solids(pieces, spacing(dx), relax)
-        sets = [particles_of_region(piece, self._leaf_curves(), dx, relax=relax, material=name)
+        nodes, step = graded.corners(pieces), spacing(dx)
+
+        def segments(poly, closed):                  # cut at every part's corners, so that the parts' particles meet
+            return graded.graded_segments(poly, closed, lambda p: np.full(len(p), step), step, nodes)
+
+        sets = [particles_of_region(piece, self._leaf_curves(), dx, relax=relax, material=name, segments=segments)
                 for name, piece in pieces.items()]
         return sets[0] if len(sets) == 1 else bodies(*sets)
 

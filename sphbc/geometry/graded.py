@@ -74,8 +74,7 @@ class Grading:
         else:
             raise ValueError(f"a graded dx is a function of the points or a table {{material: spacing}}; got "
                              f"{plain(dx)}")
-        corners = [_ring_corners(piece) if self.dim == 2 else _mesh_corners(piece) for piece in pieces.values()]
-        self.nodes = np.unique(np.concatenate(corners + [np.zeros((0, self.dim))]), axis=0)
+        self.nodes = corners(pieces)
 
     def _distances(self):
         """distance(material, points): to that material's part, 0 inside it (2D: shapely; 3D: its surface's
@@ -139,17 +138,15 @@ def graded_segments(poly, closed, h, h0, nodes):
     """The boundary particles of a piece of boundary (a polyline from corner to corner, without them; a ``closed``
     ring with its first point): the ``nodes`` (m, 2) that lie on it, and between them N = round(int ds / h)
     segments (at least 3 on a closed ring) of equal int ds / h each; each stretch computed from its end that sorts
-    first, so that a stretch shared by two parts gets the same points in both."""
-    seg = np.linalg.norm(np.diff(poly, axis=0), axis=1)
-    cum = np.concatenate([[0.0], np.cumsum(seg)])
-    scale = 1e-4 * h0                                  # a node this near the polyline lies on it (mesh round-off)
-    cuts = {0.0: poly[0], cum[-1]: poly[-1]}
-    lower, upper = poly.min(axis=0) - scale, poly.max(axis=0) + scale
-    near = nodes[((nodes >= lower) & (nodes <= upper)).all(axis=1)]
-    for p, kp, tp, g in zip(near, *on_polyline(poly, near)):     # the nodes on the polyline, at their arc length
-        at = cum[kp] + tp * seg[kp]
-        if g <= scale and min(abs(at - c) for c in cuts) > 1e-2 * h0:
-            cuts[at] = p
+    first, so that a stretch shared by two parts gets the same points in both. A closed ring with nodes on it starts
+    at one of them."""
+    cuts, seg, cum = _cuts(poly, nodes, h0)
+    if closed and len(cuts) > 2:
+        first = min(at for at in cuts if 0 < at < cum[-1])
+        k = int(np.searchsorted(cum, first, side="right"))       # the node lies on segment k - 1
+        poly = np.concatenate([[cuts[first]], poly[k:], poly[1:k], [cuts[first]]])
+        poly = poly[np.concatenate([[True], np.linalg.norm(np.diff(poly, axis=0), axis=1) > 1e-9 * h0])]
+        cuts, seg, cum = _cuts(poly, nodes, h0)
     ends = sorted(cuts)
     out = [cuts[at] for at in ends[1:-1]] + ([poly[0]] if closed else [])
     for a, b in zip(ends[:-1], ends[1:]):
@@ -164,7 +161,32 @@ def graded_segments(poly, closed, h, h0, nodes):
     return np.array(out).reshape(-1, poly.shape[1])
 
 
+def _cuts(poly, nodes, h0):
+    """({arc length: point} of the polyline's ends and of the ``nodes`` on it, its segments' lengths, their
+    cumulative sum)."""
+    seg = np.linalg.norm(np.diff(poly, axis=0), axis=1)
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    scale = 1e-4 * h0                                  # a node this near the polyline lies on it (mesh round-off)
+    cuts = {0.0: poly[0], cum[-1]: poly[-1]}
+    lower, upper = poly.min(axis=0) - scale, poly.max(axis=0) + scale
+    near = nodes[((nodes >= lower) & (nodes <= upper)).all(axis=1)]
+    for p, kp, tp, g in zip(near, *on_polyline(poly, near)):     # the nodes on the polyline, at their arc length
+        at = cum[kp] + tp * seg[kp]
+        if g <= scale and min(abs(at - c) for c in cuts) > 1e-2 * h0:
+            cuts[at] = p
+    return cuts, seg, cum
+
+
 CORNER = 10.0       # degrees: a boundary that turns by more turns at a corner (a node); a circle's polygon does not
+
+
+def corners(pieces):
+    """The corners (m, d) of the parts ``pieces`` {material: shapely region (2D) or closed trimesh (3D)}, where
+    each part's boundary pieces are cut so that the particles of two parts coincide on their interfaces (a
+    point where three materials meet is a corner of two of them)."""
+    found = [_ring_corners(p) if isinstance(p, shapely.Geometry) else _mesh_corners(p) for p in pieces.values()]
+    dim = 2 if all(isinstance(p, shapely.Geometry) for p in pieces.values()) else 3
+    return np.unique(np.concatenate(found + [np.zeros((0, dim))]), axis=0)
 
 
 def _vertices(piece):
@@ -310,7 +332,8 @@ def body(boundary, grading, material, lower, upper, contains=None, relax=False):
 
 
 def relaxed(boundary, interior, grading, material, lower, upper, contains=None):
-    r"""Interior particles moved by Lloyd's iteration with the density :math:`ho = h^{-(d+2)}`
+    r"""Interior particles moved by Lloyd's iteration with the density :math:`
+ho = h^{-(d+2)}`
     (:func:`sphbc.geometry.relax.relax_interior`), whose centroidal Voronoi cells have the size h (Du, Faber &
     Gunzburger, SIAM Review 41, 1999, section 2.3): the spacing follows the size field smoothly where the nested
     lattices step by 2. The cells' integrals are sums over the part's points on the nested lattices of spacing

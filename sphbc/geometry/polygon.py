@@ -179,13 +179,13 @@ def sample_region(region, curves, dx, segments=None):
                         (np.concatenate(centres), np.concatenate(lengths), sum(tags, [])))
 
 
-def particles_of_region(region, curves, dx, relax=False, material=None):
-    """ParticleSet of a 2D region bounded by ``curves`` (see :func:`sample_region`)."""
+def particles_of_region(region, curves, dx, relax=False, material=None, segments=None):
+    """ParticleSet of a 2D region bounded by ``curves`` (see :func:`sample_region`, with ``segments``)."""
     dx = spacing(dx)
     if region.is_empty or region.area <= 0:
         raise ValueError("the shape is empty; check the parts and the operations combining them")
     check_count(region.area, 2, dx, f"the shape of area {region.area:.6g}")
-    boundary = sample_region(region, curves, dx)
+    boundary = sample_region(region, curves, dx, segments)
     lower, upper = np.array(region.bounds[:2]), np.array(region.bounds[2:])
     shapely.prepare(region)
     return assemble(boundary, dx, lower, upper, relax=relax, material=material,
