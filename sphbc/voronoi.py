@@ -15,6 +15,7 @@ through :math:`x_i`). Where an interior particle's cell reaches a coarsely sampl
 is a contact (:func:`_wall_contacts`). Interfaces are walls of each material's cells: each side has its own
 control volume.
 """
+import itertools
 import weakref
 from dataclasses import dataclass
 
@@ -315,21 +316,23 @@ def _check_volumes(x, volume):
 def ridges(vor, n):
     """(pairs (M, 2), A (M,)) of the bounded Voronoi faces between the first n points: lengths in 2D, polygon
     areas in 3D (vertices ordered by angle about their centre in the face's plane)."""
-    keep = np.flatnonzero((vor.ridge_points < n).all(axis=1))
+    every = vor.ridge_vertices                       # a list of lists: flattened once, at C speed
+    all_counts = np.fromiter(map(len, every), dtype=np.int64, count=len(every))
+    flat = np.fromiter(itertools.chain.from_iterable(every), dtype=np.int64, count=int(all_counts.sum()))
+    all_starts = np.concatenate([[0], np.cumsum(all_counts)[:-1]])
+    unbounded = np.zeros(len(every), bool)
+    unbounded[np.repeat(np.arange(len(every)), all_counts)[flat < 0]] = True
+    keep = np.flatnonzero((vor.ridge_points < n).all(axis=1) & ~unbounded)
     if not len(keep):
         return np.zeros((0, 2), int), np.zeros(0)
-    vertices = [vor.ridge_vertices[k] for k in keep]
-    bounded = np.array([-1 not in r for r in vertices], dtype=bool)
-    keep, vertices = keep[bounded], [r for r, ok in zip(vertices, bounded) if ok]
     pairs = vor.ridge_points[keep]
-    counts = np.array([len(r) for r in vertices], dtype=int)
-    points = vor.vertices[np.concatenate(vertices + [[]]).astype(int)]
+    counts = all_counts[keep]
     starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(int)
+    points = vor.vertices[flat[np.repeat(all_starts[keep] - starts, counts) + np.arange(counts.sum())]]
     if vor.points.shape[1] == 2:
         return pairs, np.linalg.norm(points[starts + 1] - points[starts], axis=1)
-    ridge = np.repeat(np.arange(len(vertices)), counts)
-    centre = np.zeros((len(vertices), 3))
-    np.add.at(centre, ridge, points)
+    ridge = np.repeat(np.arange(len(keep)), counts)
+    centre = np.stack([np.bincount(ridge, weights=points[:, a], minlength=len(keep)) for a in range(3)], axis=1)
     centre /= counts[:, None]
     normal = vor.points[pairs[:, 1]] - vor.points[pairs[:, 0]]
     normal /= np.linalg.norm(normal, axis=1)[:, None]
@@ -343,4 +346,4 @@ def ridges(vor, n):
     following = np.arange(len(rel)) + 1
     following[np.cumsum(counts) - 1] = starts
     cross = np.einsum("kd,kd->k", np.cross(rel, rel[following]), normal[ridge])
-    return pairs, 0.5 * np.abs(np.bincount(ridge, weights=cross, minlength=len(vertices)))
+    return pairs, 0.5 * np.abs(np.bincount(ridge, weights=cross, minlength=len(keep)))
