@@ -136,6 +136,24 @@ class ControlVolumeSystem(LinearODE):
         source = self.problem.source
         return A @ T + b + (0.0 if source is None else self.cells.volume * source(t, T))
 
+    def steady_residual(self, t, y):
+        """The heat flowing into each unknown's cells at the temperatures T = P y + p(t) (the residual of the steady
+        equations S y + g = 0), summed from each pair's and face's temperature difference, so that it does not
+        lose digits to the size of T (a sum A T would: 1e-9 of the heat at 293 K, 1e-10 at 20 C)."""
+        pb, cells, T = self.problem, self.cells, self.expand(y, t)
+        k = pb.properties["conductivity"](t, T)
+        i, j = cells.pairs[:, 0], cells.pairs[:, 1]
+        ra, rb, _ = self.resistive
+        G = np.concatenate([2 * k[i] * k[j] / (k[i] + k[j]) * cells.area / cells.distance, self.contact_conductance(t)])
+        i, j = np.concatenate([i, ra]), np.concatenate([j, rb])
+        flow = G * (T[j] - T[i])
+        _, particle, weight, alpha, gamma = self.face_weights(t, T)
+        inflow = (np.bincount(i, flow, self.n) - np.bincount(j, flow, self.n)
+                  + np.bincount(particle, weight * (gamma - alpha * T[particle]), self.n))
+        if pb.source is not None:
+            inflow = inflow + cells.volume * pb.source(t)
+        return self.P.T @ inflow
+
     def value_rate(self, t):
         """dp/dt (N,): how fast the Dirichlet values change (central differences, step 1e-6 (1 + |t|)); 0 where the
         data do not change in time."""

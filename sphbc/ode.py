@@ -72,16 +72,21 @@ class LinearODE(System):
         return None
 
     def steady(self, t):
-        """The y with K(t) y + f(t) = 0 (in the symmetric form with one step of iterative refinement: the residual,
-        whose sum is the heat balance, falls to the round-off of the equations)."""
+        """The y with K(t) y + f(t) = 0 (in the symmetric form with one step of iterative refinement on
+        :meth:`steady_residual`: the residual, whose sum is the heat balance, falls to the round-off of the
+        equations)."""
         form = self.symmetric_form(t)
         if form is None:
             return get("linear_solver", self.linear_solver).prepare(self.assembled(t))(-self.forcing(t))
         w, S = form
-        A, b = -S, w * self.forcing(t)
-        solve = get("linear_solver", self.linear_solver).prepare(A)
-        y = solve(b)
-        return y + solve(b - A @ y)          # one step of iterative refinement: heat in = heat out to 1e-10 and below
+        solve = get("linear_solver", self.linear_solver).prepare(-S)
+        y = solve(w * self.forcing(t))
+        return y + solve(self.steady_residual(t, y))
+
+    def steady_residual(self, t, y):
+        """diag(w) (K(t) y + f(t)) in the symmetric form (:meth:`symmetric_form`)."""
+        w, S = self.symmetric_form(t)
+        return w * self.forcing(t) + S @ y
 
     def shifted(self, c, t):
         """I - c K(t), the matrix of an implicit step (diag(w) - c S in the symmetric form)."""

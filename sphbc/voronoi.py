@@ -126,11 +126,7 @@ def _mirrored(x, h, face_particle, face_tag, planes):
         sources, lineage = _images(sources, lineage, x, h, walls)
         images.append(sources)
     images = np.unique(np.round(np.concatenate(images) / grid), axis=0) * grid
-    try:
-        pairs, area = ridges(Voronoi(np.vstack([x, images]) - x.mean(axis=0)), n)   # qhull near the origin
-    except QhullError as exc:
-        raise ValueError(f"the particles' Voronoi diagram failed ({str(exc).splitlines()[0]}); the particles of a "
-                         f"material must span {d} dimensions") from None
+    pairs, area = _diagram(x, images, _lattice_cells(x, walls.particles, images))
     area = area * walls.inside_share(pairs, plane_tag)      # a face on walls: the body holds that share of it
     keep = area > 1e-12 * dx ** (d - 1)
     pairs, area = pairs[keep], area[keep]
@@ -149,6 +145,70 @@ def _mirrored(x, h, face_particle, face_tag, planes):
     np.add.at(volume, contacts[0][:, 0], contacts[1] * contacts[2] / d)      # the pyramids on the contacts
     _check_volumes(x, volume)
     return pairs, area, volume, face_area, contacts
+
+
+def _lattice_cells(x, tree, images):
+    """The step s (n,) of the particles whose cell is a cube (a square in 2D) of side s, NaN for the others: their
+    3^d - 1 nearest are the sites of an axis-aligned lattice of step s about them, and no other particle nor image
+    lies within sqrt(d) s (a point farther away cannot cut the cube). ``tree``: the particles' cKDTree."""
+    n, d = x.shape
+    step = np.full(n, np.nan)
+    shell = 3 ** d - 1
+    if n < shell + 2:
+        return step
+    dist, neighbour = tree.query(x, k=shell + 2)
+    s = dist[:, 1]
+    offset = (x[neighbour[:, 1:shell + 1]] - x[:, None]) / s[:, None, None]
+    sites = np.round(offset)
+    on_sites = np.abs(offset - sites).max(axis=(1, 2)) < 1e-9
+    codes = np.sort(((sites + 1) * 3 ** np.arange(d)).sum(axis=2), axis=1)
+    complete = (codes == np.delete(np.arange(3 ** d), 3 ** d // 2)).all(axis=1)
+    reach = np.sqrt(d) * s * (1 + 1e-9)
+    alone = dist[:, -1] > reach
+    if len(images):
+        alone &= cKDTree(images).query(x, distance_upper_bound=reach.max())[0] > reach
+    keep = on_sites & complete & alone
+    step[keep] = s[keep]
+    return step
+
+
+def _diagram(x, images, step):
+    """(pairs, area) of the cells of the particles ``x`` bounded by the ``images``: the lattice cells (``step``
+    not NaN, :func:`_lattice_cells`) share faces of area s^(d-1) with their 2 d nearest; the diagram of the
+    others, the lattice particles within 3 s of them and the images gives every other face (qhull)."""
+    n, d = x.shape
+    lattice = np.isfinite(step)
+    other = np.flatnonzero(~lattice)
+    pairs, area = [np.zeros((0, 2), int)], [np.zeros(0)]
+    if lattice.any():
+        i = np.flatnonzero(lattice)
+        dist, j = cKDTree(x).query(x[i], k=2 * d + 1)
+        pairs.append(np.stack([np.repeat(i, 2 * d), j[:, 1:].ravel()], axis=1))
+        area.append(np.repeat(step[i] ** (d - 1), 2 * d))
+        both = lattice[pairs[-1][:, 1]]
+        pairs[-1] = np.sort(pairs[-1][both], axis=1)           # pairs of two lattice cells, each once
+        area[-1] = area[-1][both]
+        pairs[-1], first = np.unique(pairs[-1], axis=0, return_index=True)
+        area[-1] = area[-1][first]
+        if len(other):
+            reach = cKDTree(x[other]).query(x[i], distance_upper_bound=2 * step[i].max())[0] <= 2 * step[i]
+            context = np.concatenate([other, i[reach]])
+        else:
+            context = np.zeros(0, int)
+    else:
+        context = np.arange(n)
+    if len(context):
+        try:
+            found, face = ridges(Voronoi(np.vstack([x[context], images]) - x.mean(axis=0)), len(context))   # qhull
+        except QhullError as exc:                                                                    # near the origin
+            raise ValueError(f"the particles' Voronoi diagram failed ({str(exc).splitlines()[0]}); the particles of "
+                             f"a material must span {d} dimensions") from None
+        found = context[found]
+        mine = ~(lattice[found[:, 0]] & lattice[found[:, 1]])          # a face of a cell not a lattice cell's
+        pairs.append(found[mine]), area.append(face[mine])
+    pairs, area = np.concatenate(pairs), np.concatenate(area)
+    order = np.lexsort(pairs.T[::-1])
+    return pairs[order], area[order]
 
 
 def _closure(x, pairs, area):

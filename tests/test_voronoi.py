@@ -9,6 +9,7 @@ from scipy import sparse
 from scipy.sparse.linalg import eigsh
 
 import sphbc
+from sphbc import standards
 from sphbc import geometry as G
 from sphbc.voronoi import control_volumes
 
@@ -341,6 +342,18 @@ def test_results_do_not_depend_on_the_unit_of_length_the_offset_of_t_or_the_orde
                                  faces=(back[ps.face_particle], ps.face_tag, ps.face_normal, ps.face_area),
                                  material=ps.material[order], interface_pairs=back[ps.interface_pairs])
     assert_allclose(temperatures(shuffled, 1.0, 0.0)[back], base, atol=1e-11)
+
+
+@pytest.mark.parametrize("offset", [0.0, 273.15, 1000.0])
+def test_the_steady_balance_does_not_depend_on_the_offset_of_t(offset):
+    """ISO 10211 case 2 (aluminium 230 beside insulation 0.029, graded) in C, in K and 1000 K up: heat in = heat out
+    to 1e-13 (the refinement's residual is summed from temperature differences; from A T it lost 1e-9 in K)."""
+    ps, boundary, k = standards.aluminium_profile(standards.GRADED)
+    boundary = {tag: sphbc.Robin(h=c.h, T_inf=c.T_inf + offset) if isinstance(c, sphbc.Robin) else c
+                for tag, c in boundary.items()}
+    res = steady(ps, boundary, conductivity=k)
+    heat_in, heat_out = -res.heat_rate("inside")[0], res.heat_rate("outside")[0]
+    assert abs(heat_in - heat_out) <= 1e-13 * heat_in
 
 
 def test_a_conductivity_of_t_converges_and_balances():
