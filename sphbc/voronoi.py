@@ -126,7 +126,7 @@ def _mirrored(x, h, face_particle, face_tag, planes):
         sources, lineage = _images(sources, lineage, x, h, walls)
         images.append(sources)
     images = np.unique(np.round(np.concatenate(images) / grid), axis=0) * grid
-    pairs, area = _diagram(x, images, _lattice_cells(x, walls.particles, images))
+    pairs, area = _diagram(np.vstack([x, images]), n)
     area = area * walls.inside_share(pairs, plane_tag)      # a face on walls: the body holds that share of it
     keep = area > 1e-12 * dx ** (d - 1)
     pairs, area = pairs[keep], area[keep]
@@ -147,60 +147,56 @@ def _mirrored(x, h, face_particle, face_tag, planes):
     return pairs, area, volume, face_area, contacts
 
 
-def _lattice_cells(x, tree, images):
-    """The step s (n,) of the particles whose cell is a cube (a square in 2D) of side s, NaN for the others: their
-    3^d - 1 nearest are the sites of an axis-aligned lattice of step s about them, and no other particle nor image
-    lies within sqrt(d) s (a point farther away cannot cut the cube). ``tree``: the particles' cKDTree."""
-    n, d = x.shape
+def _lattice_cells(points, n):
+    """The step s (n,) of the first n of ``points`` (the particles, then the images) whose cell is a cube (a square
+    in 2D) of side s, NaN for the others: their 3^d - 1 nearest points are the sites of an axis-aligned lattice of
+    step s about them, and no other point lies within sqrt(d) s (a point farther away cannot cut the cube). Near a
+    wall on a lattice plane the images continue the lattice, so its particles' cells are cubes too."""
+    d = points.shape[1]
     step = np.full(n, np.nan)
     shell = 3 ** d - 1
-    if n < shell + 2:
+    if len(points) < shell + 2:
         return step
-    dist, neighbour = tree.query(x, k=shell + 2)
-    s = dist[:, 1]
-    offset = (x[neighbour[:, 1:shell + 1]] - x[:, None]) / s[:, None, None]
+    x = points[:n]
+    dist, neighbour = cKDTree(points).query(x, k=shell + 2)
+    s = np.where(dist[:, 1] > 0, dist[:, 1], np.inf)           # (a point twice is no lattice)
+    offset = (points[neighbour[:, 1:shell + 1]] - x[:, None]) / s[:, None, None]
     sites = np.round(offset)
     on_sites = np.abs(offset - sites).max(axis=(1, 2)) < 1e-9
     codes = np.sort(((sites + 1) * 3 ** np.arange(d)).sum(axis=2), axis=1)
     complete = (codes == np.delete(np.arange(3 ** d), 3 ** d // 2)).all(axis=1)
-    reach = np.sqrt(d) * s * (1 + 1e-9)
-    alone = dist[:, -1] > reach
-    if len(images):
-        alone &= cKDTree(images).query(x, distance_upper_bound=reach.max())[0] > reach
+    alone = dist[:, -1] > np.sqrt(d) * s * (1 + 1e-9)
     keep = on_sites & complete & alone
     step[keep] = s[keep]
     return step
 
 
-def _diagram(x, images, step):
-    """(pairs, area) of the cells of the particles ``x`` bounded by the ``images``: the lattice cells (``step``
-    not NaN, :func:`_lattice_cells`) share faces of area s^(d-1) with their 2 d nearest; the diagram of the
-    others, the lattice particles within 3 s of them and the images gives every other face (qhull)."""
-    n, d = x.shape
+def _diagram(points, n):
+    """(pairs, area) of the cells of the first n of ``points`` (the particles, then the images that bound them):
+    the lattice cells (:func:`_lattice_cells`) share faces of area s^(d-1) with their 2 d nearest particles; the
+    diagram (qhull) of the others and of the points within 2 s of them gives every other face."""
+    d = points.shape[1]
+    step = _lattice_cells(points, n)
     lattice = np.isfinite(step)
-    other = np.flatnonzero(~lattice)
     pairs, area = [np.zeros((0, 2), int)], [np.zeros(0)]
     if lattice.any():
         i = np.flatnonzero(lattice)
-        dist, j = cKDTree(x).query(x[i], k=2 * d + 1)
-        pairs.append(np.stack([np.repeat(i, 2 * d), j[:, 1:].ravel()], axis=1))
-        area.append(np.repeat(step[i] ** (d - 1), 2 * d))
-        both = lattice[pairs[-1][:, 1]]
-        pairs[-1] = np.sort(pairs[-1][both], axis=1)           # pairs of two lattice cells, each once
-        area[-1] = area[-1][both]
-        pairs[-1], first = np.unique(pairs[-1], axis=0, return_index=True)
-        area[-1] = area[-1][first]
-        if len(other):
-            reach = cKDTree(x[other]).query(x[i], distance_upper_bound=2 * step[i].max())[0] <= 2 * step[i]
-            context = np.concatenate([other, i[reach]])
-        else:
-            context = np.zeros(0, int)
-    else:
-        context = np.arange(n)
-    if len(context):
+        j = cKDTree(points).query(points[i], k=2 * d + 1)[1][:, 1:]
+        both = (j < n) & lattice[np.minimum(j, n - 1)]              # face neighbours that are lattice particles
+        found = np.sort(np.stack([np.repeat(i, 2 * d), j.ravel()], axis=1)[both.ravel()], axis=1)
+        found, first = np.unique(found, axis=0, return_index=True)   # each pair once
+        pairs.append(found), area.append(np.repeat(step[i] ** (d - 1), 2 * d)[both.ravel()][first])
+    other = np.flatnonzero(~lattice)
+    if len(other):
+        near = cKDTree(points[other]).query(points, distance_upper_bound=2 * np.nanmax(step, initial=0.0)
+                                            * (1 + 1e-9))[0]
+        reach = np.concatenate([np.where(lattice, 2 * step, 0.0), np.full(len(points) - n, 2 * np.nanmax(
+            step, initial=0.0))])
+        context = np.flatnonzero(~np.concatenate([lattice, np.zeros(len(points) - n, bool)]) | (near <= reach))
+        real = np.count_nonzero(context < n)                  # the particles come first in context
         try:
-            found, face = ridges(Voronoi(np.vstack([x[context], images]) - x.mean(axis=0)), len(context))   # qhull
-        except QhullError as exc:                                                                    # near the origin
+            found, face = ridges(Voronoi(points[context] - points[:n].mean(axis=0)), real)   # qhull near the origin
+        except QhullError as exc:
             raise ValueError(f"the particles' Voronoi diagram failed ({str(exc).splitlines()[0]}); the particles of "
                              f"a material must span {d} dimensions") from None
         found = context[found]
@@ -306,7 +302,8 @@ class _Walls:
         r"""The share of each pair's face in the body: :math:`2^{-k}` for a pair on k common walls (the planes of
         one with a plane of the other of the same ``tag`` (per plane) and a normal within 60 degrees: a curved
         wall's neighbours share it, the two faces of an edge are two walls), but 3/4 on two walls that meet at a
-        reentrant edge (the body's particles lie beyond one wall beside the other: the union of the two sides)."""
+        reentrant edge (beside each of the two particles, the body's particles lie beyond one wall beside the other:
+        the union of the two sides)."""
         count, slot = np.zeros(len(pairs), int), self.slot
         both = np.flatnonzero((slot[pairs[:, 0]] >= 0) & (slot[pairs[:, 1]] >= 0))
         if not len(both):
@@ -331,9 +328,9 @@ class _Walls:
             second = matched.shape[1] - 1 - np.argmax(matched[edge][:, ::-1], axis=1)
             n1, n2 = self.normals[a[edge], first], self.normals[a[edge], second]
             step = (n1 - n2) / np.linalg.norm(n1 - n2, axis=1, keepdims=True) * self.h[pairs[k, 0], None]
-            near = [self.particles.query(self.x[pairs[k, 0]] + sign * step)[0] < 0.5 * self.h[pairs[k, 0]]
-                    for sign in (1, -1)]
-            share[k[near[0] | near[1]]] = 0.75
+            beside = [np.any([self.particles.query(self.x[pairs[k, e]] + sign * step)[0] < 0.5 * self.h[pairs[k, e]]
+                              for sign in (1, -1)], axis=0) for e in (0, 1)]
+            share[k[beside[0] & beside[1]]] = 0.75          # both on the reentrant edge (either way round)
         return share
 
     def stray(self, images, height, lineage, source=None):

@@ -174,15 +174,55 @@ def test_a_point_cloud_converges_at_second_order():
 def test_3d_cells_tile_each_material_at_interface_edges(lower, upper):
     """A steel block in insulation (inside, or through from face to face): the cells on the block's convex edges
     (each particle's two interface faces, one row for the closures, two planes for the cells) and on the
-    insulation's reentrant edges (three quarters of a face between two edge particles) sum to each material's
-    volume: exactly for the block inside; within 0.2 % where the reentrant edges meet the outer faces."""
+    insulation's reentrant edges (three quarters of a face between two edge particles, both beside the other
+    wall) sum to each material's volume to 1e-9, also where the reentrant edges meet the outer faces (0.14 % over
+    while the three quarters were judged beside one particle of the pair)."""
     shape = G.csg.Box([0, 0, 0], [0.1, 0.1, 0.1]).of("insulation") | G.csg.Box(lower, upper).of("steel")
     ps = shape.particles(0.01)
     volume = control_volumes(ps).volume
     steel = np.prod(np.subtract(upper, lower))
     assert volume[ps.material == "steel"].sum() == pytest.approx(steel, rel=1e-9)
-    inside = upper[2] < 0.1
-    assert volume[ps.material == "insulation"].sum() == pytest.approx(1e-3 - steel, rel=1e-9 if inside else 2e-3)
+    assert volume[ps.material == "insulation"].sum() == pytest.approx(1e-3 - steel, rel=1e-9)
+
+
+@pytest.mark.parametrize("dx", [0.1, 0.05])
+def test_the_cells_of_an_l_block_tile_it(dx):
+    """A reentrant edge from face to face: the cells sum to the block's 0.75 to 1e-12 (0.7502 and 0.7507 at 0.1,
+    by the orientation of qhull's faces, while the three quarters on the edge were judged beside one particle)."""
+    assert control_volumes(BLOCK.particles(dx)).volume.sum() == pytest.approx(0.75, rel=1e-12)
+
+
+def canonical(cells):
+    """The faces of ``cells`` as {(i, j): area}, i < j."""
+    return dict(zip(map(tuple, np.sort(cells.pairs, axis=1).tolist()), cells.area.tolist()))
+
+
+@pytest.mark.parametrize("make", [lambda: (G.csg.Box([0, 0], [1, 1]) - G.csg.Disc([0.5, 0.5], 0.2)).particles(0.04),
+                                  lambda: G.box([0, 0, 0], [1, 1, 0.5], 0.1),
+                                  lambda: (G.csg.Box([0, 0], [1, 0.5]).of("a")
+                                           | G.csg.Box([0.45, 0], [0.55, 0.5]).of("b")).particles({"a": 0.04,
+                                                                                                "b": 0.01}),
+                                  lambda: (G.csg.Box([0, 0, 0], [1, 1, 1]) - G.csg.Sphere([0.5] * 3, 0.3)).particles(0.1),
+                                  lambda: BLOCK.particles(0.1)],
+                         ids=["lattice with a hole", "3D lattice", "graded, two materials", "3D with a ball's hole",
+                              "L-block"])
+def test_lattice_cells_are_the_diagrams(make, monkeypatch):
+    """The cells the lattice shortcut makes without qhull (cubes and squares of the lattice step) equal those of the
+    whole diagram: the same faces, areas, volumes and wall faces to 1e-12."""
+    from sphbc import voronoi
+    calls = []
+    lattice_cells = voronoi._lattice_cells
+    monkeypatch.setattr(voronoi, "_lattice_cells", lambda points, n: calls.append(lattice_cells(points, n))
+                        or calls[-1])
+    fast = control_volumes(ps := make())
+    assert sum(np.isfinite(step).sum() for step in calls) > ps.n / 2        # most cells made without qhull
+    monkeypatch.setattr(voronoi, "_lattice_cells", lambda points, n: np.full(n, np.nan))
+    whole = control_volumes(make())
+    faces, reference = canonical(fast), canonical(whole)
+    assert faces.keys() == reference.keys()
+    assert_allclose([faces[p] for p in reference], list(reference.values()), rtol=1e-12)
+    assert_allclose(fast.volume, whole.volume, rtol=1e-12)
+    assert_allclose(fast.face_area, whole.face_area, rtol=1e-12, atol=1e-15)
 
 
 def test_cells_that_do_not_close_are_refused():
