@@ -311,6 +311,7 @@ def test_3d_graded_sets_are_exact_for_piecewise_linear_fields():
     assert abs(res.stats["heat_balance"]["imbalance"]) < 1e-12
 
 
+@pytest.mark.slow
 def test_3d_relaxed_graded_sets():
     """relax=True on a graded cube with a spherical hole: as many particles, the interior ones at least h / 2 inside
     (of the sphere's triangles), quadratics exact with consistent + lsq2."""
