@@ -107,9 +107,9 @@ class Discretisation(Immutable):
         if ps.graded and not self.laplacian.graded:
             fit = sorted(name for name, cls in registered("laplacian").items() if cls.graded)
             raise ValueError(f"these particles have graded spacing ({ps.spacing.min():.3g} to "
-                             f"{ps.spacing.max():.3g} m) and laplacian={self.laplacian.name!r} does not converge on "
-                             f"them (it assumes one smoothing length hdx * dx); use one of {fit} (voronoi conserves "
-                             f"heat)")
+                             f"{ps.spacing.max():.3g}) and laplacian={self.laplacian.name!r} is not fit for graded "
+                             f"sets (Laplacian.graded; fatehi_manzari does not converge on them); use one of {fit} "
+                             f"(voronoi conserves heat)")
         ps.check_normals(kernel.radius_scale * self.hdx * ps.dx)
         if self.laplacian.name == "brookshaw" and ps.is_boundary.any():
             warnings.warn("the brookshaw Laplacian does not converge next to walls with boundary particles and no "

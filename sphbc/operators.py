@@ -425,4 +425,7 @@ def laplacian(ps, T, kind="consistent", kernel="cubic_spline", hdx=1.2, conducti
     T = np.asarray(T, dtype=float)
     if T.shape != (ps.n,) or not np.isfinite(T).all():
         raise ValueError(f"T must be a finite array of shape ({ps.n},); got shape {T.shape}")
-    return apply_in_blocks(op, ps.x, ps.volume, hdx * ps.dx, kern, T, conductivity=conductivity, n_threads=n_threads)
+    if ps.graded and not op.graded:
+        raise ValueError(f"the {op.name!r} Laplacian is not fit for graded sets (Laplacian.graded); use 'consistent'")
+    return apply_in_blocks(op, ps.x, ps.volume, hdx * ps.spacing, kern, T, conductivity=conductivity,
+                           n_threads=n_threads)

@@ -5,8 +5,8 @@ Each particle i is a control volume of volume :math:`V_i`; two particles of one 
 of area :math:`A_{ij}` (a length in 2D, 1 in 1D) are neighbours. The face is perpendicular to :math:`x_j - x_i`
 and halves it, so the two-point flux :math:`k A_{ij} (T_j - T_i) / |x_j - x_i|` is exact for linear fields, and
 a cell closes, :math:`\sum_j A_{ij} e_{ij} + \sum_f A_f n_f = 0` (e the unit vector to j, f its wall faces).
-The particles within DEPTH h (h their local spacing, dx on uniform sets) of each boundary face are mirrored across
-the face's tangent plane, so the diagram is symmetric about the wall there and the cells of particles on the wall
+The particles within DEPTH h (h the larger of the boundary particle's local spacing and that of its nearest inner
+particle; dx on uniform sets) of each boundary face are mirrored across the face's tangent plane, so the diagram is symmetric about the wall there and the cells of particles on the wall
 end on it; images that land in the body, or nearer another wall, by the faces of their nearest boundary particle,
 are dropped (:func:`_images`). The areas
 of a particle's wall faces (one per row of the face table) follow from the closure of its cell, and its volume
@@ -162,7 +162,7 @@ def _lattice_cells(points, n):
     s = np.where(dist[:, 1] > 0, dist[:, 1], np.inf)           # (a point twice is no lattice)
     offset = (points[neighbour[:, 1:shell + 1]] - x[:, None]) / s[:, None, None]
     sites = np.round(offset)
-    on_sites = np.abs(offset - sites).max(axis=(1, 2)) < 1e-9
+    on_sites = (np.abs(offset - sites).max(axis=(1, 2)) < 1e-9) & (np.abs(sites).max(axis=(1, 2)) <= 1)
     codes = np.sort(((sites + 1) * 3 ** np.arange(d)).sum(axis=2), axis=1)
     complete = (codes == np.delete(np.arange(3 ** d), 3 ** d // 2)).all(axis=1)
     alone = dist[:, -1] > np.sqrt(d) * s * (1 + 1e-9)
@@ -174,7 +174,8 @@ def _lattice_cells(points, n):
 def _diagram(points, n):
     """(pairs, area) of the cells of the first n of ``points`` (the particles, then the images that bound them):
     the lattice cells (:func:`_lattice_cells`) share faces of area s^(d-1) with their 2 d nearest particles; the
-    diagram (qhull) of the others and of the points within 2 s of them gives every other face."""
+    diagram (qhull) of the other particles, the lattice particles within 2 s of them and all images gives every
+    other face (a non-lattice cell's neighbours are non-lattice particles, images, or lattice particles at s)."""
     d = points.shape[1]
     step = _lattice_cells(points, n)
     lattice = np.isfinite(step)
@@ -188,12 +189,12 @@ def _diagram(points, n):
         pairs.append(found), area.append(np.repeat(step[i] ** (d - 1), 2 * d)[both.ravel()][first])
     other = np.flatnonzero(~lattice)
     if len(other):
-        near = cKDTree(points[other]).query(points, distance_upper_bound=2 * np.nanmax(step, initial=0.0)
-                                            * (1 + 1e-9))[0]
-        reach = np.concatenate([np.where(lattice, 2 * step, 0.0), np.full(len(points) - n, 2 * np.nanmax(
-            step, initial=0.0))])
-        context = np.flatnonzero(~np.concatenate([lattice, np.zeros(len(points) - n, bool)]) | (near <= reach))
-        real = np.count_nonzero(context < n)                  # the particles come first in context
+        rim = np.zeros(n, bool)
+        if lattice.any():
+            i = np.flatnonzero(lattice)
+            rim[i] = cKDTree(points[other]).query(points[i], distance_upper_bound=2 * step[i].max())[0] <= 2 * step[i]
+        context = np.concatenate([np.flatnonzero(~lattice | rim), np.arange(n, len(points))])    # and every image
+        real = len(context) - (len(points) - n)
         try:
             found, face = ridges(Voronoi(points[context] - points[:n].mean(axis=0)), real)   # qhull near the origin
         except QhullError as exc:
@@ -258,7 +259,7 @@ def _images(sources, lineage, x, h, walls):
     """(images, lineage) of the points ``sources`` on the inner side of the boundary faces within DEPTH h of them,
     mirrored across the faces' tangent planes (``lineage`` (m, k, d): the normals of the planes a source was
     mirrored across already), but those :meth:`_Walls.stray` refuses."""
-    found = cKDTree(sources).query_ball_point(x[walls.particle], DEPTH * h[walls.particle])
+    found = cKDTree(sources).query_ball_point(x[walls.particle], walls.depth[walls.slot[walls.particle]])
     row = np.repeat(np.arange(len(walls.particle)), [len(f) for f in found])
     near = np.concatenate([np.asarray(f, dtype=int) for f in found] + [np.zeros(0, int)])
     height = np.einsum("kd,kd->k", sources[near] - x[walls.particle[row]], walls.normal[row])    # < 0: inside
@@ -290,6 +291,10 @@ class _Walls:
         self.slot = np.full(len(x), -1)                          # each particle's owner number, -1 inside
         self.slot[self.owner] = np.arange(len(self.owner))
         self.tree, self.particles = cKDTree(x[self.owner]), cKDTree(x)
+        inner, spacing = np.setdiff1d(np.arange(len(x)), self.owner), h[self.owner]
+        if len(inner):          # a grading above 2 leaves the nearest inner particle farther than DEPTH h away
+            spacing = np.maximum(spacing, h[inner[cKDTree(x[inner]).query(x[self.owner])[1]]])
+        self.depth = DEPTH * spacing * (1 + 1e-9)       # the sources within it are mirrored across the owner's planes
         found = self.particles.query_ball_point(x[self.owner], 1.5 * h[self.owner])
         o = np.repeat(np.arange(len(self.owner)), [len(f) for f in found])
         q = np.concatenate([np.asarray(f, dtype=int) for f in found] + [np.zeros(0, int)])
@@ -327,9 +332,9 @@ class _Walls:
             first = np.argmax(matched[edge], axis=1)
             second = matched.shape[1] - 1 - np.argmax(matched[edge][:, ::-1], axis=1)
             n1, n2 = self.normals[a[edge], first], self.normals[a[edge], second]
-            step = (n1 - n2) / np.linalg.norm(n1 - n2, axis=1, keepdims=True) * self.h[pairs[k, 0], None]
-            beside = [np.any([self.particles.query(self.x[pairs[k, e]] + sign * step)[0] < 0.5 * self.h[pairs[k, e]]
-                              for sign in (1, -1)], axis=0) for e in (0, 1)]
+            unit = (n1 - n2) / np.linalg.norm(n1 - n2, axis=1, keepdims=True)
+            beside = [np.any([self.particles.query(self.x[pairs[k, e]] + sign * self.h[pairs[k, e], None] * unit)[0]
+                              < 0.5 * self.h[pairs[k, e]] for sign in (1, -1)], axis=0) for e in (0, 1)]
             share[k[beside[0] & beside[1]]] = 0.75          # both on the reentrant edge (either way round)
         return share
 

@@ -58,6 +58,17 @@ def test_a_graded_set_tiles_the_shape_and_its_interfaces_coincide():
     assert ps.n < uniform.n / 3
 
 
+@pytest.mark.parametrize("grading, tolerance", [(2.0, 1e-9), (3.0, 5e-3)])
+def test_the_cells_of_a_steep_grading_tile_each_material(grading, tolerance):
+    """Spacings 0.005 | 0.08 at grading 2 and 3: each material's cells sum to its area (the wall particles mirror
+    the particles within DEPTH times the larger of their spacing and their nearest inner particle's; within
+    DEPTH h alone, material a was 7 % over at grading 2 and 6 % at 3). At grading 3, 0.22 % under is left."""
+    ps = strip({"metal": 0.005, "foam": 0.08}, grading=grading)
+    volume = sphbc.voronoi.control_volumes(ps).volume
+    assert volume[ps.material == "metal"].sum() == pytest.approx(0.05, rel=1e-9)
+    assert volume[ps.material == "foam"].sum() == pytest.approx(0.45, rel=tolerance)
+
+
 def test_linear_fields_are_exact_and_heat_balances_on_graded_sets():
     """T = 1 + 2 x - y with k 1 | 10 and a graded spacing (flux continuous: T piecewise linear), exact to round-off;
     the heat through every face the closed form."""
@@ -174,9 +185,19 @@ def test_iso_10211_case_2_within_its_tolerances_with_at_most_30000_particles():
     assert abs(heat_in - heat_out) <= 1e-10 * heat_in
 
 
+def test_the_laplacian_helper_takes_graded_sets():
+    """sphbc.laplacian on a graded set (h_i = hdx times each particle's spacing): a quadratic's Laplacian exact at
+    every particle; a Laplacian not fit for graded sets refused."""
+    ps = G.csg.Box([0.0, 0.0], [1.0, 0.5]).particles(lambda p: 0.02 * (1 + 2 * p[:, 0]))
+    field = 1.0 + ps.x[:, 0] ** 2 - 3.0 * ps.x[:, 1] ** 2 + ps.x[:, 0] * ps.x[:, 1]
+    assert_allclose(sphbc.laplacian(ps, field), -4.0, atol=1e-8)
+    with pytest.raises(ValueError, match="not fit for graded sets"):
+        sphbc.laplacian(ps, field, kind="fatehi_manzari")
+
+
 def test_graded_sets_refuse_what_they_cannot_do():
     ps = strip({"metal": 0.02, "foam": 0.05})
-    with pytest.raises(ValueError, match="graded spacing.*'fatehi_manzari' does not converge.*'consistent'"):
+    with pytest.raises(ValueError, match="graded spacing.*'fatehi_manzari' is not fit for graded sets.*'consistent'"):
         sphbc.HeatProblem(ps, boundary=dict.fromkeys(ps.tag_names, sphbc.Dirichlet(0.0)),
                           discretisation=sphbc.Discretisation(laplacian="fatehi_manzari"))
     for material in ("metal", "foam"):                                # no two particles crowd each other

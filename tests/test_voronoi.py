@@ -203,9 +203,11 @@ def canonical(cells):
                                            | G.csg.Box([0.45, 0], [0.55, 0.5]).of("b")).particles({"a": 0.04,
                                                                                                 "b": 0.01}),
                                   lambda: (G.csg.Box([0, 0, 0], [1, 1, 1]) - G.csg.Sphere([0.5] * 3, 0.3)).particles(0.1),
-                                  lambda: BLOCK.particles(0.1)],
+                                  lambda: BLOCK.particles(0.1),
+                                  lambda: (G.csg.Box([0, 0], [0.5, 1]).of("a") | G.csg.Box([0, 0.45], [0.5, 0.55])
+                                           .of("b")).particles({"a": 0.08, "b": 0.005}, grading=3.0)],
                          ids=["lattice with a hole", "3D lattice", "graded, two materials", "3D with a ball's hole",
-                              "L-block"])
+                              "L-block", "a thin strip, grading 3"])
 def test_lattice_cells_are_the_diagrams(make, monkeypatch):
     """The cells the lattice shortcut makes without qhull (cubes and squares of the lattice step) equal those of the
     whole diagram: the same faces, areas, volumes and wall faces to 1e-12."""
@@ -283,21 +285,23 @@ def test_overlapping_csg_parts_of_three_materials_build_and_are_exact_for_a_piec
     assert rates == pytest.approx(expected, abs=1e-9)
 
 
-@pytest.mark.parametrize("dx", [1e-3, 5e-4])
-def test_a_disc_across_the_interface_of_two_parts_builds_joined(dx):
-    """A disc (.of("steel")) across the interface of two boxes: each part's boundary is cut at every part's corners
-    (where the circle crosses the interface too), so the parts' particles meet on all three interfaces (before,
-    1 mm left the disc a wall of its own, 0.5 mm was refused); heat in = heat out to round-off with k 1 | 2 | 50;
-    with one k a linear field is met within 3e-3 of its range (curved interfaces are not exact for linear fields)."""
+@pytest.mark.parametrize("centre, dx", [([0.02, 0.02], 1e-3), ([0.02, 0.02], 5e-4), ([0.021, 0.02], 1e-3),
+                                        ([0.0205, 0.0193], 5e-4), ([0.0205, 0.0193], "graded")])
+def test_a_disc_across_the_interface_of_two_parts_builds_joined(centre, dx):
+    """A disc (.of("steel")) across the interface of two boxes, centred on it or not, at one dx or graded: each part's
+    boundary is cut at every part's corners, placed where the curves cross (the circle and the interface), so the
+    parts' particles meet on all three interfaces (before, 1 mm left the centred disc a wall of its own, 0.5 mm
+    was refused); heat in = heat out to round-off with k 1 | 2 | 50; with one k a linear field is met within 3e-3
+    of its range (curved interfaces are not exact for linear fields)."""
     shape = (G.csg.Box([0, 0], [0.04, 0.04]).of("alu") | G.csg.Box([0.02, 0], [0.04, 0.04]).of("pvc")
-             | G.csg.Disc([0.02, 0.02], 0.008).of("steel"))
-    ps = shape.particles(dx)
+             | G.csg.Disc(centre, 0.008).of("steel"))
+    ps = shape.particles({"alu": 1e-3, "pvc": 2e-3, "steel": 5e-4} if dx == "graded" else dx)
     assert ps.interfaces == (("alu", "pvc"), ("alu", "steel"), ("pvc", "steel"))
     assert set(ps.tag_names) == {"xmin", "xmax", "ymin", "ymax"}
     pairs = ps.interface_pairs
     assert_allclose(ps.x[pairs[:, 0]], ps.x[pairs[:, 1]], atol=1e-15)
     on_circle = np.isin(ps.material[pairs], ["steel"]).any(axis=1)
-    assert_allclose(np.linalg.norm(ps.x[pairs[on_circle, 0]] - 0.02, axis=1), 0.008, rtol=1e-9)
+    assert_allclose(np.linalg.norm(ps.x[pairs[on_circle, 0]] - centre, axis=1), 0.008, rtol=1e-9)
     field = lambda x: 1.0 + 30 * x[:, 0] - 10 * x[:, 1]
     boundary = {tag: sphbc.Dirichlet(lambda x: field(x)) for tag in ps.tag_names}
     res = steady(ps, boundary, conductivity={"alu": 1.0, "pvc": 2.0, "steel": 50.0})

@@ -61,9 +61,11 @@ def bodies(*sets, tolerance=0.1):
         missed = (close > tolerance * dx) & np.isfinite(close)
         if missed.any():
             k = int(np.argmax(missed))
-            raise ValueError(f"the boundaries of two sets touch near {plain(np.round(x[mine[k]], 12))} but their "
-                             f"particles do not coincide there; choose dx and the shapes so that the particles of the "
-                             f"contact faces meet (a lattice spacing that divides the offsets between the shapes)")
+            raise ValueError(f"boundary particles of two sets come within {MISS} dx of each other near "
+                             f"{plain(np.round(x[mine[k]], 12))} but do not coincide: where the sets touch their "
+                             f"particles do not coincide; choose dx and the shapes so that the particles of the "
+                             f"contact faces meet (a lattice spacing that divides the offsets between the shapes), or "
+                             f"keep the sets at least {MISS} dx apart")
         for i, near in zip(mine, tree.query_ball_point(x[mine], tolerance * dx)):
             for j in others[near]:
                 if material[i] == material[j]:

@@ -18,7 +18,7 @@ from .mesh import checked_with_tags, load_mesh, patches, triangle_tags
 from .surface import edge_particles, sample_surface
 from . import graded
 from .bodies import bodies
-from .polygon import Circle, Segment, particles_of_region, polygon_region
+from .polygon import Circle, Segment, on_crossings, particles_of_region, polygon_region
 from .units import check_count, metres_per
 
 ARC_SEGMENTS = 64           # polygon segments per quarter circle of discs (matched back to the circle)
@@ -75,7 +75,7 @@ class Shape:
         marked = self.materials()
         if isinstance(dx, dict) or callable(dx):
             pieces = self._pieces(marked, material or "body") if marked else {material or "body": whole}
-            grade = graded.Grading(dx, pieces, grading)
+            grade = graded.Grading(dx, pieces, grading, curves=self._leaf_curves() if self.dim == 2 else None)
             check_count(measure, self.dim, grade.mean_spacing(), f"the shape of {('area', 'volume')[self.dim - 2]} "
                         f"{measure:.6g} at its graded spacing")
             if self.dim == 2:
@@ -112,10 +112,11 @@ class Shape:
         pieces = self._pieces(marked, rest)
         if self.dim == 3:
             return self._solids(pieces, spacing(dx), relax)
-        nodes, step = graded.corners(pieces), spacing(dx)
+        step, nodes = spacing(dx), graded.corners(pieces)
+        exact = on_crossings(nodes, self._leaf_curves(), 0.1 * step)
 
         def segments(poly, closed):                  # cut at every part's corners, so that the parts' particles meet
-            return graded.graded_segments(poly, closed, lambda p: np.full(len(p), step), step, nodes)
+            return graded.graded_segments(poly, closed, lambda p: np.full(len(p), step), step, nodes, exact)
 
         sets = [particles_of_region(piece, self._leaf_curves(), dx, relax=relax, material=name, segments=segments)
                 for name, piece in pieces.items()]

@@ -47,10 +47,12 @@ class Grading:
     ``h0``, and the ``nodes`` (the parts' corners) where boundary pieces are cut.
 
     ``dx`` is a function of the points (n, d) -> (n,) or {material: spacing}, graded away from each material's
-    part by ``grading`` (distances exact in 2D; in 3D to samples of the parts' surfaces at most h0 apart).
+    part by ``grading`` (distances exact in 2D; in 3D to samples of the parts' surfaces at most h0 apart). In 2D
+    the parts' boundary ``curves``, if given, give the nodes' ``exact`` places, where the curves cross
+    (:func:`sphbc.geometry.polygon.on_crossings`; ``nodes`` are the polygons' corners, found on the pieces).
     """
 
-    def __init__(self, dx, pieces, grading=1.3):
+    def __init__(self, dx, pieces, grading=1.3, curves=None):
         if not (isinstance(grading, (int, float)) and not isinstance(grading, bool) and 1 < grading <= 3):
             raise ValueError(f"grading={plain(grading)} must be a number in (1, 3]: the largest ratio of neighbouring "
                              f"spacings (1.3: each spacing at most 30 % larger than the one beside it)")
@@ -74,7 +76,10 @@ class Grading:
         else:
             raise ValueError(f"a graded dx is a function of the points or a table {{material: spacing}}; got "
                              f"{plain(dx)}")
-        self.nodes = corners(pieces)
+        self.nodes = self.exact = corners(pieces)
+        if curves:
+            from .polygon import on_crossings
+            self.exact = on_crossings(self.nodes, curves, 0.1 * self.h0)
 
     def _distances(self):
         """distance(material, points): to that material's part, 0 inside it (2D: shapely; 3D: its surface's
@@ -119,7 +124,7 @@ class Grading:
         through lattice sites (:func:`lattice_segments`), else :func:`graded_segments`, both at h / g so as not to
         be coarser than the patches' lattices beside them."""
         if self.dim == 2:
-            return graded_segments(poly, closed, self.h, self.h0, self.nodes)
+            return graded_segments(poly, closed, self.h, self.h0, self.nodes, self.exact)
         finer = (lambda p: self.h(p) / self.grading)
         return lattice_segments(poly, finer, self) if _on_lattice(poly, self.h0) else \
             graded_segments(poly, closed, finer, self.h0, self.nodes)
@@ -134,25 +139,30 @@ class Grading:
         return ((index % (2 ** self.level(local))[:, None]) == 0).all(axis=1)
 
 
-def graded_segments(poly, closed, h, h0, nodes):
+def graded_segments(poly, closed, h, h0, nodes, exact=None):
     """The boundary particles of a piece of boundary (a polyline from corner to corner, without them; a ``closed``
-    ring with its first point): the ``nodes`` (m, 2) that lie on it, and between them N = round(int ds / h)
+    ring with its first point): the ``nodes`` (m, 2) that lie on it (placed at ``exact``, default the nodes
+    themselves), and between them N = round(int ds / h)
     segments (at least 3 on a closed ring) of equal int ds / h each; each stretch computed from its end that sorts
     first, so that a stretch shared by two parts gets the same points in both. A closed ring with nodes on it starts
     at one of them."""
+    exact = nodes if exact is None else exact
     cuts, seg, cum = _cuts(poly, nodes, h0)
     if closed and len(cuts) > 2:
         first = min(at for at in cuts if 0 < at < cum[-1])
         k = int(np.searchsorted(cum, first, side="right"))       # the node lies on segment k - 1
-        poly = np.concatenate([[cuts[first]], poly[k:], poly[1:k], [cuts[first]]])
+        poly = np.concatenate([[nodes[cuts[first]]], poly[k:], poly[1:k], [nodes[cuts[first]]]])
         poly = poly[np.concatenate([[True], np.linalg.norm(np.diff(poly, axis=0), axis=1) > 1e-9 * h0])]
+        node = cuts[first]
         cuts, seg, cum = _cuts(poly, nodes, h0)
+        cuts[0.0] = cuts[cum[-1]] = node                 # the ring starts and ends at that node
+    point = {at: poly[0] if k == -1 else poly[-1] if k == -2 else exact[k] for at, k in cuts.items()}
     ends = sorted(cuts)
-    out = [cuts[at] for at in ends[1:-1]] + ([poly[0]] if closed else [])
+    out = [point[at] for at in ends[1:-1]] + ([point[0.0]] if closed else [])
     for a, b in zip(ends[:-1], ends[1:]):
         m = max(8, int(math.ceil((b - a) / h0 * DENSE)))
         s = np.linspace(a, b, m + 1)
-        if tuple(cuts[b]) < tuple(cuts[a]):            # from the end that sorts first
+        if tuple(point[b]) < tuple(point[a]):          # from the end that sorts first
             s = s[::-1]
         inverse = 1 / h(along(poly, s / cum[-1])[0])
         integral = np.concatenate([[0.0], np.cumsum(0.5 * (inverse[1:] + inverse[:-1]) * np.abs(np.diff(s)))])
@@ -162,18 +172,18 @@ def graded_segments(poly, closed, h, h0, nodes):
 
 
 def _cuts(poly, nodes, h0):
-    """({arc length: point} of the polyline's ends and of the ``nodes`` on it, its segments' lengths, their
-    cumulative sum)."""
+    """({arc length: which} of the polyline's ends (-1 its first point, -2 its last) and of the ``nodes`` on it
+    (their index), its segments' lengths, their cumulative sum)."""
     seg = np.linalg.norm(np.diff(poly, axis=0), axis=1)
     cum = np.concatenate([[0.0], np.cumsum(seg)])
     scale = 1e-4 * h0                                  # a node this near the polyline lies on it (mesh round-off)
-    cuts = {0.0: poly[0], cum[-1]: poly[-1]}
+    cuts = {0.0: -1, cum[-1]: -2}
     lower, upper = poly.min(axis=0) - scale, poly.max(axis=0) + scale
-    near = nodes[((nodes >= lower) & (nodes <= upper)).all(axis=1)]
-    for p, kp, tp, g in zip(near, *on_polyline(poly, near)):     # the nodes on the polyline, at their arc length
+    near = np.flatnonzero(((nodes >= lower) & (nodes <= upper)).all(axis=1))
+    for k, kp, tp, g in zip(near, *on_polyline(poly, nodes[near])):   # the nodes on the polyline, at their arc length
         at = cum[kp] + tp * seg[kp]
         if g <= scale and min(abs(at - c) for c in cuts) > 1e-2 * h0:
-            cuts[at] = p
+            cuts[at] = k
     return cuts, seg, cum
 
 
@@ -332,8 +342,7 @@ def body(boundary, grading, material, lower, upper, contains=None, relax=False):
 
 
 def relaxed(boundary, interior, grading, material, lower, upper, contains=None):
-    r"""Interior particles moved by Lloyd's iteration with the density :math:`
-ho = h^{-(d+2)}`
+    r"""Interior particles moved by Lloyd's iteration with the density :math:`\rho = h^{-(d+2)}`
     (:func:`sphbc.geometry.relax.relax_interior`), whose centroidal Voronoi cells have the size h (Du, Faber &
     Gunzburger, SIAM Review 41, 1999, section 2.3): the spacing follows the size field smoothly where the nested
     lattices step by 2. The cells' integrals are sums over the part's points on the nested lattices of spacing

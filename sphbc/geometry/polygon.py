@@ -124,6 +124,32 @@ def edge_owners(curves, midpoints, outward, tolerance):
     return np.argmax(np.where(distance <= distance.min(axis=0) + tolerance, rank, -1.0), axis=0)
 
 
+def intersection(a, b, p):
+    """The point (1, 2) where the curves a and b cross, nearest p: alternating projections from p."""
+    for _ in range(50):
+        p = b.project(a.project(p))
+    return p
+
+
+def on_crossings(points, curves, tolerance):
+    """The points (m, 2) moved to where the two nearest curves that cross there meet (curves within ``tolerance``;
+    the second one not parallel to the first), or onto the one curve near them: a corner of a part, taken from
+    its polygon (a circle's is a chord near it), where it lies exactly (:func:`intersection`)."""
+    out = np.array(points, float)
+    if not len(out) or not curves:
+        return out
+    distance = np.array([c.distance(out) for c in curves])
+    for k in range(len(out)):
+        near = [curves[c] for c in np.argsort(distance[:, k]) if distance[c, k] <= tolerance]
+        if not near:
+            continue
+        p = out[k:k + 1]
+        n0 = near[0].normal(near[0].project(p))[0]
+        crossing = [c for c in near[1:] if abs(c.normal(c.project(p))[0] @ n0) < 1 - 1e-9]
+        out[k] = (intersection(near[0], crossing[0], p) if crossing else near[0].project(p))[0]
+    return out
+
+
 def sample_region(region, curves, dx, segments=None):
     """Boundary particles and dense samples of a shapely (multi)polygon whose edges lie on ``curves``; each piece
     from corner to corner gets equal segments close to dx, or the points ``segments(polyline, closed)`` gives
@@ -167,9 +193,7 @@ def sample_region(region, curves, dx, segments=None):
             for k, c in enumerate(corners):
                 before, after = curves[owner[c - 1]], curves[owner[c]]
                 prev_start = corners[k - 1]
-                p = coords[c:c + 1]
-                for _ in range(50):                      # alternating projections: the exact intersection
-                    p = after.project(before.project(p))
+                p = intersection(before, after, coords[c:c + 1])
                 faces = [(before.tag, sign[prev_start] * before.normal(p)[0]), (after.tag, sign[c] * after.normal(p)[0])]
                 if faces[0][0] == faces[1][0] and np.abs(faces[0][1] - faces[1][1]).max() < 1e-9:
                     faces = faces[:1]
