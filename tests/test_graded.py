@@ -128,7 +128,7 @@ def test_second_order_on_graded_sets_with_dirichlet_neumann_and_robin(discretisa
         assert imbalances[-1] < 0.25 * imbalances[0] and imbalances[-1] < 1e-3, imbalances
 
 
-@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("dim", [2, pytest.param(3, marks=pytest.mark.slow)])
 def test_the_kernel_laplacian_is_exact_for_quadratics_on_graded_sets(dim):
     """consistent + lsq2 with the pair smoothing lengths h_ij on two materials at spacings 1 : 4 (k 1 | 1): a
     quadratic with Dirichlet, Neumann and Robin walls exact to round-off, in 2D and 3D."""
