@@ -98,20 +98,25 @@ class ControlVolumeSystem(LinearODE):
         """(A (N, N), b (N,)) at time t with the properties and conditions at the temperatures T (default the
         initial ones): A T + b the heat flowing into each cell from its neighbours, its flux faces and its contact
         resistances (W, W/m in 2D), without its Dirichlet faces and source."""
-        pb, ps, cells = self.problem, self.problem.particles, self.cells
-        T = pb.initial if T is None else T
-        k = pb.properties["conductivity"](t, T)
-        i, j = cells.pairs[:, 0], cells.pairs[:, 1]
-        G = 2 * k[i] * k[j] / (k[i] + k[j]) * cells.area / cells.distance
-        ra, rb, _ = self.resistive
-        G = np.concatenate([G, self.contact_conductance(t)])
-        i, j = np.concatenate([i, ra]), np.concatenate([j, rb])
+        ps = self.problem.particles
+        T = self.problem.initial if T is None else T
+        i, j, G = self.conductances(t, T)
         A = sparse.csr_array((np.concatenate([G, G]), (np.concatenate([i, j]), np.concatenate([j, i]))),
                              shape=(ps.n, ps.n))
         _, particle, weight, alpha, gamma = self.face_weights(t, T)
         diagonal = -A.sum(axis=1) - np.bincount(particle, weights=weight * alpha, minlength=ps.n)
         b = np.bincount(particle, weights=weight * gamma, minlength=ps.n).astype(float)    # (float if empty)
         return (A + sparse.diags_array(diagonal)).tocsr(), b
+
+    def conductances(self, t, T):
+        """(i, j, G): the pairs of neighbouring cells and then those with a contact resistance, and the conductance
+        G of each (W/K; W/(m K) in 2D), k harmonic between the two sides: a flux G (T_j - T_i) into i."""
+        cells = self.cells
+        k = self.problem.properties["conductivity"](t, T)
+        i, j = cells.pairs[:, 0], cells.pairs[:, 1]
+        G = 2 * k[i] * k[j] / (k[i] + k[j]) * cells.area / cells.distance
+        ra, rb, _ = self.resistive
+        return np.concatenate([i, ra]), np.concatenate([j, rb]), np.concatenate([G, self.contact_conductance(t)])
 
     def face_weights(self, t, T=None):
         r"""(rows, particles, weights, alpha, gamma) of the flux faces and then the contacts
@@ -131,28 +136,24 @@ class ControlVolumeSystem(LinearODE):
         return rows, particle, area * k / (alpha * depth + beta), alpha, gamma
 
     def inflow(self, t, T):
-        """(N,) the heat flowing into each cell at time t and temperatures T: A(T) T + b(T) + V Q(T)."""
-        A, b = self.balance_operator(t, T)
+        """(N,) the heat flowing into each cell at time t and temperatures T (A(T) T + b(T) + V Q(T)), summed from
+        each pair's and face's temperature difference, so that it does not lose digits to the size of T (a sum
+        A T would: 1e-9 of the heat at 293 K, 1e-10 at 20 C)."""
+        i, j, G = self.conductances(t, T)
+        flow = G * (T[j] - T[i])
+        inflow = np.bincount(i, flow, self.n) - np.bincount(j, flow, self.n) + self._face_inflow(t, T)
         source = self.problem.source
-        return A @ T + b + (0.0 if source is None else self.cells.volume * source(t, T))
+        return inflow + (0.0 if source is None else self.cells.volume * source(t, T))
+
+    def _face_inflow(self, t, T):
+        """(N,) the heat into each cell through its flux faces and contacts at the temperatures T."""
+        _, particle, weight, alpha, gamma = self.face_weights(t, T)
+        return np.bincount(particle, weights=weight * (gamma - alpha * T[particle]), minlength=self.n)
 
     def steady_residual(self, t, y):
-        """The heat flowing into each unknown's cells at the temperatures T = P y + p(t) (the residual of the steady
-        equations S y + g = 0), summed from each pair's and face's temperature difference, so that it does not
-        lose digits to the size of T (a sum A T would: 1e-9 of the heat at 293 K, 1e-10 at 20 C)."""
-        pb, cells, T = self.problem, self.cells, self.expand(y, t)
-        k = pb.properties["conductivity"](t, T)
-        i, j = cells.pairs[:, 0], cells.pairs[:, 1]
-        ra, rb, _ = self.resistive
-        G = np.concatenate([2 * k[i] * k[j] / (k[i] + k[j]) * cells.area / cells.distance, self.contact_conductance(t)])
-        i, j = np.concatenate([i, ra]), np.concatenate([j, rb])
-        flow = G * (T[j] - T[i])
-        _, particle, weight, alpha, gamma = self.face_weights(t, T)
-        inflow = (np.bincount(i, flow, self.n) - np.bincount(j, flow, self.n)
-                  + np.bincount(particle, weight * (gamma - alpha * T[particle]), self.n))
-        if pb.source is not None:
-            inflow = inflow + cells.volume * pb.source(t)
-        return self.P.T @ inflow
+        """The heat flowing into each unknown's cells at the temperatures T = P y + p(t) (:meth:`inflow`): the
+        residual of the steady equations S y + g = 0."""
+        return self.P.T @ self.inflow(t, self.expand(y, t))
 
     def value_rate(self, t):
         """dp/dt (N,): how fast the Dirichlet values change (central differences, step 1e-6 (1 + |t|)); 0 where the
@@ -255,8 +256,8 @@ class NonlinearControlVolumeSystem(ControlVolumeSystem):
         """(F (n,), J (n, n)): P^T F(T) and its Jacobian P^T dF/dT P at the temperatures T (N,)."""
         pb, cells, ps = self.problem, self.cells, self.problem.particles
         scale, n = pb.temperature_scale, ps.n
-        A, b = self.balance_operator(t, T)
-        inflow = A @ T + b
+        A, _ = self.balance_operator(t, T)
+        inflow = self.inflow(t, T)
         conductivity = pb.properties["conductivity"]
         k, dk = conductivity(t, T), conductivity.derivative(t, T, scale)
         i, j = cells.pairs[:, 0], cells.pairs[:, 1]
@@ -270,15 +271,9 @@ class NonlinearControlVolumeSystem(ControlVolumeSystem):
         faces = self._face_inflow(t, T + step) - self._face_inflow(t, T - step)
         diagonal = faces / (2 * step) - self._face_diagonal(t, T)
         if pb.source is not None:
-            inflow = inflow + cells.volume * pb.source(t, T)
             diagonal += cells.volume * pb.source.derivative(t, T, scale)
         J = A + sparse.csr_array((values, (rows, cols)), shape=(n, n)) + sparse.diags_array(diagonal)
         return self.P.T @ inflow, narrow((self.P.T @ J @ self.P).tocsr())
-
-    def _face_inflow(self, t, T):
-        """(N,) the heat into each cell through its flux faces and contacts at the temperatures T."""
-        _, particle, weight, alpha, gamma = self.face_weights(t, T)
-        return np.bincount(particle, weights=weight * (gamma - alpha * T[particle]), minlength=self.n)
 
     def _face_diagonal(self, t, T):
         """(N,) the faces' and contacts' part of the diagonal of A(T), with the sign of an outflow."""

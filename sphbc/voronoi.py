@@ -6,9 +6,9 @@ of area :math:`A_{ij}` (a length in 2D, 1 in 1D) are neighbours. The face is per
 and halves it, so the two-point flux :math:`k A_{ij} (T_j - T_i) / |x_j - x_i|` is exact for linear fields, and
 a cell closes, :math:`\sum_j A_{ij} e_{ij} + \sum_f A_f n_f = 0` (e the unit vector to j, f its wall faces).
 The particles within DEPTH h (h the larger of the boundary particle's local spacing and that of its nearest inner
-particle; dx on uniform sets) of each boundary face are mirrored across the face's tangent plane, so the diagram is symmetric about the wall there and the cells of particles on the wall
-end on it; images that land in the body, or nearer another wall, by the faces of their nearest boundary particle,
-are dropped (:func:`_images`). The areas
+particle; dx on uniform sets) of each boundary face are mirrored across the face's tangent plane, so the diagram is
+symmetric about the wall there and the cells of particles on the wall end on it; images that land in the body,
+or nearer another wall, by the faces of their nearest boundary particle, are dropped (:func:`_images`). The areas
 of a particle's wall faces (one per row of the face table) follow from the closure of its cell, and its volume
 from the pyramids on its shared faces, :math:`V_i = \frac{1}{d}\sum_j A_{ij} |x_j - x_i| / 2` (its walls pass
 through :math:`x_i`). Where an interior particle's cell reaches a coarsely sampled curved wall, that piece of wall
@@ -179,19 +179,17 @@ def _diagram(points, n):
     d = points.shape[1]
     step = _lattice_cells(points, n)
     lattice = np.isfinite(step)
+    i, other = np.flatnonzero(lattice), np.flatnonzero(~lattice)
     pairs, area = [np.zeros((0, 2), int)], [np.zeros(0)]
-    if lattice.any():
-        i = np.flatnonzero(lattice)
+    if len(i):
         j = cKDTree(points).query(points[i], k=2 * d + 1)[1][:, 1:]
         both = (j < n) & lattice[np.minimum(j, n - 1)]              # face neighbours that are lattice particles
         found = np.sort(np.stack([np.repeat(i, 2 * d), j.ravel()], axis=1)[both.ravel()], axis=1)
         found, first = np.unique(found, axis=0, return_index=True)   # each pair once
         pairs.append(found), area.append(np.repeat(step[i] ** (d - 1), 2 * d)[both.ravel()][first])
-    other = np.flatnonzero(~lattice)
     if len(other):
         rim = np.zeros(n, bool)
-        if lattice.any():
-            i = np.flatnonzero(lattice)
+        if len(i):
             rim[i] = cKDTree(points[other]).query(points[i], distance_upper_bound=2 * step[i].max())[0] <= 2 * step[i]
         context = np.concatenate([np.flatnonzero(~lattice | rim), np.arange(n, len(points))])    # and every image
         real = len(context) - (len(points) - n)
