@@ -1,7 +1,9 @@
-"""Strong scaling on MPI ranks: the 3D Robin cube (lsq2, BDF2, 10 steps of dt = 0.005) on 1 and 2 ranks.
+"""Strong scaling on MPI ranks: the 3D Robin cube (lsq2, or ``--laplacian voronoi``; BDF2, 10 steps of dt = 0.005)
+on 1 and 2 ranks.
 
 Every run is a fresh ``mpiexec -n P`` with one thread a rank, PETSc's GMRES + GAMG (the solver of runs on
-several ranks; on one rank the same solver on the serial matrix). Each rank reports its particles, halo
+several ranks; conjugate gradients on the symmetric control-volume systems; on one rank the same solver on the
+serial matrix). Each rank reports its particles, halo
 fraction (the share of its local particles that other ranks own), the seconds of the system's set-up and of
 the 10 steps, the Krylov iterations a solve, its peak resident memory and that after building the whole
 particle set and problem (every rank holds them: "whole set B/p" per particle of the set; "B/own p" the
@@ -9,7 +11,7 @@ rest of the peak per particle the rank owns); the table gives the speed-up again
 invocation and the largest difference of the answers. The serial run of the default solver with the
 machine's threads (what sphbc does without MPI) is measured beside them.
 
-Run: python benchmarks/bench_distributed.py [--n 100] [--ranks 1 2]
+Run: python benchmarks/bench_distributed.py [--n 100] [--ranks 1 2] [--laplacian voronoi]
 """
 import argparse
 import json
@@ -25,14 +27,15 @@ ENV = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIR
            OMPI_MCA_rmaps_base_oversubscribe="1", OMP_NUM_THREADS="1")
 
 
-def worker(n, threads, solver, out):
+def worker(n, threads, solver, laplacian, out):
     """One run in this process (a rank of it); rank 0 prints the JSON line of all ranks and saves T."""
     import sphbc
     from sphbc.communicator import world
     comm = world()
     start = time.perf_counter()
     ps = sphbc.geometry.box([0.0] * 3, [1.0] * 3, 1.0 / (n - 1))
-    problem = sphbc.HeatProblem(ps, initial=1.0, closure="lsq2", n_threads=threads, linear_solver=solver,
+    numerics = dict(laplacian=laplacian) if laplacian == "voronoi" else dict(laplacian=laplacian, closure="lsq2")
+    problem = sphbc.HeatProblem(ps, initial=1.0, n_threads=threads, linear_solver=solver, **numerics,
                                 boundary={t: sphbc.Robin(h=2.0, T_inf=0.0) for t in ps.tag_names})
     made = time.perf_counter()
     whole_gb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6      # every rank holds the whole set
@@ -42,7 +45,7 @@ def worker(n, threads, solver, out):
     done = time.perf_counter()
     system = sim.system
     mine = dict(particles=made - start, system=built - made, steps=done - built, own=system.n,
-                local=len(system.inner.problem.particles.x) if comm.size > 1 else ps.n,
+                local=len(system.inner.problem.particles.x) if hasattr(system, "inner") else ps.n,
                 halo=getattr(system, "halo_fraction", 0.0), whole_gb=whole_gb,
                 peak_gb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6,
                 iterations=getattr(system.linear_solver, "iterations", None) or 0,
@@ -54,8 +57,8 @@ def worker(n, threads, solver, out):
         print(json.dumps(dict(N=ps.n, ranks=ranks)))
 
 
-def run(ranks, n, threads, solver, out):
-    command = [sys.executable, __file__, "--worker", str(n), str(threads), solver, out]
+def run(ranks, n, threads, solver, laplacian, out):
+    command = [sys.executable, __file__, "--worker", str(n), str(threads), solver, laplacian, out]
     command = command if ranks == 0 else ["mpiexec", "-n", str(ranks), *command]
     done = subprocess.run(command, env=ENV, capture_output=True, text=True)
     if done.returncode:
@@ -67,22 +70,23 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--n", type=int, default=100, help="particles a side (default 100: 1e6 particles)")
     parser.add_argument("--ranks", type=int, nargs="+", default=[1, 2], help="rank counts (default 1 2)")
-    parser.add_argument("--worker", nargs=4, help=argparse.SUPPRESS)
+    parser.add_argument("--laplacian", default="consistent", help="the Laplacian (default consistent; voronoi)")
+    parser.add_argument("--worker", nargs=5, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.worker:
-        n, threads, solver, out = args.worker
-        worker(int(n), int(threads), solver, out)
+        n, threads, solver, laplacian, out = args.worker
+        worker(int(n), int(threads), solver, laplacian, out)
         return
     out = f"/tmp/bench_distributed_{os.getpid()}.npy"
-    print("3D Robin cube, lsq2, BDF2, 10 steps of dt = 0.005; per rank: the slowest rank's seconds, the largest "
-          "memory")
+    print(f"3D Robin cube, {'control volumes' if args.laplacian == 'voronoi' else 'lsq2'}, BDF2, 10 steps of "
+          f"dt = 0.005; per rank: the slowest rank's seconds, the largest memory")
     print(f"{'run':<26} {'N':>8} {'set-up s':>8} {'steps s':>8} {'total s':>8} {'speed-up':>8} {'halo %':>7} "
           f"{'its/solve':>9} {'peak GB':>8} {'whole set B/p':>13} {'B/own p':>8} {'max |dT|':>9}")
     rows = [(f"{p} rank{'s' if p > 1 else ''}, 1 thread each", p, 1, "petsc") for p in args.ranks]
     rows.append(("serial, default, 2 threads", 0, 2, "auto"))
     base = reference = None
     for label, ranks, threads, solver in rows:
-        r, T = run(ranks, args.n, threads, solver, out)
+        r, T = run(ranks, args.n, threads, solver, args.laplacian, out)
         per = r["ranks"]
         setup, steps = max(p["system"] for p in per), max(p["steps"] for p in per)
         total = setup + steps

@@ -33,7 +33,7 @@ from scipy.sparse.linalg import spsolve
 from scipy.spatial import Voronoi
 
 import sphbc
-from sphbc.voronoi import ridges
+from sphbc.voronoi import cell_faces
 
 PI = math.pi
 
@@ -130,7 +130,7 @@ def voronoi_box(x, lower, upper, margin):
                 take &= (near_low if c == 1 else near_high)[:, axis]
                 y[:, axis] = 2 * (lower if c == 1 else upper)[axis] - y[:, axis]
         images.append(y[take])
-    pairs, A = ridges(Voronoi(np.vstack([x] + images)), n)
+    pairs, A = cell_faces(np.vstack([x] + images), n)
     on = np.stack([on_low, on_high], axis=2).reshape(n, 2 * d)       # the walls a particle lies on, as the columns
     A = A / 2.0 ** (on[pairs[:, 0]] & on[pairs[:, 1]]).sum(axis=1)
     axes = np.repeat(np.eye(d), 2, axis=0) * np.tile([-1.0, 1.0], d)[:, None]     # the walls' outward normals
@@ -185,7 +185,7 @@ def voronoi_mirrored(ps, depth=2.0, landed=0.75):
         images.append(x[near] - 2 * np.outer((x[near] - x[b]) @ normal, normal))
     images = np.unique(np.round(np.concatenate(images) / (1e-9 * dx)), axis=0) * (1e-9 * dx)
     images = images[tree.query(images)[0] > landed * dx]
-    pairs, A = ridges(Voronoi(np.vstack([x, images])), n)
+    pairs, A = cell_faces(np.vstack([x, images]), n)
     tags = [set() for _ in range(n)]
     for b, tag in zip(ps.face_particle.tolist(), ps.face_tag.tolist()):
         tags[b].add(tag)

@@ -3,7 +3,7 @@ started several ranks, this rank's part of the distributed one."""
 from .communicator import world
 from .control_volume import control_volume_system
 from .discretisation import Discretisation
-from .distributed import DistributedSystem
+from .distributed import DistributedControlVolumes, DistributedSystem
 from .newton import serial_system
 from .problem import HeatProblem
 
@@ -13,7 +13,8 @@ def assemble(problem, discretisation=None, comm=None):
     :attr:`HeatProblem.discretisation`), checked to fit it (:meth:`Discretisation.check`): a
     :class:`~sphbc.system.LinearSystem` or :class:`~sphbc.newton.NonlinearSystem` on one process (a
     :class:`~sphbc.control_volume.ControlVolumeSystem` for a control-volume Laplacian), this rank's
-    :class:`~sphbc.distributed.DistributedSystem` on several (``comm``, default :func:`sphbc.communicator.world`).
+    :class:`~sphbc.distributed.DistributedSystem` on several (``comm``, default :func:`sphbc.communicator.world`;
+    :class:`~sphbc.distributed.DistributedControlVolumes` for a control-volume Laplacian).
     It owns its caches; problem and discretisation are immutable, so they cannot go stale."""
     if not isinstance(problem, HeatProblem):
         raise ValueError(f"problem must be a sphbc.HeatProblem; got {type(problem).__name__}")
@@ -27,8 +28,7 @@ def assemble(problem, discretisation=None, comm=None):
     comm = world() if comm is None else comm
     if discretisation.laplacian.control_volumes:
         if comm.size > 1:
-            raise ValueError(f"laplacian={discretisation.laplacian.name!r} runs on one rank so far; run without "
-                             f"mpiexec, or use laplacian='consistent' on several ranks")
+            return DistributedControlVolumes(problem, discretisation, comm)
         return control_volume_system(problem, discretisation)
     if comm.size > 1:
         return DistributedSystem(problem, discretisation, comm)

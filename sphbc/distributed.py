@@ -84,6 +84,12 @@ def halo(particles, own, support, closure_support):
     return np.flatnonzero(needed)
 
 
+def _check_linear(problem):
+    if problem.nonlinear:
+        raise ValueError("runs on several ranks take linear problems; a property, source or condition of T "
+                         "(nonlinear) runs on one rank")
+
+
 class DistributedSystem(LinearODE):
     r"""The system :math:`dy/dt = K y + f` of one rank's interior particles in a run on the ranks of ``comm``
     (:class:`sphbc.communicator.Mpi`), for a problem under a discretisation.
@@ -100,9 +106,7 @@ class DistributedSystem(LinearODE):
         self.PETSc = PETSc = petsc()
         self.problem, self.discretisation, self.comm = problem, discretisation, comm
         ps, rank, size = problem.particles, comm.rank, comm.size
-        if problem.nonlinear:
-            raise ValueError("runs on several ranks take linear problems; a property, source or condition of T "
-                             "(nonlinear) runs on one rank")
+        _check_linear(problem)
         if ps.n < size:
             raise ValueError(f"{size} ranks for {ps.n} particles: run on at most {ps.n} ranks")
         owner = bisection(ps.x, size)
@@ -205,6 +209,112 @@ class DistributedSystem(LinearODE):
         if message:
             raise ValueError(message)                  # on every rank
         return lam
+
+    def state(self):
+        return {}
+
+    def restore(self, state):
+        """Nothing to restore (a linear system)."""
+
+
+class DistributedControlVolumes(LinearODE):
+    r"""The control-volume system (:class:`~sphbc.control_volume.ControlVolumeSystem`,
+    ``laplacian="voronoi"``) of one rank's unknowns in a run on the ranks of ``comm``.
+
+    Every rank builds the cells of the whole set (it holds the whole set: O(N) each, so the build does not
+    speed up with ranks) and owns the unknowns of its subdomain (:func:`bisection` of their particles). Their
+    rows of the symmetric form :math:`M\,dy/dt = S y + g` go to PETSc: steady solves (:math:`-S`) and implicit
+    steps (:math:`\mathrm{diag}(M) - c S`) are symmetric positive definite, solved by conjugate gradients with
+    PETSc's GAMG (:class:`sphbc.linear_solvers.Petsc`). The unknowns are numbered rank by rank; the other
+    products (rhs, residual, temperatures) gather all unknowns on every rank.
+    """
+
+    def __init__(self, problem, discretisation, comm):
+        from .control_volume import ControlVolumeSystem
+        start = time.perf_counter()
+        self.PETSc = petsc()
+        self.problem, self.discretisation, self.comm = problem, discretisation, comm
+        ps, rank, size = problem.particles, comm.rank, comm.size
+        _check_linear(problem)
+        self.whole = whole = comm.collective(lambda: ControlVolumeSystem(problem, discretisation))
+        owner = bisection(ps.x, size)
+        counts = np.bincount(owner[whole.interior], minlength=size)
+        if not counts.all():
+            raise ValueError(f"the subdomain of rank {int(np.argmin(counts))} has no unknowns ({len(counts)} "
+                             f"unknowns on {size} ranks): run on fewer ranks")
+        self.order = np.argsort(owner[whole.interior], kind="stable")     # the serial unknowns, rank by rank
+        self.number = np.empty_like(self.order)
+        self.number[self.order] = np.arange(len(self.order))          # each serial unknown's number here
+        first = int(counts[:rank].sum())
+        self.mine = self.order[first:first + counts[rank]]            # the rank's unknowns (serial numbers)
+        self._own_first = np.concatenate([self.mine, np.setdiff1d(self.order, self.mine)])
+        self.interior = whole.interior[self.mine]
+        self.index = np.flatnonzero(owner == rank)                   # the rank's particles
+        self.n, self.n_ranks, self.n_unknowns = len(self.index), size, len(self.order)
+        self.layout = (len(self.mine), self.n_unknowns)
+        self._diagonal = (np.arange(len(self.mine)), first + np.arange(len(self.mine)))
+        solver = discretisation.linear_solver
+        self.linear_solver = solver if isinstance(solver, Petsc) else get("linear_solver", "petsc", dim=ps.dim)
+        self.time_dependent_matrix = whole.time_dependent_matrix
+        self.time_dependent_forcing = whole.time_dependent_forcing
+        self.setup_seconds = time.perf_counter() - start
+
+    def _gathered(self, y):
+        """The serial unknowns (n_unknowns,) from every rank's own ``y``."""
+        return np.concatenate(self.comm.allgather(np.asarray(y, dtype=float)))[self.number]
+
+    def _petsc_matrix(self, rows):
+        """The symmetric PETSc MPIAIJ matrix whose rows here are ``rows`` (CSR over the unknowns numbered here)."""
+        rows = sparse.csr_array(rows)
+        rows.sort_indices()
+        IntType = self.PETSc.IntType
+        A = self.PETSc.Mat().createAIJ(size=(self.layout, self.layout), comm=self.comm.comm,
+                                       csr=(rows.indptr.astype(IntType), rows.indices.astype(IntType), rows.data))
+        A.setOption(self.PETSc.Mat.Option.SYMMETRIC, True)
+        return A
+
+    def symmetric_form(self, t):
+        """(M, S): the rank's entries of M and rows of S, over the unknowns numbered here."""
+        M, S = self.whole.symmetric_form(t)
+        S = sparse.csr_array(S[self.mine])
+        return M[self.mine], sparse.csr_array((S.data, self.number[S.indices], S.indptr), shape=self.layout)
+
+    def steady(self, t):
+        """The y with S y + g = 0: conjugate gradients on -S, then one step of iterative refinement on
+        :meth:`steady_residual` (as :meth:`sphbc.ode.LinearODE.steady`)."""
+        w, S = self.symmetric_form(t)
+        solve = get("linear_solver", self.linear_solver).prepare(self._petsc_matrix(-S))
+        y = solve(w * self.forcing(t))
+        return y + solve(self.steady_residual(t, y))
+
+    def steady_residual(self, t, y):
+        """The rank's rows of the serial system's residual (the heat into its unknowns' cells)."""
+        return self.whole.steady_residual(t, self._gathered(y))[self.mine]
+
+    def shifted(self, c, t):
+        """diag(M) - c S, the rank's rows, as a PETSc matrix."""
+        w, S = self.symmetric_form(t)
+        return self._petsc_matrix(sparse.csr_array((w, self._diagonal), shape=self.layout) - c * S)
+
+    def matrix(self, t):
+        """The rows of K(t) of the rank's unknowns, over all unknowns with the rank's own first."""
+        return self.whole.matrix(t)[self.mine][:, self._own_first]
+
+    def forcing(self, t):
+        """f(t) on the rank's unknowns."""
+        return self.whole.forcing(t)[self.mine]
+
+    def rhs(self, t, y):
+        """K(t) y + f(t) on the rank's unknowns."""
+        return (self.whole.matrix(t) @ self._gathered(y))[self.mine] + self.forcing(t)
+
+    def expand(self, y, t):
+        """Temperatures of the rank's particles, from its unknowns y."""
+        return self.whole.expand(self._gathered(y), t, rows=self.index)
+
+    def spectrum(self, t):
+        """The leading eigenvalues of the whole K(t), the same on every rank (every rank holds it)."""
+        return leading_eigenvalues(self.whole.matrix(t))
 
     def state(self):
         return {}

@@ -286,13 +286,15 @@ def petsc(options=()):
 class Petsc(LinearSolver):
     """PETSc's Krylov solvers (KSP) on a PETSc matrix, serial or distributed (MPIAIJ); the solver of runs on
     several ranks. By default right-preconditioned GMRES(100) with PETSc's algebraic multigrid (``gamg``;
-    ``pc_type="hypre"`` for BoomerAMG where PETSc has it), stopped at ``|b - A x| <= rtol |b|`` as the
-    other solvers; PETSc's options database (``-ksp_type``, ``-pc_type``, ``-ksp_monitor``, ... on the
-    command line or in PETSC_OPTIONS) overrides these."""
+    ``pc_type="hypre"`` for BoomerAMG where PETSc has it), or, on a matrix flagged symmetric (the control-volume
+    systems), left-preconditioned conjugate gradients (``ksp_type`` names one for all), stopped at
+    ``|b - A x| <= rtol |b|`` as the other solvers;
+    PETSc's options database (``-ksp_type``, ``-pc_type``, ``-ksp_monitor``, ... on the command line or in
+    PETSC_OPTIONS) overrides these."""
 
     name = "petsc"
 
-    def __init__(self, dim=None, rtol=1e-11, maxiter=1000, ksp_type="gmres", pc_type="gamg"):
+    def __init__(self, dim=None, rtol=1e-11, maxiter=1000, ksp_type=None, pc_type="gamg"):
         super().__init__(dim, rtol, maxiter)
         self.ksp_type, self.pc_type = ksp_type, pc_type
         self.solves = self.iterations = 0       # solves so far and their Krylov iterations
@@ -302,13 +304,15 @@ class Petsc(LinearSolver):
         if sparse.issparse(A):
             A = narrow(sparse.csr_array(A))
             A = PETSc.Mat().createAIJ(size=A.shape, csr=(A.indptr, A.indices, A.data), comm=PETSc.COMM_SELF)
+        ksp_type = self.ksp_type or ("cg" if all(A.isSymmetricKnown()) else "gmres")
         ksp = PETSc.KSP().create(A.getComm())
         ksp.setOperators(A)
-        ksp.setType(self.ksp_type)
+        ksp.setType(ksp_type)
         ksp.getPC().setType(self.pc_type)
-        if self.ksp_type == "gmres":
+        if ksp_type == "gmres":
             ksp.setGMRESRestart(100)
-        ksp.setPCSide(PETSc.PC.Side.RIGHT)
+        if ksp_type != "cg":                      # (PETSc's CG takes the preconditioner on the left only)
+            ksp.setPCSide(PETSc.PC.Side.RIGHT)
         ksp.setNormType(PETSc.KSP.NormType.UNPRECONDITIONED)
         ksp.setTolerances(rtol=self.rtol, atol=0.0, max_it=self.maxiter)
         ksp.setFromOptions()

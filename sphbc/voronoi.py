@@ -15,12 +15,11 @@ through :math:`x_i`). Where an interior particle's cell reaches a coarsely sampl
 is a contact (:func:`_wall_contacts`). Interfaces are walls of each material's cells: each side has its own
 control volume.
 """
-import itertools
 import weakref
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import QhullError, Voronoi, cKDTree
+from scipy.spatial import Delaunay, QhullError, cKDTree
 
 from .messages import plain
 
@@ -194,7 +193,7 @@ def _diagram(points, n):
         context = np.concatenate([np.flatnonzero(~lattice | rim), np.arange(n, len(points))])    # and every image
         real = len(context) - (len(points) - n)
         try:
-            found, face = ridges(Voronoi(points[context] - points[:n].mean(axis=0)), real)   # qhull near the origin
+            found, face = cell_faces(points[context] - points[:n].mean(axis=0), real)   # qhull near the origin
         except QhullError as exc:
             raise ValueError(f"the particles' Voronoi diagram failed ({str(exc).splitlines()[0]}); the particles of "
                              f"a material must span {d} dimensions") from None
@@ -373,37 +372,63 @@ def _check_volumes(x, volume):
                          f"material shares a cell face with it): it is isolated; remove it or use a smaller dx")
 
 
-def ridges(vor, n):
-    """(pairs (M, 2), A (M,)) of the bounded Voronoi faces between the first n points: lengths in 2D, polygon
-    areas in 3D (vertices ordered by angle about their centre in the face's plane)."""
-    every = vor.ridge_vertices                       # a list of lists: flattened once, at C speed
-    all_counts = np.fromiter(map(len, every), dtype=np.int64, count=len(every))
-    flat = np.fromiter(itertools.chain.from_iterable(every), dtype=np.int64, count=int(all_counts.sum()))
-    all_starts = np.concatenate([[0], np.cumsum(all_counts)[:-1]])
-    unbounded = np.zeros(len(every), bool)
-    unbounded[np.repeat(np.arange(len(every)), all_counts)[flat < 0]] = True
-    keep = np.flatnonzero((vor.ridge_points < n).all(axis=1) & ~unbounded)
-    if not len(keep):
-        return np.zeros((0, 2), int), np.zeros(0)
-    pairs = vor.ridge_points[keep]
-    counts = all_counts[keep]
-    starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(int)
-    points = vor.vertices[flat[np.repeat(all_starts[keep] - starts, counts) + np.arange(counts.sum())]]
-    if vor.points.shape[1] == 2:
-        return pairs, np.linalg.norm(points[starts + 1] - points[starts], axis=1)
-    ridge = np.repeat(np.arange(len(keep)), counts)
-    centre = np.stack([np.bincount(ridge, weights=points[:, a], minlength=len(keep)) for a in range(3)], axis=1)
-    centre /= counts[:, None]
-    normal = vor.points[pairs[:, 1]] - vor.points[pairs[:, 0]]
-    normal /= np.linalg.norm(normal, axis=1)[:, None]
-    e1 = np.cross(normal, np.where(np.abs(normal[:, :1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]]))
-    e1 /= np.linalg.norm(e1, axis=1)[:, None]
-    e2 = np.cross(normal, e1)
-    rel = points - centre[ridge]
-    angle = np.arctan2(np.einsum("kd,kd->k", rel, e2[ridge]), np.einsum("kd,kd->k", rel, e1[ridge]))
-    order = np.lexsort((angle, ridge))
-    rel, ridge = rel[order], ridge[order]
-    following = np.arange(len(rel)) + 1
-    following[np.cumsum(counts) - 1] = starts
-    cross = np.einsum("kd,kd->k", np.cross(rel, rel[following]), normal[ridge])
-    return pairs, 0.5 * np.abs(np.bincount(ridge, weights=cross, minlength=len(keep)))
+def cell_faces(points, n, chunk=2 ** 20):
+    r"""(pairs (M, 2), A (M,)) of the bounded Voronoi faces between the first n of ``points``, from their Delaunay
+    triangulation (qhull; numpy arrays throughout, ``chunk`` Delaunay facets at a time).
+
+    The face of a Delaunay edge (a, b) joins the circumcentres :math:`c_t` of the simplices about it: in 2D the
+    segment between the two simplices of the edge; in 3D a polygon, whose area sums, over the Delaunay triangles
+    (a, b, o) shared by simplices t and u, the signed triangles
+    :math:`\tfrac12 \sigma\, e \cdot ((c_u - m) \times (c_t - m))` (m the edge's midpoint, e its unit vector,
+    :math:`\sigma` the sign of the turn from u to t about e: of :math:`\det(b - a, o - a, p_t - p_u)`, p the
+    simplices' apices). A simplex's circumcentre is read from its lifted hyperplane, so cospherical points (a
+    lattice, triangulated by qhull's option Qt) share one exactly. A face of an edge on the hull is unbounded and
+    left out."""
+    d = points.shape[1]
+    tri = Delaunay(points)
+    lifted = tri.equations
+    centre = -lifted[:, :d] / (2 * tri.paraboloid_scale * lifted[:, d:d + 1])
+    simplex, neighbour = tri.simplices, tri.neighbors
+    others = np.array([[c for c in range(d + 1) if c != k] for k in range(d + 1)])    # a facet's columns
+    size = len(points)
+
+    def facets(t, k):
+        """The vertices (m, d) of the facet of simplex t opposite its vertex k."""
+        return np.take_along_axis(simplex[t], others[k], axis=1)
+
+    edges = [(0, 1, 1.0)] if d == 2 else [(0, 1, 1.0), (1, 2, 1.0), (0, 2, -1.0)]   # (a, b, the turn's sign)
+    t_all, k_all = np.nonzero(neighbour > np.arange(len(simplex))[:, None])      # each inner facet once
+    keys, parts = [], []
+    for lo in range(0, len(t_all), chunk):
+        t, k = t_all[lo:lo + chunk], k_all[lo:lo + chunk]
+        u = neighbour[t, k]
+        facet = facets(t, k)
+        if d == 3:
+            apex_t, apex_u = simplex[t, k], simplex[u, np.argmax(neighbour[u] == t[:, None], axis=1)]
+            x0 = points[facet[:, 0]]
+            turn = np.sign(np.einsum("kd,kd->k", np.cross(points[facet[:, 1]] - x0, points[facet[:, 2]] - x0),
+                                     points[apex_t] - points[apex_u]))
+        for a, b, sign in edges:
+            a, b = facet[:, a], facet[:, b]
+            real = np.maximum(a, b) < n
+            if d == 2:
+                keys.append(_edge_key(a[real], b[real], size))
+                parts.append(np.linalg.norm(centre[u[real]] - centre[t[real]], axis=1))
+                continue
+            a, b, ct, cu = a[real], b[real], centre[t[real]], centre[u[real]]
+            e = points[b] - points[a]                                     # the turn is about b - a
+            m = points[a] + 0.5 * e
+            keys.append(_edge_key(a, b, size))
+            parts.append(0.5 * sign * turn[real] * np.einsum("kd,kd->k", e, np.cross(cu - m, ct - m))
+                         / np.linalg.norm(e, axis=1))
+    edge, which = np.unique(np.concatenate(keys), return_inverse=True)
+    area = np.abs(np.bincount(which, weights=np.concatenate(parts), minlength=len(edge)))
+    hull = np.nonzero(neighbour < 0)
+    hull = facets(*hull)
+    bounded = ~np.isin(edge, np.concatenate([_edge_key(hull[:, a], hull[:, b], size) for a, b, _ in edges]))
+    return np.stack([edge // size, edge % size], axis=1)[bounded], area[bounded]
+
+
+def _edge_key(a, b, size):
+    """A number for each edge (a, b) of a set of ``size`` points, the same either way round."""
+    return np.minimum(a, b).astype(np.int64) * size + np.maximum(a, b)

@@ -47,7 +47,29 @@ def wall(linear_solver):
                              linear_solver=linear_solver)
 
 
-PROBLEMS = {"disc": disc, "cube": cube, "ball": ball, "wall": wall}
+def junction(linear_solver):
+    """2D, three materials meeting at a point, disordered, control volumes (laplacian="voronoi"): Dirichlet below,
+    Robin above, insulated sides."""
+    a = sphbc.geometry.box([0.0, 0.0], [1.0, 0.5], 0.05, material="a")
+    b = sphbc.geometry.box([0.0, 0.5], [0.5, 1.0], 0.05, material="b")
+    c = sphbc.geometry.box([0.5, 0.5], [1.0, 1.0], 0.05, material="c")
+    ps = sphbc.geometry.bodies(a, b, c).perturbed(0.2, seed=2)
+    boundary = {t: sphbc.Neumann(q=0.0) for t in ps.tag_names}
+    boundary.update(ymin=sphbc.Dirichlet(1.0), ymax=sphbc.Robin(h=2.0, T_inf=lambda x: x[:, 0]))
+    return sphbc.HeatProblem(ps, conductivity={"a": 1.0, "b": 10.0, "c": 3.0}, initial=0.5, boundary=boundary,
+                             laplacian="voronoi", linear_solver=linear_solver)
+
+
+def block(linear_solver):
+    """3D box, disordered, control volumes: Robin on two faces, insulated elsewhere, a source."""
+    ps = sphbc.geometry.box([0.0] * 3, [1.0, 0.8, 0.6], 0.1).perturbed(0.2, seed=2)
+    boundary = {t: sphbc.Neumann(q=0.0) for t in ps.tag_names}
+    boundary.update({t: sphbc.Robin(h=3.0, T_inf=0.0) for t in ps.tag_names[:2]})
+    return sphbc.HeatProblem(ps, initial=1.0, source=lambda x: 1.0 + x[:, 2], boundary=boundary,
+                             laplacian="voronoi", linear_solver=linear_solver)
+
+
+PROBLEMS = {"disc": disc, "cube": cube, "ball": ball, "wall": wall, "junction": junction, "block": block}
 RUNS = {  # name -> (problem, how it is solved)
     "disc_bdf2": ("disc", dict(t_end=0.05, integrator="bdf2", dt=0.005, output_times=[0.01, 0.05])),
     "disc_adaptive": ("disc", dict(t_end=0.05, integrator="bdf2", rtol=1e-3)),
@@ -56,6 +78,9 @@ RUNS = {  # name -> (problem, how it is solved)
     "ball_bdf2": ("ball", dict(t_end=0.04, integrator="bdf2", dt=0.01)),
     "ball_steady": ("ball", None),
     "wall_bdf2": ("wall", dict(t_end=0.05, integrator="bdf2", dt=0.01)),
+    "junction_bdf2": ("junction", dict(t_end=0.05, integrator="bdf2", dt=0.01)),
+    "junction_rk2": ("junction", dict(t_end=0.01, integrator="rk2")),
+    "block_steady": ("block", None),
 }
 
 

@@ -43,10 +43,12 @@ def serial():
 
 @needs_mpi
 @pytest.mark.parametrize("name", list(mpi_runs.RUNS))
-@pytest.mark.parametrize("ranks", [1, 2, pytest.param(3, marks=pytest.mark.slow)])   # 3 ranks on 2 cores: slow
+@pytest.mark.parametrize("ranks", [pytest.param(1, marks=pytest.mark.slow), 2,        # 1 and 3 with the slow checks
+                                   pytest.param(3, marks=pytest.mark.slow)])
 def test_the_serial_answer_on_any_number_of_ranks(name, ranks, serial, tmp_path):
-    """2D disc and 3D ball (curved walls, Robin closures across the cuts) and a disordered box: implicit,
-    adaptive, explicit and steady runs agree with the serial run to 1e-8 (relative) on 1, 2 and 3 ranks."""
+    """2D disc and 3D ball (curved walls, Robin closures across the cuts), a disordered box, and control volumes
+    (three materials meeting at a point, a disordered 3D box; conjugate gradients with GAMG): implicit, adaptive,
+    explicit and steady runs agree with the serial run to 1e-8 (relative) on 1, 2 and 3 ranks."""
     out = tmp_path / "T.npz"
     done = mpiexec(ranks, sys.executable, str(HERE / "mpi_runs.py"), name, str(out), cwd=tmp_path)
     assert done.returncode == 0, done.stderr

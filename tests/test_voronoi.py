@@ -7,6 +7,7 @@ import pytest
 from numpy.testing import assert_allclose
 from scipy import sparse
 from scipy.sparse.linalg import eigsh
+from scipy.spatial import Voronoi
 
 import sphbc
 from sphbc import standards
@@ -192,6 +193,51 @@ def test_the_cells_of_an_l_block_tile_it(dx):
     assert control_volumes(BLOCK.particles(dx)).volume.sum() == pytest.approx(0.75, rel=1e-12)
 
 
+def scipy_faces(points, n):
+    """{(i, j): area} of the bounded faces between the first n points from scipy's Voronoi diagram, a polygon's
+    area by the shoelace formula over its vertices in angular order about their mean (the reference)."""
+    vor = Voronoi(points)
+    out = {}
+    for (i, j), vertices in zip(vor.ridge_points.tolist(), vor.ridge_vertices):
+        if i >= n or j >= n or -1 in vertices:
+            continue
+        v = vor.vertices[vertices]
+        if points.shape[1] == 2:
+            area = np.linalg.norm(v[1] - v[0])
+        else:
+            e = points[j] - points[i]
+            e /= np.linalg.norm(e)
+            u = np.cross(e, [1.0, 0, 0] if abs(e[0]) < 0.9 else [0, 1.0, 0])
+            u /= np.linalg.norm(u)
+            w = np.cross(e, u)
+            p = np.stack([(v - v.mean(axis=0)) @ u, (v - v.mean(axis=0)) @ w], axis=1)
+            p = p[np.argsort(np.arctan2(p[:, 1], p[:, 0]))]
+            area = 0.5 * abs(np.sum(p[:, 0] * np.roll(p[:, 1], -1) - np.roll(p[:, 0], -1) * p[:, 1]))
+        if area > 1e-12:
+            out[min(i, j), max(i, j)] = area
+    return out
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("layout", ["random", "lattice", "lattice, then random"])
+def test_cell_faces_are_scipys_voronoi_faces(dim, layout):
+    """The faces from the Delaunay triangulation (circumcentres of lifted hyperplanes, signed triangles about each
+    edge) equal scipy's Voronoi diagram's, on random points and on a lattice (cospherical points: flat simplices),
+    in small chunks too; the unbounded faces of the hull's points are left out."""
+    from sphbc.voronoi import cell_faces
+    rng = np.random.default_rng(4)
+    lattice = np.stack(np.meshgrid(*[np.arange(9) * 0.1] * dim, indexing="ij"), -1).reshape(-1, dim) - 0.4
+    random = rng.random((800, dim)) - 0.5
+    points = {"random": random, "lattice": lattice, "lattice, then random": np.vstack([lattice, random])}[layout]
+    n = len(points) * 2 // 3
+    reference = scipy_faces(points, n)
+    for chunk in (2 ** 20, 97):
+        pairs, area = cell_faces(points, n, chunk=chunk)
+        found = {p: a for p, a in zip(map(tuple, pairs.tolist()), area.tolist()) if a > 1e-12}
+        assert found.keys() == reference.keys()
+        assert_allclose([found[p] for p in reference], list(reference.values()), rtol=1e-10, atol=1e-13)
+
+
 def canonical(cells):
     """The faces of ``cells`` as {(i, j): area}, i < j."""
     return dict(zip(map(tuple, np.sort(cells.pairs, axis=1).tolist()), cells.area.tolist()))
@@ -222,7 +268,7 @@ def test_lattice_cells_are_the_diagrams(make, monkeypatch):
     whole = control_volumes(make())
     faces, reference = canonical(fast), canonical(whole)
     assert faces.keys() == reference.keys()
-    assert_allclose([faces[p] for p in reference], list(reference.values()), rtol=1e-12)
+    assert_allclose([faces[p] for p in reference], list(reference.values()), rtol=1e-12, atol=1e-15)
     assert_allclose(fast.volume, whole.volume, rtol=1e-12)
     assert_allclose(fast.face_area, whole.face_area, rtol=1e-12, atol=1e-15)
 
