@@ -27,8 +27,8 @@ def child(dim, n, integrator, dt, steady, laplacian):
     start = time.perf_counter()
     ps = sphbc.geometry.box([0.0] * dim, [1.0] * dim, 1.0 / (n - 1))
     made = time.perf_counter()
-    solver = AMG(dim=dim)
-    numerics = (dict(laplacian=laplacian, linear_solver=solver) if laplacian == "voronoi" else
+    solver = AMG(dim=dim) if laplacian == "voronoi" else None         # (pyamg only where it is asked for)
+    numerics = (dict(laplacian=laplacian, linear_solver=solver) if solver else
                 dict(laplacian=laplacian, closure="lsq2"))
     problem = sphbc.HeatProblem(ps, initial=0.0 if steady else 1.0, source=1.0 if steady else None, **numerics,
                                 boundary={t: sphbc.Robin(h=2.0, T_inf=0.0) for t in ps.tag_names})
@@ -40,7 +40,7 @@ def child(dim, n, integrator, dt, steady, laplacian):
     print(json.dumps(dict(N=ps.n, particles=made - start, system=built - made, steps=done - built,
                           total=done - start, peak_gb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6,
                           steps_taken=res.stats.get("steps", 0), T_min=float(res.T[-1].min()),
-                          iterations=solver.iterations / solver.solves if solver.solves else None)))
+                          iterations=solver.iterations / solver.solves if solver and solver.solves else None)))
 
 
 def main():

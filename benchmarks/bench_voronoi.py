@@ -67,7 +67,8 @@ def main():
             N, built, gb, solved, iterations, balance = run(n, dim, args.disorder, "voronoi")
             growth = "" if base is None else f"  build N^{math.log(built / base[1], N / base[0]):.2f}"
             base = base or (N, built)
-            line = f"{dim:>3} {N:>8} | {built:>15.2f} {gb:>5.2f} {solved:>8.2f} {iterations:>5} {balance:>8.1e} | "
+            line = (f"{dim:>3} {N:>8} | {built:>15.2f} {gb:>5.2f} {solved:>8.2f} {iterations or '-':>5} "
+                    f"{balance:>8.1e} | ")
             if N <= args.lsq2_limit:
                 _, built_l, gb_l, solved_l, _, balance_l = run(n, dim, args.disorder, "default")
                 line += (f"{built_l:>12.2f} {gb_l:>5.2f} {solved_l:>8.2f} {balance_l:>8.1e} | "

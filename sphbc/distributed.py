@@ -7,7 +7,8 @@ interior particles are those of the whole set (:func:`reach`: the operator's sup
 around the boundary particles in it), and hands those rows to PETSc as its part of
 an MPIAIJ matrix: implicit steps and steady solves use PETSc's KSP (:class:`sphbc.linear_solvers.Petsc`),
 explicit steps MatMult. The unknowns are numbered rank by rank, in particle order within a rank.
-mpi4py and PETSc are imported only when the run has several ranks (:func:`sphbc.communicator.world`).
+Control volumes (:class:`DistributedControlVolumes`) are built whole on every rank instead; a rank hands the rows
+of its subdomain's unknowns to PETSc. mpi4py and PETSc are imported only when the run has several ranks (:func:`sphbc.communicator.world`).
 """
 import time
 
@@ -82,6 +83,21 @@ def halo(particles, own, support, closure_support):
     needed &= ~particles.is_boundary             # closures take interior neighbours only
     needed[near] = True
     return np.flatnonzero(needed)
+
+
+def _spectrum_on_rank_0(comm, matrix):
+    """The leading eigenvalues of the sparse matrix ``matrix()`` made and found on rank 0 and sent to every rank
+    (so every rank takes the same step), or its ValueError raised on every rank."""
+    lam = message = None
+    if comm.rank == 0:
+        try:
+            lam = leading_eigenvalues(matrix())
+        except ValueError as exc:
+            message = str(exc)
+    lam, message = comm.broadcast((lam, message))
+    if message:
+        raise ValueError(message)
+    return lam
 
 
 def _check_linear(problem):
@@ -197,18 +213,12 @@ class DistributedSystem(LinearODE):
         K, serial = self.inner.matrix(t).tocoo(), self.problem.particles.interior
         parts = self.comm.comm.gather((np.searchsorted(serial, self.interior[K.row]),
                                        np.searchsorted(serial, self.column_particles[K.col]), K.data), root=0)
-        lam = message = None
-        if self.comm.rank == 0:
+
+        def whole():
             rows, cols, data = (np.concatenate(p) for p in zip(*parts))
-            n = self.n_unknowns
-            try:
-                lam = leading_eigenvalues(sparse.csr_array((data, (rows, cols)), shape=(n, n)))
-            except ValueError as exc:
-                message = str(exc)
-        lam, message = self.comm.broadcast((lam, message))
-        if message:
-            raise ValueError(message)                  # on every rank
-        return lam
+            return sparse.csr_array((data, (rows, cols)), shape=(self.n_unknowns, self.n_unknowns))
+
+        return _spectrum_on_rank_0(self.comm, whole)
 
     def state(self):
         return {}
@@ -240,7 +250,7 @@ class DistributedControlVolumes(LinearODE):
         owner = bisection(ps.x, size)
         counts = np.bincount(owner[whole.interior], minlength=size)
         if not counts.all():
-            raise ValueError(f"the subdomain of rank {int(np.argmin(counts))} has no unknowns ({len(counts)} "
+            raise ValueError(f"the subdomain of rank {int(np.argmin(counts))} has no unknowns ({len(whole.interior)} "
                              f"unknowns on {size} ranks): run on fewer ranks")
         self.order = np.argsort(owner[whole.interior], kind="stable")     # the serial unknowns, rank by rank
         self.number = np.empty_like(self.order)
@@ -313,8 +323,8 @@ class DistributedControlVolumes(LinearODE):
         return self.whole.expand(self._gathered(y), t, rows=self.index)
 
     def spectrum(self, t):
-        """The leading eigenvalues of the whole K(t), the same on every rank (every rank holds it)."""
-        return leading_eigenvalues(self.whole.matrix(t))
+        """The leading eigenvalues of the whole K(t) (every rank holds it), found on rank 0."""
+        return _spectrum_on_rank_0(self.comm, lambda: self.whole.matrix(t))
 
     def state(self):
         return {}

@@ -209,7 +209,7 @@ class AMG(Iterative):
         """GMRES with the V-cycle, or for a symmetric A (the control-volume systems) conjugate gradients with the
         symmetric hierarchy of A itself (``solves`` and their ``iterations`` counted)."""
         A = sparse.csr_matrix(A)
-        if abs(A - A.T).max() > 1e-14 * abs(A).max():
+        if not symmetric(A):
             return super().prepare(A)
         ml = self.hierarchy(A, "symmetric")
 
@@ -268,6 +268,11 @@ class MissingExtra(ImportError, ValueError):
     """A feature asked for needs an optional extra that is not installed (the message says which)."""
 
 
+def symmetric(A):
+    """Whether the sparse matrix A equals its transpose to 1e-14 of its largest entry."""
+    return abs(A - A.T).max() <= 1e-14 * abs(A).max()
+
+
 def petsc(options=()):
     """The petsc4py ``PETSc`` module, initialised once (with the command-line ``options``, e.g. -ksp_type cg,
     added to PETSc's options database)."""
@@ -285,11 +290,11 @@ def petsc(options=()):
 @register("linear_solver")
 class Petsc(LinearSolver):
     """PETSc's Krylov solvers (KSP) on a PETSc matrix, serial or distributed (MPIAIJ); the solver of runs on
-    several ranks. By default right-preconditioned GMRES(100) with PETSc's algebraic multigrid (``gamg``;
-    ``pc_type="hypre"`` for BoomerAMG where PETSc has it), or, on a matrix flagged symmetric (the control-volume
-    systems), left-preconditioned conjugate gradients (``ksp_type`` names one for all), stopped at
-    ``|b - A x| <= rtol |b|`` as the other solvers;
-    PETSc's options database (``-ksp_type``, ``-pc_type``, ``-ksp_monitor``, ... on the command line or in
+    several ranks. By default GMRES(100) with PETSc's algebraic multigrid (``gamg``; ``pc_type="hypre"`` for
+    BoomerAMG where PETSc has it), or, on a symmetric matrix (flagged so; the control-volume systems), conjugate
+    gradients (``ksp_type`` names one for all; PETSc takes the side of the preconditioner that the method's
+    unpreconditioned norm allows: right for GMRES, left for CG), stopped at ``|b - A x| <= rtol |b|`` as the other
+    solvers; PETSc's options database (``-ksp_type``, ``-pc_type``, ``-ksp_monitor``, ... on the command line or in
     PETSC_OPTIONS) overrides these."""
 
     name = "petsc"
@@ -303,7 +308,9 @@ class Petsc(LinearSolver):
         PETSc = petsc()
         if sparse.issparse(A):
             A = narrow(sparse.csr_array(A))
+            flagged = symmetric(A)
             A = PETSc.Mat().createAIJ(size=A.shape, csr=(A.indptr, A.indices, A.data), comm=PETSc.COMM_SELF)
+            A.setOption(PETSc.Mat.Option.SYMMETRIC, flagged)
         ksp_type = self.ksp_type or ("cg" if all(A.isSymmetricKnown()) else "gmres")
         ksp = PETSc.KSP().create(A.getComm())
         ksp.setOperators(A)
@@ -311,8 +318,6 @@ class Petsc(LinearSolver):
         ksp.getPC().setType(self.pc_type)
         if ksp_type == "gmres":
             ksp.setGMRESRestart(100)
-        if ksp_type != "cg":                      # (PETSc's CG takes the preconditioner on the left only)
-            ksp.setPCSide(PETSc.PC.Side.RIGHT)
         ksp.setNormType(PETSc.KSP.NormType.UNPRECONDITIONED)
         ksp.setTolerances(rtol=self.rtol, atol=0.0, max_it=self.maxiter)
         ksp.setFromOptions()

@@ -381,13 +381,12 @@ def cell_faces(points, n, chunk=2 ** 20):
     (a, b, o) shared by simplices t and u, the signed triangles
     :math:`\tfrac12 \sigma\, e \cdot ((c_u - m) \times (c_t - m))` (m the edge's midpoint, e its unit vector,
     :math:`\sigma` the sign of the turn from u to t about e: of :math:`\det(b - a, o - a, p_t - p_u)`, p the
-    simplices' apices). A simplex's circumcentre is read from its lifted hyperplane, so cospherical points (a
-    lattice, triangulated by qhull's option Qt) share one exactly. A face of an edge on the hull is unbounded and
-    left out."""
+    simplices' apices). The circumcentres (:func:`_circumcentres`) of cospherical points (a lattice, triangulated
+    by qhull's option Qt) agree to round-off, so the faces between them vanish. A face of an edge on the hull is
+    unbounded and left out."""
     d = points.shape[1]
     tri = Delaunay(points)
-    lifted = tri.equations
-    centre = -lifted[:, :d] / (2 * tri.paraboloid_scale * lifted[:, d:d + 1])
+    centre = _circumcentres(tri, chunk)
     simplex, neighbour = tri.simplices, tri.neighbors
     others = np.array([[c for c in range(d + 1) if c != k] for k in range(d + 1)])    # a facet's columns
     size = len(points)
@@ -397,10 +396,10 @@ def cell_faces(points, n, chunk=2 ** 20):
         return np.take_along_axis(simplex[t], others[k], axis=1)
 
     edges = [(0, 1, 1.0)] if d == 2 else [(0, 1, 1.0), (1, 2, 1.0), (0, 2, -1.0)]   # (a, b, the turn's sign)
-    t_all, k_all = np.nonzero(neighbour > np.arange(len(simplex))[:, None])      # each inner facet once
     keys, parts = [], []
-    for lo in range(0, len(t_all), chunk):
-        t, k = t_all[lo:lo + chunk], k_all[lo:lo + chunk]
+    for lo in range(0, len(simplex), chunk):
+        t, k = np.nonzero(neighbour[lo:lo + chunk] > np.arange(lo, min(lo + chunk, len(simplex)))[:, None])
+        t += lo                                                        # each inner facet once, from its t < u
         u = neighbour[t, k]
         facet = facets(t, k)
         if d == 3:
@@ -427,6 +426,34 @@ def cell_faces(points, n, chunk=2 ** 20):
     hull = facets(*hull)
     bounded = ~np.isin(edge, np.concatenate([_edge_key(hull[:, a], hull[:, b], size) for a, b, _ in edges]))
     return np.stack([edge // size, edge % size], axis=1)[bounded], area[bounded]
+
+
+def _circumcentres(tri, chunk):
+    r"""(T, d) the circumcentres of the simplices of the Delaunay triangulation ``tri``: relative to a vertex x_0,
+    :math:`c - x_0 = \frac{|a|^2\, b^\perp - |b|^2\, a^\perp}{2\, a \times b}` in 2D and
+    :math:`\frac{|a|^2\, b \times c + |b|^2\, c \times a + |c|^2\, a \times b}{2\, a \cdot (b \times c)}` in 3D
+    (a, b, c the edges from x_0), precise to round-off of the simplex's size; those of flat simplices (qhull's
+    option Qt makes them between cospherical points) from their lifted hyperplanes, which they share with their
+    cospherical neighbours."""
+    points, simplex, lifted = tri.points, tri.simplices, tri.equations
+    d = points.shape[1]
+    centre = -lifted[:, :d] / (2 * tri.paraboloid_scale * lifted[:, d:d + 1])
+    for lo in range(0, len(simplex), chunk):
+        x0 = points[simplex[lo:lo + chunk, 0]]
+        e = [points[simplex[lo:lo + chunk, k]] - x0 for k in range(1, d + 1)]
+        square = [np.einsum("kd,kd->k", v, v) for v in e]
+        if d == 2:
+            (a, b), (aa, bb) = e, square
+            det = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+            numerator = np.stack([aa * b[:, 1] - bb * a[:, 1], bb * a[:, 0] - aa * b[:, 0]], axis=1)
+        else:
+            (a, b, c), (aa, bb, cc) = e, square
+            bc = np.cross(b, c)
+            det = np.einsum("kd,kd->k", a, bc)
+            numerator = aa[:, None] * bc + bb[:, None] * np.cross(c, a) + cc[:, None] * np.cross(a, b)
+        solid = np.abs(det) > 1e-9 * np.max(square, axis=0) ** (d / 2)
+        centre[lo:lo + chunk][solid] = x0[solid] + numerator[solid] / (2 * det[solid, None])
+    return centre
 
 
 def _edge_key(a, b, size):
