@@ -304,6 +304,10 @@ class Petsc(LinearSolver):
         self.ksp_type, self.pc_type = ksp_type, pc_type
         self.solves = self.iterations = 0       # solves so far and their Krylov iterations
 
+    def method(self, A):
+        """The KSP type for the PETSc matrix A: ``ksp_type``, else CG where A is flagged symmetric, else GMRES."""
+        return self.ksp_type or ("cg" if all(A.isSymmetricKnown()) else "gmres")
+
     def prepare(self, A):
         PETSc = petsc()
         if sparse.issparse(A):
@@ -311,7 +315,7 @@ class Petsc(LinearSolver):
             flagged = symmetric(A)
             A = PETSc.Mat().createAIJ(size=A.shape, csr=(A.indptr, A.indices, A.data), comm=PETSc.COMM_SELF)
             A.setOption(PETSc.Mat.Option.SYMMETRIC, flagged)
-        ksp_type = self.ksp_type or ("cg" if all(A.isSymmetricKnown()) else "gmres")
+        ksp_type = self.method(A)
         ksp = PETSc.KSP().create(A.getComm())
         ksp.setOperators(A)
         ksp.setType(ksp_type)

@@ -158,7 +158,8 @@ def test_a_restart_on_as_many_ranks_is_bit_identical(case_folder, tmp_path):
 @needs_mpi
 def test_bad_input_stops_every_rank_with_one_message(case_folder, tmp_path):
     """A case file that differs between ranks, more ranks than particles, a subdomain without interior
-    particles: every rank exits (no hang), the error is printed once."""
+    particles, under control volumes a subdomain without unknowns and a nonlinear problem: every rank exits (no
+    hang), the error is printed once."""
     shutil.copytree(case_folder, tmp_path / "case")
     folder = tmp_path / "case"
     (folder / "other.toml").write_text(CASE.replace("h = 2.0", "h = 3.0"))
@@ -172,6 +173,13 @@ def test_bad_input_stops_every_rank_with_one_message(case_folder, tmp_path):
             "sphbc.solve(pb, 0.1, dt=0.05)")
     for dx, ranks, message in ((0.5, 4, "4 ranks for 3 particles"), (0.5, 3, "no interior particles")):
         done = mpiexec(ranks, sys.executable, "-c", line.format(dx=dx), cwd=tmp_path, timeout=120)
+        assert done.returncode != 0 and message in done.stderr, done.stderr
+    cells = ("import sys, sphbc; ps = sphbc.geometry.line(0.0, 1.0, 0.5); "
+             "pb = sphbc.HeatProblem(ps, boundary={{t: {condition} for t in ps.tag_names}}, laplacian='voronoi'); "
+             "sphbc.solve_steady(pb)")
+    for condition, message in (("sphbc.Dirichlet(1.0)", "has no unknowns (1 unknowns on 2 ranks)"),
+                               ("sphbc.Radiation(emissivity=0.5, T_env=300.0)", "take linear problems")):
+        done = mpiexec(2, sys.executable, "-c", cells.format(condition=condition), cwd=tmp_path, timeout=120)
         assert done.returncode != 0 and message in done.stderr, done.stderr
 
 

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 from scipy import sparse
+from scipy.sparse import linalg as sparse_linalg
 
 import sphbc
 from sphbc import linear_solvers
@@ -36,6 +37,28 @@ def test_every_solver_gives_the_direct_answer(dim, n, name, options):
         assert_allclose(ours, direct, rtol=1e-8, atol=0, err_msg=integrator)
     steady = sphbc.solve_steady(robin_box(dim, n, source=1.0)).T
     assert_allclose(sphbc.solve_steady(robin_box(dim, n, solver, source=1.0)).T, steady, rtol=1e-8, atol=0)
+
+
+@needs_petsc
+def test_petsc_takes_conjugate_gradients_on_a_symmetric_matrix():
+    """A symmetric scipy matrix (an implicit step of a control-volume system) is flagged so and taken by CG, a
+    non-symmetric one (the same step of K) by GMRES; ksp_type names one for both; every answer is the LU's."""
+    box = sphbc.geometry.box([0.0, 0.0], [1.0, 1.0], 1 / 20).perturbed(0.2, seed=1)
+    boundary = {t: sphbc.Robin(h=2.0, T_inf=0.1) for t in box.tag_names}
+    cells = sphbc.assemble(sphbc.HeatProblem(box, boundary=boundary, laplacian="voronoi"))
+    M, S = cells.symmetric_form(0.0)
+    symmetric = (sparse.diags_array(M) - 0.01 * S).tocsr()
+    asymmetric = sparse.identity(S.shape[0], format="csr") - 0.01 * cells.matrix(0.0)
+    PETSc = linear_solvers.petsc()
+    for A, method in ((symmetric, "cg"), (asymmetric, "gmres")):
+        assert linear_solvers.symmetric(A) == (method == "cg")
+        solver = linear_solvers.Petsc()
+        b = np.cos(np.arange(A.shape[0]))
+        assert_allclose(solver.prepare(A)(b), sparse_linalg.spsolve(A.tocsc(), b), rtol=1e-9)
+        flagged = PETSc.Mat().createAIJ(size=A.shape, csr=(A.indptr, A.indices, A.data))
+        flagged.setOption(PETSc.Mat.Option.SYMMETRIC, method == "cg")
+        assert solver.method(flagged) == method
+        assert linear_solvers.Petsc(ksp_type="bcgs").method(flagged) == "bcgs"
 
 
 def test_lumped_against_a_loop():
