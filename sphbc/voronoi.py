@@ -45,6 +45,7 @@ class ControlVolumes:
 DEPTH = 2.0        # particles within DEPTH h (their local spacing) of a boundary face are mirrored across it
 CLOSURE = 1e-6     # a cell of an interior particle whose faces do not close to this fraction of their area reaches
 CONTACT = 0.2      # the wall: up to CONTACT of its area that piece is a contact (:func:`_wall_contacts`), else an error
+TILE = 250_000     # particles a Delaunay triangulation takes at most: more are triangulated in slabs, in threads
 
 _cells = weakref.WeakKeyDictionary()
 
@@ -372,9 +373,10 @@ def _check_volumes(x, volume):
                          f"material shares a cell face with it): it is isolated; remove it or use a smaller dx")
 
 
-def cell_faces(points, n, chunk=2 ** 20):
+def cell_faces(points, n, chunk=2 ** 20, tile=TILE):
     r"""(pairs (M, 2), A (M,)) of the bounded Voronoi faces between the first n of ``points``, from their Delaunay
-    triangulation (qhull; numpy arrays throughout, ``chunk`` Delaunay facets at a time).
+    triangulation (qhull; numpy arrays throughout, ``chunk`` Delaunay facets at a time; more than ``tile`` of the
+    first n in slabs, :func:`_slab_faces`).
 
     The face of a Delaunay edge (a, b) joins the circumcentres :math:`c_t` of the simplices about it: in 2D the
     segment between the two simplices of the edge; in 3D a polygon, whose area sums, over the Delaunay triangles
@@ -384,10 +386,60 @@ def cell_faces(points, n, chunk=2 ** 20):
     simplices' apices). The circumcentres (:func:`_circumcentres`) of cospherical points (a lattice, triangulated
     by qhull's option Qt) agree to round-off, so the faces between them vanish. A face of an edge on the hull is
     unbounded and left out."""
+    if n > tile:
+        return _slab_faces(points, n, chunk, tile)
+    pairs, area, hull, _ = _faces(points, n, chunk)
+    return pairs[~hull], area[~hull]
+
+
+def _slab_faces(points, n, chunk, tile):
+    """:func:`cell_faces` in slabs across the widest extent of the first n points, ``tile`` of them each, made in
+    threads (qhull lets go of the GIL). A slab's triangulation takes every point within a margin of it; of its
+    faces it keeps those whose lower-numbered particle lies in the slab, each of them exact where the circumspheres
+    of all the simplices about its edge lie within the margin (then no point beyond holds one) and the edge is not
+    on the triangulation's hull; else the slab is made again with twice the margin, up to every point."""
+    x = points[:n]
+    axis = int(np.argmax(np.ptp(x, axis=0)))
+    count = -(-n // tile)
+    cuts = np.quantile(x[:, axis], np.arange(1, count) / count)
+    slab = np.searchsorted(cuts, x[:, axis], side="right")
+    spacing = (np.prod(np.ptp(x, axis=0)) / n) ** (1 / x.shape[1])
+    coordinate = points[:, axis]
+
+    def one(j):
+        lo, hi = (cuts[j - 1] if j else -np.inf), (cuts[j] if j < count - 1 else np.inf)
+        margin = 2.5 * spacing
+        while True:
+            low, high = lo - margin, hi + margin
+            whole = low <= coordinate.min() and high >= coordinate.max()
+            near = np.flatnonzero((coordinate >= low) & (coordinate < high))
+            real = np.count_nonzero(near < n)
+            pairs, area, hull, unsafe = _faces(points[near], real, chunk, (axis, -np.inf if whole else low,
+                                                                            np.inf if whole else high))
+            pairs = near[pairs]
+            mine = slab[pairs[:, 0]] == j
+            if whole or not (unsafe[mine] | hull[mine]).any():
+                keep = mine & ~hull
+                return pairs[keep], area[keep]
+            margin *= 2
+
+    from concurrent.futures import ThreadPoolExecutor
+    from .parallel import resolve_threads
+    with ThreadPoolExecutor(max_workers=resolve_threads()) as pool:
+        parts = list(pool.map(one, range(count)))
+    return np.concatenate([p for p, _ in parts]), np.concatenate([a for _, a in parts])
+
+
+def _faces(points, n, chunk, bounds=(0, -np.inf, np.inf)):
+    """(pairs (M, 2), A (M,), hull (M,), unsafe (M,)) of the Delaunay edges between the first n of ``points``
+    (:func:`cell_faces`): whether an edge is on the hull, and whether a simplex about it has a circumsphere that
+    leaves ``bounds`` (axis, low, high)."""
     d = points.shape[1]
     tri = Delaunay(points)
-    centre = _circumcentres(tri, chunk)
+    centre, radius = _circumcentres(tri, chunk)
     simplex, neighbour = tri.simplices, tri.neighbors
+    axis, low, high = bounds
+    safe = (centre[:, axis] - radius > low) & (centre[:, axis] + radius < high)
     others = np.array([[c for c in range(d + 1) if c != k] for k in range(d + 1)])    # a facet's columns
     size = len(points)
 
@@ -396,7 +448,7 @@ def cell_faces(points, n, chunk=2 ** 20):
         return np.take_along_axis(simplex[t], others[k], axis=1)
 
     edges = [(0, 1, 1.0)] if d == 2 else [(0, 1, 1.0), (1, 2, 1.0), (0, 2, -1.0)]   # (a, b, the turn's sign)
-    keys, parts = [], []
+    keys, parts, doubtful = [], [], []
     for lo in range(0, len(simplex), chunk):
         t, k = np.nonzero(neighbour[lo:lo + chunk] > np.arange(lo, min(lo + chunk, len(simplex)))[:, None])
         t += lo                                                        # each inner facet once, from its t < u
@@ -410,6 +462,7 @@ def cell_faces(points, n, chunk=2 ** 20):
         for a, b, sign in edges:
             a, b = facet[:, a], facet[:, b]
             real = np.maximum(a, b) < n
+            doubtful.append(~(safe[t[real]] & safe[u[real]]))
             if d == 2:
                 keys.append(_edge_key(a[real], b[real], size))
                 parts.append(np.linalg.norm(centre[u[real]] - centre[t[real]], axis=1))
@@ -422,14 +475,15 @@ def cell_faces(points, n, chunk=2 ** 20):
                          / np.linalg.norm(e, axis=1))
     edge, which = np.unique(np.concatenate(keys), return_inverse=True)
     area = np.abs(np.bincount(which, weights=np.concatenate(parts), minlength=len(edge)))
-    hull = np.nonzero(neighbour < 0)
-    hull = facets(*hull)
-    bounded = ~np.isin(edge, np.concatenate([_edge_key(hull[:, a], hull[:, b], size) for a, b, _ in edges]))
-    return np.stack([edge // size, edge % size], axis=1)[bounded], area[bounded]
+    unsafe = np.bincount(which[np.concatenate(doubtful)], minlength=len(edge)) > 0
+    hull = facets(*np.nonzero(neighbour < 0))
+    on_hull = np.isin(edge, np.concatenate([_edge_key(hull[:, a], hull[:, b], size) for a, b, _ in edges]))
+    return np.stack([edge // size, edge % size], axis=1), area, on_hull, unsafe
 
 
 def _circumcentres(tri, chunk):
-    r"""(T, d) the circumcentres of the simplices of the Delaunay triangulation ``tri``: relative to a vertex x_0,
+    r"""(T, d) the circumcentres and (T,) circumradii of the simplices of the Delaunay triangulation ``tri``:
+    relative to a vertex x_0,
     :math:`c - x_0 = \frac{|a|^2\, b^\perp - |b|^2\, a^\perp}{2\, a \times b}` in 2D and
     :math:`\frac{|a|^2\, b \times c + |b|^2\, c \times a + |c|^2\, a \times b}{2\, a \cdot (b \times c)}` in 3D
     (a, b, c the edges from x_0), precise to round-off of the simplex's size; those of flat simplices (qhull's
@@ -453,7 +507,7 @@ def _circumcentres(tri, chunk):
             numerator = aa[:, None] * bc + bb[:, None] * np.cross(c, a) + cc[:, None] * np.cross(a, b)
         solid = np.abs(det) > 1e-9 * np.max(square, axis=0) ** (d / 2)
         centre[lo:lo + chunk][solid] = x0[solid] + numerator[solid] / (2 * det[solid, None])
-    return centre
+    return centre, np.linalg.norm(centre - points[simplex[:, 0]], axis=1)
 
 
 def _edge_key(a, b, size):

@@ -238,6 +238,34 @@ def test_cell_faces_are_scipys_voronoi_faces(dim, layout):
         assert_allclose([found[p] for p in reference], list(reference.values()), rtol=1e-10, atol=1e-13)
 
 
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("layout", ["random", "lattice, then random", "particles in images"])
+def test_cell_faces_in_slabs_are_the_whole_triangulations(dim, layout):
+    """The faces made in slabs (in threads, each triangulated with a margin, made again with a wider one where a
+    kept face is not exact) equal those of one triangulation: random points (the hull's faces make the slabs grow),
+    a lattice with random points (cospherical points across the cuts), and a disordered lattice inside a layer of
+    image points."""
+    from sphbc.voronoi import cell_faces
+    rng = np.random.default_rng(5)
+    lattice = np.stack(np.meshgrid(*[np.arange(11) * 0.1] * dim, indexing="ij"), -1).reshape(-1, dim) - 0.5
+    if layout == "particles in images":
+        inner = np.abs(lattice).max(axis=1) < 0.45
+        points = np.vstack([lattice[inner] + 0.02 * (rng.random((inner.sum(), dim)) - 0.5), lattice[~inner]])
+        n = int(inner.sum())
+    else:
+        points = rng.random((900, dim)) - 0.5 if layout == "random" else np.vstack([lattice, rng.random((300, dim))
+                                                                                     - 0.5])
+        n = len(points) * 2 // 3
+    whole = dict(zip(map(tuple, cell_faces(points, n)[0].tolist()), cell_faces(points, n)[1].tolist()))
+    for tile in (n // 2, n // 5):
+        pairs, area = cell_faces(points, n, tile=tile)
+        assert len(pairs) == len(np.unique(pairs, axis=0))                  # each face once
+        slabs = dict(zip(map(tuple, pairs.tolist()), area.tolist()))
+        big = {p for p, a in whole.items() if a > 1e-12}
+        assert {p for p, a in slabs.items() if a > 1e-12} == big
+        assert_allclose([slabs[p] for p in big], [whole[p] for p in big], rtol=1e-10, atol=1e-13)
+
+
 def canonical(cells):
     """The faces of ``cells`` as {(i, j): area}, i < j."""
     return dict(zip(map(tuple, np.sort(cells.pairs, axis=1).tolist()), cells.area.tolist()))
