@@ -16,12 +16,14 @@ is a contact (:func:`_wall_contacts`). Interfaces are walls of each material's c
 control volume.
 """
 import weakref
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial import Delaunay, QhullError, cKDTree
 
 from .messages import plain
+from .parallel import resolve_threads
 
 
 @dataclass(frozen=True)
@@ -408,11 +410,11 @@ def _slab_faces(points, n, chunk, tile):
 
     def one(j):
         lo, hi = (cuts[j - 1] if j else -np.inf), (cuts[j] if j < count - 1 else np.inf)
-        margin = 2.5 * spacing
+        margin = 2.5 * spacing if spacing > 0 else np.inf                 # (flat: one triangulation)
         while True:
             low, high = lo - margin, hi + margin
-            whole = low <= coordinate.min() and high >= coordinate.max()
-            near = np.flatnonzero((coordinate >= low) & (coordinate < high))
+            whole = low <= coordinate.min() and high > coordinate.max()
+            near = np.arange(len(points)) if whole else np.flatnonzero((coordinate >= low) & (coordinate < high))
             real = np.count_nonzero(near < n)
             pairs, area, hull, unsafe = _faces(points[near], real, chunk, (axis, -np.inf if whole else low,
                                                                             np.inf if whole else high))
@@ -423,8 +425,6 @@ def _slab_faces(points, n, chunk, tile):
                 return pairs[keep], area[keep]
             margin *= 2
 
-    from concurrent.futures import ThreadPoolExecutor
-    from .parallel import resolve_threads
     with ThreadPoolExecutor(max_workers=resolve_threads()) as pool:
         parts = list(pool.map(one, range(count)))
     return np.concatenate([p for p, _ in parts]), np.concatenate([a for _, a in parts])
