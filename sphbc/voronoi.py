@@ -396,33 +396,44 @@ def cell_faces(points, n, chunk=2 ** 20, tile=TILE):
 
 def _slab_faces(points, n, chunk, tile):
     """:func:`cell_faces` in slabs across the widest extent of the first n points, ``tile`` of them each, made in
-    threads (qhull lets go of the GIL). A slab's triangulation takes every point within a margin of it; of its
-    faces it keeps those whose lower-numbered particle lies in the slab, each of them exact where the circumspheres
-    of all the simplices about its edge lie within the margin (then no point beyond holds one) and the edge is not
-    on the triangulation's hull; else the slab is made again with twice the margin, up to every point."""
+    threads (qhull lets go of the GIL). A slab's triangulation takes every point within a margin of it and gives the
+    faces whose lower-numbered particle lies in the slab. It is exact when no particle of the slab is a vertex of a
+    simplex whose circumsphere leaves the margin, nor of the triangulation's hull: then every simplex about such a
+    particle is one of the whole set's (no point beyond the margin lies in its circumsphere) and they close around
+    it, so its cell is the whole set's. Else, or where qhull fails, the slab is made again with twice the margin, up
+    to every point."""
     x = points[:n]
     axis = int(np.argmax(np.ptp(x, axis=0)))
+    spacing = (np.prod(np.ptp(x, axis=0)) / n) ** (1 / x.shape[1])
+    if not spacing > 0:                                        # flat: one triangulation
+        pairs, area, hull, _ = _faces(points, n, chunk)
+        return pairs[~hull], area[~hull]
     count = -(-n // tile)
     cuts = np.quantile(x[:, axis], np.arange(1, count) / count)
     slab = np.searchsorted(cuts, x[:, axis], side="right")
-    spacing = (np.prod(np.ptp(x, axis=0)) / n) ** (1 / x.shape[1])
     coordinate = points[:, axis]
 
     def one(j):
+        if not (slab == j).any():
+            return np.zeros((0, 2), int), np.zeros(0)
         lo, hi = (cuts[j - 1] if j else -np.inf), (cuts[j] if j < count - 1 else np.inf)
-        margin = 2.5 * spacing if spacing > 0 else np.inf                 # (flat: one triangulation)
+        margin = 2.5 * spacing
         while True:
             low, high = lo - margin, hi + margin
             whole = low <= coordinate.min() and high > coordinate.max()
             near = np.arange(len(points)) if whole else np.flatnonzero((coordinate >= low) & (coordinate < high))
             real = np.count_nonzero(near < n)
-            pairs, area, hull, unsafe = _faces(points[near], real, chunk, (axis, -np.inf if whole else low,
-                                                                            np.inf if whole else high))
-            pairs = near[pairs]
-            mine = slab[pairs[:, 0]] == j
-            if whole or not (unsafe[mine] | hull[mine]).any():
-                keep = mine & ~hull
-                return pairs[keep], area[keep]
+            try:
+                pairs, area, hull, touched = _faces(points[near], real, chunk, (axis, -np.inf if whole else low,
+                                                                                np.inf if whole else high))
+            except QhullError:
+                if whole:
+                    raise
+            else:
+                if whole or not touched[:real][slab[near[:real]] == j].any():
+                    pairs = near[pairs]
+                    keep = (slab[pairs[:, 0]] == j) & ~hull
+                    return pairs[keep], area[keep]
             margin *= 2
 
     with ThreadPoolExecutor(max_workers=resolve_threads()) as pool:
@@ -431,15 +442,14 @@ def _slab_faces(points, n, chunk, tile):
 
 
 def _faces(points, n, chunk, bounds=(0, -np.inf, np.inf)):
-    """(pairs (M, 2), A (M,), hull (M,), unsafe (M,)) of the Delaunay edges between the first n of ``points``
-    (:func:`cell_faces`): whether an edge is on the hull, and whether a simplex about it has a circumsphere that
-    leaves ``bounds`` (axis, low, high)."""
+    """(pairs (M, 2), A (M,), hull (M,), touched (P,)) of the Delaunay edges between the first n of ``points``
+    (:func:`cell_faces`): whether an edge is on the hull, and whether a point is a vertex of the hull or of a simplex
+    whose circumsphere leaves ``bounds`` (axis, low, high)."""
     d = points.shape[1]
     tri = Delaunay(points)
     centre, radius = _circumcentres(tri, chunk)
     simplex, neighbour = tri.simplices, tri.neighbors
     axis, low, high = bounds
-    safe = (centre[:, axis] - radius > low) & (centre[:, axis] + radius < high)
     others = np.array([[c for c in range(d + 1) if c != k] for k in range(d + 1)])    # a facet's columns
     size = len(points)
 
@@ -448,7 +458,7 @@ def _faces(points, n, chunk, bounds=(0, -np.inf, np.inf)):
         return np.take_along_axis(simplex[t], others[k], axis=1)
 
     edges = [(0, 1, 1.0)] if d == 2 else [(0, 1, 1.0), (1, 2, 1.0), (0, 2, -1.0)]   # (a, b, the turn's sign)
-    keys, parts, doubtful = [], [], []
+    keys, parts = [], []
     for lo in range(0, len(simplex), chunk):
         t, k = np.nonzero(neighbour[lo:lo + chunk] > np.arange(lo, min(lo + chunk, len(simplex)))[:, None])
         t += lo                                                        # each inner facet once, from its t < u
@@ -462,7 +472,6 @@ def _faces(points, n, chunk, bounds=(0, -np.inf, np.inf)):
         for a, b, sign in edges:
             a, b = facet[:, a], facet[:, b]
             real = np.maximum(a, b) < n
-            doubtful.append(~(safe[t[real]] & safe[u[real]]))
             if d == 2:
                 keys.append(_edge_key(a[real], b[real], size))
                 parts.append(np.linalg.norm(centre[u[real]] - centre[t[real]], axis=1))
@@ -475,10 +484,12 @@ def _faces(points, n, chunk, bounds=(0, -np.inf, np.inf)):
                          / np.linalg.norm(e, axis=1))
     edge, which = np.unique(np.concatenate(keys), return_inverse=True)
     area = np.abs(np.bincount(which, weights=np.concatenate(parts), minlength=len(edge)))
-    unsafe = np.bincount(which[np.concatenate(doubtful)], minlength=len(edge)) > 0
     hull = facets(*np.nonzero(neighbour < 0))
     on_hull = np.isin(edge, np.concatenate([_edge_key(hull[:, a], hull[:, b], size) for a, b, _ in edges]))
-    return np.stack([edge // size, edge % size], axis=1), area, on_hull, unsafe
+    touched = np.zeros(size, bool)
+    touched[hull.ravel()] = True
+    touched[simplex[(centre[:, axis] - radius <= low) | (centre[:, axis] + radius >= high)].ravel()] = True
+    return np.stack([edge // size, edge % size], axis=1), area, on_hull, touched
 
 
 def _circumcentres(tri, chunk):

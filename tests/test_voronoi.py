@@ -238,30 +238,56 @@ def test_cell_faces_are_scipys_voronoi_faces(dim, layout):
         assert_allclose([found[p] for p in reference], list(reference.values()), rtol=1e-10, atol=1e-13)
 
 
-@pytest.mark.parametrize("dim", [2, 3])
-@pytest.mark.parametrize("layout", ["random", "lattice, then random", "particles in images"])
-def test_cell_faces_in_slabs_are_the_whole_triangulations(dim, layout):
-    """The faces made in slabs (in threads, each triangulated with a margin, made again with a wider one where a
-    kept face is not exact) equal those of one triangulation: random points (the hull's faces make the slabs grow),
-    a lattice with random points (cospherical points across the cuts), and a disordered lattice inside a layer of
-    image points."""
-    from sphbc.voronoi import cell_faces
+def mirrored(x, depth=0.3):
+    """x (points in the unit box), then their mirror images across its walls within ``depth``."""
+    out = [x]
+    for axis in range(x.shape[1]):
+        for wall, sign in ((0.0, 1), (1.0, -1)):
+            near = x[sign * (x[:, axis] - wall) < depth].copy()
+            near[:, axis] = 2 * wall - near[:, axis]
+            out.append(near)
+    return np.vstack(out)
+
+
+def slab_layout(dim, layout):
+    """(points, n) of a test of the slabs."""
     rng = np.random.default_rng(5)
     lattice = np.stack(np.meshgrid(*[np.arange(11) * 0.1] * dim, indexing="ij"), -1).reshape(-1, dim) - 0.5
     if layout == "particles in images":
         inner = np.abs(lattice).max(axis=1) < 0.45
-        points = np.vstack([lattice[inner] + 0.02 * (rng.random((inner.sum(), dim)) - 0.5), lattice[~inner]])
-        n = int(inner.sum())
-    else:
-        points = rng.random((900, dim)) - 0.5 if layout == "random" else np.vstack([lattice, rng.random((300, dim))
-                                                                                     - 0.5])
-        n = len(points) * 2 // 3
-    whole = dict(zip(map(tuple, cell_faces(points, n)[0].tolist()), cell_faces(points, n)[1].tolist()))
-    for tile in (n // 2, n // 5):
+        return np.vstack([lattice[inner] + 0.02 * (rng.random((inner.sum(), dim)) - 0.5), lattice[~inner]]), \
+            int(inner.sum())
+    if layout == "uniform random in mirrors":               # long Delaunay edges across the cuts
+        n = {2: 2000, 3: 800}[dim]
+        return mirrored(np.random.default_rng({2: 6, 3: 0}[dim]).random((n, dim))), n
+    if layout == "columns far apart":                       # the margin is less than a column's gap
+        grid = np.stack(np.meshgrid(np.arange(-1, 41) * 1.0, *[np.arange(-1, 6) * 0.1] * (dim - 1),
+                                    indexing="ij"), -1).reshape(-1, dim)
+        inner = (grid[:, 0] >= 0) & (grid[:, 0] <= 39) & (grid[:, 1:] >= 0).all(axis=1) & \
+            (grid[:, 1:] <= 0.4 + 1e-9).all(axis=1)
+        return np.vstack([grid[inner], grid[~inner]]), int(inner.sum())
+    points = rng.random((900, dim)) - 0.5 if layout == "random" else np.vstack([lattice, rng.random((300, dim)) - 0.5])
+    return points, len(points) * 2 // 3
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("layout", ["random", "lattice, then random", "particles in images",
+                                    "uniform random in mirrors", "columns far apart"])
+def test_cell_faces_in_slabs_are_the_whole_triangulations(dim, layout):
+    """The faces made in slabs (in threads, each triangulated with a margin, made again with a wider one where a
+    slab's particle touches a simplex that reaches beyond it or the hull) equal those of one triangulation: random
+    points (the hull makes the slabs grow), a lattice with random points (cospherical points across the cuts), a
+    disordered lattice inside a layer of images, uniform random points in their mirror images (Delaunay edges
+    longer than the margin) and lattice columns farther apart than the margin."""
+    from sphbc.voronoi import cell_faces
+    points, n = slab_layout(dim, layout)
+    pairs, area = cell_faces(points, n)
+    whole = dict(zip(map(tuple, pairs.tolist()), area.tolist()))
+    big = {p for p, a in whole.items() if a > 1e-12}
+    for tile in (n // 2, n // 5, n // 10):
         pairs, area = cell_faces(points, n, tile=tile)
         assert len(pairs) == len(np.unique(pairs, axis=0))                  # each face once
         slabs = dict(zip(map(tuple, pairs.tolist()), area.tolist()))
-        big = {p for p, a in whole.items() if a > 1e-12}
         assert {p for p, a in slabs.items() if a > 1e-12} == big
         assert_allclose([slabs[p] for p in big], [whole[p] for p in big], rtol=1e-10, atol=1e-13)
 
