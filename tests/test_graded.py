@@ -309,6 +309,7 @@ def test_the_case_2_example_reports_the_standards_values(tmp_path):
     assert len(flows) == 2 and all(abs(q - 9.5) <= 0.1 for q in flows)
 
 
+@pytest.mark.slow                      # 10 s
 def test_3d_graded_sets_are_exact_for_piecewise_linear_fields():
     """Two layers (k 1 | 10) of a 3D box at 0.02 in the thin one, 0.1 in the other, grading 1.3: T piecewise linear
     (the flux continuous) exact to round-off, the heat through the ends the closed form, the balance to round-off."""
