@@ -229,13 +229,6 @@ class ControlVolumeSystem(LinearODE):
         T = self.P @ y + self.values(t)
         return T if rows is None else T[rows]
 
-    def state(self):
-        """What a restart needs besides the integrator's state (nothing)."""
-        return {}
-
-    def restore(self, state):
-        """Continue from a :meth:`state`."""
-
 
 class NonlinearControlVolumeSystem(ControlVolumeSystem):
     r"""The control-volume system of a problem whose conductivity, source or conditions depend on T (a constant

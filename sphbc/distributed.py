@@ -220,12 +220,6 @@ class DistributedSystem(LinearODE):
 
         return _spectrum_on_rank_0(self.comm, whole)
 
-    def state(self):
-        return {}
-
-    def restore(self, state):
-        """Nothing to restore (a linear system)."""
-
 
 class DistributedControlVolumes(LinearODE):
     r"""The control-volume system (:class:`~sphbc.control_volume.ControlVolumeSystem`,
@@ -325,9 +319,3 @@ class DistributedControlVolumes(LinearODE):
     def spectrum(self, t):
         """The leading eigenvalues of the whole K(t) (every rank holds it), found on rank 0."""
         return _spectrum_on_rank_0(self.comm, lambda: self.whole.matrix(t))
-
-    def state(self):
-        return {}
-
-    def restore(self, state):
-        """Nothing to restore (a linear system)."""

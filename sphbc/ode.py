@@ -66,6 +66,13 @@ class LinearODE(System):
         """K(t) in the form the linear solver takes (the sparse matrix itself here)."""
         return self.matrix(t)
 
+    def state(self):
+        """What a restart needs besides the integrator's state (nothing for a linear system)."""
+        return {}
+
+    def restore(self, state):
+        """Continue from a :meth:`state`."""
+
     def symmetric_form(self, t):
         """(w, S): weights w (n,) > 0 and S = diag(w) K(t) symmetric, where K is symmetric in the w-weighted
         inner product (the solves are then symmetric positive definite: conjugate gradients); else None."""

@@ -170,13 +170,6 @@ class LinearSystem(LinearODE):
             f = f + (pb.source(t) / pb.heat_capacity_per_volume(t))[self.rows]
         return f
 
-    def state(self):
-        """What a restart needs besides the integrator's state (nothing for a linear system)."""
-        return {}
-
-    def restore(self, state):
-        """Continue from a :meth:`state`."""
-
     def expand(self, y, t, rows=None):
         """All temperatures T = P(t) y + p(t), or only those of the particles ``rows``."""
         if rows is None:
