@@ -100,6 +100,21 @@ def _spectrum_on_rank_0(comm, matrix):
     return lam
 
 
+def _mpiaij(PETSc, comm, rows, symmetric=False):
+    """The PETSc MPIAIJ matrix on the ranks of ``comm`` whose rows here are the CSR ``rows`` (columns numbered over
+    all ranks), flagged ``symmetric``."""
+    if not rows.has_sorted_indices:
+        rows = rows.copy()                                   # (not the caller's)
+        rows.sort_indices()
+    layout = rows.shape                                      # (the rank's rows, all columns)
+    A = PETSc.Mat().createAIJ(size=(layout, layout), comm=comm.comm, csr=(rows.indptr.astype(PETSc.IntType),
+                                                                          rows.indices.astype(PETSc.IntType),
+                                                                          rows.data))
+    if symmetric:
+        A.setOption(PETSc.Mat.Option.SYMMETRIC, True)
+    return A
+
+
 def _check_linear(problem):
     if problem.nonlinear:
         raise ValueError("runs on several ranks take linear problems; a property, source or condition of T "
@@ -167,11 +182,8 @@ class DistributedSystem(LinearODE):
 
     def _petsc_matrix(self, rows):
         """The PETSc MPIAIJ matrix whose rows here are ``rows`` (CSR, columns numbered as the local unknowns)."""
-        M = sparse.csr_array((rows.data, self.columns[rows.indices], rows.indptr), shape=self.layout)
-        M.sort_indices()
-        IntType = self.PETSc.IntType
-        return self.PETSc.Mat().createAIJ(size=(self.layout, self.layout), comm=self.comm.comm,
-                                          csr=(M.indptr.astype(IntType), M.indices.astype(IntType), M.data))
+        return _mpiaij(self.PETSc, self.comm, sparse.csr_array((rows.data, self.columns[rows.indices], rows.indptr),
+                                                               shape=self.layout))
 
     def assembled(self, t):
         """K(t) as a PETSc matrix (kept while K does not change in time)."""
@@ -227,9 +239,9 @@ class DistributedControlVolumes(LinearODE):
 
     Every rank builds the cells of the whole set (it holds the whole set: O(N) each, so the build does not
     speed up with ranks) and owns the unknowns of its subdomain (:func:`bisection` of their particles). Their
-    rows of the symmetric form :math:`M\,dy/dt = S y + g` go to PETSc: steady solves (:math:`-S`) and implicit
-    steps (:math:`\mathrm{diag}(M) - c S`) are symmetric positive definite, solved by conjugate gradients with
-    PETSc's GAMG (:class:`sphbc.linear_solvers.Petsc`). The unknowns are numbered rank by rank; the other
+    rows of the symmetric form :math:`M\,dy/dt = S y + g` go to PETSc (:meth:`solver_matrix`): steady solves
+    (:math:`-S`) and implicit steps (:math:`\mathrm{diag}(M) - c S`) are symmetric positive definite, solved by
+    conjugate gradients with PETSc's GAMG (:class:`sphbc.linear_solvers.Petsc`). The unknowns are numbered rank by rank; the other
     products (rhs, residual, temperatures) gather all unknowns on every rank.
     """
 
@@ -256,7 +268,8 @@ class DistributedControlVolumes(LinearODE):
         self.index = np.flatnonzero(owner == rank)                   # the rank's particles
         self.n, self.n_ranks, self.n_unknowns = len(self.index), size, len(self.order)
         self.layout = (len(self.mine), self.n_unknowns)
-        self._diagonal = (np.arange(len(self.mine)), first + np.arange(len(self.mine)))
+        self.first_unknown = first
+        self._forms = {}
         solver = discretisation.linear_solver
         self.linear_solver = solver if isinstance(solver, Petsc) else get("linear_solver", "petsc", dim=ps.dim)
         self.time_dependent_matrix = whole.time_dependent_matrix
@@ -267,38 +280,25 @@ class DistributedControlVolumes(LinearODE):
         """The serial unknowns (n_unknowns,) from every rank's own ``y``."""
         return np.concatenate(self.comm.allgather(np.asarray(y, dtype=float)))[self.number]
 
-    def _petsc_matrix(self, rows):
-        """The symmetric PETSc MPIAIJ matrix whose rows here are ``rows`` (CSR over the unknowns numbered here)."""
-        rows = sparse.csr_array(rows)
-        rows.sort_indices()
-        IntType = self.PETSc.IntType
-        A = self.PETSc.Mat().createAIJ(size=(self.layout, self.layout), comm=self.comm.comm,
-                                       csr=(rows.indptr.astype(IntType), rows.indices.astype(IntType), rows.data))
-        A.setOption(self.PETSc.Mat.Option.SYMMETRIC, True)
-        return A
+    def solver_matrix(self, rows):
+        """The symmetric PETSc MPIAIJ matrix whose rows here are ``rows`` (CSR over the unknowns numbered here):
+        -S of the steady solves, diag(M) - c S of the implicit steps (:class:`sphbc.ode.LinearODE`)."""
+        return _mpiaij(self.PETSc, self.comm, sparse.csr_array(rows), symmetric=True)
 
     def symmetric_form(self, t):
-        """(M, S): the rank's entries of M and rows of S, over the unknowns numbered here."""
-        M, S = self.whole.symmetric_form(t)
-        S = sparse.csr_array(S[self.mine])
-        return M[self.mine], sparse.csr_array((S.data, self.number[S.indices], S.indptr), shape=self.layout)
-
-    def steady(self, t):
-        """The y with S y + g = 0: conjugate gradients on -S, then one step of iterative refinement on
-        :meth:`steady_residual` (as :meth:`sphbc.ode.LinearODE.steady`)."""
-        w, S = self.symmetric_form(t)
-        solve = get("linear_solver", self.linear_solver).prepare(self._petsc_matrix(-S))
-        y = solve(w * self.forcing(t))
-        return y + solve(self.steady_residual(t, y))
+        """(M, S): the rank's entries of M and rows of S, over the unknowns numbered here (kept while they do not
+        change in time)."""
+        key = t if self.time_dependent_forcing else None
+        if key not in self._forms:
+            M, S = self.whole.symmetric_form(t)
+            S = sparse.csr_array(S[self.mine])
+            self._forms = {key: (M[self.mine], sparse.csr_array((S.data, self.number[S.indices], S.indptr),
+                                                                  shape=self.layout))}
+        return self._forms[key]
 
     def steady_residual(self, t, y):
         """The rank's rows of the serial system's residual (the heat into its unknowns' cells)."""
         return self.whole.steady_residual(t, self._gathered(y))[self.mine]
-
-    def shifted(self, c, t):
-        """diag(M) - c S, the rank's rows, as a PETSc matrix."""
-        w, S = self.symmetric_form(t)
-        return self._petsc_matrix(sparse.csr_array((w, self._diagonal), shape=self.layout) - c * S)
 
     def matrix(self, t):
         """The rows of K(t) of the rank's unknowns, over all unknowns with the rank's own first."""

@@ -57,6 +57,7 @@ class LinearODE(System):
     linear_solver = "direct"
     cache_size = 2
     n_prepared = 0
+    first_unknown = 0      # the column of the first of this system's unknowns (of its rank's, on several ranks)
 
     def rhs(self, t, y):
         """K(t) y + f(t)."""
@@ -78,6 +79,10 @@ class LinearODE(System):
         inner product (the solves are then symmetric positive definite: conjugate gradients); else None."""
         return None
 
+    def solver_matrix(self, A):
+        """The rows A (sparse) of a symmetric form's matrix as the linear solver takes them: A itself here."""
+        return A
+
     def steady(self, t):
         """The y with K(t) y + f(t) = 0 (in the symmetric form with one step of iterative refinement on
         :meth:`steady_residual`: the residual, whose sum is the heat balance, falls to the round-off of the
@@ -86,7 +91,7 @@ class LinearODE(System):
         if form is None:
             return get("linear_solver", self.linear_solver).prepare(self.assembled(t))(-self.forcing(t))
         w, S = form
-        solve = get("linear_solver", self.linear_solver).prepare(-S)
+        solve = get("linear_solver", self.linear_solver).prepare(self.solver_matrix(-S))
         y = solve(w * self.forcing(t))
         return y + solve(self.steady_residual(t, y))
 
@@ -100,7 +105,8 @@ class LinearODE(System):
         form = self.symmetric_form(t)
         if form is not None:
             w, S = form
-            return (sparse.diags_array(w) - c * S).tocsr()
+            mass = sparse.diags_array(w, offsets=self.first_unknown, shape=S.shape)
+            return self.solver_matrix((mass - c * S).tocsr())
         K = self.matrix(t)
         return sparse.identity(K.shape[0], format="csr") - c * K
 
