@@ -406,8 +406,7 @@ def _slab_faces(points, n, chunk, tile):
     axis = int(np.argmax(np.ptp(x, axis=0)))
     spacing = (np.prod(np.ptp(x, axis=0)) / n) ** (1 / x.shape[1])
     if not spacing > 0:                                        # flat: one triangulation
-        pairs, area, hull, _ = _faces(points, n, chunk)
-        return pairs[~hull], area[~hull]
+        return cell_faces(points, n, chunk, tile=n)
     count = -(-n // tile)
     cuts = np.quantile(x[:, axis], np.arange(1, count) / count)
     slab = np.searchsorted(cuts, x[:, axis], side="right")
