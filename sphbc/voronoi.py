@@ -16,12 +16,12 @@ is a contact (:func:`_wall_contacts`). Interfaces are walls of each material's c
 control volume.
 """
 import weakref
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import Delaunay, QhullError, cKDTree
+from scipy.spatial import cKDTree
 
+from ._core._voronoi import clip_cells
 from .messages import plain
 from .parallel import resolve_threads
 
@@ -47,7 +47,8 @@ class ControlVolumes:
 DEPTH = 2.0        # particles within DEPTH h (their local spacing) of a boundary face are mirrored across it
 CLOSURE = 1e-6     # a cell of an interior particle whose faces do not close to this fraction of their area reaches
 CONTACT = 0.2      # the wall: up to CONTACT of its area that piece is a contact (:func:`_wall_contacts`), else an error
-TILE = 250_000     # particles a Delaunay triangulation takes at most: more are triangulated in slabs, in threads
+NEIGHBOURS = {2: 16, 3: 48}     # the nearest points a cell is clipped by first (:func:`cell_faces`)
+UNBOUNDED = 1e3    # a face is left out where it reaches this many times the farthest point's distance away
 
 _cells = weakref.WeakKeyDictionary()
 
@@ -128,7 +129,7 @@ def _mirrored(x, h, face_particle, face_tag, planes):
         sources, lineage = _images(sources, lineage, x, h, walls)
         images.append(sources)
     images = np.unique(np.round(np.concatenate(images) / grid), axis=0) * grid
-    pairs, area = _diagram(np.vstack([x, images]), n)
+    pairs, area = cell_faces(np.vstack([x, images]), n)
     area = area * walls.inside_share(pairs, plane_tag)      # a face on walls: the body holds that share of it
     keep = area > 1e-12 * dx ** (d - 1)
     pairs, area = pairs[keep], area[keep]
@@ -147,65 +148,6 @@ def _mirrored(x, h, face_particle, face_tag, planes):
     np.add.at(volume, contacts[0][:, 0], contacts[1] * contacts[2] / d)      # the pyramids on the contacts
     _check_volumes(x, volume)
     return pairs, area, volume, face_area, contacts
-
-
-def _lattice_cells(points, n):
-    """The step s (n,) of the first n of ``points`` (the particles, then the images) whose cell is a cube (a square
-    in 2D) of side s, NaN for the others: their 3^d - 1 nearest points are the sites of an axis-aligned lattice of
-    step s about them, and no other point lies within sqrt(d) s (a point farther away cannot cut the cube). Near a
-    wall on a lattice plane the images continue the lattice, so its particles' cells are cubes too."""
-    d = points.shape[1]
-    step = np.full(n, np.nan)
-    shell = 3 ** d - 1
-    if len(points) < shell + 2:
-        return step
-    x = points[:n]
-    dist, neighbour = cKDTree(points).query(x, k=shell + 2)
-    s = np.where(dist[:, 1] > 0, dist[:, 1], np.inf)           # (a point twice is no lattice)
-    offset = (points[neighbour[:, 1:shell + 1]] - x[:, None]) / s[:, None, None]
-    sites = np.round(offset)
-    on_sites = (np.abs(offset - sites).max(axis=(1, 2)) < 1e-9) & (np.abs(sites).max(axis=(1, 2)) <= 1)
-    codes = np.sort(((sites + 1) * 3 ** np.arange(d)).sum(axis=2), axis=1)
-    complete = (codes == np.delete(np.arange(3 ** d), 3 ** d // 2)).all(axis=1)
-    alone = dist[:, -1] > np.sqrt(d) * s * (1 + 1e-9)
-    keep = on_sites & complete & alone
-    step[keep] = s[keep]
-    return step
-
-
-def _diagram(points, n):
-    """(pairs, area) of the cells of the first n of ``points`` (the particles, then the images that bound them):
-    the lattice cells (:func:`_lattice_cells`) share faces of area s^(d-1) with their 2 d nearest particles; the
-    diagram (qhull) of the other particles, the lattice particles within 2 s of them and all images gives every
-    other face (a non-lattice cell's neighbours are non-lattice particles, images, or lattice particles at s)."""
-    d = points.shape[1]
-    step = _lattice_cells(points, n)
-    lattice = np.isfinite(step)
-    i, other = np.flatnonzero(lattice), np.flatnonzero(~lattice)
-    pairs, area = [np.zeros((0, 2), int)], [np.zeros(0)]
-    if len(i):
-        j = cKDTree(points).query(points[i], k=2 * d + 1)[1][:, 1:]
-        both = (j < n) & lattice[np.minimum(j, n - 1)]              # face neighbours that are lattice particles
-        found = np.sort(np.stack([np.repeat(i, 2 * d), j.ravel()], axis=1)[both.ravel()], axis=1)
-        found, first = np.unique(found, axis=0, return_index=True)   # each pair once
-        pairs.append(found), area.append(np.repeat(step[i] ** (d - 1), 2 * d)[both.ravel()][first])
-    if len(other):
-        rim = np.zeros(n, bool)
-        if len(i):
-            rim[i] = cKDTree(points[other]).query(points[i], distance_upper_bound=2 * step[i].max())[0] <= 2 * step[i]
-        context = np.concatenate([np.flatnonzero(~lattice | rim), np.arange(n, len(points))])    # and every image
-        real = len(context) - (len(points) - n)
-        try:
-            found, face = cell_faces(points[context] - points[:n].mean(axis=0), real)   # qhull near the origin
-        except QhullError as exc:
-            raise ValueError(f"the particles' Voronoi diagram failed ({str(exc).splitlines()[0]}); the particles of "
-                             f"a material must span {d} dimensions") from None
-        found = context[found]
-        mine = ~(lattice[found[:, 0]] & lattice[found[:, 1]])          # a face of a cell not a lattice cell's
-        pairs.append(found[mine]), area.append(face[mine])
-    pairs, area = np.concatenate(pairs), np.concatenate(area)
-    order = np.lexsort(pairs.T[::-1])
-    return pairs[order], area[order]
 
 
 def _closure(x, pairs, area):
@@ -375,151 +317,39 @@ def _check_volumes(x, volume):
                          f"material shares a cell face with it): it is isolated; remove it or use a smaller dx")
 
 
-def cell_faces(points, n, chunk=2 ** 20, tile=TILE):
-    r"""(pairs (M, 2), A (M,)) of the bounded Voronoi faces between the first n of ``points``, from their Delaunay
-    triangulation (qhull; numpy arrays throughout, ``chunk`` Delaunay facets at a time; more than ``tile`` of the
-    first n in slabs, :func:`_slab_faces`).
+def cell_faces(points, n, threads=None):
+    """(pairs (M, 2), A (M,)) of the Voronoi faces between the first n of ``points`` (2D or 3D), each pair (i, j)
+    once with i < j, in order; a face that reaches UNBOUNDED times the farthest point's distance away from its
+    cell's point (a cell on the points' hull is not bounded) is left out.
 
-    The face of a Delaunay edge (a, b) joins the circumcentres :math:`c_t` of the simplices about it: in 2D the
-    segment between the two simplices of the edge; in 3D a polygon, whose area sums, over the Delaunay triangles
-    (a, b, o) shared by simplices t and u, the signed triangles
-    :math:`\tfrac12 \sigma\, e \cdot ((c_u - m) \times (c_t - m))` (m the edge's midpoint, e its unit vector,
-    :math:`\sigma` the sign of the turn from u to t about e: of :math:`\det(b - a, o - a, p_t - p_u)`, p the
-    simplices' apices). The circumcentres (:func:`_circumcentres`) of cospherical points (a lattice, triangulated
-    by qhull's option Qt) agree to round-off, so the faces between them vanish. A face of an edge on the hull is
-    unbounded and left out."""
-    if n > tile:
-        return _slab_faces(points, n, chunk, tile)
-    pairs, area, hull, _ = _faces(points, n, chunk)
-    return pairs[~hull], area[~hull]
-
-
-def _slab_faces(points, n, chunk, tile):
-    """:func:`cell_faces` in slabs across the widest extent of the first n points, ``tile`` of them each, made in
-    threads (qhull lets go of the GIL). A slab's triangulation takes every point within a margin of it and gives the
-    faces whose lower-numbered particle lies in the slab. It is exact when no particle of the slab is a vertex of a
-    simplex whose circumsphere leaves the margin, nor of the triangulation's hull: then every simplex about such a
-    particle is one of the whole set's (no point beyond the margin lies in its circumsphere) and they close around
-    it, so its cell is the whole set's. Else, or where qhull fails, the slab is made again with twice the margin, up
-    to every point."""
-    x = points[:n]
-    axis = int(np.argmax(np.ptp(x, axis=0)))
-    spacing = (np.prod(np.ptp(x, axis=0)) / n) ** (1 / x.shape[1])
-    if not spacing > 0:                                        # flat: one triangulation
-        return cell_faces(points, n, chunk, tile=n)
-    count = -(-n // tile)
-    cuts = np.quantile(x[:, axis], np.arange(1, count) / count)
-    slab = np.searchsorted(cuts, x[:, axis], side="right")
-    coordinate = points[:, axis]
-
-    def one(j):
-        if not (slab == j).any():
-            return np.zeros((0, 2), int), np.zeros(0)
-        lo, hi = (cuts[j - 1] if j else -np.inf), (cuts[j] if j < count - 1 else np.inf)
-        margin = 2.5 * spacing
-        while True:
-            low, high = lo - margin, hi + margin
-            whole = low <= coordinate.min() and high > coordinate.max()
-            near = np.arange(len(points)) if whole else np.flatnonzero((coordinate >= low) & (coordinate < high))
-            real = np.count_nonzero(near < n)
-            try:
-                pairs, area, hull, touched = _faces(points[near], real, chunk, (axis, -np.inf if whole else low,
-                                                                                np.inf if whole else high))
-            except QhullError:
-                if whole:
-                    raise
-            else:
-                if whole or not touched[:real][slab[near[:real]] == j].any():
-                    pairs = near[pairs]
-                    keep = (slab[pairs[:, 0]] == j) & ~hull
-                    return pairs[keep], area[keep]
-            margin *= 2
-
-    with ThreadPoolExecutor(max_workers=resolve_threads()) as pool:
-        parts = list(pool.map(one, range(count)))
-    return np.concatenate([p for p, _ in parts]), np.concatenate([a for _, a in parts])
-
-
-def _faces(points, n, chunk, bounds=(0, -np.inf, np.inf)):
-    """(pairs (M, 2), A (M,), hull (M,), touched (P,)) of the Delaunay edges between the first n of ``points``
-    (:func:`cell_faces`): whether an edge is on the hull, and whether a point is a vertex of the hull or of a simplex
-    whose circumsphere leaves ``bounds`` (axis, low, high)."""
-    d = points.shape[1]
-    tri = Delaunay(points)
-    centre, radius = _circumcentres(tri, chunk)
-    simplex, neighbour = tri.simplices, tri.neighbors
-    axis, low, high = bounds
-    others = np.array([[c for c in range(d + 1) if c != k] for k in range(d + 1)])    # a facet's columns
-    size = len(points)
-
-    def facets(t, k):
-        """The vertices (m, d) of the facet of simplex t opposite its vertex k."""
-        return np.take_along_axis(simplex[t], others[k], axis=1)
-
-    edges = [(0, 1, 1.0)] if d == 2 else [(0, 1, 1.0), (1, 2, 1.0), (0, 2, -1.0)]   # (a, b, the turn's sign)
-    keys, parts = [], []
-    for lo in range(0, len(simplex), chunk):
-        t, k = np.nonzero(neighbour[lo:lo + chunk] > np.arange(lo, min(lo + chunk, len(simplex)))[:, None])
-        t += lo                                                        # each inner facet once, from its t < u
-        u = neighbour[t, k]
-        facet = facets(t, k)
-        if d == 3:
-            apex_t, apex_u = simplex[t, k], simplex[u, np.argmax(neighbour[u] == t[:, None], axis=1)]
-            x0 = points[facet[:, 0]]
-            turn = np.sign(np.einsum("kd,kd->k", np.cross(points[facet[:, 1]] - x0, points[facet[:, 2]] - x0),
-                                     points[apex_t] - points[apex_u]))
-        for a, b, sign in edges:
-            a, b = facet[:, a], facet[:, b]
-            real = np.maximum(a, b) < n
-            if d == 2:
-                keys.append(_edge_key(a[real], b[real], size))
-                parts.append(np.linalg.norm(centre[u[real]] - centre[t[real]], axis=1))
-                continue
-            a, b, ct, cu = a[real], b[real], centre[t[real]], centre[u[real]]
-            e = points[b] - points[a]                                     # the turn is about b - a
-            m = points[a] + 0.5 * e
-            keys.append(_edge_key(a, b, size))
-            parts.append(0.5 * sign * turn[real] * np.einsum("kd,kd->k", e, np.cross(cu - m, ct - m))
-                         / np.linalg.norm(e, axis=1))
-    edge, which = np.unique(np.concatenate(keys), return_inverse=True)
-    area = np.abs(np.bincount(which, weights=np.concatenate(parts), minlength=len(edge)))
-    hull = facets(*np.nonzero(neighbour < 0))
-    on_hull = np.isin(edge, np.concatenate([_edge_key(hull[:, a], hull[:, b], size) for a, b, _ in edges]))
-    touched = np.zeros(size, bool)
-    touched[hull.ravel()] = True
-    touched[simplex[(centre[:, axis] - radius <= low) | (centre[:, axis] + radius >= high)].ravel()] = True
-    return np.stack([edge // size, edge % size], axis=1), area, on_hull, touched
-
-
-def _circumcentres(tri, chunk):
-    r"""(T, d) the circumcentres and (T,) circumradii of the simplices of the Delaunay triangulation ``tri``:
-    relative to a vertex x_0,
-    :math:`c - x_0 = \frac{|a|^2\, b^\perp - |b|^2\, a^\perp}{2\, a \times b}` in 2D and
-    :math:`\frac{|a|^2\, b \times c + |b|^2\, c \times a + |c|^2\, a \times b}{2\, a \cdot (b \times c)}` in 3D
-    (a, b, c the edges from x_0), precise to round-off of the simplex's size; those of flat simplices (qhull's
-    option Qt makes them between cospherical points) from their lifted hyperplanes, which they share with their
-    cospherical neighbours."""
-    points, simplex, lifted = tri.points, tri.simplices, tri.equations
-    d = points.shape[1]
-    centre = -lifted[:, :d] / (2 * tri.paraboloid_scale * lifted[:, d:d + 1])
-    for lo in range(0, len(simplex), chunk):
-        x0 = points[simplex[lo:lo + chunk, 0]]
-        e = [points[simplex[lo:lo + chunk, k]] - x0 for k in range(1, d + 1)]
-        square = [np.einsum("kd,kd->k", v, v) for v in e]
-        if d == 2:
-            (a, b), (aa, bb) = e, square
-            det = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
-            numerator = np.stack([aa * b[:, 1] - bb * a[:, 1], bb * a[:, 0] - aa * b[:, 0]], axis=1)
-        else:
-            (a, b, c), (aa, bb, cc) = e, square
-            bc = np.cross(b, c)
-            det = np.einsum("kd,kd->k", a, bc)
-            numerator = aa[:, None] * bc + bb[:, None] * np.cross(c, a) + cc[:, None] * np.cross(a, b)
-        solid = np.abs(det) > 1e-9 * np.max(square, axis=0) ** (d / 2)
-        centre[lo:lo + chunk][solid] = x0[solid] + numerator[solid] / (2 * det[solid, None])
-    return centre, np.linalg.norm(centre - points[simplex[:, 0]], axis=1)
-
-
-def _edge_key(a, b, size):
-    """A number for each edge (a, b) of a set of ``size`` points, the same either way round."""
-    return np.minimum(a, b).astype(np.int64) * size + np.maximum(a, b)
+    Each cell is clipped (:mod:`sphbc._core._voronoi`, in ``threads``) by the bisector planes of its NEIGHBOURS
+    nearest points, and again by four times as many where they do not make it safe (the next point farther than
+    twice its farthest vertex), up to every point; ``2 ** 22`` candidates at a time."""
+    points = np.ascontiguousarray(points, dtype=float)
+    threads = resolve_threads(threads)
+    tree = cKDTree(points)
+    todo, count = np.arange(n, dtype=np.int64), NEIGHBOURS[points.shape[1]]
+    pairs, area = [np.zeros((0, 2), np.int64)], [np.zeros(0)]
+    while len(todo):
+        count = min(count, len(points))
+        everything, left = count == len(points), []
+        for lo in range(0, len(todo), max(1, 2 ** 22 // count)):
+            sites = todo[lo:lo + max(1, 2 ** 22 // count)]
+            distance, candidate = tree.query(points[sites], k=[count] if count == 1 else count, workers=threads)
+            box = distance.max(axis=1) * (UNBOUNDED if everything else 1.0)
+            face, status = clip_cells(points, sites, candidate.astype(np.int64), box, everything, threads)
+            if (status < 0).any():
+                raise MemoryError("no memory left for the scratch of the particles' cells")
+            if (status == 2).any():
+                raise ValueError(f"the cell of the point at {plain(np.round(points[sites[status == 2][0]], 12))} "
+                                 f"has more faces or corners than the cells are made with (256, 128 a face): the "
+                                 f"points are not a particle set; check for stray or repeated points")
+            done = status == 0
+            i = np.broadcast_to(sites[done, None], face[done].shape)
+            keep = (face[done] > 0) & (candidate[done] < n) & (candidate[done] > i)
+            pairs.append(np.stack([i[keep], candidate[done][keep]], axis=1)), area.append(face[done][keep])
+            left.append(sites[~done])
+        todo, count = np.concatenate(left), 4 * count
+    pairs, area = np.concatenate(pairs), np.concatenate(area)
+    order = np.lexsort(pairs.T[::-1])
+    return pairs[order], area[order]

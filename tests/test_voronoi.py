@@ -221,9 +221,9 @@ def scipy_faces(points, n):
 @pytest.mark.parametrize("dim", [2, 3])
 @pytest.mark.parametrize("layout", ["random", "lattice", "lattice, then random"])
 def test_cell_faces_are_scipys_voronoi_faces(dim, layout):
-    """The faces from the Delaunay triangulation (circumcentres of lifted hyperplanes, signed triangles about each
-    edge) equal scipy's Voronoi diagram's, on random points and on a lattice (cospherical points: flat simplices),
-    in small chunks too; the unbounded faces of the hull's points are left out."""
+    """The faces of the clipped cells equal scipy's Voronoi diagram's, on random points and on a lattice
+    (cospherical points: no faces of zero area), on one thread and on two; the unbounded faces of the hull's points
+    are left out."""
     from sphbc.voronoi import cell_faces
     rng = np.random.default_rng(4)
     lattice = np.stack(np.meshgrid(*[np.arange(9) * 0.1] * dim, indexing="ij"), -1).reshape(-1, dim) - 0.4
@@ -231,8 +231,8 @@ def test_cell_faces_are_scipys_voronoi_faces(dim, layout):
     points = {"random": random, "lattice": lattice, "lattice, then random": np.vstack([lattice, random])}[layout]
     n = len(points) * 2 // 3
     reference = scipy_faces(points, n)
-    for chunk in (2 ** 20, 97):
-        pairs, area = cell_faces(points, n, chunk=chunk)
+    for threads in (1, 2):
+        pairs, area = cell_faces(points, n, threads=threads)
         found = {p: a for p, a in zip(map(tuple, pairs.tolist()), area.tolist()) if a > 1e-12}
         assert found.keys() == reference.keys()
         assert_allclose([found[p] for p in reference], list(reference.values()), rtol=1e-10, atol=1e-13)
@@ -249,82 +249,55 @@ def mirrored(x, depth=0.3):
     return np.vstack(out)
 
 
-def slab_layout(dim, layout):
-    """(points, n) of a test of the slabs."""
-    rng = np.random.default_rng(5)
-    lattice = np.stack(np.meshgrid(*[np.arange(11) * 0.1] * dim, indexing="ij"), -1).reshape(-1, dim) - 0.5
-    if layout == "particles in images":
-        inner = np.abs(lattice).max(axis=1) < 0.45
-        return np.vstack([lattice[inner] + 0.02 * (rng.random((inner.sum(), dim)) - 0.5), lattice[~inner]]), \
-            int(inner.sum())
-    if layout == "uniform random in mirrors":               # long Delaunay edges across the cuts
+def far_layout(dim, layout):
+    """(points, n) whose cells reach beyond their nearest points."""
+    if layout == "uniform random in mirrors":               # some cells far larger than others
         n = {2: 2000, 3: 800}[dim]
         return mirrored(np.random.default_rng({2: 6, 3: 0}[dim]).random((n, dim))), n
-    if layout == "columns far apart":                       # the margin is less than a column's gap
-        grid = np.stack(np.meshgrid(np.arange(-1, 41) * 1.0, *[np.arange(-1, 6) * 0.1] * (dim - 1),
-                                    indexing="ij"), -1).reshape(-1, dim)
-        inner = (grid[:, 0] >= 0) & (grid[:, 0] <= 39) & (grid[:, 1:] >= 0).all(axis=1) & \
-            (grid[:, 1:] <= 0.4 + 1e-9).all(axis=1)
-        return np.vstack([grid[inner], grid[~inner]]), int(inner.sum())
-    points = rng.random((900, dim)) - 0.5 if layout == "random" else np.vstack([lattice, rng.random((300, dim)) - 0.5])
-    return points, len(points) * 2 // 3
+    grid = np.stack(np.meshgrid(np.arange(-1, 41) * 1.0, *[np.arange(-1, 6) * 0.1] * (dim - 1),   # columns far apart
+                                indexing="ij"), -1).reshape(-1, dim)
+    inner = (grid[:, 0] >= 0) & (grid[:, 0] <= 39) & (grid[:, 1:] >= 0).all(axis=1) & \
+        (grid[:, 1:] <= 0.4 + 1e-9).all(axis=1)
+    return np.vstack([grid[inner], grid[~inner]]), int(inner.sum())
 
 
 @pytest.mark.parametrize("dim", [2, 3])
-@pytest.mark.parametrize("layout", ["random", "lattice, then random", "particles in images",
-                                    "uniform random in mirrors", "columns far apart"])
-def test_cell_faces_in_slabs_are_the_whole_triangulations(dim, layout):
-    """The faces made in slabs (in threads, each triangulated with a margin, made again with a wider one where a
-    slab's particle touches a simplex that reaches beyond it or the hull) equal those of one triangulation: random
-    points (the hull makes the slabs grow), a lattice with random points (cospherical points across the cuts), a
-    disordered lattice inside a layer of images, uniform random points in their mirror images (Delaunay edges
-    longer than the margin) and lattice columns farther apart than the margin."""
+@pytest.mark.parametrize("layout", ["uniform random in mirrors", "columns far apart"])
+def test_cells_beyond_their_nearest_points_are_scipys(dim, layout, monkeypatch):
+    """Cells that their first candidates do not close (clipped again with more, here from 4 candidates on) equal
+    scipy's: uniform random points in their mirror images, and lattice columns 10 spacings apart."""
+    from sphbc import voronoi
+    monkeypatch.setattr(voronoi, "NEIGHBOURS", {2: 4, 3: 4})
+    points, n = far_layout(dim, layout)
+    reference = scipy_faces(points, n)
+    pairs, area = voronoi.cell_faces(points, n)
+    found = {p: a for p, a in zip(map(tuple, pairs.tolist()), area.tolist()) if a > 1e-12}
+    assert found.keys() == reference.keys()
+    assert_allclose([found[p] for p in reference], list(reference.values()), rtol=1e-10, atol=1e-13)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_cell_faces_do_not_depend_on_the_points_order(dim):
+    """The faces of a disordered lattice inside a layer of its images, with the particles and the images each
+    shuffled, are the same faces."""
     from sphbc.voronoi import cell_faces
-    points, n = slab_layout(dim, layout)
+    rng = np.random.default_rng(5)
+    lattice = np.stack(np.meshgrid(*[np.arange(11) * 0.1] * dim, indexing="ij"), -1).reshape(-1, dim) - 0.5
+    inner = np.abs(lattice).max(axis=1) < 0.45
+    points = np.vstack([lattice[inner] + 0.02 * (rng.random((inner.sum(), dim)) - 0.5), lattice[~inner]])
+    n = int(inner.sum())
+    order = np.concatenate([rng.permutation(n), n + rng.permutation(len(points) - n)])
     pairs, area = cell_faces(points, n)
-    whole = dict(zip(map(tuple, pairs.tolist()), area.tolist()))
-    big = {p for p, a in whole.items() if a > 1e-12}
-    for tile in (n // 2, n // 5, n // 10):
-        pairs, area = cell_faces(points, n, tile=tile)
-        assert len(pairs) == len(np.unique(pairs, axis=0))                  # each face once
-        slabs = dict(zip(map(tuple, pairs.tolist()), area.tolist()))
-        assert {p for p, a in slabs.items() if a > 1e-12} == big
-        assert_allclose([slabs[p] for p in big], [whole[p] for p in big], rtol=1e-10, atol=1e-13)
+    shuffled, shuffled_area = cell_faces(points[order], n)
+    mine = dict(zip(map(tuple, pairs.tolist()), area.tolist()))
+    theirs = dict(zip(map(tuple, np.sort(order[shuffled], axis=1).tolist()), shuffled_area.tolist()))
+    assert mine.keys() == theirs.keys()
+    assert_allclose([theirs[p] for p in mine], list(mine.values()), rtol=1e-12, atol=1e-15)
 
 
 def canonical(cells):
     """The faces of ``cells`` as {(i, j): area}, i < j."""
     return dict(zip(map(tuple, np.sort(cells.pairs, axis=1).tolist()), cells.area.tolist()))
-
-
-@pytest.mark.parametrize("make", [lambda: (G.csg.Box([0, 0], [1, 1]) - G.csg.Disc([0.5, 0.5], 0.2)).particles(0.04),
-                                  lambda: G.box([0, 0, 0], [1, 1, 0.5], 0.1),
-                                  lambda: (G.csg.Box([0, 0], [1, 0.5]).of("a")
-                                           | G.csg.Box([0.45, 0], [0.55, 0.5]).of("b")).particles({"a": 0.04,
-                                                                                                "b": 0.01}),
-                                  lambda: (G.csg.Box([0, 0, 0], [1, 1, 1]) - G.csg.Sphere([0.5] * 3, 0.3)).particles(0.1),
-                                  lambda: BLOCK.particles(0.1),
-                                  lambda: (G.csg.Box([0, 0], [0.5, 1]).of("a") | G.csg.Box([0, 0.45], [0.5, 0.55])
-                                           .of("b")).particles({"a": 0.08, "b": 0.005}, grading=3.0)],
-                         ids=["lattice with a hole", "3D lattice", "graded, two materials", "3D with a ball's hole",
-                              "L-block", "a thin strip, grading 3"])
-def test_lattice_cells_are_the_diagrams(make, monkeypatch):
-    """The cells the lattice shortcut makes without qhull (cubes and squares of the lattice step) equal those of the
-    whole diagram: the same faces, areas, volumes and wall faces to 1e-12."""
-    from sphbc import voronoi
-    calls = []
-    lattice_cells = voronoi._lattice_cells
-    monkeypatch.setattr(voronoi, "_lattice_cells", lambda points, n: calls.append(lattice_cells(points, n))
-                        or calls[-1])
-    fast = control_volumes(ps := make())
-    assert sum(np.isfinite(step).sum() for step in calls) > ps.n / 2        # most cells made without qhull
-    monkeypatch.setattr(voronoi, "_lattice_cells", lambda points, n: np.full(n, np.nan))
-    whole = control_volumes(make())
-    faces, reference = canonical(fast), canonical(whole)
-    assert faces.keys() == reference.keys()
-    assert_allclose([faces[p] for p in reference], list(reference.values()), rtol=1e-12, atol=1e-15)
-    assert_allclose(fast.volume, whole.volume, rtol=1e-12)
-    assert_allclose(fast.face_area, whole.face_area, rtol=1e-12, atol=1e-15)
 
 
 def test_cells_that_do_not_close_are_refused():

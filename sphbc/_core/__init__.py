@@ -2,7 +2,7 @@
 import pathlib
 
 try:
-    from . import _cells, _kernels, _sums      # noqa: F401  (built by setup.py)
+    from . import _cells, _kernels, _sums, _voronoi      # noqa: F401  (built by setup.py)
 except ImportError:
     _source = pathlib.Path(__file__).resolve().parents[1]
     raise ImportError(
