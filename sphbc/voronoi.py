@@ -23,6 +23,7 @@ from scipy.spatial import cKDTree
 
 from ._core._voronoi import clip_cells
 from .messages import plain
+from .neighbours import as_positions, as_radius, query_neighbours
 from .parallel import resolve_threads
 
 
@@ -47,7 +48,7 @@ class ControlVolumes:
 DEPTH = 2.0        # particles within DEPTH h (their local spacing) of a boundary face are mirrored across it
 CLOSURE = 1e-6     # a cell of an interior particle whose faces do not close to this fraction of their area reaches
 CONTACT = 0.2      # the wall: up to CONTACT of its area that piece is a contact (:func:`_wall_contacts`), else an error
-NEIGHBOURS = {2: 16, 3: 48}     # the nearest points a cell is clipped by first (:func:`cell_faces`)
+NEIGHBOURS = {2: 12, 3: 32}     # the nearest points a cell is clipped by first (:func:`cell_faces`)
 UNBOUNDED = 1e3    # a face is left out where it reaches this many times the farthest point's distance away
 
 _cells = weakref.WeakKeyDictionary()
@@ -136,16 +137,14 @@ def _mirrored(x, h, face_particle, face_tag, planes):
     pairs, area, contacts = _wall_contacts(x, h, pairs, area, walls, plane_tag)
     contacts = (np.stack([contacts[0][:, 0], plane_row[contacts[0][:, 1]]], axis=1).reshape(-1, 2), *contacts[1:])
     closure = _closure(x, pairs, area)
-    plane_area = np.zeros(len(plane_row))
-    for b in np.unique(walls.particle):
-        mine = np.flatnonzero(walls.particle == b)
-        plane_area[mine] = np.linalg.lstsq(plane_normal[mine].T, -closure[b], rcond=None)[0].clip(min=0)
+    normals = np.nan_to_num(walls.normals).transpose(0, 2, 1)         # (owners, d, planes): least squares, min norm
+    inverse = np.linalg.pinv(normals, rcond=np.finfo(float).eps * max(normals.shape[1:]))
+    plane_area = np.einsum("opd,od->op", inverse, -closure[walls.owner])[walls.rows].clip(min=0)
     face_area = np.bincount(plane_row, weights=plane_area, minlength=len(face_particle))
     distance = np.linalg.norm(x[pairs[:, 1]] - x[pairs[:, 0]], axis=1)
-    volume = np.zeros(n)
-    np.add.at(volume, pairs[:, 0], area * distance / (2 * d))
-    np.add.at(volume, pairs[:, 1], area * distance / (2 * d))
-    np.add.at(volume, contacts[0][:, 0], contacts[1] * contacts[2] / d)      # the pyramids on the contacts
+    pyramid = np.repeat(area * distance / (2 * d), 2)
+    volume = np.bincount(pairs.ravel(), weights=pyramid, minlength=n) + \
+        np.bincount(contacts[0][:, 0], weights=contacts[1] * contacts[2] / d, minlength=n)   # and on the contacts
     _check_volumes(x, volume)
     return pairs, area, volume, face_area, contacts
 
@@ -154,10 +153,10 @@ def _closure(x, pairs, area):
     """(N, d): sum_j A_ij e_ij of every cell (minus the vector area of its walls, for a closed cell)."""
     r = x[pairs[:, 1]] - x[pairs[:, 0]]
     r /= np.linalg.norm(r, axis=1)[:, None]
-    closure = np.zeros(x.shape)
-    np.add.at(closure, pairs[:, 0], area[:, None] * r)
-    np.add.at(closure, pairs[:, 1], -area[:, None] * r)
-    return closure
+    flux = area[:, None] * r
+    return np.stack([np.bincount(pairs[:, 0], weights=flux[:, c], minlength=len(x))
+                     - np.bincount(pairs[:, 1], weights=flux[:, c], minlength=len(x)) for c in range(x.shape[1])],
+                    axis=1)
 
 
 def _wall_contacts(x, h, pairs, area, walls, face_tag):
@@ -201,9 +200,7 @@ def _images(sources, lineage, x, h, walls):
     """(images, lineage) of the points ``sources`` on the inner side of the boundary faces within DEPTH h of them,
     mirrored across the faces' tangent planes (``lineage`` (m, k, d): the normals of the planes a source was
     mirrored across already), but those :meth:`_Walls.stray` refuses."""
-    found = cKDTree(sources).query_ball_point(x[walls.particle], walls.depth[walls.slot[walls.particle]])
-    row = np.repeat(np.arange(len(walls.particle)), [len(f) for f in found])
-    near = np.concatenate([np.asarray(f, dtype=int) for f in found] + [np.zeros(0, int)])
+    row, near = _within(x[walls.particle], walls.depth[walls.slot[walls.particle]], sources)
     height = np.einsum("kd,kd->k", sources[near] - x[walls.particle[row]], walls.normal[row])    # < 0: inside
     inside = height < -1e-9 * walls.dx
     near, row, height = near[inside], row[inside], -height[inside]
@@ -211,6 +208,15 @@ def _images(sources, lineage, x, h, walls):
     lineage = np.concatenate([lineage[near], walls.normal[row][:, None, :]], axis=1)
     keep = ~walls.stray(images, height, lineage, near if sources is x else None)
     return images[keep], lineage[keep]
+
+
+def _within(centres, radius, points):
+    """(row, index) of the ``points`` within ``radius`` (one a centre) of each of the ``centres``, by rows."""
+    if not len(centres):
+        return np.zeros(0, int), np.zeros(0, int)
+    indptr, index = query_neighbours(as_positions(centres), as_radius(radius, len(centres)), as_positions(points),
+                                     np.full(len(points), 0.5 * np.min(radius)))    # max(radius, that): radius
+    return np.repeat(np.arange(len(centres)), np.diff(indptr)), index.astype(int)
 
 
 class _Walls:
@@ -237,9 +243,7 @@ class _Walls:
         if len(inner):          # a grading above 2 leaves the nearest inner particle farther than DEPTH h away
             spacing = np.maximum(spacing, h[inner[cKDTree(x[inner]).query(x[self.owner])[1]]])
         self.depth = DEPTH * spacing * (1 + 1e-9)       # the sources within it are mirrored across the owner's planes
-        found = self.particles.query_ball_point(x[self.owner], 1.5 * h[self.owner])
-        o = np.repeat(np.arange(len(self.owner)), [len(f) for f in found])
-        q = np.concatenate([np.asarray(f, dtype=int) for f in found] + [np.zeros(0, int)])
+        o, q = _within(x[self.owner], 1.5 * h[self.owner], x)
         level = np.einsum("kd,krd->kr", x[q] - x[self.owner[o]], self.normals[o])
         self.reentrant = np.zeros(len(self.owner), bool)
         np.logical_or.at(self.reentrant, o, np.nan_to_num(level, nan=-np.inf).max(axis=1)
@@ -337,7 +341,7 @@ def cell_faces(points, n, threads=None):
             sites = todo[lo:lo + max(1, 2 ** 22 // count)]
             distance, candidate = tree.query(points[sites], k=[count] if count == 1 else count, workers=threads)
             box = distance.max(axis=1) * (UNBOUNDED if everything else 1.0)
-            face, status = clip_cells(points, sites, candidate.astype(np.int64), box, everything, threads)
+            face, status = clip_cells(points, sites, np.asarray(candidate, np.int64), box, everything, threads)
             if (status < 0).any():
                 raise MemoryError("no memory left for the scratch of the particles' cells")
             if (status == 2).any():
@@ -345,11 +349,12 @@ def cell_faces(points, n, threads=None):
                                  f"has more faces or corners than the cells are made with (256, 128 a face): the "
                                  f"points are not a particle set; check for stray or repeated points")
             done = status == 0
-            i = np.broadcast_to(sites[done, None], face[done].shape)
-            keep = (face[done] > 0) & (candidate[done] < n) & (candidate[done] > i)
-            pairs.append(np.stack([i[keep], candidate[done][keep]], axis=1)), area.append(face[done][keep])
-            left.append(sites[~done])
-        todo, count = np.concatenate(left), 4 * count
+            if not done.all():
+                left.append(sites[~done])
+                sites, face, candidate = sites[done], face[done], candidate[done]
+            keep = (face > 0) & (candidate < n) & (candidate > sites[:, None])
+            pairs.append(np.stack([sites[np.nonzero(keep)[0]], candidate[keep]], axis=1)), area.append(face[keep])
+        todo, count = np.concatenate(left + [np.zeros(0, np.int64)]), 4 * count
     pairs, area = np.concatenate(pairs), np.concatenate(area)
     order = np.lexsort(pairs.T[::-1])
     return pairs[order], area[order]
