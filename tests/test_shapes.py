@@ -278,10 +278,10 @@ def test_bad_meshes_are_refused(tmp_path):
     open_box = trimesh.Trimesh(box.vertices, box.faces[:-1], process=False)
     with pytest.raises(ValueError, match="not closed"):
         G.from_mesh(open_box, 0.1)
-    flipped = box.faces.copy()
-    flipped[0] = flipped[0, ::-1]
-    with pytest.raises(ValueError, match="inconsistent orientation"):
-        G.from_mesh(trimesh.Trimesh(box.vertices, flipped, process=False), 0.1)
+    projective_plane = [[0, 1, 2], [0, 2, 3], [0, 3, 4], [0, 4, 5], [0, 5, 1], [1, 2, 4], [2, 3, 5], [3, 4, 1],
+                        [4, 5, 2], [5, 1, 3]]              # closed, each edge in two triangles, and one-sided
+    with pytest.raises(ValueError, match="one-sided"):
+        G.from_mesh(trimesh.Trimesh(np.random.default_rng(0).random((6, 3)), projective_plane, process=False), 0.1)
     with pytest.raises(ValueError, match=r"physical groups \['top'\], which the mesh lacks"):
         G.from_mesh(msh_box(tmp_path), 0.1, tags={"top": "hot"})
     with pytest.raises(ValueError, match="triangles get no tag"):
@@ -290,6 +290,27 @@ def test_bad_meshes_are_refused(tmp_path):
         G.from_mesh(trimesh.creation.box(bounds=[[0, 0, 0], [1, 1, 0.03]]), 0.1)
     with pytest.raises(ValueError, match="does not exist"):
         G.from_mesh(tmp_path / "missing.stl", 0.1)
+
+
+@pytest.mark.parametrize("name", ["box", "box with a ball's cavity", "two boxes"])
+def test_meshes_wound_any_way_give_the_same_particles(name):
+    """A CAD kernel winds each surface by its own parametrisation: the same closed mesh with 40 % of its triangles
+    turned, with its first shell turned inside out, and with all of them, gives the same particles as the mesh wound
+    outward (a cavity's shell faces into it)."""
+    box = trimesh.creation.box(extents=[1, 1, 1])
+    cavity = trimesh.creation.icosphere(subdivisions=2, radius=0.25)
+    cavity.invert()
+    mesh = {"box": box, "box with a ball's cavity": trimesh.util.concatenate([box, cavity]),
+            "two boxes": trimesh.util.concatenate([box, box.copy().apply_translation([1.5, 0, 0])])}[name]
+    reference = G.from_mesh(mesh, 0.1)
+    turned = np.random.default_rng(1).random(len(mesh.faces)) < 0.4
+    first = np.arange(len(mesh.faces)) < len(box.faces)             # the first shell turned inside out
+    for turn in (turned, first, np.ones(len(mesh.faces), bool)):
+        faces = np.where(turn[:, None], mesh.faces[:, ::-1], mesh.faces)
+        ps = G.from_mesh(trimesh.Trimesh(mesh.vertices, faces, process=False), 0.1)
+        assert_allclose(ps.x, reference.x, atol=1e-12)
+        assert_allclose(ps.face_normal, reference.face_normal, atol=1e-12)
+    assert reference.volume.sum() == pytest.approx(mesh.volume, rel=0.05)
 
 
 # --- point clouds ------------------------------------------------------------------------------------------------

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
+from scipy.sparse.csgraph import breadth_first_order, connected_components
 from scipy.spatial import cKDTree
 
 from ..messages import plain
@@ -106,12 +106,59 @@ def checked(mesh):
             if len(single) else ""
         raise ValueError(f"the mesh is not closed (watertight): {len(single)} edges belong to one triangle "
                          f"only{where}; close the surface (e.g. trimesh's fill_holes or your CAD tool) before meshing")
+    return _oriented(mesh)
+
+
+def _oriented(mesh):
+    r"""A closed mesh wound consistently and outward from the body (a CAD kernel's surface mesh winds each face by
+    its own parametrisation): each triangle's turn is passed over its edges from one triangle of each shell (its
+    parity along the breadth-first tree, by pointer jumping); a shell inside an odd number of others bounds a
+    cavity, so its signed volume must be negative, else positive (inside: the generalised winding number
+    :math:`\frac{1}{4\pi}\sum \Omega` of the other shell's triangles at one of its vertices is 1, Van Oosterom and
+    Strackee's solid angle :math:`\tan\frac{\Omega}{2} = \frac{a\cdot(b\times c)}{|a||b||c| + (a\cdot b)|c|
+    + (a\cdot c)|b| + (b\cdot c)|a|}`). A one-sided surface is refused."""
+    faces, n = mesh.faces.copy(), len(mesh.faces)
+    pairs, edges = mesh.face_adjacency, mesh.face_adjacency_edges
+
+    def along(t):                                       # whether triangle t runs along its shared edge's order
+        f = faces[t]
+        return ((f == edges[:, :1]) & (np.roll(f, -1, axis=1) == edges[:, 1:])).any(axis=1)
+
+    turn = along(pairs[:, 0]) == along(pairs[:, 1])     # both the same way: one of them must turn
+    graph = coo_matrix((turn + 1.0, (pairs[:, 0], pairs[:, 1])), shape=(n, n)).tocsr()
+    _, shell = connected_components(graph, directed=False)
+    roots = np.unique(shell, return_index=True)[1]
+    parent = np.arange(n)
+    for root in roots:
+        order, tree = breadth_first_order(graph, root, directed=False, return_predecessors=True)
+        parent[order[1:]] = tree[order[1:]]
+    key = np.sort(pairs, axis=1) @ [n, 1]               # each adjacent pair's number
+    by_key = np.argsort(key)
+    child = np.flatnonzero(parent != np.arange(n))
+    edge = by_key[np.searchsorted(key[by_key], np.sort(np.stack([parent[child], child], 1), axis=1) @ [n, 1])]
+    flip = np.zeros(n, bool)
+    flip[child] = turn[edge]                            # whether a triangle turns against its parent
+    while (parent != parent[parent]).any():             # flip: the parity of the turns on the way to the root
+        flip, parent = flip ^ flip[parent], parent[parent]
+    faces[flip] = faces[flip, ::-1]
+    mesh = trimesh.Trimesh(mesh.vertices, faces, process=False)
     if not mesh.is_winding_consistent:
-        raise ValueError("the mesh has inconsistent orientation (neighbouring triangles wind opposite ways); "
-                         "fix the winding (e.g. trimesh.repair.fix_winding) before meshing")
-    if mesh.volume < 0:
-        mesh.invert()
-    return mesh
+        raise ValueError("the mesh is one-sided (it cannot be wound consistently, like a Moebius strip); sphbc "
+                         "needs the closed boundary of a solid")
+    corner = mesh.vertices[faces]                                          # (n, 3, 3)
+    volume = np.bincount(shell, weights=np.linalg.det(corner) / 6)
+    depth = np.zeros(len(roots), int)
+    for s, root in enumerate(roots):
+        a, b, c = np.moveaxis(corner[shell != s] - corner[root, 0], 1, 0)
+        la, lb, lc = (np.linalg.norm(v, axis=1) for v in (a, b, c))
+        omega = 2 * np.arctan2(np.einsum("kd,kd->k", a, np.cross(b, c)),
+                               la * lb * lc + np.einsum("kd,kd->k", a, b) * lc + np.einsum("kd,kd->k", a, c) * lb
+                               + np.einsum("kd,kd->k", b, c) * la)
+        winding = np.bincount(shell[shell != s], weights=omega, minlength=len(roots)) / (4 * np.pi)
+        depth[s] = np.count_nonzero(np.abs(winding) > 0.5)
+    wrong = (volume < 0) != (depth % 2 == 1)
+    faces[wrong[shell]] = faces[wrong[shell], ::-1]
+    return trimesh.Trimesh(mesh.vertices, faces, process=False)
 
 
 def patches(mesh, tags, feature_angle):
