@@ -286,7 +286,8 @@ def test_bad_meshes_are_refused(tmp_path):
         G.from_mesh(msh_box(tmp_path), 0.1, tags={"top": "hot"})
     with pytest.raises(ValueError, match="triangles get no tag"):
         G.from_mesh(msh_box(tmp_path), 0.1, tags={"bottom": "cold"})
-    with pytest.raises(ValueError, match="thinnest feature"):
+    with pytest.raises(ValueError, match=r"dx = 0.1 m is larger than the thinnest feature near .* come within "
+                                         r"0.03 m of each other there; use dx <= [0-9.e-]+ m \(sphbc's lengths"):
         G.from_mesh(trimesh.creation.box(bounds=[[0, 0, 0], [1, 1, 0.03]]), 0.1)
     with pytest.raises(ValueError, match="does not exist"):
         G.from_mesh(tmp_path / "missing.stl", 0.1)

@@ -141,10 +141,11 @@ def check_spacing(boundary, dx):
     if len(pairs):
         gap = np.linalg.norm(boundary.x[pairs[:, 0]] - boundary.x[pairs[:, 1]], axis=1)
         i, j = pairs[np.argmin(gap)]
-        raise ValueError(f"dx={plain(dx)} is larger than the thinnest feature near {plain(np.round(boundary.x[i], 12))}: "
-                         f"boundary particles of {_tags_of(boundary, i)} and {_tags_of(boundary, j)} come within "
-                         f"{plain(gap.min())} of each other there; use dx <= "
-                         f"{largest_dx(gap.min(), boundary.x.shape[1])}")
+        raise ValueError(f"dx = {plain(dx)} m is larger than the thinnest feature near "
+                         f"{plain(np.round(boundary.x[i], 12))} m: boundary particles of {_tags_of(boundary, i)} and "
+                         f"{_tags_of(boundary, j)} come within {gap.min():.3g} m of each other there; use dx <= "
+                         f"{largest_dx(gap.min(), boundary.x.shape[1])} m (sphbc's lengths are in metres: dx too, "
+                         f"whatever unit the shape was drawn in)")
 
 
 def largest_dx(thickness, d):
