@@ -205,18 +205,25 @@ def _images(sources, lineage, x, h, walls):
     inside = height < -1e-9 * walls.dx
     near, row, height = near[inside], row[inside], -height[inside]
     images = sources[near] + 2 * height[:, None] * walls.normal[row]
+    once = np.unique(np.column_stack([near, np.round(images / (1e-9 * walls.dx))]), axis=0, return_index=True)[1]
+    near, row, height, images = near[once], row[once], height[once], images[once]   # the planes of a flat wall: once
     lineage = np.concatenate([lineage[near], walls.normal[row][:, None, :]], axis=1)
     keep = ~walls.stray(images, height, lineage, near if sources is x else None)
     return images[keep], lineage[keep]
 
 
 def _within(centres, radius, points):
-    """(row, index) of the ``points`` within ``radius`` (one a centre) of each of the ``centres``, by rows."""
-    if not len(centres):
-        return np.zeros(0, int), np.zeros(0, int)
-    indptr, index = query_neighbours(as_positions(centres), as_radius(radius, len(centres)), as_positions(points),
-                                     np.full(len(points), 0.5 * np.min(radius)))    # max(radius, that): radius
-    return np.repeat(np.arange(len(centres)), np.diff(indptr)), index.astype(int)
+    """(row, index) of the ``points`` within ``radius`` (one a centre) of each of the ``centres``: from the cell-list
+    search, one octave of radii at a time (its cells are as large as the largest radius it is asked for)."""
+    rows, found = [np.zeros(0, int)], [np.zeros(0, int)]
+    points = as_positions(points)
+    octave = np.floor(np.log2(radius / radius.min())) if len(centres) else np.zeros(0)
+    for level in np.unique(octave):
+        mine = np.flatnonzero(octave == level)
+        indptr, index = query_neighbours(as_positions(centres[mine]), as_radius(radius[mine], len(mine)), points,
+                                         np.full(len(points), 0.5 * radius[mine].min()))   # max(radius, that)
+        rows.append(np.repeat(mine, np.diff(indptr))), found.append(index.astype(int))
+    return np.concatenate(rows), np.concatenate(found)
 
 
 class _Walls:

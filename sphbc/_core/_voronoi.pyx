@@ -60,113 +60,139 @@ cdef inline void crossing(const float64_t* inner, float64_t hi, const float64_t*
         out[c] = inner[c] + t * (outer[c] - inner[c])
 
 
-cdef float64_t farthest(const float64_t* vertex, const int* count, int faces, int stride, int d) noexcept nogil:
-    """The largest squared distance of a vertex from the site."""
-    cdef float64_t r2 = 0.0, s
-    cdef int f, v
-    for f in range(faces):
-        for v in range(count[f]):
-            s = dot(&vertex[(f * stride + v) * d], &vertex[(f * stride + v) * d], d)
-            if s > r2:
-                r2 = s
-    return r2
+cdef enum:
+    PLANE = 0               # the candidate's bisector plane may cut the cell
+    NO_PLANE = 1            # the candidate is the site, out of range or at the site
+    FAR = 2                 # the candidate is farther than twice the cell's farthest vertex: none after it cuts
 
 
-cdef int cell_3d(const float64_t* points, offset_t n_points, offset_t site, const offset_t* candidate, int k,
-                 float64_t box, bint everything, float64_t* area, Scratch* s) noexcept nogil:
-    """The face areas (k,) of the 3D cell of ``site`` with its candidates (0 where they share none, or where the
-    face reaches the box: an unbounded face); returns COMPLETE, CANDIDATES_LEFT or OVERFLOW."""
-    cdef float64_t* V = s.vertex
-    cdef int faces = 6, f, v, m, c, a, b, cuts, kept, q, w, best
-    cdef float64_t r[3]
+cdef inline int bisector(const float64_t* points, offset_t n_points, offset_t site, offset_t j, int d, float64_t r2,
+                         float64_t* normal, float64_t* half, float64_t* tol) noexcept nogil:
+    """The bisector plane of the site and point j: its unit ``normal``, its distance ``half`` from the site and
+    the ``tol`` of a vertex's height above it (``r2`` the squared distance of the cell's farthest vertex); PLANE,
+    NO_PLANE or FAR."""
+    cdef float64_t rr = 0.0, rn
+    cdef int c
+    if j == site or j < 0 or j >= n_points:
+        return NO_PLANE
+    for c in range(d):
+        normal[c] = points[j * d + c] - points[site * d + c]
+        rr += normal[c] * normal[c]
+    if rr == 0.0:
+        return NO_PLANE
+    if rr > 4.0 * r2 * (1.0 + 1e-12):
+        return FAR
+    rn = sqrt(rr)
+    for c in range(d):
+        normal[c] /= rn
+    half[0] = 0.5 * rn
+    tol[0] = 1e-10 * rn
+    return PLANE
+
+
+cdef int cell(const float64_t* points, offset_t n_points, int d, offset_t site, const offset_t* candidate, int k,
+              float64_t box, bint everything, float64_t* area, Scratch* s) noexcept nogil:
+    """The face areas (k,) of the cell of ``site`` with its candidates, in ``area`` (zeros: 0 where they share no
+    face, or where the face reaches the box, an unbounded face); returns COMPLETE, CANDIDATES_LEFT or OVERFLOW."""
+    cdef int size = start_3d(s, box) if d == 3 else start_2d(s, box), q, plane
+    cdef float64_t r2 = d * box * box, half, tol
     cdef float64_t normal[3]
-    cdef float64_t u[3]
-    cdef float64_t t[3]
-    cdef float64_t centre[3]
-    cdef float64_t total[3]
-    cdef float64_t rr, rn, half, tol, r2, hi, ho, x, y
-    cdef const float64_t* xi = &points[site * 3]
-    cdef bint out, on_box
     cdef int status = CANDIDATES_LEFT
-    for f in range(6):                         # the box: face f normal to axis f // 2, on side f % 2
+    for q in range(k):
+        plane = bisector(points, n_points, site, candidate[q], d, r2, normal, &half, &tol)
+        if plane == FAR:
+            status = COMPLETE
+            break
+        if plane == NO_PLANE:
+            continue
+        size = cut_3d(s, size, normal, half, tol, q, &r2) if d == 3 else cut_2d(s, size, normal, half, tol, q, &r2)
+        if size < 0:
+            return OVERFLOW
+    if everything:
+        status = COMPLETE
+    if d == 3:
+        areas_3d(s, size, box, area)
+    else:
+        areas_2d(s, size, box, area)
+    return status
+
+
+cdef int start_3d(Scratch* s, float64_t box) noexcept nogil:
+    """The box as six faces (face f normal to axis f // 2, on side f % 2); returns their number."""
+    cdef int f, v, a, b
+    for f in range(6):
         s.count[f], s.label[f] = 4, -1
         a, b = (f // 2 + 1) % 3, (f // 2 + 2) % 3
         for v in range(4):
-            V[(f * CORNERS + v) * 3 + f // 2] = box if f % 2 else -box
-            V[(f * CORNERS + v) * 3 + a] = box if v in (1, 2) else -box
-            V[(f * CORNERS + v) * 3 + b] = box if v >= 2 else -box
-    r2 = 3 * box * box
-    for q in range(k):
-        area[q] = 0.0
-    for q in range(k):
-        if candidate[q] == site or candidate[q] < 0 or candidate[q] >= n_points:
-            continue
-        for c in range(3):
-            r[c] = points[candidate[q] * 3 + c] - xi[c]
-        rr = dot(r, r, 3)
-        if rr == 0.0:
-            continue
-        if rr > 4.0 * r2 * (1.0 + 1e-12):
-            status = COMPLETE
-            break
-        rn = sqrt(rr)
-        half, tol = 0.5 * rn, 1e-10 * rn
-        for c in range(3):
-            normal[c] = r[c] / rn
-        out = False
-        for f in range(faces):
-            for v in range(s.count[f]):
-                if dot(&V[(f * CORNERS + v) * 3], normal, 3) - half > tol:
-                    out = True
-                    break
-            if out:
+            s.vertex[(f * CORNERS + v) * 3 + f // 2] = box if f % 2 else -box
+            s.vertex[(f * CORNERS + v) * 3 + a] = box if v in (1, 2) else -box
+            s.vertex[(f * CORNERS + v) * 3 + b] = box if v >= 2 else -box
+    return 6
+
+
+cdef int cut_3d(Scratch* s, int faces, const float64_t* normal, float64_t half, float64_t tol, int q,
+                float64_t* r2) noexcept nogil:
+    """Cut the 3D cell of ``faces`` by the plane of candidate q (vertices higher than ``tol`` above it go); returns
+    its faces now (-1: more than the scratch holds) and updates the farthest vertex's ``r2``."""
+    cdef float64_t* V = s.vertex
+    cdef int f, v, m, c, a, cuts, kept, w, best
+    cdef float64_t u[3]
+    cdef float64_t t[3]
+    cdef float64_t centre[3]
+    cdef float64_t hi, ho, x, y
+    cdef bint out = False
+    for f in range(faces):
+        for v in range(s.count[f]):
+            if dot(&V[(f * CORNERS + v) * 3], normal, 3) - half > tol:
+                out = True
                 break
-        if not out:
-            continue
-        cuts, f = 0, 0
-        while f < faces:
-            kept = 0
-            for v in range(s.count[f]):
-                s.height[v] = dot(&V[(f * CORNERS + v) * 3], normal, 3) - half
-                kept += s.height[v] <= tol
-            if kept == s.count[f]:
-                f += 1
-                continue
-            m = 0
-            if kept:
-                for v in range(s.count[f]):
-                    w = (v + 1) % s.count[f]
-                    hi, ho = s.height[v], s.height[w]
-                    if hi <= tol:
-                        for c in range(3):
-                            s.polygon[m * 3 + c] = V[(f * CORNERS + v) * 3 + c]
-                        m += 1
-                        if ho > tol:
-                            crossing(&V[(f * CORNERS + v) * 3], hi, &V[(f * CORNERS + w) * 3], ho, &s.polygon[m * 3], 3)
-                            m += 1
-                    elif ho <= tol:
-                        crossing(&V[(f * CORNERS + w) * 3], ho, &V[(f * CORNERS + v) * 3], hi, &s.polygon[m * 3], 3)
-                        m += 1
-                    if m > CORNERS or cuts + 2 > 2 * FACES:
-                        return OVERFLOW
-                    if (hi <= tol) != (ho <= tol):
-                        for c in range(3):
-                            s.cut[cuts * 3 + c] = s.polygon[(m - 1) * 3 + c]
-                        cuts += 1
-            if m < 3:                           # the face is gone: the last face takes its place
-                faces -= 1
-                s.count[f], s.label[f] = s.count[faces], s.label[faces]
-                for v in range(s.count[faces] * 3):
-                    V[f * CORNERS * 3 + v] = V[faces * CORNERS * 3 + v]
-                continue
-            s.count[f] = m
-            for v in range(m * 3):
-                V[f * CORNERS * 3 + v] = s.polygon[v]
+        if out:
+            break
+    if not out:
+        return faces
+    cuts, f = 0, 0
+    while f < faces:
+        kept = 0
+        for v in range(s.count[f]):
+            s.height[v] = dot(&V[(f * CORNERS + v) * 3], normal, 3) - half
+            kept += s.height[v] <= tol
+        if kept == s.count[f]:
             f += 1
-        if cuts < 3:
             continue
+        m = 0
+        if kept:
+            for v in range(s.count[f]):
+                w = (v + 1) % s.count[f]
+                hi, ho = s.height[v], s.height[w]
+                if hi <= tol:
+                    for c in range(3):
+                        s.polygon[m * 3 + c] = V[(f * CORNERS + v) * 3 + c]
+                    m += 1
+                    if ho > tol:
+                        crossing(&V[(f * CORNERS + v) * 3], hi, &V[(f * CORNERS + w) * 3], ho, &s.polygon[m * 3], 3)
+                        m += 1
+                elif ho <= tol:
+                    crossing(&V[(f * CORNERS + w) * 3], ho, &V[(f * CORNERS + v) * 3], hi, &s.polygon[m * 3], 3)
+                    m += 1
+                if m > CORNERS or cuts + 2 > 2 * FACES:
+                    return -1
+                if (hi <= tol) != (ho <= tol):
+                    for c in range(3):
+                        s.cut[cuts * 3 + c] = s.polygon[(m - 1) * 3 + c]
+                    cuts += 1
+        if m < 3:                           # the face is gone: the last face takes its place
+            faces -= 1
+            s.count[f], s.label[f] = s.count[faces], s.label[faces]
+            for v in range(s.count[faces] * 3):
+                V[f * CORNERS * 3 + v] = V[faces * CORNERS * 3 + v]
+            continue
+        s.count[f] = m
+        for v in range(m * 3):
+            V[f * CORNERS * 3 + v] = s.polygon[v]
+        f += 1
+    if cuts >= 3:
         if faces >= FACES or cuts > CORNERS:
-            return OVERFLOW
+            return -1
         c = 0 if fabs(normal[0]) < 0.6 else 1          # a basis (u, t) of the plane
         u[0], u[1], u[2] = 0.0, 0.0, 0.0
         u[c] = 1.0
@@ -207,9 +233,21 @@ cdef int cell_3d(const float64_t* points, offset_t n_points, offset_t site, cons
         if m >= 3:
             s.count[faces], s.label[faces] = m, q
             faces += 1
-        r2 = farthest(V, s.count, faces, CORNERS, 3)
-    if everything:
-        status = COMPLETE
+    r2[0] = 0.0
+    for f in range(faces):
+        for v in range(s.count[f]):
+            r2[0] = max(r2[0], dot(&V[(f * CORNERS + v) * 3], &V[(f * CORNERS + v) * 3], 3))
+    return faces
+
+
+cdef void areas_3d(Scratch* s, int faces, float64_t box, float64_t* area) noexcept nogil:
+    """The area of each face of the 3D cell in ``area`` by its candidate, 0 where it reaches the box."""
+    cdef float64_t* V = s.vertex
+    cdef float64_t r[3]
+    cdef float64_t u[3]
+    cdef float64_t total[3]
+    cdef int f, v, c
+    cdef bint on_box
     for f in range(faces):
         if s.label[f] < 0:
             continue
@@ -226,88 +264,70 @@ cdef int cell_3d(const float64_t* points, offset_t n_points, offset_t site, cons
                 total[1] += r[2] * u[0] - r[0] * u[2]
                 total[2] += r[0] * u[1] - r[1] * u[0]
         area[s.label[f]] = 0.0 if on_box else 0.5 * sqrt(dot(total, total, 3))
-    return status
 
 
-cdef int cell_2d(const float64_t* points, offset_t n_points, offset_t site, const offset_t* candidate, int k,
-                 float64_t box, bint everything, float64_t* area, Scratch* s) noexcept nogil:
-    """:func:`cell_3d` in 2D: one polygon (``s.polygon`` rows of (x, y)), whose edge from vertex v to v + 1 is
-    the face of ``s.label[v]``."""
+cdef int start_2d(Scratch* s, float64_t box) noexcept nogil:
+    """The box as a polygon (``s.polygon`` rows of (x, y), counterclockwise; its edge from vertex v to v + 1 is
+    the face of ``s.label[v]``); returns its corners."""
+    cdef int v
+    for v in range(4):
+        s.polygon[v * 2] = box if v in (1, 2) else -box
+        s.polygon[v * 2 + 1] = box if v >= 2 else -box
+        s.label[v] = -1
+    return 4
+
+
+cdef int cut_2d(Scratch* s, int corners, const float64_t* normal, float64_t half, float64_t tol, int q,
+                float64_t* r2) noexcept nogil:
+    """:func:`cut_3d` for the 2D cell of ``corners``: returns its corners now."""
     cdef float64_t* P = s.polygon
     cdef float64_t* Q = s.cut
-    cdef int corners = 4, v, w, m, c, q
     cdef int* label = s.label
     cdef int* fresh = s.count
-    cdef float64_t r[2]
-    cdef float64_t normal[2]
-    cdef float64_t rr, rn, half, tol, r2, hi, ho, length
-    cdef const float64_t* xi = &points[site * 2]
-    cdef bint out
-    cdef int status = CANDIDATES_LEFT
-    for v in range(4):                        # the box, counterclockwise
-        P[v * 2] = box if v in (1, 2) else -box
-        P[v * 2 + 1] = box if v >= 2 else -box
-        label[v] = -1
-    r2 = 2 * box * box
-    for q in range(k):
-        area[q] = 0.0
-    for q in range(k):
-        if candidate[q] == site or candidate[q] < 0 or candidate[q] >= n_points:
-            continue
-        for c in range(2):
-            r[c] = points[candidate[q] * 2 + c] - xi[c]
-        rr = dot(r, r, 2)
-        if rr == 0.0:
-            continue
-        if rr > 4.0 * r2 * (1.0 + 1e-12):
-            status = COMPLETE
-            break
-        rn = sqrt(rr)
-        half, tol = 0.5 * rn, 1e-10 * rn
-        normal[0], normal[1] = r[0] / rn, r[1] / rn
-        out = False
-        for v in range(corners):
-            s.height[v] = dot(&P[v * 2], normal, 2) - half
-            out = out or s.height[v] > tol
-        if not out:
-            continue
-        m = 0
-        for v in range(corners):
-            w = (v + 1) % corners
-            hi, ho = s.height[v], s.height[w]
-            if m + 2 > CORNERS:
-                return OVERFLOW
-            if hi <= tol:
-                Q[m * 2], Q[m * 2 + 1], fresh[m] = P[v * 2], P[v * 2 + 1], label[v]
-                m += 1
-                if ho > tol:
-                    crossing(&P[v * 2], hi, &P[w * 2], ho, &Q[m * 2], 2)
-                    fresh[m] = q
-                    m += 1
-            elif ho <= tol:
-                crossing(&P[w * 2], ho, &P[v * 2], hi, &Q[m * 2], 2)
-                fresh[m] = label[v]
-                m += 1
-        corners = m
-        for v in range(m):
-            P[v * 2], P[v * 2 + 1], label[v] = Q[v * 2], Q[v * 2 + 1], fresh[v]
-        r2 = 0.0
-        for v in range(m):
-            r2 = max(r2, dot(&P[v * 2], &P[v * 2], 2))
-    if everything:
-        status = COMPLETE
+    cdef int v, w, m = 0
+    cdef float64_t hi, ho
+    cdef bint out = False
     for v in range(corners):
-        if label[v] < 0:
-            continue
+        s.height[v] = dot(&P[v * 2], normal, 2) - half
+        out = out or s.height[v] > tol
+    if not out:
+        return corners
+    for v in range(corners):
         w = (v + 1) % corners
-        length = sqrt((P[w * 2] - P[v * 2]) ** 2 + (P[w * 2 + 1] - P[v * 2 + 1]) ** 2)
-        area[label[v]] += length
+        hi, ho = s.height[v], s.height[w]
+        if m + 2 > CORNERS:
+            return -1
+        if hi <= tol:
+            Q[m * 2], Q[m * 2 + 1], fresh[m] = P[v * 2], P[v * 2 + 1], label[v]
+            m += 1
+            if ho > tol:
+                crossing(&P[v * 2], hi, &P[w * 2], ho, &Q[m * 2], 2)
+                fresh[m] = q
+                m += 1
+        elif ho <= tol:
+            crossing(&P[w * 2], ho, &P[v * 2], hi, &Q[m * 2], 2)
+            fresh[m] = label[v]
+            m += 1
+    r2[0] = 0.0
+    for v in range(m):
+        P[v * 2], P[v * 2 + 1], label[v] = Q[v * 2], Q[v * 2 + 1], fresh[v]
+        r2[0] = max(r2[0], dot(&P[v * 2], &P[v * 2], 2))
+    return m
+
+
+cdef void areas_2d(Scratch* s, int corners, float64_t box, float64_t* area) noexcept nogil:
+    """:func:`areas_3d` for the 2D cell: the length of each edge by its candidate."""
+    cdef float64_t* P = s.polygon
+    cdef int v, w
+    for v in range(corners):
+        w = (v + 1) % corners
+        if s.label[v] >= 0:
+            area[s.label[v]] += sqrt((P[w * 2] - P[v * 2]) ** 2 + (P[w * 2 + 1] - P[v * 2 + 1]) ** 2)
     for v in range(corners):               # a face that reaches the box is unbounded
         w = (v + 1) % corners
-        if label[v] >= 0 and max(fabs(P[v * 2]), fabs(P[v * 2 + 1]), fabs(P[w * 2]), fabs(P[w * 2 + 1])) \
+        if s.label[v] >= 0 and max(fabs(P[v * 2]), fabs(P[v * 2 + 1]), fabs(P[w * 2]), fabs(P[w * 2 + 1])) \
                 >= box * (1 - 1e-9):
-            area[label[v]] = 0.0
-    return status
+            area[s.label[v]] = 0.0
 
 
 cdef void clip_block(const float64_t* points, offset_t n_points, int d, const offset_t* sites,
@@ -330,12 +350,8 @@ cdef void clip_block(const float64_t* points, offset_t n_points, int d, const of
             status[c] = -1
     else:
         for c in range(lo, hi):
-            if d == 3:
-                status[c] = cell_3d(points, n_points, sites[c], &candidates[c * k], k, box[c], everything,
-                                    &area[c * k], &s)
-            else:
-                status[c] = cell_2d(points, n_points, sites[c], &candidates[c * k], k, box[c], everything,
-                                    &area[c * k], &s)
+            status[c] = cell(points, n_points, d, sites[c], &candidates[c * k], k, box[c], everything,
+                             &area[c * k], &s)
     free(s.vertex)
     free(s.count)
     free(s.label)
