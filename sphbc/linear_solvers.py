@@ -192,13 +192,16 @@ class AMG(Iterative):
         self.solves = self.iterations = 0       # conjugate-gradient solves so far and their iterations
 
     def hierarchy(self, A, symmetry):
-        """pyamg's multigrid hierarchy of A (``symmetry`` "symmetric" or "nonsymmetric"), the same every time."""
+        """pyamg's multigrid hierarchy of A (``symmetry`` "symmetric" or "nonsymmetric"), the same every time; the
+        symmetric smoothed aggregation with energy-minimising prolongators (with pyamg's default, Jacobi's, CG
+        stalls on the cells of disordered particles: above 500 iterations at 1e6 in 2D, against 20)."""
         import pyamg
         build = pyamg.smoothed_aggregation_solver if self.aggregation == "smoothed" else pyamg.rootnode_solver
+        options = {"smooth": "energy"} if symmetry == "symmetric" and self.aggregation == "smoothed" else {}
         saved = np.random.get_state()          # pyamg's spectral-radius estimates start from np.random.rand: a
         np.random.seed(0)                      # fixed start makes the hierarchy, so the run, the same every time
         try:
-            return build(narrow(sparse.csr_matrix(A)), symmetry=symmetry)   # int32 indices, as pyamg's products
+            return build(narrow(sparse.csr_matrix(A)), symmetry=symmetry, **options)   # int32 indices, as pyamg's
         finally:
             np.random.set_state(saved)         # the caller's random stream is left as it was
 
