@@ -1,7 +1,7 @@
 """ISO 10211 validation cases 1 and 2 (sphbc.standards): the computed temperatures and heat flow against the
 standard's table, with the build and solve seconds.
 
-Run: python benchmarks/iso10211.py [--case2-dx 0.5e-3 0.25e-3]
+Run: python benchmarks/iso10211.py [--case2-dx 0.5e-3 0.25e-3] [--linear-solver direct]
 """
 import argparse
 
@@ -15,6 +15,7 @@ from sphbc.verify import solve_section
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--case2-dx", type=float, nargs="+", default=[0.5e-3, 0.25e-3], help="spacings, m")
+    parser.add_argument("--linear-solver", default="direct", help="case 2's linear solver (direct, amg, ...)")
     args = parser.parse_args()
     for m in (8, 16):
         ps, res, seconds = solve_section(standards.column, case1.AB / m)
@@ -23,13 +24,15 @@ def main():
         print(f"case 1 (default operator), dx = AB/{m}: max |T - table| {error:.3f} K (tolerance "
               f"{case1.tolerance_K} K), {seconds:.2f} s")
     names = list(case2.points)
-    print("\ncase 2 (laplacian='voronoi'; the closures refuse its points where three materials meet)")
+    print(f"\ncase 2 (laplacian='voronoi', linear_solver={args.linear_solver!r}; the closures refuse its points where "
+          f"three materials meet)")
     print(f"{'dx mm':>6} {'N':>7} | " + " ".join(f"{n:>6}" for n in names) + f" | {'in W/m':>8} {'out W/m':>8} "
           f"{'worst K':>7} {'s':>6}")
     print(f"{'table':>6} {'':>7} | " + " ".join(f"{case2.T_ref[n]:>6.1f}" for n in names)
           + f" | {case2.heat_flow_ref_W_per_m:>8.2f}")
     for dx in args.case2_dx:
-        ps, res, seconds = solve_section(standards.aluminium_profile, dx, laplacian="voronoi", linear_solver="direct")
+        ps, res, seconds = solve_section(standards.aluminium_profile, dx, laplacian="voronoi",
+                                          linear_solver=args.linear_solver)
         T = {name: temperature_at(ps, res.T[0], point) for name, point in case2.points.items()}
         worst = max(abs(T[k] - case2.T_ref[k]) for k in names)
         print(f"{dx * 1e3:>6.3g} {ps.n:>7} | " + " ".join(f"{T[k]:>6.2f}" for k in names)

@@ -45,6 +45,10 @@ class Serial:
         """[value of rank 0, value of rank 1, ...] on every rank."""
         return [value]
 
+    def concatenated(self, values):
+        """Every rank's float array ``values`` (n_rank,), rank after rank, on every rank."""
+        return np.asarray(values, dtype=float)
+
     def gather(self, index, values):
         """The field ``values`` (..., n) of a rank's particles ``index``, in particle order on rank 0 (None on the
         others)."""
@@ -82,6 +86,13 @@ class Mpi(Serial):
 
     def allgather(self, value):
         return self.comm.allgather(value)
+
+    def concatenated(self, values):
+        values = np.ascontiguousarray(values, dtype=float)
+        counts = self.comm.allgather(len(values))
+        out = np.empty(sum(counts))
+        self.comm.Allgatherv(values, (out, counts))
+        return out
 
     def gather(self, index, values):
         parts = self.comm.gather((index, values), root=0)

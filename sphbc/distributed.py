@@ -269,7 +269,7 @@ class DistributedControlVolumes(LinearODE):
         self.n, self.n_ranks, self.n_unknowns = len(self.index), size, len(self.order)
         self.layout = (len(self.mine), self.n_unknowns)
         self.first_unknown = first
-        self._forms = {}
+        self._forms, self._k_rows = {}, {}
         solver = discretisation.linear_solver
         self.linear_solver = solver if isinstance(solver, Petsc) else get("linear_solver", "petsc", dim=ps.dim)
         self.time_dependent_matrix = whole.time_dependent_matrix
@@ -278,7 +278,7 @@ class DistributedControlVolumes(LinearODE):
 
     def _gathered(self, y):
         """The serial unknowns (n_unknowns,) from every rank's own ``y``."""
-        return np.concatenate(self.comm.allgather(np.asarray(y, dtype=float)))[self.number]
+        return self.comm.concatenated(y)[self.number]
 
     def solver_matrix(self, rows):
         """The symmetric PETSc MPIAIJ matrix whose rows here are ``rows`` (CSR over the unknowns numbered here):
@@ -300,9 +300,17 @@ class DistributedControlVolumes(LinearODE):
         """The rank's rows of the serial system's residual (the heat into its unknowns' cells)."""
         return self.whole.steady_residual(t, self._gathered(y))[self.mine]
 
+    def _rows(self, t):
+        """The rows of K(t) of the rank's unknowns, over the serial unknowns (kept while K does not change in
+        time)."""
+        key = t if self.time_dependent_matrix else None
+        if key not in self._k_rows:
+            self._k_rows = {key: sparse.csr_array(self.whole.matrix(t)[self.mine])}
+        return self._k_rows[key]
+
     def matrix(self, t):
         """The rows of K(t) of the rank's unknowns, over all unknowns with the rank's own first."""
-        return self.whole.matrix(t)[self.mine][:, self._own_first]
+        return self._rows(t)[:, self._own_first]
 
     def forcing(self, t):
         """f(t) on the rank's unknowns."""
@@ -310,7 +318,7 @@ class DistributedControlVolumes(LinearODE):
 
     def rhs(self, t, y):
         """K(t) y + f(t) on the rank's unknowns."""
-        return (self.whole.matrix(t) @ self._gathered(y))[self.mine] + self.forcing(t)
+        return self._rows(t) @ self._gathered(y) + self.forcing(t)
 
     def expand(self, y, t):
         """Temperatures of the rank's particles, from its unknowns y."""

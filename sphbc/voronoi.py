@@ -49,6 +49,7 @@ DEPTH = 2.0        # particles within DEPTH h (their local spacing) of a boundar
 CLOSURE = 1e-6     # a cell of an interior particle whose faces do not close to this fraction of their area reaches
 CONTACT = 0.2      # the wall: up to CONTACT of its area that piece is a contact (:func:`_wall_contacts`), else an error
 NEIGHBOURS = {2: 12, 3: 32}     # the nearest points a cell is clipped by first (:func:`cell_faces`)
+LAST = 2048        # a cell not safe with this many candidates keeps the faces no farther point can cut
 UNBOUNDED = 1e3    # a face is left out where it reaches this many times the farthest point's distance away
 
 _cells = weakref.WeakKeyDictionary()
@@ -213,10 +214,11 @@ def _images(sources, lineage, x, h, walls):
 
 
 def _within(centres, radius, points):
-    """(row, index) of the ``points`` within ``radius`` (one a centre) of each of the ``centres``: from the cell-list
-    search, one octave of radii at a time (its cells are as large as the largest radius it is asked for)."""
+    """(row, index) of the ``points`` within ``radius`` (one a centre; to 1e-9 of it, inclusive) of each of the
+    ``centres``: from the cell-list search, one octave of radii at a time (its cells are as large as the largest
+    radius it is asked for)."""
     rows, found = [np.zeros(0, int)], [np.zeros(0, int)]
-    points = as_positions(points)
+    points, radius = as_positions(points), radius * (1 + 1e-9)
     octave = np.floor(np.log2(radius / radius.min())) if len(centres) else np.zeros(0)
     for level in np.unique(octave):
         mine = np.flatnonzero(octave == level)
@@ -331,11 +333,13 @@ def _check_volumes(x, volume):
 def cell_faces(points, n, threads=None):
     """(pairs (M, 2), A (M,)) of the Voronoi faces between the first n of ``points`` (2D or 3D), each pair (i, j)
     once with i < j, in order; a face that reaches UNBOUNDED times the farthest point's distance away from its
-    cell's point (a cell on the points' hull is not bounded) is left out.
+    cell's point (a cell on the points' hull is not bounded) is left out, and so is a face of a cell that LAST
+    candidates do not make safe that reaches beyond half the farthest one's distance.
 
     Each cell is clipped (:mod:`sphbc._core._voronoi`, in ``threads``) by the bisector planes of its NEIGHBOURS
     nearest points, and again by four times as many where they do not make it safe (the next point farther than
-    twice its farthest vertex), up to every point; ``2 ** 22`` candidates at a time."""
+    twice its farthest vertex), up to LAST or every point; ``2 ** 22`` candidates at a time. Two points at one
+    place are refused."""
     points = np.ascontiguousarray(points, dtype=float)
     threads = resolve_threads(threads)
     tree = cKDTree(points)
@@ -348,13 +352,15 @@ def cell_faces(points, n, threads=None):
             sites = todo[lo:lo + max(1, 2 ** 22 // count)]
             distance, candidate = tree.query(points[sites], k=[count] if count == 1 else count, workers=threads)
             box = distance.max(axis=1) * (UNBOUNDED if everything else 1.0)
-            face, status = clip_cells(points, sites, np.asarray(candidate, np.int64), box, everything, threads)
+            face, status = clip_cells(points, sites, np.asarray(candidate, np.int64), box,
+                                      2 if everything else int(count >= LAST), threads)
             if (status < 0).any():
                 raise MemoryError("no memory left for the scratch of the particles' cells")
-            if (status == 2).any():
-                raise ValueError(f"the cell of the point at {plain(np.round(points[sites[status == 2][0]], 12))} "
-                                 f"has more faces or corners than the cells are made with (256, 128 a face): the "
-                                 f"points are not a particle set; check for stray or repeated points")
+            for code, problem in ((3, "another point lies at the same place"),
+                                  (2, "its cell has more faces or corners than cells are made with (256, 128 a face)")):
+                if (status == code).any():
+                    raise ValueError(f"the point at {plain(np.round(points[sites[status == code][0]], 12))}: "
+                                     f"{problem}; check the particles for repeated or stray points")
             done = status == 0
             if not done.all():
                 left.append(sites[~done])

@@ -202,13 +202,14 @@ def test_large_steady_solves_with_the_default_solver_finish(dim, n):
     assert_allclose(sphbc.solve_steady(pb).T[0], (x - x**2) / 2 + 0.25, atol=1e-7)
 
 
-@pytest.mark.slow
-def test_conjugate_gradients_do_not_stall_on_the_cells_of_a_disordered_set():
-    """The symmetric control-volume system of 1e6 particles with 20 % disorder in 2D (Robin h = 2 all round):
-    CG with pyamg's Jacobi-smoothed aggregation stalled (above 500 iterations for 1e-11); with energy-minimising
-    prolongators it takes about 20. The right-hand side random (its smooth part is what stalled)."""
+@pytest.mark.parametrize("dx, most", [(1 / 316, 22), pytest.param(1e-3, 30, marks=pytest.mark.slow)])
+def test_conjugate_gradients_do_not_stall_on_the_cells_of_a_disordered_set(dx, most):
+    """The symmetric control-volume system of 1e5 and 1e6 particles with 20 % disorder in 2D (Robin h = 2 all
+    round): CG with pyamg's Jacobi-smoothed aggregation took 26 iterations for 1e-11 at 1e5 and stalled at 1e6
+    (above 500); with energy-minimising prolongators it takes 18 and 20. The right-hand side random (its smooth
+    part is what stalled)."""
     from sphbc.linear_solvers import AMG
-    ps = sphbc.geometry.box([0.0, 0.0], [1.0, 1.0], 1e-3).perturbed(eps=0.2, seed=1)
+    ps = sphbc.geometry.box([0.0, 0.0], [1.0, 1.0], dx).perturbed(eps=0.2, seed=1)
     pb = sphbc.HeatProblem(ps, boundary={t: sphbc.Robin(h=2.0, T_inf=0.0) for t in ps.tag_names},
                            laplacian="voronoi")
     A = -sphbc.assemble(pb).symmetric_form(0.0)[1]
@@ -216,4 +217,4 @@ def test_conjugate_gradients_do_not_stall_on_the_cells_of_a_disordered_set():
     solver = AMG(dim=2, maxiter=40)
     x = solver.prepare(A)(b)
     assert np.linalg.norm(A @ x - b) <= 1e-10 * np.linalg.norm(b)
-    assert solver.iterations <= 30
+    assert solver.iterations <= most

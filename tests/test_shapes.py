@@ -314,6 +314,29 @@ def test_meshes_wound_any_way_give_the_same_particles(name):
     assert reference.volume.sum() == pytest.approx(mesh.volume, rel=0.05)
 
 
+def test_shells_three_deep_are_wound_by_their_nesting_and_touching_ones_are_refused():
+    """A box with a ball's cavity holding a smaller ball (three shells: out, into the cavity, out), its
+    triangles turned at random, is wound as it should be, and so is a tetrahedron whose apex touches a box (its
+    apex lies on the box); two boxes that overlap are refused (a shell is neither inside nor outside the other)."""
+    from sphbc.geometry.mesh import checked
+    cavity, ball = trimesh.creation.icosphere(2, radius=0.35), trimesh.creation.icosphere(2, radius=0.2)
+    cavity.invert()
+    nested = trimesh.util.concatenate([trimesh.creation.box(extents=[1, 1, 1]), cavity, ball])
+    turned = np.random.default_rng(2).random(len(nested.faces)) < 0.5
+    got = checked(trimesh.Trimesh(nested.vertices, np.where(turned[:, None], nested.faces[:, ::-1], nested.faces),
+                                  process=False))
+    assert_allclose(got.face_normals, nested.face_normals, atol=1e-12)
+    overlapping = trimesh.util.concatenate([trimesh.creation.box(), trimesh.creation.box().apply_translation(
+        [0.5, 0.5, 0.5])])
+    tetrahedron = trimesh.Trimesh([[0, 0, 0.5], [0.1, 0, 1], [0, 0.1, 1], [-0.1, -0.1, 1]],
+                                  [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
+    touching = trimesh.util.concatenate([trimesh.creation.box(), tetrahedron])
+    got = checked(trimesh.Trimesh(touching.vertices, touching.faces[::-1, ::-1], process=False))
+    assert got.volume == pytest.approx(1 + tetrahedron.volume) and tetrahedron.volume > 0
+    with pytest.raises(ValueError, match="closed surfaces touch or cross each other"):
+        checked(overlapping)
+
+
 # --- point clouds ------------------------------------------------------------------------------------------------
 
 CLOUDS = [("box", lambda: G.box([0, 0], [1, 1], 0.025)), ("disc", lambda: G.disc([0, 0], 1.0, 0.05)),

@@ -7,7 +7,7 @@ import pytest
 from numpy.testing import assert_allclose
 from scipy import sparse
 from scipy.sparse.linalg import eigsh
-from scipy.spatial import Voronoi
+from scipy.spatial import ConvexHull, Voronoi, cKDTree
 
 import sphbc
 from sphbc import standards
@@ -298,6 +298,70 @@ def test_cell_faces_do_not_depend_on_the_points_order(dim):
 def canonical(cells):
     """The faces of ``cells`` as {(i, j): area}, i < j."""
     return dict(zip(map(tuple, np.sort(cells.pairs, axis=1).tolist()), cells.area.tolist()))
+
+
+def scipys_cell_faces(points, n, threads=None):
+    """:func:`sphbc.voronoi.cell_faces` from scipy's Voronoi diagram (:func:`scipy_faces`)."""
+    faces = scipy_faces(points, n)
+    return np.array(list(faces), dtype=int).reshape(-1, 2), np.array(list(faces.values()))
+
+
+@pytest.mark.parametrize("make", [lambda: (G.csg.Box([0, 0], [1, 1]) - G.csg.Disc([0.5, 0.5], 0.2)).particles(0.04),
+                                  lambda: G.box([0, 0, 0], [1, 1, 0.5], 0.1).perturbed(eps=0.2, seed=3),
+                                  lambda: (G.csg.Box([0, 0], [1, 0.5]).of("a")
+                                           | G.csg.Box([0.45, 0], [0.55, 0.5]).of("b")).particles({"a": 0.04,
+                                                                                                "b": 0.01}),
+                                  lambda: (G.csg.Box([0, 0, 0], [1, 1, 1]) - G.csg.Sphere([0.5] * 3, 0.3)).particles(0.1),
+                                  lambda: BLOCK.particles(0.1),
+                                  lambda: (G.csg.Box([0, 0], [0.5, 1]).of("a") | G.csg.Box([0, 0.45], [0.5, 0.55])
+                                           .of("b")).particles({"a": 0.08, "b": 0.005}, grading=3.0)],
+                         ids=["lattice with a hole", "disordered 3D box", "graded, two materials",
+                              "3D with a ball's hole", "L-block", "a thin strip, grading 3"])
+def test_control_volumes_are_those_of_scipys_diagram(make, monkeypatch):
+    """The control volumes (faces, areas, volumes, wall faces) made with the clipped cells equal those made with
+    scipy's Voronoi diagram to 1e-10."""
+    from sphbc import voronoi
+    clipped = control_volumes(make())
+    monkeypatch.setattr(voronoi, "cell_faces", scipys_cell_faces)
+    reference = control_volumes(make())
+    faces, expected = canonical(clipped), canonical(reference)
+    assert faces.keys() == expected.keys()
+    assert_allclose([faces[p] for p in expected], list(expected.values()), rtol=1e-10, atol=1e-14)
+    assert_allclose(clipped.volume, reference.volume, rtol=1e-10)
+    assert_allclose(clipped.face_area, reference.face_area, rtol=1e-10, atol=1e-14)
+
+
+def test_cell_faces_refuse_repeated_points_and_keep_the_safe_faces_of_cells_on_the_hull(monkeypatch):
+    """Two points at one place are refused with the place; a cell that LAST candidates do not make safe (here the
+    hull cells of 400 random points, with LAST = 48) keeps only faces of scipy's diagram, and the inner cells all
+    theirs."""
+    from sphbc import voronoi
+    points = np.random.default_rng(7).random((400, 2))
+    with pytest.raises(ValueError, match=r"the point at \[.*\]: another point lies at the same place"):
+        voronoi.cell_faces(np.vstack([points, points[5]]), 401)
+    monkeypatch.setattr(voronoi, "LAST", 48)
+    pairs, area = voronoi.cell_faces(points, len(points))
+    found = {p: a for p, a in zip(map(tuple, pairs.tolist()), area.tolist()) if a > 1e-12}
+    reference = scipy_faces(points, len(points))
+    assert found.keys() <= reference.keys()
+    assert_allclose([found[p] for p in found], [reference[p] for p in found], rtol=1e-10)
+    hull = np.unique(ConvexHull(points).simplices)
+    inner = {p for p in reference if not (set(p) & set(hull.tolist()))
+             and np.linalg.norm(points[p[0]] - 0.5) < 0.3}
+    assert inner <= found.keys()
+
+
+def test_within_finds_what_a_kd_tree_finds():
+    """The images' neighbours from the cell-list search by octaves of radii: those of scipy's k-d tree, the
+    radius inclusive (points of a lattice at exactly the radius)."""
+    from sphbc.voronoi import _within
+    rng = np.random.default_rng(8)
+    lattice = np.stack(np.meshgrid(np.arange(30.0), np.arange(30.0), indexing="ij"), -1).reshape(-1, 2)
+    centres = lattice[rng.choice(len(lattice), 50, replace=False)]
+    radius = rng.choice([1.0, 2.0, 3.0, 7.5], 50)
+    row, index = _within(centres, radius, lattice)
+    expected = cKDTree(lattice).query_ball_point(centres, radius)
+    assert sorted(zip(row.tolist(), index.tolist())) == sorted((r, j) for r, f in enumerate(expected) for j in f)
 
 
 def test_cells_that_do_not_close_are_refused():

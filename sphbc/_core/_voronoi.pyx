@@ -12,7 +12,7 @@ point. In 2D the cell is one polygon whose edges carry their neighbour.
 import numpy as np
 
 from cython.parallel cimport prange
-from libc.math cimport atan2, fabs, sqrt
+from libc.math cimport INFINITY, atan2, fabs, sqrt
 from libc.stdlib cimport free, malloc
 
 from ._typedefs cimport float64_t, offset_t
@@ -20,19 +20,20 @@ from ._typedefs cimport float64_t, offset_t
 cdef enum:
     FACES = 256             # faces a 3D cell may have (the box's six among them)
     CORNERS = 128           # vertices a face (3D) or a cell (2D) may have
-    BLOCKS = 64             # blocks of sites a thread takes at a time
+    BLOCKS = 64             # blocks of sites a thread's share is cut into
 
 cdef enum:
     COMPLETE = 0
     CANDIDATES_LEFT = 1     # the candidates ran out before the cell was safe
     OVERFLOW = 2
+    COINCIDENT = 3          # a point other than the site lies at the site
 
 
 cdef struct Scratch:
     float64_t* vertex       # (FACES, CORNERS, 3) the faces' vertices, relative to the site
     int* count              # (FACES,) vertices of each face
     int* label              # (FACES,) the candidate of each face, -1 for the box
-    float64_t* polygon      # (CORNERS + 1, 3) a clipped face
+    float64_t* polygon      # (CORNERS + 2, 3) a clipped face
     float64_t* cut          # (2 FACES, 3) the cut points
     float64_t* height       # (CORNERS,) the vertices' heights above the plane
     float64_t* angle        # (2 FACES,)
@@ -62,15 +63,16 @@ cdef inline void crossing(const float64_t* inner, float64_t hi, const float64_t*
 
 cdef enum:
     PLANE = 0               # the candidate's bisector plane may cut the cell
-    NO_PLANE = 1            # the candidate is the site, out of range or at the site
+    NO_PLANE = 1            # the candidate is the site or out of range
     FAR = 2                 # the candidate is farther than twice the cell's farthest vertex: none after it cuts
+    AT_SITE = 3             # the candidate lies at the site
 
 
 cdef inline int bisector(const float64_t* points, offset_t n_points, offset_t site, offset_t j, int d, float64_t r2,
                          float64_t* normal, float64_t* half, float64_t* tol) noexcept nogil:
     """The bisector plane of the site and point j: its unit ``normal``, its distance ``half`` from the site and
     the ``tol`` of a vertex's height above it (``r2`` the squared distance of the cell's farthest vertex); PLANE,
-    NO_PLANE or FAR."""
+    NO_PLANE, FAR or AT_SITE."""
     cdef float64_t rr = 0.0, rn
     cdef int c
     if j == site or j < 0 or j >= n_points:
@@ -79,7 +81,7 @@ cdef inline int bisector(const float64_t* points, offset_t n_points, offset_t si
         normal[c] = points[j * d + c] - points[site * d + c]
         rr += normal[c] * normal[c]
     if rr == 0.0:
-        return NO_PLANE
+        return AT_SITE
     if rr > 4.0 * r2 * (1.0 + 1e-12):
         return FAR
     rn = sqrt(rr)
@@ -91,11 +93,13 @@ cdef inline int bisector(const float64_t* points, offset_t n_points, offset_t si
 
 
 cdef int cell(const float64_t* points, offset_t n_points, int d, offset_t site, const offset_t* candidate, int k,
-              float64_t box, bint everything, float64_t* area, Scratch* s) noexcept nogil:
+              float64_t box, int last, float64_t* area, Scratch* s) noexcept nogil:
     """The face areas (k,) of the cell of ``site`` with its candidates, in ``area`` (zeros: 0 where they share no
-    face, or where the face reaches the box, an unbounded face); returns COMPLETE, CANDIDATES_LEFT or OVERFLOW."""
+    face, or where the face reaches the box, an unbounded face); returns COMPLETE, CANDIDATES_LEFT, OVERFLOW or
+    COINCIDENT. ``last``: 0, or 1 where the candidates are the last the cell gets (it keeps the faces no farther
+    point can cut: those within half the farthest candidate's distance), or 2 where they are all the points."""
     cdef int size = start_3d(s, box) if d == 3 else start_2d(s, box), q, plane
-    cdef float64_t r2 = d * box * box, half, tol
+    cdef float64_t r2 = d * box * box, half, tol, reach2 = INFINITY, farthest = 0.0
     cdef float64_t normal[3]
     cdef int status = CANDIDATES_LEFT
     for q in range(k):
@@ -103,17 +107,21 @@ cdef int cell(const float64_t* points, offset_t n_points, int d, offset_t site, 
         if plane == FAR:
             status = COMPLETE
             break
+        if plane == AT_SITE:
+            return COINCIDENT
         if plane == NO_PLANE:
             continue
+        farthest = 4 * half * half
         size = cut_3d(s, size, normal, half, tol, q, &r2) if d == 3 else cut_2d(s, size, normal, half, tol, q, &r2)
         if size < 0:
             return OVERFLOW
-    if everything:
+    if status != COMPLETE and last:
         status = COMPLETE
+        reach2 = farthest if last == 1 else INFINITY
     if d == 3:
-        areas_3d(s, size, box, area)
+        areas_3d(s, size, box, reach2, area)
     else:
-        areas_2d(s, size, box, area)
+        areas_2d(s, size, box, reach2, area)
     return status
 
 
@@ -191,7 +199,7 @@ cdef int cut_3d(Scratch* s, int faces, const float64_t* normal, float64_t half, 
             V[f * CORNERS * 3 + v] = s.polygon[v]
         f += 1
     if cuts >= 3:
-        if faces >= FACES or cuts > CORNERS:
+        if faces >= FACES:
             return -1
         c = 0 if fabs(normal[0]) < 0.6 else 1          # a basis (u, t) of the plane
         u[0], u[1], u[2] = 0.0, 0.0, 0.0
@@ -227,6 +235,8 @@ cdef int cut_3d(Scratch* s, int faces, const float64_t* normal, float64_t half, 
                     s.cut[best * 3 + 1] == V[(faces * CORNERS + m - 1) * 3 + 1] and \
                     s.cut[best * 3 + 2] == V[(faces * CORNERS + m - 1) * 3 + 2]:
                 continue
+            if m == CORNERS:
+                return -1
             for a in range(3):
                 V[(faces * CORNERS + m) * 3 + a] = s.cut[best * 3 + a]
             m += 1
@@ -240,8 +250,9 @@ cdef int cut_3d(Scratch* s, int faces, const float64_t* normal, float64_t half, 
     return faces
 
 
-cdef void areas_3d(Scratch* s, int faces, float64_t box, float64_t* area) noexcept nogil:
-    """The area of each face of the 3D cell in ``area`` by its candidate, 0 where it reaches the box."""
+cdef void areas_3d(Scratch* s, int faces, float64_t box, float64_t reach2, float64_t* area) noexcept nogil:
+    """The area of each face of the 3D cell in ``area`` by its candidate, 0 where it reaches the box or a vertex
+    of it lies beyond half the distance ``sqrt(reach2)`` (a farther point might cut it)."""
     cdef float64_t* V = s.vertex
     cdef float64_t r[3]
     cdef float64_t u[3]
@@ -256,6 +267,7 @@ cdef void areas_3d(Scratch* s, int faces, float64_t box, float64_t* area) noexce
         for v in range(s.count[f]):
             for c in range(3):
                 on_box = on_box or fabs(V[(f * CORNERS + v) * 3 + c]) >= box * (1 - 1e-9)
+            on_box = on_box or 4 * dot(&V[(f * CORNERS + v) * 3], &V[(f * CORNERS + v) * 3], 3) >= reach2
             if 0 < v < s.count[f] - 1:
                 for c in range(3):
                     r[c] = V[(f * CORNERS + v) * 3 + c] - V[f * CORNERS * 3 + c]
@@ -315,7 +327,7 @@ cdef int cut_2d(Scratch* s, int corners, const float64_t* normal, float64_t half
     return m
 
 
-cdef void areas_2d(Scratch* s, int corners, float64_t box, float64_t* area) noexcept nogil:
+cdef void areas_2d(Scratch* s, int corners, float64_t box, float64_t reach2, float64_t* area) noexcept nogil:
     """:func:`areas_3d` for the 2D cell: the length of each edge by its candidate."""
     cdef float64_t* P = s.polygon
     cdef int v, w
@@ -323,15 +335,16 @@ cdef void areas_2d(Scratch* s, int corners, float64_t box, float64_t* area) noex
         w = (v + 1) % corners
         if s.label[v] >= 0:
             area[s.label[v]] += sqrt((P[w * 2] - P[v * 2]) ** 2 + (P[w * 2 + 1] - P[v * 2 + 1]) ** 2)
-    for v in range(corners):               # a face that reaches the box is unbounded
+    for v in range(corners):               # a face that reaches the box is unbounded, one beyond the reach not safe
         w = (v + 1) % corners
-        if s.label[v] >= 0 and max(fabs(P[v * 2]), fabs(P[v * 2 + 1]), fabs(P[w * 2]), fabs(P[w * 2 + 1])) \
-                >= box * (1 - 1e-9):
+        if s.label[v] >= 0 and (max(fabs(P[v * 2]), fabs(P[v * 2 + 1]), fabs(P[w * 2]), fabs(P[w * 2 + 1]))
+                                >= box * (1 - 1e-9) or 4 * max(dot(&P[v * 2], &P[v * 2], 2),
+                                                               dot(&P[w * 2], &P[w * 2], 2)) >= reach2):
             area[s.label[v]] = 0.0
 
 
 cdef void clip_block(const float64_t* points, offset_t n_points, int d, const offset_t* sites,
-                     const offset_t* candidates, int k, offset_t lo, offset_t hi, const float64_t* box, bint everything,
+                     const offset_t* candidates, int k, offset_t lo, offset_t hi, const float64_t* box, int last,
                      float64_t* area, signed char* status) noexcept nogil:
     """Cells lo..hi of ``sites``, with scratch of their own."""
     cdef Scratch s
@@ -350,7 +363,7 @@ cdef void clip_block(const float64_t* points, offset_t n_points, int d, const of
             status[c] = -1
     else:
         for c in range(lo, hi):
-            status[c] = cell(points, n_points, d, sites[c], &candidates[c * k], k, box[c], everything,
+            status[c] = cell(points, n_points, d, sites[c], &candidates[c * k], k, box[c], last,
                              &area[c * k], &s)
     free(s.vertex)
     free(s.count)
@@ -363,12 +376,13 @@ cdef void clip_block(const float64_t* points, offset_t n_points, int d, const of
 
 
 def clip_cells(const float64_t[:, ::1] points, const offset_t[::1] sites, const offset_t[:, ::1] candidates,
-               const float64_t[::1] box, bint everything, int n_threads):
+               const float64_t[::1] box, int last, int n_threads):
     """(area (m, k), status (m,)) of the cells of ``points[sites]`` (2D or 3D) cut by their ``candidates`` (m, k),
     each row in order of distance (the site itself and indices out of range are skipped): the area of the face
-    with each candidate, and 0 where the cell is complete (``everything``: the candidates are all the points),
-    1 where the candidates ran out before it was, 2 where it has more faces or corners than this module holds,
-    -1 where memory ran out."""
+    with each candidate, and 0 where the cell is complete, 1 where the candidates ran out before it was, 2 where
+    it has more faces or corners than this module holds, 3 where another point lies at its site, -1 where memory
+    ran out. ``last``: 1 where these are the last candidates the cells get (a cell not safe keeps the faces no
+    farther point can cut), 2 where they are all the points, else 0."""
     cdef int d = points.shape[1], k = candidates.shape[1]
     cdef offset_t m = sites.shape[0], blocks = max(1, min(m, BLOCKS * n_threads)), b
     if d not in (2, 3):
@@ -383,5 +397,5 @@ def clip_cells(const float64_t[:, ::1] points, const offset_t[::1] sites, const 
         return area, status
     for b in prange(blocks, nogil=True, schedule="dynamic", num_threads=n_threads):
         clip_block(&points[0, 0], points.shape[0], d, &sites[0], &candidates[0, 0], k, b * m // blocks,
-                   (b + 1) * m // blocks, &box[0], everything, &a[0, 0], &st[0])
+                   (b + 1) * m // blocks, &box[0], last, &a[0, 0], &st[0])
     return area, status

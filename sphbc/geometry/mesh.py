@@ -5,6 +5,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+from scipy import sparse
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import breadth_first_order, connected_components
 from scipy.spatial import cKDTree
@@ -95,8 +96,11 @@ def triangle_tags(mesh, groups, tags):
     return out
 
 
+PROBES = 5      # points of each shell that decide which shells it lies in
+
+
 def checked(mesh):
-    """The mesh with merged vertices, refused unless closed and consistently oriented; oriented outward."""
+    """The mesh with merged vertices, refused unless closed; wound consistently and outward (:func:`_oriented`)."""
     mesh = mesh.copy()
     mesh.merge_vertices()
     mesh.update_faces(mesh.nondegenerate_faces())
@@ -113,10 +117,9 @@ def _oriented(mesh):
     r"""A closed mesh wound consistently and outward from the body (a CAD kernel's surface mesh winds each face by
     its own parametrisation): each triangle's turn is passed over its edges from one triangle of each shell (its
     parity along the breadth-first tree, by pointer jumping); a shell inside an odd number of others bounds a
-    cavity, so its signed volume must be negative, else positive (inside: the generalised winding number
-    :math:`\frac{1}{4\pi}\sum \Omega` of the other shell's triangles at one of its vertices is 1, Van Oosterom and
-    Strackee's solid angle :math:`\tan\frac{\Omega}{2} = \frac{a\cdot(b\times c)}{|a||b||c| + (a\cdot b)|c|
-    + (a\cdot c)|b| + (b\cdot c)|a|}`). A one-sided surface is refused."""
+    cavity, so its signed volume must be negative, else positive (inside: by the :func:`_winding` number of the
+    other shells at PROBES of its triangles' centroids, which must agree). A one-sided surface, and shells that
+    touch or cross, are refused."""
     faces, n = mesh.faces.copy(), len(mesh.faces)
     pairs, edges = mesh.face_adjacency, mesh.face_adjacency_edges
 
@@ -126,39 +129,58 @@ def _oriented(mesh):
 
     turn = along(pairs[:, 0]) == along(pairs[:, 1])     # both the same way: one of them must turn
     graph = coo_matrix((turn + 1.0, (pairs[:, 0], pairs[:, 1])), shape=(n, n)).tocsr()
-    _, shell = connected_components(graph, directed=False)
+    count, shell = connected_components(graph, directed=False)
     roots = np.unique(shell, return_index=True)[1]
-    parent = np.arange(n)
-    for root in roots:
-        order, tree = breadth_first_order(graph, root, directed=False, return_predecessors=True)
-        parent[order[1:]] = tree[order[1:]]
+    hub = sparse.csr_array((np.ones(count), (np.full(count, n), roots)), shape=(n + 1, n + 1))   # one tree for all
+    _, parent = breadth_first_order(sparse.block_diag([graph, sparse.csr_array((1, 1))]) + hub, n, directed=False,
+                                    return_predecessors=True)
+    parent[n] = n
     key = np.sort(pairs, axis=1) @ [n, 1]               # each adjacent pair's number
     by_key = np.argsort(key)
-    child = np.flatnonzero(parent != np.arange(n))
+    child = np.flatnonzero(parent[:n] != n)
     edge = by_key[np.searchsorted(key[by_key], np.sort(np.stack([parent[child], child], 1), axis=1) @ [n, 1])]
-    flip = np.zeros(n, bool)
+    flip = np.zeros(n + 1, bool)
     flip[child] = turn[edge]                            # whether a triangle turns against its parent
     while (parent != parent[parent]).any():             # flip: the parity of the turns on the way to the root
         flip, parent = flip ^ flip[parent], parent[parent]
-    faces[flip] = faces[flip, ::-1]
+    faces[flip[:n]] = faces[flip[:n], ::-1]
     mesh = trimesh.Trimesh(mesh.vertices, faces, process=False)
     if not mesh.is_winding_consistent:
         raise ValueError("the mesh is one-sided (it cannot be wound consistently, like a Moebius strip); sphbc "
                          "needs the closed boundary of a solid")
     corner = mesh.vertices[faces]                                          # (n, 3, 3)
     volume = np.bincount(shell, weights=np.linalg.det(corner) / 6)
-    depth = np.zeros(len(roots), int)
-    for s, root in enumerate(roots):
-        a, b, c = np.moveaxis(corner[shell != s] - corner[root, 0], 1, 0)
-        la, lb, lc = (np.linalg.norm(v, axis=1) for v in (a, b, c))
-        omega = 2 * np.arctan2(np.einsum("kd,kd->k", a, np.cross(b, c)),
-                               la * lb * lc + np.einsum("kd,kd->k", a, b) * lc + np.einsum("kd,kd->k", a, c) * lb
-                               + np.einsum("kd,kd->k", b, c) * la)
-        winding = np.bincount(shell[shell != s], weights=omega, minlength=len(roots)) / (4 * np.pi)
-        depth[s] = np.count_nonzero(np.abs(winding) > 0.5)
+    by_shell = np.split(np.argsort(shell, kind="stable"), np.cumsum(np.bincount(shell))[:-1])
+    low, high = (np.array([f(corner[t], axis=(0, 1)) for t in by_shell]) for f in (np.min, np.max))
+    depth = np.zeros(count, int)
+    for s, mine in enumerate(by_shell):
+        probes = corner[mine[np.linspace(0, len(mine) - 1, min(PROBES, len(mine))).astype(int)]].mean(axis=1)
+        near = np.flatnonzero((low <= probes.max(axis=0)).all(axis=1) & (high >= probes.min(axis=0)).all(axis=1))
+        others = np.concatenate([by_shell[r] for r in near if r != s] + [np.zeros(0, int)])   # boxes that may hold it
+        w = np.abs([_winding(corner[others], shell[others], p, count) for p in probes])   # (probes, shells)
+        clear, inside = (w < 0.1) | (w > 0.9), w > 0.5
+        if not clear.any(axis=0).all() or ((clear & inside).any(axis=0) & (clear & ~inside).any(axis=0)).any():
+            raise ValueError(f"the mesh's closed surfaces touch or cross each other (near "
+                             f"{plain(np.round(probes[np.argmin(clear.all(axis=1))], 12))}): sphbc needs one body's "
+                             f"boundary, its shells apart; join the touching solids in your CAD tool (a boolean "
+                             f"union), or give each its own part")
+        depth[s] = np.count_nonzero((clear & inside).any(axis=0))
     wrong = (volume < 0) != (depth % 2 == 1)
     faces[wrong[shell]] = faces[wrong[shell], ::-1]
     return trimesh.Trimesh(mesh.vertices, faces, process=False)
+
+
+def _winding(corner, shell, point, count):
+    r"""The generalised winding number :math:`\frac{1}{4\pi}\sum \Omega` (count,) of each shell of the triangles
+    ``corner`` (m, 3, 3) at ``point``: 1 inside a shell wound outward, 0 outside, 1/2 on it (Van Oosterom and
+    Strackee's solid angle :math:`\tan\frac{\Omega}{2} = \frac{a\cdot(b\times c)}{|a||b||c| + (a\cdot b)|c|
+    + (a\cdot c)|b| + (b\cdot c)|a|}`, a, b, c the corners from the point)."""
+    a, b, c = np.moveaxis(corner - point, 1, 0)
+    la, lb, lc = (np.linalg.norm(v, axis=1) for v in (a, b, c))
+    omega = 2 * np.arctan2(np.einsum("kd,kd->k", a, np.cross(b, c)),
+                           la * lb * lc + np.einsum("kd,kd->k", a, b) * lc + np.einsum("kd,kd->k", a, c) * lb
+                           + np.einsum("kd,kd->k", b, c) * la)
+    return np.bincount(shell, weights=omega, minlength=count) / (4 * np.pi)
 
 
 def patches(mesh, tags, feature_angle):
