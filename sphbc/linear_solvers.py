@@ -24,6 +24,13 @@ class LinearSolverError(ValueError):
     """An iterative solve that did not reach its tolerance, or a singular matrix."""
 
 
+DIVERGED = 1e6      # conjugate gradients stop where the residual grows this many times
+
+
+class _Diverged(Exception):
+    """Raised inside pyamg's conjugate gradients to stop them."""
+
+
 class NotConverged(LinearSolverError):
     """An iterative solve that ran out of its iteration or time budget, or stagnated."""
 
@@ -218,7 +225,18 @@ class AMG(Iterative):
 
         def solve(b):
             residuals = []
-            x = ml.solve(b, tol=self.rtol, accel="cg", maxiter=self.maxiter, residuals=residuals)
+
+            def watch(_):
+                if not residuals[-1] <= DIVERGED * residuals[0]:           # (NaN too)
+                    raise _Diverged
+
+            try:
+                x = ml.solve(b, tol=self.rtol, accel="cg", maxiter=self.maxiter, residuals=residuals, callback=watch)
+            except _Diverged:
+                raise NotConverged(f"linear solver {self.name!r} failed: conjugate gradients diverged (the residual "
+                                   f"grew {residuals[-1] / residuals[0]:.3g} times in {len(residuals) - 1} "
+                                   f"iterations: the multigrid hierarchy does not precondition this system, as at a "
+                                   f"large contrast of conductivities); use linear_solver='direct'") from None
             self.solves, self.iterations = self.solves + 1, self.iterations + len(residuals) - 1
             residual = np.linalg.norm(b - A @ x)
             if np.isfinite(x).all() and residual <= max(10 * self.rtol * np.linalg.norm(b),

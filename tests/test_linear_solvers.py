@@ -218,3 +218,23 @@ def test_conjugate_gradients_do_not_stall_on_the_cells_of_a_disordered_set(dx, m
     x = solver.prepare(A)(b)
     assert np.linalg.norm(A @ x - b) <= 1e-10 * np.linalg.norm(b)
     assert solver.iterations <= most
+
+
+def test_conjugate_gradients_that_diverge_stop_with_a_message(monkeypatch):
+    """A hierarchy that is not positive definite makes the residual grow: CG stops as soon as it has grown 1e6
+    times (not after maxiter) and says what to do (here a stand-in hierarchy whose residual grows 10x an
+    iteration)."""
+    from sphbc.linear_solvers import AMG, NotConverged
+
+    class Growing:
+        def solve(self, b, residuals, callback, **options):
+            residuals[:] = [1.0]
+            for k in range(1, 100):
+                residuals.append(10.0 ** k)
+                callback(b)
+            return b
+
+    monkeypatch.setattr(AMG, "hierarchy", lambda self, A, symmetry: Growing())
+    A = sparse.diags_array([-np.ones(9), 2 * np.ones(10), -np.ones(9)], offsets=[-1, 0, 1]).tocsr()
+    with pytest.raises(NotConverged, match=r"diverged \(the residual grew 1e\+07 times in 7 iterations.*'direct'"):
+        AMG(dim=1).prepare(A)(np.ones(10))
