@@ -347,9 +347,9 @@ def cell_faces(points, n, threads=None):
     pairs, area = [np.zeros((0, 2), np.int64)], [np.zeros(0)]
     while len(todo):
         count = min(count, len(points))
-        everything, left = count == len(points), []
-        for lo in range(0, len(todo), max(1, 2 ** 22 // count)):
-            sites = todo[lo:lo + max(1, 2 ** 22 // count)]
+        everything, left, step = count == len(points), [], max(1, 2 ** 22 // count)
+        for lo in range(0, len(todo), step):
+            sites = todo[lo:lo + step]
             distance, candidate = tree.query(points[sites], k=[count] if count == 1 else count, workers=threads)
             box = distance.max(axis=1) * (UNBOUNDED if everything else 1.0)
             face, status = clip_cells(points, sites, np.asarray(candidate, np.int64), box,

@@ -5,7 +5,6 @@ import math
 from pathlib import Path
 
 import numpy as np
-from scipy import sparse
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import breadth_first_order, connected_components
 from scipy.spatial import cKDTree
@@ -127,13 +126,14 @@ def _oriented(mesh):
         f = faces[t]
         return ((f == edges[:, :1]) & (np.roll(f, -1, axis=1) == edges[:, 1:])).any(axis=1)
 
+    def graph(a, b, size):
+        return coo_matrix((np.ones(len(a)), (a, b)), shape=(size, size)).tocsr()
+
     turn = along(pairs[:, 0]) == along(pairs[:, 1])     # both the same way: one of them must turn
-    graph = coo_matrix((turn + 1.0, (pairs[:, 0], pairs[:, 1])), shape=(n, n)).tocsr()
-    count, shell = connected_components(graph, directed=False)
+    count, shell = connected_components(graph(pairs[:, 0], pairs[:, 1], n), directed=False)
     roots = np.unique(shell, return_index=True)[1]
-    hub = sparse.csr_array((np.ones(count), (np.full(count, n), roots)), shape=(n + 1, n + 1))   # one tree for all
-    _, parent = breadth_first_order(sparse.block_diag([graph, sparse.csr_array((1, 1))]) + hub, n, directed=False,
-                                    return_predecessors=True)
+    hub = graph(np.r_[pairs[:, 0], np.full(count, n)], np.r_[pairs[:, 1], roots], n + 1)   # node n: one tree for all
+    _, parent = breadth_first_order(hub, n, directed=False, return_predecessors=True)
     parent[n] = n
     key = np.sort(pairs, axis=1) @ [n, 1]               # each adjacent pair's number
     by_key = np.argsort(key)
@@ -144,8 +144,7 @@ def _oriented(mesh):
     while (parent != parent[parent]).any():             # flip: the parity of the turns on the way to the root
         flip, parent = flip ^ flip[parent], parent[parent]
     faces[flip[:n]] = faces[flip[:n], ::-1]
-    mesh = trimesh.Trimesh(mesh.vertices, faces, process=False)
-    if not mesh.is_winding_consistent:
+    if (along(pairs[:, 0]) == along(pairs[:, 1])).any():
         raise ValueError("the mesh is one-sided (it cannot be wound consistently, like a Moebius strip); sphbc "
                          "needs the closed boundary of a solid")
     corner = mesh.vertices[faces]                                          # (n, 3, 3)
